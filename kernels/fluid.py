@@ -1,0 +1,206 @@
+"""Weakly compressible SPH fluid of Ghosh, Harrison & Cleary (paper §2.1.1, eq 1-4) with the
+Lennard-Jones-style wall penalty and no-slip viscous wall term of §2.1.6.
+
+Arrays are flat struct-of-arrays in SI units, inputs first, outputs last.
+"""
+
+import warp as wp
+
+from warpgut.kernels.smoothing import cubic_spline_grad, cubic_spline_w2d, min_image
+
+wp.set_module_options({"enable_backward": False})
+
+
+@wp.struct
+class SPHParams:
+    """Scalar parameters shared by the SPH interaction kernels."""
+
+    h: float
+    """Smoothing length [m]."""
+    radius: float
+    """Neighbour search radius [m]: kernel support 2h plus the skin that covers motion within a step."""
+    xi: float
+    """Normalisation constant of Cleary's viscous term (eq 2, 4) [-]."""
+    grad_norm: float
+    """1 / kappa: makes the kernel gradient exact for a linear field on the initial lattice [-]."""
+    eta2: float
+    """Regulariser eta^2 of the viscous term's denominator [m^2]."""
+    gravity: wp.vec3
+    """Body acceleration [m/s^2]."""
+    period: wp.vec3
+    """Period length per axis [m]; 0 on axes that are not periodic."""
+    period_lo: wp.vec3
+    """Lower corner of the periodic box [m] (used where period > 0)."""
+    wall_strength: float
+    """Lennard-Jones-style penalty strength D [m^2/s^2]."""
+    wall_r0: float
+    """Penalty cut-off distance r0 [m]: the force acts for normal distances below r0."""
+    wall_p1: float
+    """Repulsive exponent of the penalty [-]."""
+    wall_p2: float
+    """Attractive exponent of the penalty [-] (p2 < p1; the force stays repulsive for d < r0)."""
+    wall_mirror: int
+    """1: wall pairs also carry the pressure term with the mirrored pressure P_w = P_a + rho_a g . (x_w - x_a)."""
+    delta: float
+    """Coefficient of the density diffusion term (Molteni & Colagrossi 2009, Fourtakas et al. 2019) [-]; 0 = off."""
+
+
+@wp.func
+def tait_pressure(rho: float, rho0: float, c: float) -> float:
+    """Tait equation of state (eq 3), gamma = 7: P = c^2 rho0 / 7 ((rho / rho0)^7 - 1) [Pa]."""
+    s = rho / rho0
+    s2 = s * s
+    s7 = s2 * s2 * s2 * s
+    return c * c * rho0 / 7.0 * (s7 - 1.0)
+
+
+@wp.kernel
+def tait_eos(
+    rho: wp.array(dtype=float),
+    material: wp.array(dtype=wp.int32),
+    mat_rho0: wp.array(dtype=float),
+    mat_c: wp.array(dtype=float),
+    # outputs
+    pressure_out: wp.array(dtype=float),
+    p_over_rho2_out: wp.array(dtype=float),
+):
+    """Pressure [Pa] and P / rho^2 [m^5/(kg s^2)] of every fluid particle from its density (eq 3)."""
+    i = wp.tid()
+    m = material[i]
+    r = rho[i]
+    p = tait_pressure(r, mat_rho0[m], mat_c[m])
+    pressure_out[i] = p
+    p_over_rho2_out[i] = p / (r * r)
+
+
+@wp.func
+def cleary_viscous_coefficient(xi: float, mu_a: float, mu_b: float, rho_a: float, rho_b: float) -> float:
+    """xi / (rho_a rho_b) * 4 mu_a mu_b / (mu_a + mu_b) of Cleary's viscous term (eq 2) [m^6/(kg s)]."""
+    if mu_a + mu_b <= 0.0:
+        return 0.0
+    return xi / (rho_a * rho_b) * 4.0 * mu_a * mu_b / (mu_a + mu_b)
+
+
+@wp.kernel
+def wcsph_rates(
+    nbr_count: wp.array(dtype=wp.int32),
+    nbr: wp.array2d(dtype=wp.int32),
+    x: wp.array(dtype=wp.vec3),
+    v: wp.array(dtype=wp.vec3),
+    rho: wp.array(dtype=float),
+    p_over_rho2: wp.array(dtype=float),
+    mass: wp.array(dtype=float),
+    material: wp.array(dtype=wp.int32),
+    mat_rho0: wp.array(dtype=float),
+    mat_c: wp.array(dtype=float),
+    mat_mu: wp.array(dtype=float),
+    wall_nbr_count: wp.array(dtype=wp.int32),
+    wall_nbr: wp.array2d(dtype=wp.int32),
+    wall_x: wp.array(dtype=wp.vec3),
+    wall_v: wp.array(dtype=wp.vec3),
+    wall_n: wp.array(dtype=wp.vec3),
+    wall_area: wp.array(dtype=float),
+    wall_volume: wp.array(dtype=float),
+    wall_depth: wp.array(dtype=float),
+    params: SPHParams,
+    # outputs
+    drho_out: wp.array(dtype=float),
+    acc_out: wp.array(dtype=wp.vec3),
+):
+    """Continuity density rate (eq 1) [kg/(m^3 s)] and acceleration (eq 2) [m/s^2] of each fluid particle.
+
+    Fluid-fluid pairs: pressure and Cleary's viscous term. Fluid-wall pairs (§2.1.6): the pressure term
+    is replaced by a Lennard-Jones-style penalty along the wall node's normal, weighted over the wall
+    surface by a 2D kernel times the node's area; the viscous term acts against the wall velocity
+    (no slip), the wall node taking the fluid particle's density and viscosity. Wall pairs do not enter
+    the continuity sum: the wall acts on the fluid only through the penalty and the viscous term.
+
+    With params.delta > 0 the continuity rate gains the density diffusion term of Molteni & Colagrossi
+    (2009) in the hydrostatic-corrected form of Fourtakas et al. (2019), which damps the pressure
+    modes that the symmetric pressure gradient cannot see, without disturbing a hydrostatic column.
+    """
+    i = wp.tid()
+    xi_ = x[i]
+    vi = v[i]
+    rhoi = rho[i]
+    pi = p_over_rho2[i]
+    mat_i = material[i]
+    mui = mat_mu[mat_i]
+    ci = mat_c[mat_i]
+    rho0i = mat_rho0[mat_i]
+    ddt = params.delta * params.h * ci
+    h = params.h
+    support = 2.0 * h
+    drho = float(0.0)
+    acc = params.gravity
+
+    for k in range(nbr_count[i]):
+        j = nbr[k, i]
+        r_ab = min_image(xi_ - x[j], params.period)
+        r = wp.length(r_ab)
+        if r < support and r > 1.0e-12:
+            grad = cubic_spline_grad(r_ab, r, h)
+            v_ab = vi - v[j]
+            mj = mass[j]
+            r_grad = wp.dot(r_ab, grad)
+            drho += params.grad_norm * mj * wp.dot(v_ab, grad)
+            if ddt > 0.0:
+                # Fourtakas et al. (2019): diffuse the departure from the hydrostatic density difference
+                rho_ba = rho[j] - rhoi + rho0i * wp.dot(params.gravity, r_ab) / (ci * ci)
+                drho -= ddt * (mj / rho[j]) * 2.0 * rho_ba * r_grad / (r * r + params.eta2)
+            visc = cleary_viscous_coefficient(params.xi, mui, mat_mu[material[j]], rhoi, rho[j])
+            visc *= wp.dot(v_ab, r_ab) / (r * r + params.eta2)
+            acc -= mj * (params.grad_norm * (pi + p_over_rho2[j]) - visc) * grad
+
+    r0 = params.wall_r0
+    for k in range(wall_nbr_count[i]):
+        w = wall_nbr[k, i]
+        r_aw = min_image(xi_ - wall_x[w], params.period)
+        r = wp.length(r_aw)
+        n = wall_n[w]
+        d = wp.dot(r_aw, n)
+        if r < support and r > 1.0e-12:
+            grad = cubic_spline_grad(r_aw, r, h)
+            # Morris et al. (1997): extrapolate the velocity difference across the wall surface for no slip
+            depth = wall_depth[w]
+            d_a = d - depth
+            beta = float(1.5)
+            if d_a > 0.0:
+                beta = wp.min(1.5, 1.0 + depth / d_a)
+            v_aw = beta * (vi - wall_v[w])
+            # the wall node carries the fluid particle's density and viscosity: m_b / rho_b = volume
+            vol = wall_volume[w]
+            visc = params.xi / rhoi * 2.0 * mui * wp.dot(v_aw, r_aw) / (r * r + params.eta2)
+            acc += vol * visc * grad
+            if params.wall_mirror != 0:
+                acc -= params.grad_norm * vol * (2.0 * pi * rhoi - wp.dot(params.gravity, r_aw)) * grad
+        area = wall_area[w]
+        if area > 0.0:
+            if d < r0 and d > -r0:
+                s = wp.length(r_aw - d * n)
+                if s < support:
+                    dd = wp.max(d, 0.05 * r0)
+                    q = r0 / dd
+                    f = params.wall_strength * (wp.pow(q, params.wall_p1) - wp.pow(q, params.wall_p2)) / dd
+                    acc += (area * cubic_spline_w2d(s, h) * f) * n
+
+    drho_out[i] = drho
+    acc_out[i] = acc
+
+
+@wp.kernel
+def cleary_time_step(
+    rho: wp.array(dtype=float),
+    material: wp.array(dtype=wp.int32),
+    mat_c: wp.array(dtype=float),
+    mat_mu: wp.array(dtype=float),
+    h: float,
+    xi: float,
+    # outputs
+    dt_out: wp.array(dtype=float),
+):
+    """Courant step with the viscous modification (eq 4): min_a 0.5 h / (c + 2 xi mu_a / (h rho_a)) [s]."""
+    i = wp.tid()
+    m = material[i]
+    dt = 0.5 * h / (mat_c[m] + 2.0 * xi * mat_mu[m] / (h * rho[i]))
+    wp.atomic_min(dt_out, 0, dt)

@@ -1,0 +1,55 @@
+"""Verlet neighbour lists built from Warp's HashGrid, reused over the steps while particles move less
+than half the skin, and the displacement check that decides when to rebuild."""
+
+import warp as wp
+
+from warpgut.kernels.smoothing import min_image
+
+wp.set_module_options({"enable_backward": False})
+
+
+@wp.kernel
+def build_neighbor_list(
+    grid: wp.uint64,
+    points: wp.array(dtype=wp.vec3),
+    query: wp.array(dtype=wp.vec3),
+    radius: float,
+    period: wp.vec3,
+    exclude_self: int,
+    # outputs
+    count_out: wp.array(dtype=wp.int32),
+    list_out: wp.array2d(dtype=wp.int32),
+    max_count_out: wp.array(dtype=wp.int32),
+):
+    """For each query point i: the points j of ``grid`` within ``radius`` [m] (minimum image on periodic axes).
+
+    list_out has shape [capacity, n] (column k of every particle contiguous, for coalesced reads);
+    max_count_out[0] receives the largest count found, so that the caller can grow the capacity.
+    """
+    i = wp.tid()
+    xi = query[i]
+    capacity = list_out.shape[0]
+    r2max = radius * radius
+    c = int(0)
+    for j in wp.hash_grid_query(grid, xi, radius):
+        if exclude_self == 0 or j != i:
+            r = min_image(xi - points[j], period)
+            if wp.dot(r, r) < r2max:
+                if c < capacity:
+                    list_out[c, i] = j
+                c += 1
+    count_out[i] = wp.min(c, capacity)
+    wp.atomic_max(max_count_out, 0, c)
+
+
+@wp.kernel
+def max_displacement(
+    x: wp.array(dtype=wp.vec3),
+    x_ref: wp.array(dtype=wp.vec3),
+    period: wp.vec3,
+    # outputs
+    out: wp.array(dtype=float),
+):
+    """out[0] = max_i |x_i - x_ref_i| [m] (atomic maximum; zero it before launch)."""
+    i = wp.tid()
+    wp.atomic_max(out, 0, wp.length(min_image(x[i] - x_ref[i], period)))

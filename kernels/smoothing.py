@@ -1,0 +1,62 @@
+"""Cubic spline smoothing kernel (Monaghan 1992), support radius 2h, in 3D and on a 2D surface."""
+
+import warp as wp
+
+wp.set_module_options({"enable_backward": False})
+
+PI = wp.constant(3.14159265358979)
+
+
+@wp.func
+def cubic_spline_w(r: float, h: float) -> float:
+    """Kernel value W(r, h) [1/m^3] of the 3D cubic spline, sigma = 1 / (pi h^3)."""
+    q = r / h
+    sigma = 1.0 / (PI * h * h * h)
+    if q < 1.0:
+        return sigma * (1.0 - 1.5 * q * q + 0.75 * q * q * q)
+    if q < 2.0:
+        t = 2.0 - q
+        return sigma * 0.25 * t * t * t
+    return 0.0
+
+
+@wp.func
+def cubic_spline_dwdr(r: float, h: float) -> float:
+    """Radial derivative dW/dr [1/m^4] of the 3D cubic spline (non-positive)."""
+    q = r / h
+    sigma = 1.0 / (PI * h * h * h * h)
+    if q < 1.0:
+        return sigma * (-3.0 * q + 2.25 * q * q)
+    if q < 2.0:
+        t = 2.0 - q
+        return -sigma * 0.75 * t * t
+    return 0.0
+
+
+@wp.func
+def cubic_spline_grad(r_ab: wp.vec3, r: float, h: float) -> wp.vec3:
+    """Gradient with respect to x_a of W(|x_a - x_b|, h) [1/m^4]; r_ab = x_a - x_b, r = |r_ab| > 0."""
+    return r_ab * (cubic_spline_dwdr(r, h) / r)
+
+
+@wp.func
+def cubic_spline_w2d(s: float, h: float) -> float:
+    """2D cubic spline W(s, h) [1/m^2], sigma = 10 / (7 pi h^2): weights wall nodes over a surface."""
+    q = s / h
+    sigma = 10.0 / (7.0 * PI * h * h)
+    if q < 1.0:
+        return sigma * (1.0 - 1.5 * q * q + 0.75 * q * q * q)
+    if q < 2.0:
+        t = 2.0 - q
+        return sigma * 0.25 * t * t * t
+    return 0.0
+
+
+@wp.func
+def min_image(r: wp.vec3, period: wp.vec3) -> wp.vec3:
+    """Minimum-image separation [m] along the axes whose period (> 0) is set; other axes unchanged."""
+    out = r
+    for k in range(3):
+        if period[k] > 0.0:
+            out[k] = r[k] - period[k] * wp.round(r[k] / period[k])
+    return out

@@ -1,0 +1,105 @@
+"""Benchmark of the full predictor-corrector fluid step: a box of still liquid in a walled tank.
+
+Prints one JSON object: particles, steps, wall seconds, particle-steps per second, device, and a
+per-kernel breakdown (Warp's timing API on CUDA; host timers on CPU).
+
+usage: python tools/bench.py [--particles N] [--steps S] [--device DEV] [--dx DX]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import time
+
+import numpy as np
+import warp as wp
+
+
+def build(n_target: int, dx: float, device):
+    import warpgut as wg
+
+    side = max(8, round(n_target ** (1.0 / 3.0)))
+    nx = ny = side
+    nz = max(4, round(n_target / (nx * ny)))
+    lx, ly, lz = nx * dx, ny * dx, nz * dx
+    b = wg.ModelBuilder(dx, gravity=(0, 0, -9.81), reference_speed=math.sqrt(2 * 9.81 * lz))
+    mat = b.add_fluid_material(wg.FluidMaterial(1000.0, 0.2))
+    b.add_fluid_block((dx / 2, dx / 2, dx / 2), (lx + dx / 2, ly + dx / 2, lz + dx / 2), mat, hydrostatic=True)
+    m = round(1.5 * nz)
+    # five walls of a tank, mesh-node style (one layer), normals into the liquid
+    b.add_wall(wg.sample_plane((-dx / 2, -dx / 2, 0), (1, 0, 0), (0, 1, 0), nx + 2, ny + 2, dx, (0, 0, 1)))
+    b.add_wall(wg.sample_plane((0, -dx / 2, 0), (0, 1, 0), (0, 0, 1), ny + 2, m, dx, (1, 0, 0)))
+    b.add_wall(wg.sample_plane((lx + dx, -dx / 2, 0), (0, 1, 0), (0, 0, 1), ny + 2, m, dx, (-1, 0, 0)))
+    b.add_wall(wg.sample_plane((-dx / 2, 0, 0), (1, 0, 0), (0, 0, 1), nx + 2, m, dx, (0, 1, 0)))
+    b.add_wall(wg.sample_plane((-dx / 2, ly + dx, 0), (1, 0, 0), (0, 0, 1), nx + 2, m, dx, (0, -1, 0)))
+    return b.finalize(device)
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--particles", type=int, default=8000)
+    ap.add_argument("--steps", type=int, default=200)
+    ap.add_argument("--warmup", type=int, default=5)
+    ap.add_argument("--dx", type=float, default=1.0e-3)
+    ap.add_argument("--device", default=None)
+    ap.add_argument("--no-reuse", action="store_true", help="rebuild the neighbour lists every step")
+    args = ap.parse_args(argv)
+    wp.config.log_level = wp.LOG_WARNING
+    wp.init()
+    import warpgut as wg
+
+    device = wp.get_device(args.device) if args.device else wp.get_preferred_device()
+    t_build = time.perf_counter()
+    model = build(args.particles, args.dx, device)
+    t_build = time.perf_counter() - t_build
+    sim = wg.Simulation(model, check_interval=0, neighbor_reuse=not args.no_reuse)
+    for _ in range(args.warmup):  # kernel compilation and first launches
+        sim.step()
+    wp.synchronize_device(device)
+
+    rebuilds0 = sim.solver.rebuilds
+    t0 = time.perf_counter()
+    for _ in range(args.steps):
+        sim.step()
+    wp.synchronize_device(device)
+    wall = time.perf_counter() - t0
+    rebuilds = sim.solver.rebuilds - rebuilds0
+
+    breakdown = {}
+    nb = min(20, args.steps)
+    if device.is_cuda:
+        wp.timing_begin(cuda_filter=wp.TIMING_ALL)
+        for _ in range(nb):
+            sim.step()
+        wp.synchronize_device(device)
+        results = wp.timing_end()
+        for r in results:
+            name = r.name.split("(")[0].replace("forward kernel ", "").strip()
+            breakdown[name] = breakdown.get(name, 0.0) + r.elapsed / nb
+    health = sim.health()
+    out = {
+        "scene": "fluid box in a walled tank (still liquid, hydrostatic start)",
+        "particles": model.particle_count,
+        "wall_particles": model.wall_count,
+        "dx_m": args.dx,
+        "steps": args.steps,
+        "wall_seconds": wall,
+        "neighbor_reuse": not args.no_reuse,
+        "neighbor_rebuilds": rebuilds,
+        "ms_per_step": 1e3 * wall / args.steps,
+        "particle_steps_per_second": model.particle_count * args.steps / wall,
+        "device": device.name if device.is_cuda else f"cpu ({device.name})",
+        "device_alias": str(device),
+        "warp": wp.__version__,
+        "build_seconds": t_build,
+        "breakdown_ms_per_step": {k: round(v, 4) for k, v in sorted(breakdown.items(), key=lambda kv: -kv[1])},
+        "final_density_error": health["density_error"],
+        "final_max_speed_m_s": health["max_speed"],
+    }
+    print(json.dumps(out, indent=1))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,34 @@
+"""warpgut: SPH simulation of digesta flow and soft solid food breakdown in the stomach antrum, on NVIDIA Warp.
+
+The core (model, state, builder, solver) imports only warp and numpy.
+"""
+
+__version__ = "0.1.0"
+
+from warpgut.builder import ModelBuilder, cleary_xi
+from warpgut.errors import InputError, InstabilityError
+from warpgut.materials import FluidMaterial
+from warpgut.model import Model
+from warpgut.simulation import Simulation
+from warpgut.solver import SolverWCSPH
+from warpgut.state import State
+from warpgut.walls import LinearMotion, OscillatingMotion, StaticMotion, WallSamples, sample_mesh, sample_plane
+
+__all__ = [
+    "FluidMaterial",
+    "InputError",
+    "InstabilityError",
+    "LinearMotion",
+    "Model",
+    "ModelBuilder",
+    "OscillatingMotion",
+    "Simulation",
+    "SolverWCSPH",
+    "State",
+    "StaticMotion",
+    "WallSamples",
+    "__version__",
+    "cleary_xi",
+    "sample_mesh",
+    "sample_plane",
+]

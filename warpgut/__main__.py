@@ -1,0 +1,5 @@
+import sys
+
+from warpgut.cli import main
+
+sys.exit(main())

@@ -1,0 +1,328 @@
+"""ModelBuilder: collects particles, materials and walls, checks them, and finalizes a Model on a device."""
+
+from __future__ import annotations
+
+import math
+from functools import lru_cache
+
+import numpy as np
+import warp as wp
+
+from warpgut.errors import InputError
+from warpgut.materials import FluidMaterial
+from warpgut.model import Model
+from warpgut.walls import StaticMotion, WallMotion, WallSamples, sample_mesh
+
+SEARCH_SKIN = 0.3
+"""Extra search radius of the Verlet neighbour lists, as a fraction of h."""
+
+
+@lru_cache(maxsize=32)
+def cleary_xi(smoothing_ratio: float) -> float:
+    """Normalisation constant xi of Cleary's viscous term (eq 2) for the cubic spline at h = ratio * dx.
+
+    xi makes the lattice sum of the term equal the Laplacian of a shear field u = (y^2, 0, 0) on a
+    cubic lattice; its continuum limit is d + 2 = 5 (at h = 1.2 dx the lattice gives about 5.85).
+    """
+    p, r, dwdr = _lattice(smoothing_ratio)
+    r_ab = -p  # particle a at the origin, b at p
+    v_ab_x = -(p[:, 1] ** 2)
+    s = np.sum((v_ab_x * r_ab[:, 0]) / r**2 * r_ab[:, 0] * dwdr / r)
+    # xi * 2 * s = laplacian (= 2)
+    return float(1.0 / s)
+
+
+def _lattice(smoothing_ratio: float):
+    """Offsets (in units of dx) of the cubic-lattice neighbours inside the support, with r and dW/dr (h = ratio)."""
+    h = float(smoothing_ratio)
+    n = int(math.ceil(2.0 * h)) + 1
+    g = np.arange(-n, n + 1, dtype=np.float64)
+    p = np.stack(np.meshgrid(g, g, g, indexing="ij"), -1).reshape(-1, 3)
+    r = np.linalg.norm(p, axis=1)
+    keep = (r > 0) & (r < 2.0 * h)
+    p, r = p[keep], r[keep]
+    q = r / h
+    dwdr = np.where(q < 1, -3 * q + 2.25 * q * q, -0.75 * (2 - q) ** 2) / (math.pi * h**4)
+    return p, r, dwdr
+
+
+@lru_cache(maxsize=32)
+def gradient_normalisation(smoothing_ratio: float) -> float:
+    """1 / kappa, where kappa = -sum_b V_b z_ab dW/dz_a on a cubic lattice: the factor that makes the SPH
+    gradient of a linear field exact on the initial lattice (kappa = 0.982 at h = 1.2 dx, 1 in the continuum).
+    Design: applied to the pressure and continuity sums, as xi normalises the viscous sum."""
+    p, r, dwdr = _lattice(smoothing_ratio)
+    kappa = float(np.sum(p[:, 2] * (-p[:, 2]) * dwdr / r))
+    return 1.0 / kappa
+
+
+def _vec3(name, value):
+    a = np.asarray(value, dtype=np.float64).reshape(-1)
+    if a.shape != (3,) or not np.all(np.isfinite(a)):
+        raise InputError(f"{name} must be three finite numbers, got {value!r}")
+    return a
+
+
+class ModelBuilder:
+    """Builds a Model of WCSPH fluid particles and moving walls (paper §2.1.1, §2.1.6).
+
+    Args:
+        dx: initial particle spacing [m].
+        smoothing_ratio: h / dx (paper: 1.2).
+        gravity: body acceleration [m/s^2].
+        reference_speed: largest flow speed expected [m/s]; the sound speed is reference_speed / mach.
+        mach: Mach number of the reference speed (paper: 0.1).
+        wall_strength: penalty strength D as a multiple of c^2 [-].
+        wall_exponents: exponents (p1, p2) of the Lennard-Jones-style penalty.
+        density_diffusion: delta of the density diffusion term (Fourtakas et al. 2019); 0 turns it off.
+        wall_pressure: "penalty" (paper §2.1.6: the penalty replaces the pressure of wall pairs) or
+            "mirror" (wall pairs also carry the fluid particle's pressure, hydrostatically corrected).
+    """
+
+    def __init__(
+        self,
+        dx: float,
+        *,
+        smoothing_ratio: float = 1.2,
+        gravity=(0.0, 0.0, -9.81),
+        reference_speed: float | None = None,
+        mach: float = 0.1,
+        wall_strength: float = 1.0,
+        wall_exponents=(4.0, 2.0),
+        density_diffusion: float = 0.1,
+        wall_pressure: str = "penalty",
+    ):
+        dx = float(dx)
+        if not math.isfinite(dx) or dx <= 0.0:
+            raise InputError(f"dx must be a positive length in metres, got {dx!r}")
+        if not 1.0 <= float(smoothing_ratio) <= 2.0:
+            raise InputError(f"smoothing_ratio h/dx must lie in [1, 2], got {smoothing_ratio!r}")
+        if not 0.0 < float(mach) <= 0.3:
+            raise InputError(f"mach must lie in (0, 0.3] for a weakly compressible fluid, got {mach!r}")
+        if reference_speed is not None and not float(reference_speed) > 0.0:
+            raise InputError(f"reference_speed must be positive, got {reference_speed!r}")
+        if not float(wall_strength) > 0.0:
+            raise InputError(f"wall_strength must be positive, got {wall_strength!r}")
+        p1, p2 = map(float, wall_exponents)
+        if not p1 > p2 > 0.0:
+            raise InputError(f"wall exponents must satisfy p1 > p2 > 0, got {wall_exponents!r}")
+        self.dx = dx
+        self.smoothing_ratio = float(smoothing_ratio)
+        self.gravity = _vec3("gravity", gravity)
+        self.reference_speed = None if reference_speed is None else float(reference_speed)
+        self.mach = float(mach)
+        self.wall_strength = float(wall_strength)
+        self.wall_exponents = (p1, p2)
+        if not 0.0 <= float(density_diffusion) <= 1.0:
+            raise InputError(f"density_diffusion must lie in [0, 1], got {density_diffusion!r}")
+        self.density_diffusion = float(density_diffusion)
+        if wall_pressure not in ("penalty", "mirror"):
+            raise InputError(f"wall_pressure must be 'penalty' or 'mirror', got {wall_pressure!r}")
+        self.wall_pressure = wall_pressure
+
+        self.materials: list = []
+        self._x: list[np.ndarray] = []
+        self._v: list[np.ndarray] = []
+        self._rho: list[np.ndarray] = []
+        self._mat: list[np.ndarray] = []
+        self._mass: list[np.ndarray] = []
+        self._walls: list[tuple[WallSamples, int]] = []
+        self._motions: list[WallMotion] = []
+        self._period = np.zeros(3)
+        self._period_lo = np.zeros(3)
+        self._bounds: tuple[np.ndarray, np.ndarray] | None = None
+
+    # materials and particles ---------------------------------------------------------------
+    def add_fluid_material(self, material: FluidMaterial) -> int:
+        """Register a fluid material; returns its material id."""
+        if not isinstance(material, FluidMaterial):
+            raise InputError(f"expected a FluidMaterial, got {type(material).__name__}")
+        self.materials.append(material)
+        return len(self.materials) - 1
+
+    def _material(self, material: int) -> FluidMaterial:
+        if not 0 <= int(material) < len(self.materials):
+            raise InputError(f"unknown material id {material}; add it with add_fluid_material first")
+        return self.materials[int(material)]
+
+    def add_fluid_particles(self, points, material: int, velocity=None, density=None) -> int:
+        """Fluid particles of volume dx^3 at points [m] (shape [n, 3]); returns how many were added."""
+        mat = self._material(material)
+        x = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+        if not np.all(np.isfinite(x)):
+            raise InputError("fluid particle positions must be finite")
+        n = len(x)
+        v = np.zeros((n, 3)) if velocity is None else np.broadcast_to(np.asarray(velocity, np.float64), (n, 3))
+        rho = np.full(n, mat.density) if density is None else np.broadcast_to(np.asarray(density, np.float64), (n,))
+        self._x.append(x)
+        self._v.append(np.array(v))
+        self._rho.append(np.array(rho))
+        self._mat.append(np.full(n, int(material), dtype=np.int32))
+        self._mass.append(np.full(n, mat.density * self.dx**3))
+        return n
+
+    def hydrostatic_density(self, points, surface_point, material: int) -> np.ndarray:
+        """Densities [kg/m^3] that make the Tait pressure (eq 3) hydrostatic, p = rho0 g . (x - x_s), below a
+        free surface through surface_point [m] normal to gravity (p = 0 above it)."""
+        mat = self._material(material)
+        if self.reference_speed is None:
+            raise InputError("reference_speed is needed for a hydrostatic initial density")
+        c = self.reference_speed / self.mach
+        x = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+        p = mat.density * np.maximum(0.0, (x - _vec3("surface_point", surface_point)) @ self.gravity)
+        return mat.density * (1.0 + 7.0 * p / (mat.density * c * c)) ** (1.0 / 7.0)
+
+    def add_fluid_block(self, lo, hi, material: int, velocity=None, hydrostatic: bool = False) -> int:
+        """Fill the box [lo, hi] [m] with a cubic lattice of fluid particles at spacing dx (centres at dx/2
+        from the faces); hydrostatic=True starts them at the hydrostatic density below the block's upper face
+        (the face that gravity points away from). Returns how many were added."""
+        lo, hi = _vec3("lo", lo), _vec3("hi", hi)
+        counts = np.floor((hi - lo) / self.dx + 1e-6).astype(int)
+        if np.any(counts < 1):
+            raise InputError(f"fluid block {lo.tolist()} .. {hi.tolist()} holds no particle at dx = {self.dx}")
+        axes = [lo[k] + (np.arange(counts[k]) + 0.5) * self.dx for k in range(3)]
+        pts = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 3)
+        density = None
+        if hydrostatic:
+            top = np.where(self.gravity <= 0.0, lo + counts * self.dx, lo)
+            density = self.hydrostatic_density(pts, top, material)
+        return self.add_fluid_particles(pts, material, velocity=velocity, density=density)
+
+    # walls ---------------------------------------------------------------------------------
+    def add_wall(self, samples: WallSamples, motion: WallMotion | None = None) -> int:
+        """Add wall particles moving with ``motion`` (static by default); returns the wall group id."""
+        motion = motion or StaticMotion()
+        if not isinstance(motion, WallMotion):
+            raise InputError(f"wall motion must be a WallMotion, got {type(motion).__name__}")
+        if len(motion.params()) > 8:
+            raise InputError("a wall motion takes at most 8 parameters")
+        if len(samples) == 0:
+            raise InputError("wall has no particles")
+        self._motions.append(motion)
+        self._walls.append((samples, len(self._motions) - 1))
+        return len(self._motions) - 1
+
+    def add_wall_mesh(self, mesh, *, motion=None, fluid_side="inside", layers=1, closed=True) -> int:
+        """Add a triangle mesh (path or trimesh.Trimesh) as a wall; see walls.sample_mesh."""
+        samples = sample_mesh(mesh, self.dx, fluid_side=fluid_side, layers=layers, closed=closed)
+        return self.add_wall(samples, motion)
+
+    # domain --------------------------------------------------------------------------------
+    def set_periodic(self, lo, hi, axes) -> None:
+        """Make the given axes (0, 1, 2) periodic over [lo[k], hi[k]) [m]."""
+        lo, hi = _vec3("periodic lo", lo), _vec3("periodic hi", hi)
+        for k in axes:
+            if not hi[k] > lo[k]:
+                raise InputError(f"periodic axis {k}: hi must exceed lo")
+            self._period[k] = hi[k] - lo[k]
+            self._period_lo[k] = lo[k]
+
+    def set_bounds(self, lo, hi) -> None:
+        """Domain box [m]: a particle leaving it stops the run with an InstabilityError."""
+        lo, hi = _vec3("bounds lo", lo), _vec3("bounds hi", hi)
+        if np.any(hi <= lo):
+            raise InputError("bounds: hi must exceed lo on every axis")
+        self._bounds = (lo, hi)
+
+    # finalize ------------------------------------------------------------------------------
+    def _grid(self, radius: float, lo: np.ndarray, hi: np.ndarray):
+        periodic = [k for k in range(3) if self._period[k] > 0.0]
+        cell = radius
+        if periodic:
+            first = periodic[0]
+            length = self._period[first]
+            for count in range(int(length // radius), 2, -1):
+                cell = length / count
+                if all(abs(self._period[k] / cell - round(self._period[k] / cell)) < 1e-6 for k in periodic):
+                    break
+            else:
+                raise InputError(
+                    f"periodic lengths {self._period[periodic].tolist()} must each hold at least 3 cells of "
+                    f"size >= {radius:.4g} m and share one cell size"
+                )
+        dims = []
+        for k in range(3):
+            if self._period[k] > 0.0:
+                dims.append(int(round(self._period[k] / cell)))
+            else:
+                dims.append(int(min(256, max(1, math.ceil((hi[k] - lo[k]) / cell) + 1))))
+        return cell, tuple(dims)
+
+    def finalize(self, device=None) -> Model:
+        """Check everything and build the Model on ``device`` (default: Warp's default device)."""
+        if not self._x:
+            raise InputError("the model has no fluid particles")
+        if self.reference_speed is None:
+            raise InputError("reference_speed is needed to set the sound speed (c = reference_speed / mach)")
+        x = np.concatenate(self._x)
+        h = self.smoothing_ratio * self.dx
+        c = self.reference_speed / self.mach
+        walls = [w for w, _ in self._walls]
+        wall_x = np.concatenate([w.points for w in walls]) if walls else np.zeros((0, 3))
+
+        if self._bounds is None:
+            pts = np.concatenate([x, wall_x])
+            lo, hi = pts.min(0), pts.max(0)
+            reach = max([m.max_displacement(1.0e3) for m in self._motions] + [0.0])
+            margin = 0.1 * (hi - lo) + 4.0 * h + min(reach, float(np.max(hi - lo)))
+            lo, hi = lo - margin, hi + margin
+        else:
+            lo, hi = self._bounds
+        for k in range(3):
+            if self._period[k] > 0.0:
+                lo[k] = self._period_lo[k] - 2.0 * h
+                hi[k] = self._period_lo[k] + self._period[k] + 2.0 * h
+        outside = np.any((x < lo) | (x > hi), axis=1)
+        if np.any(outside):
+            raise InputError(f"{int(outside.sum())} fluid particles lie outside the domain bounds")
+
+        radius = (2.0 + SEARCH_SKIN) * h
+        cell, dims = self._grid(radius, lo, hi)
+
+        m = Model(device)
+        m.dx, m.h = self.dx, h
+        m.xi = cleary_xi(self.smoothing_ratio)
+        m.grad_norm = gradient_normalisation(self.smoothing_ratio)
+        m.eta2 = 0.01 * h * h
+        m.gravity = tuple(self.gravity.tolist())
+        m.mach, m.reference_speed, m.sound_speed = self.mach, self.reference_speed, c
+        m.particle_count = len(x)
+        m.particle_q0 = x
+        m.particle_v0 = np.concatenate(self._v)
+        m.particle_rho0 = np.concatenate(self._rho)
+        dev = m.device
+        m.particle_mass = wp.array(np.concatenate(self._mass), dtype=float, device=dev)
+        m.particle_material = wp.array(np.concatenate(self._mat), dtype=wp.int32, device=dev)
+        m.materials = list(self.materials)
+        m.material_rho0 = wp.array([mt.density for mt in self.materials], dtype=float, device=dev)
+        m.material_c = wp.array([c for _ in self.materials], dtype=float, device=dev)
+        m.material_mu = wp.array([mt.viscosity for mt in self.materials], dtype=float, device=dev)
+
+        m.wall_count = len(wall_x)
+        groups = np.concatenate([np.full(len(w), g, np.int32) for w, g in self._walls]) if walls else np.zeros(0, np.int32)
+        cat = (lambda attr: np.concatenate([getattr(w, attr) for w in walls])) if walls else (lambda attr: np.zeros(0))
+        m.wall_rest_x = wp.array(wall_x, dtype=wp.vec3, device=dev)
+        m.wall_normal = wp.array(cat("normals").reshape(-1, 3), dtype=wp.vec3, device=dev)
+        m.wall_area = wp.array(cat("areas"), dtype=float, device=dev)
+        m.wall_volume = wp.array(cat("volumes"), dtype=float, device=dev)
+        m.wall_depth = wp.array(cat("depths"), dtype=float, device=dev)
+        m.wall_group = wp.array(groups, dtype=wp.int32, device=dev)
+        m.wall_motions = list(self._motions) or [StaticMotion()]
+        params = np.zeros((len(m.wall_motions), 8))
+        for g, motion in enumerate(m.wall_motions):
+            row = motion.params()
+            params[g, : len(row)] = row
+        m.wall_group_kind = wp.array([mo.kind for mo in m.wall_motions], dtype=wp.int32, device=dev)
+        m.wall_group_params = wp.array(params, dtype=float, device=dev)
+        m.wall_strength = self.wall_strength * c * c
+        m.wall_r0 = self.dx
+        m.wall_exponents = self.wall_exponents
+        m.density_diffusion = self.density_diffusion
+        m.wall_mirror = self.wall_pressure == "mirror"
+
+        m.period = tuple(self._period.tolist())
+        m.period_lo = tuple(self._period_lo.tolist())
+        m.bounds_lo, m.bounds_hi = tuple(lo.tolist()), tuple(hi.tolist())
+        m.grid_cell, m.grid_dims = cell, dims
+        m.search_radius = radius
+        return m

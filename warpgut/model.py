@@ -1,0 +1,115 @@
+"""Model: the static arrays and parameters of a simulation (Newton-style), made by ModelBuilder.finalize."""
+
+from __future__ import annotations
+
+import numpy as np
+import warp as wp
+
+from warpgut.state import State
+
+
+class Model:
+    """Static description of a particle system: particles' masses and materials, material tables,
+    wall particles at rest with their motion groups, and numerical parameters.
+
+    Every array lives on ``device``; shapes are given as [count] or [count, 3].
+    """
+
+    def __init__(self, device):
+        self.device = wp.get_device(device)
+
+        self.dx: float = 0.0
+        """Initial particle spacing [m]."""
+        self.h: float = 0.0
+        """Smoothing length [m]."""
+        self.xi: float = 0.0
+        """Normalisation constant of Cleary's viscous term (eq 2) for this h / dx [-]."""
+        self.grad_norm: float = 1.0
+        """1 / kappa: lattice normalisation of the pressure and continuity sums [-]."""
+        self.eta2: float = 0.0
+        """Regulariser of the viscous term [m^2]."""
+        self.gravity = (0.0, 0.0, 0.0)
+        """Body acceleration [m/s^2]."""
+        self.mach: float = 0.1
+        """Mach number of the reference speed that sets the sound speed (eq 3)."""
+        self.reference_speed: float = 0.0
+        """Largest flow speed expected [m/s]; c = reference_speed / mach."""
+        self.sound_speed: float = 0.0
+        """Sound speed of the fluid [m/s]."""
+
+        self.density_diffusion: float = 0.1
+        """Coefficient delta of the density diffusion term (0 = the paper's plain continuity)."""
+
+        self.particle_count: int = 0
+        self.particle_mass: wp.array | None = None
+        """Particle masses [kg], shape [particle_count]."""
+        self.particle_material: wp.array | None = None
+        """Material index of each particle, shape [particle_count]."""
+        self.particle_q0: np.ndarray | None = None
+        """Initial positions [m] (host copy), shape [particle_count, 3]."""
+        self.particle_v0: np.ndarray | None = None
+        """Initial velocities [m/s] (host copy), shape [particle_count, 3]."""
+        self.particle_rho0: np.ndarray | None = None
+        """Initial densities [kg/m^3] (host copy), shape [particle_count]."""
+
+        self.materials: list = []
+        """Material descriptions (warpgut.materials), indexed by material id."""
+        self.material_rho0: wp.array | None = None
+        """Reference density of each material [kg/m^3]."""
+        self.material_c: wp.array | None = None
+        """Sound speed of each material [m/s]."""
+        self.material_mu: wp.array | None = None
+        """Dynamic viscosity of each material [Pa s]."""
+
+        self.wall_count: int = 0
+        self.wall_rest_x: wp.array | None = None
+        """Wall particle rest positions [m], shape [wall_count, 3]."""
+        self.wall_normal: wp.array | None = None
+        """Wall normals into the fluid, shape [wall_count, 3]."""
+        self.wall_area: wp.array | None = None
+        """Surface area per wall node [m^2] (0 behind the surface), shape [wall_count]."""
+        self.wall_volume: wp.array | None = None
+        """Volume per wall particle for the viscous term [m^3], shape [wall_count]."""
+        self.wall_depth: wp.array | None = None
+        """Distance of each wall particle behind the wall surface [m], shape [wall_count]."""
+        self.wall_group: wp.array | None = None
+        """Motion group of each wall particle, shape [wall_count]."""
+        self.wall_motions: list = []
+        """Motion of each wall group (warpgut.walls.WallMotion)."""
+        self.wall_group_kind: wp.array | None = None
+        self.wall_group_params: wp.array | None = None
+        """Motion parameter rows, shape [group_count, 8]."""
+
+        self.wall_strength: float = 0.0
+        """Penalty strength D [m^2/s^2]."""
+        self.wall_r0: float = 0.0
+        """Penalty cut-off distance [m]."""
+        self.wall_mirror: bool = False
+        """Wall pairs also carry the mirrored fluid pressure (design, beyond the paper's penalty-only walls)."""
+        self.wall_exponents = (4.0, 2.0)
+        """Exponents (p1, p2) of the penalty."""
+
+        self.period = (0.0, 0.0, 0.0)
+        """Period length per axis [m], 0 where not periodic."""
+        self.period_lo = (0.0, 0.0, 0.0)
+        """Lower corner of the periodic box [m]."""
+        self.bounds_lo = (0.0, 0.0, 0.0)
+        """Lower corner of the domain [m]: a particle outside it stops the run."""
+        self.bounds_hi = (0.0, 0.0, 0.0)
+        """Upper corner of the domain [m]."""
+        self.grid_cell: float = 0.0
+        """Hash grid cell size [m] (at least the search radius)."""
+        self.grid_dims = (1, 1, 1)
+        """Hash grid dimensions; along periodic axes dims * cell equals the period."""
+
+    def state(self) -> State:
+        """A new State at t = 0 from the initial particle data."""
+        s = State()
+        s.time = 0.0
+        s.particle_x = wp.array(self.particle_q0, dtype=wp.vec3, device=self.device)
+        s.particle_v = wp.array(self.particle_v0, dtype=wp.vec3, device=self.device)
+        s.particle_rho = wp.array(self.particle_rho0, dtype=float, device=self.device)
+        s.particle_pressure = wp.zeros(self.particle_count, dtype=float, device=self.device)
+        s.wall_x = wp.clone(self.wall_rest_x)
+        s.wall_v = wp.zeros(self.wall_count, dtype=wp.vec3, device=self.device)
+        return s

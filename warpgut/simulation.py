@@ -1,0 +1,146 @@
+"""Simulation: drives a solver through time with the eq-4 step, health checks and output callbacks."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+
+import warp as wp
+
+from warpgut.errors import InstabilityError
+from warpgut.kernels import diagnostics
+from warpgut.model import Model
+from warpgut.solver import SolverWCSPH
+from warpgut.state import State
+
+
+class Simulation:
+    """Owns two states and swaps them each step (Newton style).
+
+    Args:
+        model: the Model.
+        cfl: factor on the eq-4 time step.
+        check_interval: steps between health checks (non-finite values, particles outside the domain,
+            density error above density_tolerance).
+        density_tolerance: largest |rho / rho0 - 1| accepted before the run is declared unstable.
+        dt_interval: steps between re-evaluations of the eq-4 time step.
+        neighbor_reuse: reuse the Verlet neighbour lists across steps (False: rebuild every step).
+    """
+
+    def __init__(self, model: Model, *, cfl: float = 1.0, check_interval: int = 50,
+                 density_tolerance: float = 0.1, dt_interval: int = 10, neighbor_reuse: bool = True):
+        self.model = model
+        self.solver = SolverWCSPH(model, cfl=cfl, neighbor_reuse=neighbor_reuse)
+        self.state = model.state()
+        self._next = model.state()
+        self.solver.update_walls(0.0, self.state.wall_x, self.state.wall_v)
+        self.check_interval = int(check_interval)
+        self.density_tolerance = float(density_tolerance)
+        self.dt_interval = int(dt_interval)
+        self.steps = 0
+        self.dt = self.solver.time_step(self.state)
+        self._counts = wp.zeros(2, dtype=wp.int32, device=model.device)
+        self._extrema = wp.zeros(2, dtype=float, device=model.device)
+
+    @property
+    def time(self) -> float:
+        return self.state.time
+
+    def health(self, state: State | None = None) -> dict:
+        """Health figures of a state: non-finite and escaped particle counts, max density error, max speed."""
+        s = state or self.state
+        m = self.model
+        self._counts.zero_()
+        self._extrema.zero_()
+        wp.launch(
+            diagnostics.particle_health,
+            dim=m.particle_count,
+            inputs=[s.particle_x, s.particle_v, s.particle_rho, m.particle_material, m.material_rho0,
+                    wp.vec3(*m.bounds_lo), wp.vec3(*m.bounds_hi)],
+            outputs=[self._counts, self._extrema],
+            device=m.device,
+        )
+        c, e = self._counts.numpy(), self._extrema.numpy()
+        return {"nonfinite": int(c[0]), "escaped": int(c[1]), "density_error": float(e[0]), "max_speed": float(e[1])}
+
+    def check(self) -> dict:
+        """Raise InstabilityError, naming what failed, if the current state is unhealthy."""
+        rep = self.health()
+        msg = []
+        if rep["nonfinite"]:
+            msg.append(f"{rep['nonfinite']} particles have non-finite position, velocity or density")
+        if rep["escaped"]:
+            msg.append(f"{rep['escaped']} particles left the domain")
+        if rep["density_error"] > self.density_tolerance:
+            msg.append(
+                f"density departs {100 * rep['density_error']:.1f}% from the reference "
+                f"(limit {100 * self.density_tolerance:.0f}%): the fluid is too compressible here; "
+                "raise the reference speed (sound speed) or lower the CFL factor"
+            )
+        if msg:
+            raise InstabilityError(
+                f"simulation unstable at t = {self.time:.6g} s (step {self.steps}): " + "; ".join(msg),
+                time=self.time, step=self.steps, report=rep,
+            )
+        return rep
+
+    def step(self) -> None:
+        """One step of the eq-4 size."""
+        if self.steps % self.dt_interval == 0:
+            self.dt = self.solver.time_step(self.state)
+            if not math.isfinite(self.dt) or self.dt <= 0.0:
+                raise InstabilityError(f"time step became {self.dt} at t = {self.time:.6g} s", self.time, self.steps)
+        self.solver.step(self.state, self._next, self.dt)
+        self.state, self._next = self._next, self.state
+        self.steps += 1
+        if self.check_interval and self.steps % self.check_interval == 0:
+            self.check()
+
+    def settle(self, duration: float, *, relaxation_time: float | None = None) -> None:
+        """Let the particles come to rest for ``duration`` [s] of simulated time, damping velocities by
+        exp(-dt / relaxation_time) each step (default: a quarter of duration). Time is reset to 0 after,
+        so the physical run starts from the settled state."""
+        from warpgut.kernels import integrate
+
+        tau = relaxation_time or duration / 4.0
+        start = self.time
+        while self.time < start + duration:
+            self.step()
+            wp.launch(integrate.damp_velocity, dim=self.model.particle_count,
+                      inputs=[math.exp(-self.dt / tau)], outputs=[self.state.particle_v], device=self.model.device)
+        self.state.time = 0.0
+        self.steps = 0
+
+    def run(self, *, end_time: float | None = None, steps: int | None = None,
+            callback: Callable[[Simulation], None] | None = None, callback_interval: float | None = None,
+            progress: bool = False) -> None:
+        """Step until end_time [s] or for a number of steps; callback(sim) every callback_interval [s]
+        of simulated time (and at the end)."""
+        if end_time is None and steps is None:
+            raise ValueError("give end_time or steps")
+        bar = None
+        if progress:
+            from tqdm import tqdm
+
+            bar = tqdm(total=end_time if end_time is not None else steps, unit="s" if end_time else "step",
+                       bar_format="{l_bar}{bar}| {n:.4g}/{total:.4g} [{elapsed}<{remaining}, {postfix}]")
+        next_out = self.time + callback_interval if callback_interval else math.inf
+        start_steps, start_time = self.steps, self.time
+        try:
+            while True:
+                if steps is not None and self.steps - start_steps >= steps:
+                    break
+                if end_time is not None and self.time >= end_time - 1e-12:
+                    break
+                self.step()
+                if callback is not None and self.time >= next_out - 1e-12:
+                    callback(self)
+                    next_out += callback_interval
+                if bar is not None and self.steps % 20 == 0:
+                    bar.n = self.time - start_time if end_time is not None else self.steps - start_steps
+                    bar.set_postfix_str(f"t={self.time:.4g} s, dt={self.dt:.3g} s")
+        finally:
+            if bar is not None:
+                bar.close()
+        if self.check_interval:
+            self.check()

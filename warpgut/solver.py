@@ -1,0 +1,207 @@
+"""SolverWCSPH: one predictor-corrector step of the weakly compressible SPH fluid with moving walls."""
+
+from __future__ import annotations
+
+import warp as wp
+
+from warpgut.kernels import fluid, integrate, neighbors, walls
+from warpgut.model import Model
+from warpgut.state import State
+
+
+class SolverWCSPH:
+    """Monaghan's second-order predictor-corrector (paper §2.1.1) over continuity (eq 1), momentum with
+    Cleary's viscous term (eq 2), the Tait EOS (eq 3) and the wall penalty of §2.1.6.
+
+    Neighbours come from Verlet lists (fluid-fluid and fluid-wall) built through wp.HashGrid with a
+    search radius of 2h plus a skin, and rebuilt only once some particle or wall node has moved more than
+    a fraction of the skin since the last build; both rate evaluations of every step use them.
+
+    Args:
+        model: the Model to simulate.
+        cfl: factor on the time step of eq 4 (1 = the paper's step).
+        neighbor_reuse: False rebuilds the lists at every step (for comparison).
+    """
+
+    REBUILD_FRACTION = 0.4
+    """Rebuild once the largest displacement since the last build exceeds this fraction of the skin."""
+
+    def __init__(self, model: Model, *, cfl: float = 1.0, neighbor_reuse: bool = True):
+        self.model = model
+        self.cfl = float(cfl)
+        self.neighbor_reuse = bool(neighbor_reuse)
+        dev = model.device
+        n, nw = model.particle_count, model.wall_count
+        self.grid = wp.HashGrid(*model.grid_dims, device=dev)
+        self.wall_grid = wp.HashGrid(*model.grid_dims, device=dev)
+        self.skin = model.search_radius - 2.0 * model.h
+        self._capacity = 96
+        self._wall_capacity = 64
+        self._nbr_count = wp.zeros(n, dtype=wp.int32, device=dev)
+        self._wall_nbr_count = wp.zeros(n, dtype=wp.int32, device=dev)
+        self._nbr = wp.zeros((self._capacity, n), dtype=wp.int32, device=dev)
+        self._wall_nbr = wp.zeros((self._wall_capacity, n), dtype=wp.int32, device=dev)
+        self._max_count = wp.zeros(1, dtype=wp.int32, device=dev)
+        self._x_built = wp.zeros(n, dtype=wp.vec3, device=dev)
+        self._wall_x_built = wp.zeros(nw, dtype=wp.vec3, device=dev)
+        self._disp = wp.zeros(1, dtype=float, device=dev)
+        self._built = False
+        self.rebuilds = 0
+        """Number of neighbour-list builds so far."""
+        self._acc = wp.zeros(n, dtype=wp.vec3, device=dev)
+        self._drho = wp.zeros(n, dtype=float, device=dev)
+        self._p_over_rho2 = wp.zeros(n, dtype=float, device=dev)
+        self._x_half = wp.zeros(n, dtype=wp.vec3, device=dev)
+        self._v_half = wp.zeros(n, dtype=wp.vec3, device=dev)
+        self._rho_half = wp.zeros(n, dtype=float, device=dev)
+        self._p_half = wp.zeros(n, dtype=float, device=dev)
+        self._wall_x_half = wp.zeros(nw, dtype=wp.vec3, device=dev)
+        self._wall_v_half = wp.zeros(nw, dtype=wp.vec3, device=dev)
+        self._dt = wp.zeros(1, dtype=float, device=dev)
+
+        p = fluid.SPHParams()
+        p.h = model.h
+        p.radius = model.search_radius
+        p.xi = model.xi
+        p.grad_norm = model.grad_norm
+        p.eta2 = model.eta2
+        p.gravity = wp.vec3(*model.gravity)
+        p.period = wp.vec3(*model.period)
+        p.period_lo = wp.vec3(*model.period_lo)
+        p.wall_strength = model.wall_strength
+        p.wall_r0 = model.wall_r0
+        p.wall_p1, p.wall_p2 = model.wall_exponents
+        p.delta = model.density_diffusion
+        p.wall_mirror = int(model.wall_mirror)
+        self.params = p
+
+    # ------------------------------------------------------------------------------------------
+    def time_step(self, state: State) -> float:
+        """The step of eq 4, min over particles of 0.5 h / (c + 2 xi mu / (h rho)), times the CFL factor [s]."""
+        m = self.model
+        self._dt.fill_(1.0e30)
+        wp.launch(
+            fluid.cleary_time_step,
+            dim=m.particle_count,
+            inputs=[state.particle_rho, m.particle_material, m.material_c, m.material_mu, m.h, m.xi],
+            outputs=[self._dt],
+            device=m.device,
+        )
+        return self.cfl * float(self._dt.numpy()[0])
+
+    def update_walls(self, t: float, wall_x: wp.array, wall_v: wp.array) -> None:
+        """Wall particle positions and velocities at time t [s] from the prescribed motions."""
+        m = self.model
+        if m.wall_count == 0:
+            return
+        wp.launch(
+            walls.prescribed_wall_motion,
+            dim=m.wall_count,
+            inputs=[m.wall_rest_x, m.wall_group, m.wall_group_kind, m.wall_group_params, float(t)],
+            outputs=[wall_x, wall_v],
+            device=m.device,
+        )
+
+    def _build_list(self, grid, points, query, count, exclude_self, capacity_attr, list_attr):
+        m = self.model
+        while True:
+            self._max_count.zero_()
+            wp.launch(
+                neighbors.build_neighbor_list,
+                dim=m.particle_count,
+                inputs=[grid.id, points, query, m.search_radius, wp.vec3(*m.period), exclude_self],
+                outputs=[count, getattr(self, list_attr), self._max_count],
+                device=m.device,
+            )
+            need = int(self._max_count.numpy()[0])
+            cap = getattr(self, capacity_attr)
+            if need <= cap:
+                return
+            cap = int(need * 1.25) + 8
+            setattr(self, capacity_attr, cap)
+            setattr(self, list_attr, wp.zeros((cap, m.particle_count), dtype=wp.int32, device=m.device))
+
+    def _displacement(self, x, x_ref) -> float:
+        m = self.model
+        if len(x) == 0:
+            return 0.0
+        self._disp.zero_()
+        wp.launch(neighbors.max_displacement, dim=len(x), inputs=[x, x_ref, wp.vec3(*m.period)],
+                  outputs=[self._disp], device=m.device)
+        return float(self._disp.numpy()[0])
+
+    def update_neighbors(self, state: State, force: bool = False) -> bool:
+        """Rebuild the neighbour lists if needed (or if force); returns True when rebuilt."""
+        m = self.model
+        if self._built and self.neighbor_reuse and not force:
+            moved = max(self._displacement(state.particle_x, self._x_built),
+                        self._displacement(state.wall_x, self._wall_x_built))
+            if 2.0 * moved <= self.REBUILD_FRACTION * self.skin:
+                return False
+        self.grid.build(state.particle_x, m.grid_cell)
+        self._build_list(self.grid, state.particle_x, state.particle_x, self._nbr_count, 1, "_capacity", "_nbr")
+        if m.wall_count:
+            self.wall_grid.build(state.wall_x, m.grid_cell)
+            self._build_list(self.wall_grid, state.wall_x, state.particle_x, self._wall_nbr_count, 0,
+                             "_wall_capacity", "_wall_nbr")
+            wp.copy(self._wall_x_built, state.wall_x)
+        wp.copy(self._x_built, state.particle_x)
+        self._built = True
+        self.rebuilds += 1
+        return True
+
+    def _rates(self, x, v, rho, pressure, wall_x, wall_v):
+        m = self.model
+        wp.launch(
+            fluid.tait_eos,
+            dim=m.particle_count,
+            inputs=[rho, m.particle_material, m.material_rho0, m.material_c],
+            outputs=[pressure, self._p_over_rho2],
+            device=m.device,
+        )
+        wp.launch(
+            fluid.wcsph_rates,
+            dim=m.particle_count,
+            inputs=[
+                self._nbr_count, self._nbr, x, v, rho, self._p_over_rho2, m.particle_mass, m.particle_material,
+                m.material_rho0, m.material_c, m.material_mu,
+                self._wall_nbr_count, self._wall_nbr, wall_x, wall_v, m.wall_normal, m.wall_area, m.wall_volume,
+                m.wall_depth, self.params,
+            ],
+            outputs=[self._drho, self._acc],
+            device=m.device,
+        )
+
+    def step(self, state_in: State, state_out: State, dt: float) -> None:
+        """Advance state_in by dt [s] into state_out (the two must be distinct)."""
+        m = self.model
+        t = state_in.time
+        self.update_neighbors(state_in)
+
+        # rates at t, predictor to t + dt/2
+        self._rates(state_in.particle_x, state_in.particle_v, state_in.particle_rho, state_in.particle_pressure,
+                    state_in.wall_x, state_in.wall_v)
+        wp.launch(
+            integrate.midpoint_predict,
+            dim=m.particle_count,
+            inputs=[state_in.particle_x, state_in.particle_v, state_in.particle_rho, self._acc, self._drho, 0.5 * dt],
+            outputs=[self._x_half, self._v_half, self._rho_half],
+            device=m.device,
+        )
+        self.update_walls(t + 0.5 * dt, self._wall_x_half, self._wall_v_half)
+
+        # rates at t + dt/2, corrector to t + dt
+        self._rates(self._x_half, self._v_half, self._rho_half, self._p_half, self._wall_x_half, self._wall_v_half)
+        wp.launch(
+            integrate.midpoint_correct,
+            dim=m.particle_count,
+            inputs=[
+                state_in.particle_x, state_in.particle_v, state_in.particle_rho, self._acc, self._drho, dt,
+                self.params.period_lo, self.params.period,
+            ],
+            outputs=[state_out.particle_x, state_out.particle_v, state_out.particle_rho],
+            device=m.device,
+        )
+        wp.copy(state_out.particle_pressure, state_in.particle_pressure)
+        self.update_walls(t + dt, state_out.wall_x, state_out.wall_v)
+        state_out.time = t + dt

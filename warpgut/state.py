@@ -1,0 +1,41 @@
+"""State: the dynamic arrays of a simulation at one time."""
+
+from __future__ import annotations
+
+import numpy as np
+import warp as wp
+
+
+class State:
+    """Dynamic particle and wall data at time ``time`` [s]."""
+
+    def __init__(self):
+        self.time: float = 0.0
+        """Simulated time [s]."""
+        self.particle_x: wp.array | None = None
+        """Particle positions [m], shape [particle_count, 3]."""
+        self.particle_v: wp.array | None = None
+        """Particle velocities [m/s], shape [particle_count, 3]."""
+        self.particle_rho: wp.array | None = None
+        """Particle densities [kg/m^3], shape [particle_count]."""
+        self.particle_pressure: wp.array | None = None
+        """Particle pressures [Pa] (eq 3, as evaluated at the step's start), shape [particle_count]."""
+        self.wall_x: wp.array | None = None
+        """Wall particle positions [m], shape [wall_count, 3]."""
+        self.wall_v: wp.array | None = None
+        """Wall particle velocities [m/s], shape [wall_count, 3]."""
+
+    def numpy(self) -> dict[str, np.ndarray | float]:
+        """Host copies of every array, keyed by attribute name."""
+        out: dict[str, np.ndarray | float] = {"time": self.time}
+        for k, val in vars(self).items():
+            if isinstance(val, wp.array):
+                out[k] = val.numpy()
+        return out
+
+    def assign(self, other: State) -> None:
+        """Copy every array and the time of ``other`` into this state."""
+        self.time = other.time
+        for k, val in vars(other).items():
+            if isinstance(val, wp.array):
+                wp.copy(getattr(self, k), val)

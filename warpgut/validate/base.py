@@ -1,0 +1,102 @@
+"""The validation case registry and its result contract."""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Callable
+
+from warpgut.errors import InputError
+
+
+@dataclass(frozen=True)
+class Param:
+    """One parameter of a case: the flag is --name with '_' written '-'."""
+
+    name: str
+    default: float | int | str
+    help: str
+    unit: str = ""
+    positive: bool = True
+    choices: tuple = ()
+
+    @property
+    def kind(self):
+        return type(self.default)
+
+
+@dataclass
+class Case:
+    """A validation case: its parameters and the function that runs it."""
+
+    name: str
+    summary: str
+    params: list[Param]
+    runner: Callable[[dict], dict] = field(repr=False)
+
+    def resolve(self, overrides: dict | None = None) -> dict:
+        """Every parameter's value (defaults filled in, types and signs checked)."""
+        overrides = {k: v for k, v in (overrides or {}).items() if v is not None}
+        known = {p.name for p in self.params}
+        unknown = set(overrides) - known
+        if unknown:
+            raise InputError(f"case {self.name!r} has no parameter(s) {sorted(unknown)}; known: {sorted(known)}")
+        out = {}
+        for p in self.params:
+            val = overrides.get(p.name, p.default)
+            if p.choices:
+                if val not in p.choices:
+                    raise InputError(f"{self.name}: --{p.name.replace('_', '-')} must be one of {p.choices}, got {val!r}")
+            else:
+                val = p.kind(val)
+                if p.positive and not (val > 0 and math.isfinite(val)):
+                    raise InputError(
+                        f"{self.name}: --{p.name.replace('_', '-')} must be positive{' [' + p.unit + ']' if p.unit else ''}, "
+                        f"got {val!r}"
+                    )
+            out[p.name] = val
+        return out
+
+
+CASES: dict[str, Case] = {}
+
+
+def register(name: str, summary: str, params: list[Param]):
+    """Decorator that registers a case runner under ``name``."""
+
+    def deco(fn):
+        CASES[name] = Case(name, summary, params, fn)
+        return fn
+
+    return deco
+
+
+def run_case(name: str, overrides: dict | None = None) -> dict:
+    """Run a case with parameter overrides; returns the result dict (JSON contract)."""
+    if name not in CASES:
+        raise InputError(f"unknown validation case {name!r}; cases: {sorted(CASES)}")
+    case = CASES[name]
+    params = case.resolve(overrides)
+    t0 = time.perf_counter()
+    res = case.runner(params)
+    res = {"case": name, "params": params, **res}
+    res["wall_seconds"] = time.perf_counter() - t0
+    return res
+
+
+def common_params(dx: float, device_default: str | None = None) -> list[Param]:
+    """Numerical parameters shared by the fluid cases."""
+    return [
+        Param("dx", dx, "initial particle spacing", "m"),
+        Param("smoothing_ratio", 1.2, "h / dx"),
+        Param("cfl", 1.0, "factor on the eq-4 time step"),
+        Param("device", device_default or "", "Warp device (cpu, cuda:0; empty = best present)", positive=False),
+    ]
+
+
+def device_of(params: dict):
+    import warp as wp
+
+    dev = params.get("device") or None
+    return wp.get_device(dev) if dev else wp.get_preferred_device()

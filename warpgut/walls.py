@@ -1,0 +1,175 @@
+"""Walls: prescribed motions, and wall particles sampled from triangle meshes or lattices (paper §2.1.6).
+
+Wall particles sit on the mesh nodes (remeshed so that no edge is longer than dx); each carries the
+normal pointing into the fluid, the area it represents on the surface and, for extra layers
+behind the surface, a volume for the no-slip viscous term. trimesh is imported inside the functions
+that need it, so the solver runs with warp and numpy alone.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from warpgut.errors import InputError
+
+
+class WallMotion:
+    """Base of the prescribed wall motions evaluated on the device (kernels/walls.py)."""
+
+    kind: int = 0
+
+    def params(self) -> list[float]:
+        """The motion's parameter row (at most 8 values)."""
+        return []
+
+    def max_displacement(self, end_time: float) -> float:
+        """Upper bound of the displacement [m] of any node up to end_time [s]."""
+        return 0.0
+
+    def max_speed(self) -> float:
+        """Upper bound of the wall speed [m/s]."""
+        return 0.0
+
+
+class StaticMotion(WallMotion):
+    """A wall that does not move."""
+
+    kind = 0
+
+
+@dataclass
+class LinearMotion(WallMotion):
+    """Translation at constant velocity [m/s] between start and stop times [s]."""
+
+    velocity: tuple[float, float, float]
+    start: float = 0.0
+    stop: float = math.inf
+    kind: int = field(default=1, init=False)
+
+    def params(self):
+        stop = self.stop if math.isfinite(self.stop) else 3.0e38
+        return [*map(float, self.velocity), float(self.start), float(stop)]
+
+    def max_displacement(self, end_time):
+        return float(np.linalg.norm(self.velocity)) * max(0.0, min(self.stop, end_time) - self.start)
+
+    def max_speed(self):
+        return float(np.linalg.norm(self.velocity))
+
+
+@dataclass
+class OscillatingMotion(WallMotion):
+    """x = x0 + a (sin(2 pi f t + phase) - sin(phase)): amplitude vector a [m], frequency f [Hz]."""
+
+    amplitude: tuple[float, float, float]
+    frequency: float
+    phase: float = 0.0
+    kind: int = field(default=2, init=False)
+
+    def params(self):
+        return [*map(float, self.amplitude), 2.0 * math.pi * float(self.frequency), float(self.phase)]
+
+    def max_displacement(self, end_time):
+        return 2.0 * float(np.linalg.norm(self.amplitude))
+
+    def max_speed(self):
+        return 2.0 * math.pi * self.frequency * float(np.linalg.norm(self.amplitude))
+
+
+@dataclass
+class WallSamples:
+    """Wall particles before they join a model."""
+
+    points: np.ndarray
+    """Positions [m], shape [n, 3]."""
+    normals: np.ndarray
+    """Unit normals pointing into the fluid, shape [n, 3]."""
+    areas: np.ndarray
+    """Surface area represented by each node [m^2] (0 for layers behind the surface), shape [n]."""
+    volumes: np.ndarray
+    """Volume represented by each particle for the viscous term [m^3], shape [n]."""
+    depths: np.ndarray
+    """Distance of each particle behind the wall surface [m] (Morris et al. 1997 no-slip), shape [n]."""
+
+    def __len__(self):
+        return len(self.points)
+
+
+def load_mesh(source):
+    """A trimesh.Trimesh from a path (STL, OBJ, PLY, ...) or an existing mesh; clear errors for bad input."""
+    import trimesh
+
+    if isinstance(source, trimesh.Trimesh):
+        return source
+    path = os.fspath(source)
+    if not os.path.exists(path):
+        raise InputError(f"wall mesh file not found: {path}")
+    try:
+        mesh = trimesh.load(path, force="mesh", process=True)
+    except Exception as exc:  # trimesh raises many kinds of errors for unreadable files
+        raise InputError(f"wall mesh file {path} could not be read as a triangle mesh: {exc}") from exc
+    if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0:
+        raise InputError(f"wall mesh file {path} holds no triangles")
+    return mesh
+
+
+def _layers(points, normals, areas, dx, layers, depth0=0.0):
+    if int(layers) < 1:
+        raise InputError(f"wall layers must be >= 1, got {layers}")
+    pts, nrm, ar, vol, dep = [], [], [], [], []
+    for k in range(int(layers)):
+        pts.append(points - k * dx * normals)
+        nrm.append(normals)
+        ar.append(areas if k == 0 else np.zeros_like(areas))
+        vol.append(areas * dx)
+        dep.append(np.full(len(points), depth0 + k * dx))
+    return WallSamples(*(np.concatenate(a) for a in (pts, nrm, ar, vol, dep)))
+
+
+def sample_mesh(mesh, dx: float, *, fluid_side: str = "inside", layers: int = 1, closed: bool = True) -> WallSamples:
+    """Wall particles at the nodes of a triangle mesh refined until no edge exceeds dx [m].
+
+    fluid_side: "inside" (a closed vessel; normals point against the outward vertex normals),
+    "front" (along the vertex normals) or "back". closed=True refuses a mesh that is not watertight.
+    layers > 1 adds copies of the nodes behind the surface at spacing dx (no-slip support only).
+    """
+    import trimesh
+
+    mesh = load_mesh(mesh)
+    if dx <= 0.0:
+        raise InputError(f"dx must be positive, got {dx}")
+    if closed and not mesh.is_watertight:
+        open_edges = len(trimesh.grouping.group_rows(mesh.edges_sorted, require_count=1))
+        raise InputError(
+            f"wall mesh is not watertight ({open_edges} open edges): a closed mesh is needed here; "
+            "pass closed=False for an open wall"
+        )
+    if fluid_side not in ("inside", "front", "back"):
+        raise InputError(f"fluid_side must be 'inside', 'front' or 'back', got {fluid_side!r}")
+    v, f = trimesh.remesh.subdivide_to_size(mesh.vertices, mesh.faces, max_edge=dx, max_iter=30)
+    fine = trimesh.Trimesh(v, f, process=True)
+    vertex_area = np.zeros(len(fine.vertices))
+    np.add.at(vertex_area, fine.faces.ravel(), np.repeat(fine.area_faces / 3.0, 3))
+    normals = np.asarray(fine.vertex_normals, dtype=np.float64)
+    if fluid_side in ("inside", "back"):
+        normals = -normals
+    return _layers(np.asarray(fine.vertices, dtype=np.float64), normals, vertex_area, dx, layers)
+
+
+def sample_plane(origin, u, v, nu: int, nv: int, dx: float, normal, *, layers: int = 1,
+                 depth0: float = 0.0) -> WallSamples:
+    """Wall particles on a regular nu x nv lattice origin + (i + 1/2) dx u + (j + 1/2) dx v (u, v unit axes),
+    normal pointing into the fluid; fits periodic validation boxes exactly. depth0 [m]: how far the lattice
+    lies behind the wall surface (dx/2 puts the surface half-way to fluid particles resting at dx)."""
+    if dx <= 0.0:
+        raise InputError(f"dx must be positive, got {dx}")
+    origin, u, v, normal = (np.asarray(a, dtype=np.float64) for a in (origin, u, v, normal))
+    normal = normal / np.linalg.norm(normal)
+    i, j = np.meshgrid(np.arange(nu), np.arange(nv), indexing="ij")
+    pts = origin + ((i.ravel() + 0.5) * dx)[:, None] * u + ((j.ravel() + 0.5) * dx)[:, None] * v
+    n = np.tile(normal, (len(pts), 1))
+    return _layers(pts, n, np.full(len(pts), dx * dx), dx, layers, depth0)
