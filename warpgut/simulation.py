@@ -89,7 +89,10 @@ class Simulation:
         if self.steps % self.dt_interval == 0:
             self.dt = self.solver.time_step(self.state)
             if not math.isfinite(self.dt) or self.dt <= 0.0:
-                raise InstabilityError(f"time step became {self.dt} at t = {self.time:.6g} s", self.time, self.steps)
+                raise InstabilityError(
+                    f"simulation unstable at t = {self.time:.6g} s (step {self.steps}): the eq-4 time step became "
+                    f"{self.dt:.3g} s (a density went non-positive or non-finite); lower the CFL factor",
+                    self.time, self.steps)
         self.solver.step(self.state, self._next, self.dt)
         self.state, self._next = self._next, self.state
         self.steps += 1

@@ -17,7 +17,7 @@ PARAMS = [
     Param("steps", 10000, "steps measured after settling"),
     Param("settle_time", 0.1, "damped settling before the measured steps", "s"),
     Param("wall_layers", 3, "layers of wall particles under the column"),
-    Param("wall_pressure", "mirror", "wall pressure model", choices=("mirror", "penalty")),
+    Param("wall_pressure", "penalty", "wall pressure model", choices=("penalty", "mirror")),
     Param("density_diffusion", 0.1, "delta of the density diffusion term", positive=False),
     Param("average_periods", 4.0, "acoustic periods 4H/c over which the final pressure is averaged"),
 ]
@@ -72,6 +72,7 @@ def run(p: dict) -> dict:
     rel = (p_layer - ref_layer) / ref_layer
     below = layers < nz - 2
     p_err = float(np.max(np.abs(rel[below])))
+    p_err_interior = float(np.max(np.abs(rel[below & (layers > 0)])))  # without the layer resting on the wall
     rho_end = sim.state.particle_rho.numpy()
     rho_err = float(np.max(np.abs(rho_end / rho0 - 1.0)))
     drift = float(abs(rho_end.mean() - rho_start.mean()) / rho0)
@@ -83,7 +84,7 @@ def run(p: dict) -> dict:
             "layer_height_m": (z0.min() + layers * dx).tolist(),
         },
         "reference": {"pressure_by_layer_Pa": ref_layer.tolist(), "density_kg_m3": rho0},
-        "error": {"pressure": p_err, "density": rho_err},
+        "error": {"pressure": p_err, "pressure_above_wall_layer": p_err_interior, "density": rho_err},
         "tolerance": {"pressure": 0.02, "density": 0.01},
         "passed": bool(p_err <= 0.02 and rho_err <= 0.01),
         "steps": sim.steps,

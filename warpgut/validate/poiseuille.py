@@ -15,9 +15,10 @@ PARAMS = [
     Param("force", 1.0e-4, "body force per unit mass F along x", "m/s^2"),
     *common_params(5.0e-5),
     Param("times", "0.0225,0.045,0.1125", "comma-separated times (s) at which to compare", positive=False),
-    Param("steady_decay_times", 8.0, "run to this many slowest decay times L^2/(pi^2 nu) for the steady state"),
+    Param("steady_decay_times", 8.0, "run to this many slowest decay times L^2/(pi^2 nu) for the steady state "
+          "(0 skips it)", positive=False),
     Param("wall_layers", 3, "layers of wall particles behind each plate"),
-    Param("wall_pressure", "mirror", "wall pressure model", choices=("mirror", "penalty")),
+    Param("wall_pressure", "penalty", "wall pressure model", choices=("penalty", "mirror")),
 ]
 
 
@@ -63,7 +64,7 @@ def run(p: dict) -> dict:
     y0 = model.particle_q0[:, 1]
     centre = np.abs(y0 - 0.5 * gap) < 0.51 * dx  # the one or two particle rows nearest the centreline
     measured, reference, errors = {}, {}, {}
-    for t in [*times, t_steady]:
+    for t in [*times, t_steady] if t_steady > 0 else times:
         sim.run(end_time=t)
         u = sim.state.particle_v.numpy()[:, 0]
         key = "steady" if t == t_steady else f"{t:g}"

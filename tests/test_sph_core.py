@@ -1,0 +1,108 @@
+"""Kernel constants, neighbour lists against brute force, and the solver's failure reporting."""
+
+import math
+
+import numpy as np
+import pytest
+import warp as wp
+
+import warpgut as wg
+from warpgut.builder import _lattice, gradient_normalisation
+from warpgut.kernels import neighbors
+
+
+def test_cubic_spline_lattice_sum_is_normalised():
+    # sum_b V W_ab on the unit lattice approximates the integral of W = 1
+    for ratio in (1.2, 1.5, 2.0):
+        p, r, _ = _lattice(ratio)
+        q = r / ratio
+        w = np.where(q < 1, 1 - 1.5 * q**2 + 0.75 * q**3, 0.25 * (2 - q) ** 3) / (math.pi * ratio**3)
+        w0 = 1.0 / (math.pi * ratio**3)
+        assert abs(w.sum() + w0 - 1.0) < 3e-3
+
+
+def test_cleary_xi_tends_to_the_continuum_value():
+    # the lattice-calibrated xi tends to d + 2 = 5 as the kernel spans more particles
+    assert abs(wg.cleary_xi(1.2) - 5.85) < 0.01
+    assert abs(wg.cleary_xi(2.0) - 5.0) < 0.1 < abs(wg.cleary_xi(1.2) - 5.0)
+    assert abs(1.0 / gradient_normalisation(2.0) - 1.0) < 1e-3
+
+
+@pytest.mark.parametrize("offset", [(0.0, 0.0, 0.0), (-3.7, -11.2, -0.4), (40.0, -25.0, 90.0)])
+def test_neighbor_list_matches_brute_force_anywhere(device, offset):
+    # HashGrid cells wrap, so points far outside dims x cell or at negative coordinates must still be found
+    rng = np.random.default_rng(3)
+    pts = rng.uniform(0.0, 0.05, size=(600, 3)) + np.asarray(offset)
+    pts[:100] += 1.3  # a far-away cluster that aliases onto the same hash cells
+    radius = 0.006
+    grid = wp.HashGrid(8, 8, 8, device=device)
+    x = wp.array(pts, dtype=wp.vec3, device=device)
+    grid.build(x, radius)
+    cap = 128
+    count = wp.zeros(len(pts), dtype=wp.int32, device=device)
+    lst = wp.zeros((cap, len(pts)), dtype=wp.int32, device=device)
+    mx = wp.zeros(1, dtype=wp.int32, device=device)
+    wp.launch(neighbors.build_neighbor_list, dim=len(pts),
+              inputs=[grid.id, x, x, radius, wp.vec3(0.0), 1], outputs=[count, lst, mx], device=device)
+    c, l = count.numpy(), lst.numpy()
+    d = np.linalg.norm(pts[:, None] - pts[None], axis=2)
+    for i in range(len(pts)):
+        expect = set(np.flatnonzero((d[i] < radius) & (np.arange(len(pts)) != i)))
+        assert set(l[: c[i], i]) == expect
+
+
+def test_neighbor_list_periodic_minimum_image(device):
+    # along a periodic axis whose length is dims x cell, neighbours across the boundary are found
+    length, cells = 0.03, 5
+    cell = length / cells
+    rng = np.random.default_rng(5)
+    pts = rng.uniform(0.0, length, size=(400, 3))
+    grid = wp.HashGrid(cells, cells, cells, device=device)
+    x = wp.array(pts, dtype=wp.vec3, device=device)
+    grid.build(x, cell)
+    count = wp.zeros(len(pts), dtype=wp.int32, device=device)
+    lst = wp.zeros((128, len(pts)), dtype=wp.int32, device=device)
+    mx = wp.zeros(1, dtype=wp.int32, device=device)
+    wp.launch(neighbors.build_neighbor_list, dim=len(pts),
+              inputs=[grid.id, x, x, cell, wp.vec3(length, length, length), 1], outputs=[count, lst, mx],
+              device=device)
+    r = pts[:, None] - pts[None]
+    r -= length * np.round(r / length)
+    d = np.linalg.norm(r, axis=2)
+    c, l = count.numpy(), lst.numpy()
+    for i in range(len(pts)):
+        assert set(l[: c[i], i]) == set(np.flatnonzero((d[i] < cell) & (np.arange(len(pts)) != i)))
+
+
+def _still_box(device, cfl=1.0, **kw):
+    dx = 1.0e-3
+    b = wg.ModelBuilder(dx, gravity=(0, 0, -9.81), reference_speed=0.5, **kw)
+    m = b.add_fluid_material(wg.FluidMaterial(1000.0, 0.2))
+    b.add_fluid_block((0, 0, 0.5 * dx), (9 * dx, 9 * dx, 6.5 * dx), m, hydrostatic=True)
+    b.add_wall(wg.sample_plane((0, 0, 0), (1, 0, 0), (0, 1, 0), 9, 9, dx, (0, 0, 1), layers=3, depth0=0.5 * dx))
+    b.set_periodic((0, 0, 0), (9 * dx, 9 * dx, 0), axes=(0, 1))
+    return wg.Simulation(b.finalize(device), cfl=cfl)
+
+
+def test_time_step_follows_eq4(device):
+    sim = _still_box(device)
+    m = sim.model
+    mu, rho = 0.2, sim.state.particle_rho.numpy()
+    expect = np.min(0.5 * m.h / (m.sound_speed + 2 * m.xi * mu / (m.h * rho)))
+    assert sim.dt == pytest.approx(expect, rel=1e-5)
+
+
+def test_mass_is_conserved_and_neighbor_reuse_matches_rebuilding(device):
+    a, b = _still_box(device), _still_box(device)
+    b.solver.neighbor_reuse = False
+    a.run(steps=60)
+    b.run(steps=60)
+    assert a.model.particle_mass.numpy().sum() == pytest.approx(b.model.particle_mass.numpy().sum())
+    np.testing.assert_allclose(a.state.particle_x.numpy(), b.state.particle_x.numpy(), atol=1e-9)
+    assert b.solver.rebuilds == 60 + 1 or b.solver.rebuilds >= 60
+
+
+def test_too_large_a_time_step_stops_with_a_clear_error(device):
+    sim = _still_box(device, cfl=6.0)
+    with pytest.raises(wg.InstabilityError, match="unstable"):
+        sim.run(steps=400)
