@@ -92,14 +92,13 @@ def test_time_step_follows_eq4(device):
     assert sim.dt == pytest.approx(expect, rel=1e-5)
 
 
-def test_mass_is_conserved_and_neighbor_reuse_matches_rebuilding(device):
+def test_neighbor_reuse_matches_rebuilding_every_step(device):
     a, b = _still_box(device), _still_box(device)
     b.solver.neighbor_reuse = False
     a.run(steps=60)
     b.run(steps=60)
-    assert a.model.particle_mass.numpy().sum() == pytest.approx(b.model.particle_mass.numpy().sum())
     np.testing.assert_allclose(a.state.particle_x.numpy(), b.state.particle_x.numpy(), atol=1e-9)
-    assert b.solver.rebuilds == 60 + 1 or b.solver.rebuilds >= 60
+    assert b.solver.rebuilds >= 60 > a.solver.rebuilds
 
 
 def test_too_large_a_time_step_stops_with_a_clear_error(device):

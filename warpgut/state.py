@@ -32,10 +32,3 @@ class State:
             if isinstance(val, wp.array):
                 out[k] = val.numpy()
         return out
-
-    def assign(self, other: State) -> None:
-        """Copy every array and the time of ``other`` into this state."""
-        self.time = other.time
-        for k, val in vars(other).items():
-            if isinstance(val, wp.array):
-                wp.copy(getattr(self, k), val)
