@@ -61,7 +61,7 @@ def run(p: dict) -> dict:
     sim.run(steps=max(0, measured_steps - n_avg))
     p_sum = np.zeros(model.particle_count)
     for _ in range(min(n_avg, measured_steps)):
-        sim.run(steps=1)
+        sim.step()
         p_sum += sim.state.particle_pressure.numpy()
     p_mean = p_sum / min(n_avg, measured_steps)
     wp.synchronize()

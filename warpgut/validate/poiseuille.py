@@ -43,6 +43,8 @@ def run(p: dict) -> dict:
     if ny < 4:
         raise wg.InputError(f"poiseuille: the gap holds {ny} particles at dx = {dx}; use a smaller dx")
     times = sorted(float(t) for t in str(p["times"]).split(",") if t.strip())
+    if p["steady_decay_times"] < 0:
+        raise wg.InputError(f"poiseuille: --steady-decay-times must be >= 0, got {p['steady_decay_times']}")
     tau = gap**2 / (math.pi**2 * nu)
     t_steady = p["steady_decay_times"] * tau
     vmax = force * gap**2 / (8 * nu)
