@@ -115,6 +115,61 @@ def solid_stress(
 
 
 @wp.kernel
+def bonet_lok1999_correction(
+    nbr_count: wp.array(dtype=wp.int32),
+    nbr: wp.array2d(dtype=wp.int32),
+    x: wp.array(dtype=wp.vec3),
+    rho: wp.array(dtype=float),
+    mass: wp.array(dtype=float),
+    material: wp.array(dtype=wp.int32),
+    body: wp.array(dtype=wp.int32),
+    mat_correction: wp.array(dtype=wp.int32),
+    params: SPHParams,
+    sp: SolidParams,
+    # outputs
+    corr_out: wp.array(dtype=wp.mat33),
+):
+    """Kernel-gradient correction C_a [-] of each solid particle (Bonet & Lok 1999): the corrected gradient is
+    C_a grad W_ab with C_a = M_a^-T, M_a = sum_b V_b (x_b - x_a) (x) grad W_ab over the particle's own body
+    (V_b = m_b / rho_b), so that sum_b V_b (f_b - f_a) C_a grad W_ab is the exact gradient of a linear f.
+
+    Materials without the correction, and particles whose M_a is near singular (debris, a sliver: det M_a < 0.01
+    or an entry of C_a beyond 8; a cube's corner has 0.021 and 3.9), get C_a = grad_norm I, the plain sums.
+    """
+    s = wp.tid()
+    i = sp.n_fluid + s
+    gn = params.grad_norm
+    plain = wp.diag(wp.vec3(gn, gn, gn))
+    if mat_correction[material[i]] == 0:
+        corr_out[s] = plain
+        return
+    xi_ = x[i]
+    bi = body[i]
+    h = params.h
+    support2 = 4.0 * h * h
+    M = wp.mat33(0.0)
+    for k in range(nbr_count[i]):
+        j = nbr[k, i]
+        if j >= sp.n_fluid and body[j] == bi:
+            r_ab = min_image(xi_ - x[j], params.period)
+            r2 = wp.dot(r_ab, r_ab)
+            if r2 < support2 and r2 > 1.0e-24:
+                r = wp.sqrt(r2)
+                grad = r_ab * (cubic_spline_dwdr(r, h) / r)
+                M -= (mass[j] / rho[j]) * wp.outer(r_ab, grad)
+    C = plain
+    if wp.determinant(M) > 0.01:
+        Ci = wp.transpose(wp.inverse(M))
+        big = float(0.0)
+        for a in range(3):
+            for b in range(3):
+                big = wp.max(big, wp.abs(Ci[a, b]))
+        if big < 8.0:
+            C = Ci
+    corr_out[s] = C
+
+
+@wp.kernel
 def solid_rates(
     nbr_count: wp.array(dtype=wp.int32),
     nbr: wp.array2d(dtype=wp.int32),
@@ -133,6 +188,7 @@ def solid_rates(
     S: wp.array(dtype=wp.mat33),
     sigma_rho2: wp.array(dtype=wp.mat33),
     art_stress: wp.array(dtype=wp.mat33),
+    corr: wp.array(dtype=wp.mat33),
     params: SPHParams,
     sp: SolidParams,
     # outputs
@@ -143,9 +199,12 @@ def solid_rates(
     """Density rate (eq 1) [kg/(m^3 s)], acceleration (eq 5) [m/s^2] and Jaumann stress rate (eq 9) [Pa/s] of
     each solid particle.
 
-    Pairs within the same body: continuity, stress (sigma_a / rho_a^2 + sigma_b / rho_b^2), Monaghan's
+    Pairs within the same body: continuity, stress (sigma_a / rho_a^2 C_a + sigma_b / rho_b^2 C_b) grad W, Monaghan's
     artificial viscosity Pi_ab (alpha, beta of the material), Gray et al.'s artificial stress
-    (R_a + R_b) (W / W(dx))^4, and the velocity gradient L = -sum V_b v_ab (x) grad W (eq 10-11).
+    (R_a + R_b) (W / W(dx))^4, and the velocity gradient L = -sum V_b v_ab (x) C_a grad W (eq 10-11), with the
+    gradient correction C of bonet_lok1999_correction (grad_norm I for the paper's plain sums). The pair's
+    stress forces are equal and opposite, and the work of the force is the rate of the strain energy (the
+    velocity gradient uses the same C_a), as in Bonet & Lok (1999).
     Pairs with a fluid particle: the isotropic part of the solid's stress against the fluid's pressure,
     -(P_a / rho_a^2 + P_b / rho_b^2) grad W with P_a = -tr(sigma_a) / 3 (the deviatoric stress stays in the
     body, whose velocity gradient alone drives it, so its work is the body's elastic energy), Cleary's viscous term with the fluid's viscosity (no slip on the bead), and
@@ -173,6 +232,7 @@ def solid_rates(
     drho = float(0.0)
     acc = params.gravity
     L = wp.mat33(0.0)
+    C_i = corr[s]
 
     for k in range(nbr_count[i]):
         j = nbr[k, i]
@@ -195,9 +255,10 @@ def solid_rates(
                 acc += mj * visc * grad
             elif body[j] == bi:
                 sj = j - sp.n_fluid
-                drho += gn * mj * wp.dot(v_ab, grad)
-                L -= (gn * mj / rho[j]) * wp.outer(v_ab, grad)
-                acc += gn * mj * ((sig_i + sigma_rho2[sj]) * grad)
+                g_i = C_i * grad
+                drho += mj * wp.dot(v_ab, g_i)
+                L -= (mj / rho[j]) * wp.outer(v_ab, g_i)
+                acc += mj * (sig_i * g_i + sigma_rho2[sj] * (corr[sj] * grad))
                 vr = wp.dot(v_ab, r_ab)
                 if vr < 0.0:
                     mu_ab = h * vr / (r2 + params.eta2)

@@ -1,12 +1,12 @@
 """The validation case "plate" (oscillating cantilever, Gray, Monaghan & Swift 2001; REFERENCE §5), small, on the
 CPU device, against the thin-plate period T = 2 pi / omega, omega^2 = E H^2 k^4 / (12 rho (1 - nu^2)).
 
-At the resolutions a CPU test affords (H / dx = 4) the SPH plate of kernels/solid.py is ~30 % slow: the free
-surfaces' truncated kernel sums make it too soft, an error that falls only as dx / H (plate.py's docstring).
-So the 5 % must-show is an expected failure here (strict: it turns into a failure once the kernels are
-corrected), and the other tests pin what holds: the simulated period is the SPH discretisation's own
-(the linearised eigen-period, to 1.5 %), whose distance from the theory falls toward zero with dx / H at
-first order (within 5 % at H / dx = 40), and the held clamp's root compliance shrinks with dx."""
+At the resolution a CPU test affords (H / dx = 4) the SPH plate is ~30 % slow, with or without the Bonet-Lok
+gradient correction (the case's default): four layers do not resolve the bending field near the faces. So the
+5 % bound is an expected failure here (strict), and the other tests pin what holds: the simulated period is the
+SPH discretisation's own (the linearised eigen-period, to 1.5 %), and that eigen-period lies within 5 % of the
+theory at H / dx = 16 with the correction (tests/test_gradient_correction.py; the GPU runs at H / dx = 16 are
+in docs/validation.md), while the plain sums converge at first order only."""
 
 import math
 
@@ -20,8 +20,8 @@ from warpgut.validate import CASES, plate, run_case
 GEOMETRIES = {"L0.20_H0.02": {"length": 0.2, "thickness": 0.02}}
 XFAIL_5PC = pytest.mark.xfail(
     strict=True,
-    reason="the SPH solid of kernels/solid.py makes the plate ~1.4 dx / H too slow (free-surface truncation): "
-           "32 % at H / dx = 4; 5 % needs H / dx >= 33 (hours of CPU)")
+    reason="H / dx = 4 (the CPU test's resolution) leaves the plate 32 % slow; 5 % needs H / dx >= 12 with the "
+           "gradient correction (the GPU runs in docs/validation.md)")
 
 
 @pytest.fixture(scope="module", params=sorted(GEOMETRIES))
@@ -69,25 +69,26 @@ def test_plate_period_is_the_sph_discretisation_period(plate_run):
 
 @pytest.mark.parametrize("geometry", [{"length": 0.2, "thickness": 0.02}, {"length": 0.3, "thickness": 0.02},
                                       {"length": 0.2, "thickness": 0.01}])
-def test_sph_plate_converges_to_thin_plate_theory(geometry):
-    """The linearised SPH period (held clamp) tends to the thin-plate period as dx / H -> 0 at first order, for
-    three lengths and thicknesses: the error halves from H / dx = 8 to 16, and its first-order extrapolation
-    2 e(16) - e(8) lies within 2 % of the theory (the Timoshenko correction is 0.2-0.6 % here)."""
-    e8, _ = _discretisation_error({**geometry, "dx": geometry["thickness"] / 8})
-    e16, _ = _discretisation_error({**geometry, "dx": geometry["thickness"] / 16})
+def test_plain_sph_plate_converges_to_thin_plate_theory(geometry):
+    """The linearised SPH period of the paper's plain sums (no gradient correction, held clamp) tends to the
+    thin-plate period as dx / H -> 0 at first order, for three lengths and thicknesses: the error halves from
+    H / dx = 8 to 16, and its first-order extrapolation 2 e(16) - e(8) lies within 2 % of the theory (the
+    Timoshenko correction is 0.2-0.6 % here)."""
+    e8, _ = _discretisation_error({**geometry, "dx": geometry["thickness"] / 8, "gradient_correction": 0})
+    e16, _ = _discretisation_error({**geometry, "dx": geometry["thickness"] / 16, "gradient_correction": 0})
     assert 0.0 < e16 < e8 and 0.45 < e16 / e8 < 0.6, (e8, e16)
     assert abs(2.0 * e16 - e8) < 0.02, (e8, e16)
 
 
-def test_sph_plate_within_5_percent_at_40_particles_through_the_thickness():
-    err, _ = _discretisation_error({"length": 0.2, "thickness": 0.02, "dx": 0.0005})
+def test_plain_sph_plate_within_5_percent_at_40_particles_through_the_thickness():
+    err, _ = _discretisation_error({"length": 0.2, "thickness": 0.02, "dx": 0.0005, "gradient_correction": 0})
     assert 0.0 < err < 0.05, err
 
 
 def test_held_clamp_compliance_is_first_order():
     """The held block passes on about half the root's stress (a partial hinge): its period exceeds the mirror
     clamp's by ~11 % at L / H = 5, H / dx = 4, and the excess shrinks with dx (3 % at H / dx = 16)."""
-    flags = {"length": 0.1, "thickness": 0.02}
+    flags = {"length": 0.1, "thickness": 0.02, "gradient_correction": 0}
     gaps = []
     for dx in (0.005, 0.00125):
         held, _ = _discretisation_error({**flags, "dx": dx, "clamp": "held"})

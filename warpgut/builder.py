@@ -438,6 +438,8 @@ class ModelBuilder:
         m.material_weibull = table(lambda mt: 0.0, lambda mt: mt.weibull_modulus)
         m.material_alpha13 = table(lambda mt: 0.0, lambda mt: mt.alpha_cbrt)
         m.material_tensile = table(lambda mt: 0.0, lambda mt: mt.tensile_correction)
+        m.material_correction = table(lambda mt: 0, lambda mt: int(bool(mt.gradient_correction)), wp.int32)
+        m.gradient_correction = any(bool(getattr(mt, "gradient_correction", False)) for mt in self.materials)
         m.material_av_alpha = table(lambda mt: 0.0, lambda mt: mt.av_alpha)
         m.material_av_beta = table(lambda mt: 0.0, lambda mt: mt.av_beta)
         m.solid_yield0 = np.array([self.materials[k].yield_stress for k in mats[n_fluid:]], dtype=np.float64)

@@ -17,10 +17,9 @@ def _add_case_parsers(sub):
         for p in case.params:
             flag = "--" + p.name.replace("_", "-")
             kw = {"default": None, "help": f"{p.help}" + (f" [{p.unit}]" if p.unit else "") + f" (default {p.default})"}
+            kw["type"] = p.kind
             if p.choices:
                 kw["choices"] = p.choices
-            else:
-                kw["type"] = p.kind
             cp.add_argument(flag, **kw)
         cp.add_argument("--json", action="store_true", help="print one JSON object on stdout")
 

@@ -74,6 +74,12 @@ class SolidMaterial:
     """Crack growth speed C_g [m/s] (brittle); None: 0.4 sqrt((K + 4G/3) / rho0) (design)."""
     tensile_correction: float = 0.3
     """Coefficient of Gray et al.'s (2001) artificial stress [-]; 0 turns the correction off."""
+    gradient_correction: bool = False
+    """Kernel-gradient correction of Bonet & Lok (1999) within the body: the velocity gradient, the density rate
+    and the stress force of a particle use grad W corrected by M_a^-T, M_a = sum_b V_b (x_b - x_a) (x) grad W_ab
+    over its own body's neighbours, so that linear velocity fields give their exact gradient next to free
+    surfaces too (where the plain sums lose the neighbours beyond the face). Off by default (the paper's
+    equations); it halves the free-surface error of a bending plate (docs/validation.md, plate)."""
     av_alpha: float = 1.0
     """Linear coefficient of Monaghan's artificial viscosity Pi_ab in eq 5 [-]."""
     av_beta: float = 1.0
@@ -98,6 +104,8 @@ class SolidMaterial:
             _positive("flaw_density", self.flaw_density, owner)
         if self.crack_speed is not None:
             _positive("crack_speed", self.crack_speed, owner)
+        if not isinstance(self.gradient_correction, (bool, int)) or self.gradient_correction not in (0, 1):
+            raise InputError(f"{owner}: gradient_correction must be true or false, got {self.gradient_correction!r}")
         for name in ("tensile_correction", "av_alpha", "av_beta"):
             val = float(getattr(self, name))
             if not (math.isfinite(val) and val >= 0.0):

@@ -82,6 +82,10 @@ class Model:
         """alpha^(1/3) of eq 18 (solids)."""
         self.material_tensile: wp.array | None = None
         """Coefficient of Gray et al.'s artificial stress [-] (solids)."""
+        self.material_correction: wp.array | None = None
+        """1 where the solid material uses the Bonet & Lok (1999) kernel-gradient correction (solids)."""
+        self.gradient_correction: bool = False
+        """True when some material uses the kernel-gradient correction (the solver then computes it)."""
         self.material_av_alpha: wp.array | None = None
         """Artificial viscosity alpha [-] (solids)."""
         self.material_av_beta: wp.array | None = None

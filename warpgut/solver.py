@@ -3,6 +3,7 @@ SPH solids (elastic, elastic-plastic, elastic-brittle beads with contact) when t
 
 from __future__ import annotations
 
+import numpy as np
 import warp as wp
 
 from warpgut.kernels import contact, fluid, integrate, neighbors, solid, walls
@@ -94,6 +95,9 @@ class SolverWCSPH:
         ns = model.solid_count
         self._sigma_rho2 = wp.zeros(ns, dtype=wp.mat33, device=dev)
         self._art = wp.zeros(ns, dtype=wp.mat33, device=dev)
+        # kernel-gradient correction per solid particle: the plain grad_norm I unless a material asks for it
+        gn = float(self.params.grad_norm)
+        self._corr = wp.array(np.tile(gn * np.eye(3, dtype=np.float32), (ns, 1, 1)), dtype=wp.mat33, device=dev)
         if ns:
             self._dS = wp.zeros(ns, dtype=wp.mat33, device=dev)
             self._S_half = wp.zeros(ns, dtype=wp.mat33, device=dev)
@@ -270,13 +274,22 @@ class SolverWCSPH:
             )
         if ns:
             sp = self.solid_params
+            if m.gradient_correction:
+                wp.launch(
+                    solid.bonet_lok1999_correction,
+                    dim=ns,
+                    inputs=[self._nbr_count, self._nbr, x, rho, m.particle_mass, m.particle_material, m.particle_body,
+                            m.material_correction, self.params, sp],
+                    outputs=[self._corr],
+                    device=m.device,
+                )
             wp.launch(
                 solid.solid_rates,
                 dim=ns,
                 inputs=[
                     self._nbr_count, self._nbr, x, v, rho, self._p_over_rho2, m.particle_mass, m.particle_material,
                     m.particle_body, m.material_c, m.material_mu, m.material_G, m.material_av_alpha,
-                    m.material_av_beta, S, self._sigma_rho2, self._art, self.params, sp,
+                    m.material_av_beta, S, self._sigma_rho2, self._art, self._corr, self.params, sp,
                 ],
                 outputs=[self._drho, self._acc, self._dS],
                 device=m.device,

@@ -95,6 +95,8 @@ PARAMS = [
     Param("tip_speed", 0.05, "initial transverse speed V0 of the tip (amplitude V0 / omega; default 0.1 H)", "m/s"),
     Param("tensile_correction", 0.0, "Gray's artificial-stress coefficient (default 0 = off; 0.3 lengthens the "
                                      "small-amplitude period by ~3 %)", positive=False),
+    Param("gradient_correction", 1, "Bonet & Lok (1999) kernel-gradient correction in the plate (1 = on, 0 = the "
+                                     "paper's plain sums)", choices=(0, 1)),
     Param("av_alpha", 1.0, "linear artificial-viscosity coefficient", positive=False),
     Param("av_beta", 1.0, "quadratic artificial-viscosity coefficient", positive=False),
     Param("periods", 1.5, "simulated time in theoretical periods (>= 1.05; the fit needs one SPH period)"),
@@ -256,11 +258,12 @@ def _kernel_dwdr(r, h):
 def linearised_sph_period(p: dict) -> float:
     """Small-amplitude period [s] of the first mode of the SPH discretisation itself: the eigenvalue of the
     linearised equations of kernels/solid.py (continuity and Jaumann stress rate integrated to a strain,
-    eps = sym(-gn V sum_b (u_a - u_b) (x) grad W_ab), sigma = K tr(eps) I + 2G dev(eps), acceleration
-    gn V / rho sum_b (sigma_a + sigma_b) grad W_ab) on the initial lattice, plane strain (z-uniform, u_z = 0),
-    with the clamp of p (held: u = 0; mirror: u = -u(-x)). No artificial viscosity or stress. This is what the
-    simulation converges to at small amplitude and small dt; its distance from thin_plate_period is the
-    spatial discretisation error."""
+    eps_a = sym(-V sum_b (u_a - u_b) (x) C_a grad W_ab), sigma = K tr(eps) I + 2G dev(eps), acceleration
+    V / rho sum_b (sigma_a C_a + sigma_b C_b) grad W_ab) on the initial lattice, plane strain (z-uniform, u_z = 0),
+    with the clamp of p (held: u = 0; mirror: u = -u(-x)). C_a is the Bonet-Lok correction M_a^-T of
+    bonet_lok1999_correction with p["gradient_correction"] = 1, grad_norm I without. No artificial viscosity
+    or stress. This is what the simulation converges to at small amplitude and small dt; its distance from
+    thin_plate_period is the spatial discretisation error."""
     import scipy.sparse as sp
     import scipy.sparse.linalg as spl
 
@@ -287,6 +290,19 @@ def linearised_sph_period(p: dict) -> float:
     offs = {}
     for (di, dj, _), gv in zip(o.astype(int).tolist(), g):
         offs[(di, dj)] = offs.get((di, dj), 0.0) + gv[:2]
+    # neighbour pairs (a, b) per offset, and the in-plane correction M_a = sum_b V (x_b - x_a) (x) grad W_ab
+    pairs = []
+    M = np.zeros((n, 2, 2))
+    for (di, dj), gv in offs.items():
+        ib, jb = ii + di, jj + dj
+        ok = (ib >= -nc) & (ib < nx) & (jb >= 0) & (jb < ny)
+        a = np.flatnonzero(ok)
+        pairs.append((a, (ib[ok] + nc) * ny + jb[ok], gv))
+        M[a] += V * np.outer(np.array([di, dj], np.float64) * dx, gv)
+    if int(p.get("gradient_correction", 0)):
+        CT = np.transpose(np.linalg.inv(M), (0, 2, 1))
+    else:
+        CT = np.broadcast_to(gn * np.eye(2), (n, 2, 2))
     # displacement of every particle from the free dofs (2 per plate particle): Q
     free = ii >= 0
     fidx = -np.ones(n, np.int64)
@@ -303,24 +319,19 @@ def linearised_sph_period(p: dict) -> float:
     Q = sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(2 * n, nfree))
     # strain (xx, yy, xy) of every particle from all displacements: B; forces on plate particles: F
     br, bc, bv, fr, fc, fv = [], [], [], [], [], []
-    c = gn * V
-    for (di, dj), (gx, gy) in offs.items():
-        ib, jb = ii + di, jj + dj
-        ok = (ib >= -nc) & (ib < nx) & (jb >= 0) & (jb < ny)
-        a = np.flatnonzero(ok)
-        b = (ib[ok] + nc) * ny + jb[ok]
-        for s, q in ((-c, a), (c, b)):  # -gn V (u_a - u_b) (x) g
+    for a, b, gv in pairs:
+        ga = V * (CT[a] @ gv)  # V C_a grad W_ab, per pair
+        gx, gy = ga[:, 0], ga[:, 1]
+        for s, q in ((-1.0, a), (1.0, b)):  # -V (u_a - u_b) (x) C_a g
             br += [3 * a, 3 * a + 2, 3 * a + 1, 3 * a + 2]
             bc += [2 * q, 2 * q, 2 * q + 1, 2 * q + 1]
-            bv += [np.full(len(a), s * gx), np.full(len(a), 0.5 * s * gy), np.full(len(a), s * gy),
-                   np.full(len(a), 0.5 * s * gx)]
-        a_f = a[free[a]]
-        b_f = b[free[a]]
-        for q in (a_f, b_f):  # gn V / rho (sigma_a + sigma_b) . g on plate particles
+            bv += [s * gx, 0.5 * s * gy, s * gy, 0.5 * s * gx]
+        a_f, b_f = a[free[a]], b[free[a]]
+        for q in (a_f, b_f):  # V / rho (sigma_a C_a + sigma_b C_b) . g on plate particles
+            gq = (V / rho) * (CT[q] @ gv)
             fr += [2 * a_f, 2 * a_f, 2 * a_f + 1, 2 * a_f + 1]
             fc += [3 * q, 3 * q + 2, 3 * q + 2, 3 * q + 1]
-            fv += [np.full(len(a_f), c / rho * gx), np.full(len(a_f), c / rho * gy), np.full(len(a_f), c / rho * gx),
-                   np.full(len(a_f), c / rho * gy)]
+            fv += [gq[:, 0], gq[:, 1], gq[:, 0], gq[:, 1]]
     B = sp.csr_matrix((np.concatenate(bv), (np.concatenate(br), np.concatenate(bc))), shape=(3 * n, 2 * n))
     F = sp.csr_matrix((np.concatenate(fv), (np.concatenate(fr), np.concatenate(fc))), shape=(2 * n, 3 * n))
     D = sp.kron(sp.identity(n), sp.csr_matrix(np.array([[lam + 2 * G, lam, 0.0], [lam, lam + 2 * G, 0.0],
@@ -369,7 +380,7 @@ def build(p: dict):
     builder = wg.ModelBuilder(dx, smoothing_ratio=p["smoothing_ratio"], gravity=(0.0, 0.0, 0.0))
     mat = builder.add_solid_material(wg.SolidMaterial(
         density=rho, bulk_modulus=K, poisson_ratio=nu, kind="elastic", tensile_correction=p["tensile_correction"],
-        av_alpha=p["av_alpha"], av_beta=p["av_beta"], name="plate"))
+        gradient_correction=bool(p["gradient_correction"]), av_alpha=p["av_alpha"], av_beta=p["av_beta"], name="plate"))
     axes = [(np.arange(n) + 0.5) * dx for n in (nc + nx, ny, 9)]
     pts = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 3)
     pts[:, 0] -= nc * dx  # clamp block in x < 0, free plate in 0 < x < L
@@ -424,6 +435,7 @@ def run(p: dict) -> dict:
     crossings = crossings[crossings > 0.05 * T]
     T_cross = 2.0 * float(np.mean(np.diff(crossings))) if len(crossings) >= 2 else float("nan")
     err = abs(T - T_ref) / T_ref if math.isfinite(T) else float("inf")
+    T_lin = linearised_sph_period(p)
     tol = 0.05
     stride = max(1, len(ts) // 60)
     return {
@@ -435,7 +447,7 @@ def run(p: dict) -> dict:
                      "clamp_max_displacement_m": float(np.max(np.abs(x_end[held] - x0[held]))) if len(held) else 0.0,
                      "density_error_end": health["density_error"]},
         "reference": {"period_s": T_ref, "tip_amplitude_m": info["amplitude"], "kL": KL,
-                      "omega_rad_s": 2.0 * math.pi / T_ref},
+                      "omega_rad_s": 2.0 * math.pi / T_ref, "linearised_sph_period_s": T_lin},
         "error": {"period": err, "period_signed": (T - T_ref) / T_ref},
         "tolerance": {"period": tol},
         "passed": bool(err <= tol),
