@@ -264,8 +264,13 @@ def wcsph_rates(
         if area > 0.0:
             if d < r0 and d > -r0:
                 s = wp.length(r_aw - d * n)
-                if s < support:
-                    dd = wp.max(d, 0.05 * r0)
+                # distance to the node's patch (a disc of radius dx/2 in its tangent plane): a curved wall's
+                # distant nodes, whose tangent planes pass near the particle, do not count as near
+                ell = 0.5 * params.spacing
+                sl = wp.max(s - ell, 0.0)
+                dd = wp.sqrt(d * d + sl * sl)
+                if s < support and dd < r0 and (d > 0.0 or s < ell):
+                    dd = wp.max(dd, 0.05 * r0)
                     q = r0 / dd
                     f = params.wall_strength * (wp.pow(q, params.wall_p1) - wp.pow(q, params.wall_p2)) / dd
                     acc += (area * cubic_spline_w2d(s, h) * f) * n

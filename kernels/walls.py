@@ -61,11 +61,15 @@ def ring_rigged_wall_motion(
     rig_lower: wp.array(dtype=wp.int32),
     rig_weight: wp.array(dtype=float),
     rig_radial: wp.array(dtype=wp.vec3),
+    rig_dweight: wp.array(dtype=float),
+    rig_tangent: wp.array(dtype=wp.vec3),
+    rest_n: wp.array(dtype=wp.vec3),
     ring_c: wp.array(dtype=float),
     ring_c_rate: wp.array(dtype=float),
     # outputs
     x_out: wp.array(dtype=wp.vec3),
     v_out: wp.array(dtype=wp.vec3),
+    n_out: wp.array(dtype=wp.vec3),
 ):
     """Wall particles rigged to the antral rings (paper §2.2.2; warpgut.stomach.NodeRig), one thread per rigged
     particle (pass the rigged group's range of the wall arrays, e.g. views wall_x[start:start + count]).
@@ -75,6 +79,9 @@ def ring_rigged_wall_motion(
     of the (surface) point from the centreline, perpendicular to it [m]; ring_c: extended ring contraction
     fractions [-], shape [R + 2]; ring_c_rate: their time derivatives [1/s].
     x = rest - c radial [m] and v = -dc/dt radial [m/s], with c = (1 - w) ring_c[lower] + w ring_c[lower + 1].
+    The normal [-] turns with the deformation: n = F^-T n_rest / |F^-T n_rest|, F = dx/dX = I - c (I - t t) -
+    dc/ds radial t (rig_dweight: dw/ds [1/m]; rig_tangent: the centreline tangent t; centreline curvature
+    neglected), so that a wall flank steepened by a contraction pushes the fluid along its true normal.
     """
     i = wp.tid()
     k = rig_lower[i]
@@ -84,3 +91,9 @@ def ring_rigged_wall_motion(
     r = rig_radial[i]
     x_out[i] = rest_x[i] - c * r
     v_out[i] = -rate * r
+    t = rig_tangent[i]
+    c_s = (ring_c[k + 1] - ring_c[k]) * rig_dweight[i]
+    tt = wp.outer(t, t)
+    F = wp.identity(n=3, dtype=float) - c * (wp.identity(n=3, dtype=float) - tt) - c_s * wp.outer(r, t)
+    n = wp.transpose(wp.inverse(F)) * rest_n[i]
+    n_out[i] = wp.normalize(n)

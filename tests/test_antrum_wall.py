@@ -38,7 +38,7 @@ def antrum(geometry, device):
 def _walls_at(model, solver, t):
     x = wp.zeros(model.wall_count, dtype=wp.vec3, device=model.device)
     v = wp.zeros(model.wall_count, dtype=wp.vec3, device=model.device)
-    solver.update_walls(t, x, v)
+    solver.update_walls(t, x, v, wp.clone(model.wall_normal))
     return x.numpy().astype(np.float64), v.numpy().astype(np.float64)
 
 

@@ -481,6 +481,8 @@ class ModelBuilder:
             m.wall_rig_lower = wp.array(rig.lower.astype(np.int32), dtype=wp.int32, device=dev)
             m.wall_rig_weight = wp.array(rig.weight, dtype=float, device=dev)
             m.wall_rig_radial = wp.array(rig.radial, dtype=wp.vec3, device=dev)
+            m.wall_rig_dweight = wp.array(rig.dweight, dtype=float, device=dev)
+            m.wall_rig_tangent = wp.array(rig.tangent, dtype=wp.vec3, device=dev)
             m.wall_ring_motion = motion
         m.wall_strength = self.wall_strength * c * c
         m.wall_r0 = self.dx

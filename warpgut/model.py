@@ -142,6 +142,10 @@ class Model:
         virtual rings), shape [wall_rig_count]."""
         self.wall_rig_weight: wp.array | None = None
         """Weight of ring lower + 1 [-], shape [wall_rig_count]."""
+        self.wall_rig_dweight: wp.array | None = None
+        """d weight / ds of the rig's blend [1/m], shape [wall_rig_count]."""
+        self.wall_rig_tangent: wp.array | None = None
+        """Centreline tangent at each rigged particle, shape [wall_rig_count, 3]."""
         self.wall_rig_radial: wp.array | None = None
         """Offset of each rigged particle's surface point from the centreline, perpendicular to it [m],
         shape [wall_rig_count, 3]."""
@@ -188,4 +192,5 @@ class Model:
         s.contact_xi = wp.zeros((self.contact_history_slots, ns), dtype=wp.vec3, device=self.device)
         s.wall_x = wp.clone(self.wall_rest_x)
         s.wall_v = wp.zeros(self.wall_count, dtype=wp.vec3, device=self.device)
+        s.wall_normal = wp.clone(self.wall_normal)
         return s

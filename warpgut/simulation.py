@@ -34,7 +34,7 @@ class Simulation:
         self.solver = SolverWCSPH(model, cfl=cfl, neighbor_reuse=neighbor_reuse)
         self.state = model.state()
         self._next = model.state()
-        self.solver.update_walls(0.0, self.state.wall_x, self.state.wall_v)
+        self.solver.update_walls(0.0, self.state.wall_x, self.state.wall_v, self.state.wall_normal)
         self.check_interval = int(check_interval)
         self.density_tolerance = float(density_tolerance)
         self.dt_interval = int(dt_interval)
@@ -111,6 +111,18 @@ class Simulation:
         self.steps += 1
         if self.check_interval and self.steps % self.check_interval == 0:
             self.check()
+
+    def restore(self, arrays: dict, time: float, steps: int, dt: float) -> None:
+        """Continue from a checkpoint: the state's arrays (State.numpy() keys), its time [s], the step count and the
+        step size dt [s] in use, so that the run goes on as it would have without the stop (the solver's
+        dt-dependent contact damping bound included)."""
+        for k, a in arrays.items():
+            if k != "time":
+                getattr(self.state, k).assign(a)
+        self.state.time, self.steps, self.dt = float(time), int(steps), float(dt)
+        if self.model.solid_count:
+            self.solver.solid_params.max_damping_rate = 0.5 / self.dt
+        self.solver.update_neighbors(self.state, force=True)
 
     def settle(self, duration: float, *, relaxation_time: float | None = None) -> None:
         """Let the particles come to rest for ``duration`` [s] of simulated time, damping velocities by

@@ -65,6 +65,7 @@ class SolverWCSPH:
         self._p_half = wp.zeros(n, dtype=float, device=dev)
         self._wall_x_half = wp.zeros(nw, dtype=wp.vec3, device=dev)
         self._wall_v_half = wp.zeros(nw, dtype=wp.vec3, device=dev)
+        self._wall_n_half = wp.clone(model.wall_normal)
         self._dt = wp.zeros(1, dtype=float, device=dev)
         if model.wall_ring_motion is not None:
             # ring contractions and their rates at the current stage time (host -> device each update)
@@ -147,8 +148,9 @@ class SolverWCSPH:
             self.solid_params.max_damping_rate = 0.5 / dt
         return dt
 
-    def update_walls(self, t: float, wall_x: wp.array, wall_v: wp.array) -> None:
-        """Wall particle positions and velocities at time t [s] from the prescribed motions."""
+    def update_walls(self, t: float, wall_x: wp.array, wall_v: wp.array, wall_n: wp.array | None = None) -> None:
+        """Wall particle positions, velocities and (for the antral wall, into wall_n) normals at time t [s] from the
+        prescribed motions."""
         m = self.model
         if m.wall_count == 0:
             return
@@ -160,9 +162,9 @@ class SolverWCSPH:
             device=m.device,
         )
         if m.wall_ring_motion is not None and m.wall_rig_count:
-            # antral wall (paper §2.2.2): ring contractions and rates on the host, nodes on the device
-            # TODO(normals): the wall normals rotate as the wall deforms; m.wall_normal still holds the rest
-            # normals, used by the penalty, Adami and contact terms. Recompute or rotate them here.
+            # antral wall (paper §2.2.2): ring contractions and rates on the host, nodes and normals on the device
+            if wall_n is None:
+                raise ValueError("update_walls: an antral wall needs the normals array to turn")
             c, rate = m.wall_ring_motion.ring_state(t)
             self._ring_c.assign(c)  # float64 host -> float32 device
             self._ring_c_rate.assign(rate)
@@ -170,9 +172,9 @@ class SolverWCSPH:
             wp.launch(
                 walls.ring_rigged_wall_motion,
                 dim=m.wall_rig_count,
-                inputs=[m.wall_rest_x[a:b], m.wall_rig_lower, m.wall_rig_weight, m.wall_rig_radial, self._ring_c,
-                        self._ring_c_rate],
-                outputs=[wall_x[a:b], wall_v[a:b]],
+                inputs=[m.wall_rest_x[a:b], m.wall_rig_lower, m.wall_rig_weight, m.wall_rig_radial, m.wall_rig_dweight,
+                        m.wall_rig_tangent, m.wall_normal[a:b], self._ring_c, self._ring_c_rate],
+                outputs=[wall_x[a:b], wall_v[a:b], wall_n[a:b]],
                 device=m.device,
             )
 
@@ -228,12 +230,13 @@ class SolverWCSPH:
         self.rebuilds += 1
         return True
 
-    def _rates(self, x, v, rho, pressure, wall_x, wall_v, S=None, damage=None, *, contact_in=None,
+    def _rates(self, x, v, rho, pressure, wall_x, wall_v, S=None, damage=None, *, wall_n=None, contact_in=None,
                contact_out=None, tau=0.0):
         """Rates at (x, v, rho, walls) into self._acc, self._drho (and self._dS); contact_in / contact_out are
         (partner, xi) history arrays, read and written by the contact over tau [s] (solids only)."""
         m = self.model
         nf, ns = m.fluid_count, m.solid_count
+        wall_n = m.wall_normal if wall_n is None else wall_n
         if nf:
             wp.launch(
                 fluid.tait_eos,
@@ -266,7 +269,7 @@ class SolverWCSPH:
                 inputs=[
                     self._nbr_count, self._nbr, x, v, rho, self._p_over_rho2, m.particle_mass, m.particle_material,
                     m.material_rho0, m.material_c, m.material_mu,
-                    self._wall_nbr_count, self._wall_nbr, wall_x, wall_v, m.wall_normal, m.wall_area, m.wall_volume,
+                    self._wall_nbr_count, self._wall_nbr, wall_x, wall_v, wall_n, m.wall_area, m.wall_volume,
                     m.wall_depth, self._wall_p, self._wall_rho, self._sigma_rho2, self._art, self.params,
                 ],
                 outputs=[self._drho, self._acc],
@@ -299,7 +302,7 @@ class SolverWCSPH:
             wp.launch(
                 contact.count_contacts,
                 dim=ns,
-                inputs=[self._nbr_count, self._nbr, x, m.particle_body, *walls_in, m.wall_normal, m.wall_area,
+                inputs=[self._nbr_count, self._nbr, x, m.particle_body, *walls_in, wall_n, m.wall_area,
                         m.wall_depth, self.params, sp],
                 outputs=[self._body_contacts],
                 device=m.device,
@@ -310,7 +313,7 @@ class SolverWCSPH:
                 contact.linear_spring_dashpot_contact,
                 dim=ns,
                 inputs=[self._nbr_count, self._nbr, x, v, m.particle_mass, m.particle_body, m.body_mass,
-                        self._body_contacts, *walls_in, wall_v, m.wall_normal, m.wall_area, m.wall_depth,
+                        self._body_contacts, *walls_in, wall_v, wall_n, m.wall_area, m.wall_depth,
                         *contact_in, self.params, sp, self._k_t, self._zeta_t, float(tau)],
                 outputs=[self._acc, *contact_out, self._contact_overflow],
                 device=m.device,
@@ -337,7 +340,8 @@ class SolverWCSPH:
         hist_in = (state_in.contact_partner, state_in.contact_xi)
         # rates at t, predictor to t + dt/2
         self._rates(state_in.particle_x, state_in.particle_v, state_in.particle_rho, state_in.particle_pressure,
-                    state_in.wall_x, state_in.wall_v, S_in, state_in.solid_damage, contact_in=hist_in,
+                    state_in.wall_x, state_in.wall_v, S_in, state_in.solid_damage, wall_n=state_in.wall_normal,
+                    contact_in=hist_in,
                     contact_out=(self._contact_partner_half, self._contact_xi_half) if ns else None, tau=0.5 * dt)
         wp.launch(
             integrate.midpoint_predict,
@@ -350,11 +354,13 @@ class SolverWCSPH:
             wp.copy(self._yield_half, state_in.solid_yield_stress)
             wp.copy(self._eps_half, state_in.solid_plastic_strain)
             self._solid_update(S_in, self._S_half, 0.5 * dt, self._yield_half, self._eps_half)
-        self.update_walls(t + 0.5 * dt, self._wall_x_half, self._wall_v_half)
+        if m.wall_ring_motion is not None:  # other walls keep the model's normals
+            wp.copy(self._wall_n_half, state_in.wall_normal)
+        self.update_walls(t + 0.5 * dt, self._wall_x_half, self._wall_v_half, self._wall_n_half)
 
         # rates at t + dt/2, corrector to t + dt
         self._rates(self._x_half, self._v_half, self._rho_half, self._p_half, self._wall_x_half, self._wall_v_half,
-                    self._S_half if ns else S_in, state_in.solid_damage, contact_in=hist_in,
+                    self._S_half if ns else S_in, state_in.solid_damage, wall_n=self._wall_n_half, contact_in=hist_in,
                     contact_out=(state_out.contact_partner, state_out.contact_xi), tau=dt)
         wp.launch(
             integrate.midpoint_correct,
@@ -382,5 +388,7 @@ class SolverWCSPH:
                 device=m.device,
             )
         wp.copy(state_out.particle_pressure, state_in.particle_pressure)
-        self.update_walls(t + dt, state_out.wall_x, state_out.wall_v)
+        if m.wall_ring_motion is not None:
+            wp.copy(state_out.wall_normal, state_in.wall_normal)
+        self.update_walls(t + dt, state_out.wall_x, state_out.wall_v, state_out.wall_normal)
         state_out.time = t + dt

@@ -39,6 +39,9 @@ class State:
         """Wall particle positions [m], shape [wall_count, 3]."""
         self.wall_v: wp.array | None = None
         """Wall particle velocities [m/s], shape [wall_count, 3]."""
+        self.wall_normal: wp.array | None = None
+        """Wall particle unit normals into the fluid [-], shape [wall_count, 3]: the model's, turned by a deforming
+        (antral) wall."""
 
     def numpy(self) -> dict[str, np.ndarray | float]:
         """Host copies of every array, keyed by attribute name."""

@@ -1,0 +1,148 @@
+"""Meal scenes end to end on the CPU device (issue 4): the USD scene round trip, bad scenes refused before any
+compute, and a tiny run whose USD and HDF5 outputs open with pxr and h5py, with time samples at the output
+interval, and whose resumed continuation repeats the uninterrupted run."""
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+import warpgut as wg
+from warpgut.stomach.author import PAPER_SCENES, author_scene, paper_scene
+from warpgut.stomach.scene import BeadSpec, check_scene, read_scene, with_overrides, write_scene
+
+DX = 3.0e-3  # coarse: the beads are 4 particles across; enough for the pipeline, not for the physics
+
+
+@pytest.fixture(scope="module")
+def eb_scene():
+    return paper_scene("eb_ts0025", dx=DX)
+
+
+def test_paper_scenes_round_trip_through_usd(tmp_path, eb_scene):
+    from pxr import Usd, UsdPhysics
+
+    path = write_scene(eb_scene, tmp_path / "eb.usda")
+    back = read_scene(path)
+    assert back.procedural == eb_scene.procedural and back.fill_level == eb_scene.fill_level
+    assert [b.name for b in back.beads] == [f"bead{k}" for k in range(1, 7)]
+    for a, b in zip(eb_scene.beads, back.beads):
+        assert np.allclose(a.center, b.center, atol=1e-9) and math.isclose(a.diameter, b.diameter, rel_tol=1e-6)
+    assert back.materials["eb_ts0025"] == eb_scene.materials["eb_ts0025"]
+    assert back.motility == eb_scene.motility_table().to_dict()
+    assert (back.friction, back.restitution, back.gravity) == (0.25, 0.6, pytest.approx((0.0, 0.0, -9.81)))
+    stage = Usd.Stage.Open(str(path))
+    mat = stage.GetPrimAtPath("/World/Materials/eb_ts0025")
+    assert mat.HasAPI(UsdPhysics.MaterialAPI) and mat.GetAttribute("warpgut:thresholdStrain").Get() == 0.025
+    # the geometry rebuilt from the scene is the procedural one: same volume to rounding
+    assert back.geometry().antral_volume == pytest.approx(eb_scene.geometry().antral_volume, rel=1e-12)
+    assert set(PAPER_SCENES) == {"liquid_only", "ep_ys100", "ep_ys250", "ep_ys500", "eb_ts0025", "eb_ts001", "eb_ts005"}
+
+
+@pytest.mark.parametrize("change, words", [
+    (lambda s: s.beads.__setitem__(0, BeadSpec("bead1", (0.0, 0.2, -0.05), 0.0127, s.beads[0].material)),
+     "outside the stomach wall"),
+    (lambda s: setattr(s, "fill_level", -0.06), "above the fill level"),
+    (lambda s: s.beads.__setitem__(1, BeadSpec("bead2", tuple(np.add(s.beads[0].center, (0.005, 0, 0))), 0.0127,
+                                               s.beads[1].material)), "overlap"),
+    (lambda s: s.beads.__setitem__(0, BeadSpec("bead1", s.beads[0].center, 0.0127, "jelly")), "not defined"),
+])
+def test_bad_scene_is_refused_before_compute(eb_scene, change, words):
+    scene = with_overrides(eb_scene)
+    scene.beads = list(eb_scene.beads)
+    change(scene)
+    with pytest.raises(wg.InputError, match=words):
+        check_scene(scene)
+
+
+def test_bad_scene_files_are_refused(tmp_path, eb_scene):
+    with pytest.raises(wg.InputError, match="not found"):
+        read_scene(tmp_path / "missing.usda")
+    path = str(write_scene(eb_scene, tmp_path / "eb.usda"))
+    text = open(path).read()
+    bad = tmp_path / "typo.usda"
+    bad.write_text(text.replace("double warpgut:thresholdStrain", "double warpgut:thresholdStrian"))
+    with pytest.raises(wg.InputError, match="unknown attribute 'warpgut:thresholdStrian'"):
+        read_scene(bad)
+    shared = write_scene(eb_scene, tmp_path / "shared" / "eb.usda", stomach_file=tmp_path / "shared" / "antrum.usda")
+    assert read_scene(shared).beads == eb_scene.beads
+    (tmp_path / "shared" / "antrum.usda").unlink()
+    with pytest.raises(wg.InputError, match="missing file './antrum.usda'"):
+        read_scene(shared)
+    neg = tmp_path / "neg.usda"
+    neg.write_text(text.replace("double warpgut:bulkModulus = 21000", "double warpgut:bulkModulus = -21000"))
+    with pytest.raises(wg.InputError, match="bulk_modulus"):
+        read_scene(neg)
+    # a user mesh with a hole: the procedural marker removed and one triangle dropped
+    from pxr import Usd, UsdGeom
+
+    stage = Usd.Stage.Open(path)
+    mesh = UsdGeom.Mesh(stage.GetPrimAtPath("/World/Stomach"))
+    idx = list(mesh.GetFaceVertexIndicesAttr().Get())
+    mesh.GetFaceVertexIndicesAttr().Set(idx[3:])
+    mesh.GetFaceVertexCountsAttr().Set([3] * (len(idx) // 3 - 1))
+    stage.GetPrimAtPath("/World/Stomach").RemoveProperty("warpgut:procedural")
+    stage.Export(str(tmp_path / "open.usda"))
+    with pytest.raises(wg.InputError, match="watertight|open"):
+        read_scene(tmp_path / "open.usda").geometry()
+
+
+def test_author_places_random_beads_without_overlap(tmp_path):
+    scene = author_scene("rand", beads=4, diameter=0.01, material={"kind": "elastic"}, placement="random", seed=3,
+                         fluid_volume=120e-6, dx=DX)
+    c = np.array([b.center for b in scene.beads])
+    gaps = np.linalg.norm(c[:, None] - c[None], axis=-1)[np.triu_indices(4, 1)] - 0.01
+    assert len(scene.beads) == 4 and gaps.min() >= DX
+    assert scene.fill_level < 0.0 and np.all(c[:, 2] + 0.005 <= scene.fill_level)
+    back = read_scene(write_scene(scene, tmp_path / "rand.usd"))
+    assert np.allclose([b.center for b in back.beads], c)
+
+
+@pytest.fixture(scope="module")
+def tiny_runs(tmp_path_factory, eb_scene):
+    """The EB baseline at dx = 3 mm without settling: 3 outputs 2 ms apart uninterrupted, and the same run
+    stopped after the first output and resumed."""
+    from warpgut.stomach.run import run_meal
+
+    root = tmp_path_factory.mktemp("runs")
+    kw = {"device": "cpu", "output_interval": 0.002, "settle": False, "progress": False, "log": lambda *a: None}
+    full = run_meal(eb_scene, out=str(root / "full"), end_time=0.006, **kw)
+    run_meal(eb_scene, out=str(root / "cut"), end_time=0.002, **kw)
+    resumed = run_meal(eb_scene, out=str(root / "cut"), end_time=0.006, resume=True, **kw)
+    return full, resumed
+
+
+def test_run_outputs_open_with_time_samples_at_the_output_interval(tiny_runs):
+    import h5py
+    from pxr import Usd, UsdGeom
+
+    full, _ = tiny_runs
+    stage = Usd.Stage.Open(full["outputs"]["usd"])
+    tps = stage.GetTimeCodesPerSecond()
+    assert tps == pytest.approx(500.0)
+    wall = UsdGeom.Mesh(stage.GetPrimAtPath("/Run/Stomach")).GetPointsAttr().GetTimeSamples()
+    bead = UsdGeom.Points(stage.GetPrimAtPath("/Run/Beads/bead1")).GetPointsAttr().GetTimeSamples()
+    with h5py.File(full["outputs"]["hdf5"], "r") as f:
+        t = f["metrics/time"][()]
+        assert len(t) == 4 and np.allclose(np.diff(t), 0.002, atol=3e-4)  # outputs at the first step past each
+        assert np.allclose(np.array(wall) / tps, t, atol=1e-9) and np.allclose(np.array(bead) / tps, t, atol=1e-9)
+        assert f["metrics/beads/bead1/fragments"][()].tolist() == [1.0] * 4
+        assert np.all(f["metrics/flow/leaked_particles"][()] == 0)
+        assert np.all(np.isfinite(f["metrics/beads/bead3/surface_area"][()]))
+        snap = f["snapshots/000003"]
+        assert snap["x"].shape == (full["particles"], 3) and snap["damage"].shape == (full["solid"],)
+        assert json.loads(f.attrs["scene"])["beads"][0]["name"] == "bead1"
+
+
+def test_resumed_run_repeats_the_uninterrupted_one(tiny_runs):
+    import h5py
+
+    full, resumed = tiny_runs
+    with h5py.File(full["outputs"]["hdf5"], "r") as a, h5py.File(resumed["outputs"]["hdf5"], "r") as b:
+        assert a["checkpoint"].attrs["step"] == b["checkpoint"].attrs["step"]
+        for k in ("particle_x", "particle_v", "particle_rho", "solid_stress", "solid_damage", "contact_xi"):
+            assert np.array_equal(a["checkpoint"][k][()], b["checkpoint"][k][()]), k
+        assert np.array_equal(a["metrics/time"][()], b["metrics/time"][()])
+        assert np.array_equal(a["metrics/beads/bead1/centroid"][()], b["metrics/beads/bead1/centroid"][()])
+        assert len(a["snapshots"]) == len(b["snapshots"]) == 4

@@ -1,0 +1,193 @@
+"""Run output: RunHDF5 metrics, snapshots, checkpoints and resume; RunUSD time samples and append (synthetic data)."""
+
+import h5py
+import numpy as np
+import pytest
+
+from warpgut.errors import InputError
+from warpgut.output import RunHDF5, RunUSD, read_checkpoint
+
+
+def _metrics(i):
+    return {"flow/peak_speed": 0.07 + i, "beads/bead1/centroid": np.array([i, 2.0 * i, 3.0 * i]),
+            "beads/bead1/fragments": i + 1}
+
+
+def test_metrics_rows_and_late_key(tmp_path):
+    path = tmp_path / "run.h5"
+    with RunHDF5(str(path), {"scene": "a: 1\nb: 2", "dx": 1e-3, "list": [1, 2], "opts": {"k": 1}}) as h:
+        for i in range(3):
+            m = _metrics(i)
+            if i == 2:
+                m["flow/transpyloric_flux"] = 1e-6
+                del m["flow/peak_speed"]
+            h.write_metrics(0.05 * i, m)
+    with h5py.File(path, "r") as f:
+        assert f.attrs["scene"] == "a: 1\nb: 2" and f.attrs["dx"] == 1e-3 and list(f.attrs["list"]) == [1, 2]
+        assert f.attrs["opts"] == '{"k": 1}'
+        assert f["metrics/time"][()].tolist() == [0.0, 0.05, 0.1]
+        pk = f["metrics/flow/peak_speed"][()]
+        assert pk.shape == (3,) and pk[:2].tolist() == [0.07, 1.07] and np.isnan(pk[2])
+        c = f["metrics/beads/bead1/centroid"][()]
+        assert c.shape == (3, 3) and c.tolist() == [[0, 0, 0], [1, 2, 3], [2, 4, 6]]
+        assert f["metrics/beads/bead1/fragments"][()].tolist() == [1, 2, 3]
+        flux = f["metrics/flow/transpyloric_flux"][()]
+        assert np.isnan(flux[:2]).all() and flux[2] == 1e-6
+
+
+def test_geometry_beads_snapshots(tmp_path):
+    path = tmp_path / "run.h5"
+    rng = np.random.default_rng(0)
+    x = rng.random((50, 3))
+    with RunHDF5(str(path), {}) as h:
+        h.write_geometry(x, np.array([[0, 1, 2], [1, 2, 3]]), x[:5], wall_rest_x=x[:7])
+        h.write_bead_info(["bead1", "bead2"], [0.01, 0.012],
+                          [{"E": 1e5, "nu": np.float64(0.45)}, {"E": 2e5, "brittle": True}])
+        assert h.write_snapshot(0.0, {"x": x, "body": np.arange(50, dtype=np.int32), "d": x[:, 0]}) == 0
+        assert h.write_snapshot(0.05, {"x": x}) == 1
+    with h5py.File(path, "r") as f:
+        assert np.array_equal(f["geometry/rest_vertices"][()], x) and f["geometry/faces"].shape == (2, 3)
+        assert f["geometry/wall_rest_x"].shape == (7, 3) and f["geometry/centreline"].shape == (5, 3)
+        assert list(f["beads"].attrs["names"]) == ["bead1", "bead2"]
+        b = f["beads/bead2"].attrs
+        assert b["diameter"] == 0.012 and b["body"] == 1 and b["material"] == '{"E": 200000.0, "brittle": true}'
+        assert f["beads/bead1"].attrs["material"] == '{"E": 100000.0, "nu": 0.45}'  # numpy scalars as numbers
+        s = f["snapshots/000000"]
+        assert s.attrs["time"] == 0.0 and s["x"].dtype == np.float32 and s["d"].dtype == np.float32
+        assert s["body"].dtype == np.int32 and s["body"][()].tolist() == list(range(50))
+        assert s["x"].compression == "gzip" and np.allclose(s["x"][()], x, atol=1e-7)
+        assert f["snapshots/000001"].attrs["time"] == 0.05
+
+
+def test_checkpoint_roundtrip_and_replace(tmp_path):
+    path = str(tmp_path / "run.h5")
+    rng = np.random.default_rng(1)
+    a32, a64, ai = rng.random((10, 3)).astype(np.float32), rng.random(7), np.arange(5, dtype=np.int64) * 3
+    with RunHDF5(path, {}) as h:
+        h.write_snapshot(0.0, {"x": a64})
+        h.write_checkpoint(0.1, 100, {"x": a32, "v": a64, "id": ai}, {"dt": 1e-4, "rng": [1, 2]})
+        h.write_snapshot(0.1, {"x": a64})
+        h.write_checkpoint(0.2, 200, {"x": a32 + 1, "v": a64}, {"dt": 2e-4})
+        h.file.create_group("checkpoint_tmp")  # a crash while writing the next one: the previous stays valid
+    t, step, arrays, extra, frames = read_checkpoint(path)
+    assert (t, step, frames, extra) == (0.2, 200, 2, {"dt": 2e-4})
+    assert sorted(arrays) == ["v", "x"] and arrays["x"].dtype == np.float32 and arrays["v"].dtype == np.float64
+    assert np.array_equal(arrays["x"], a32 + 1) and np.array_equal(arrays["v"], a64)
+    assert RunHDF5.read_checkpoint(path)[1] == 200
+    with RunHDF5(path, {}) as h:
+        h.write_checkpoint(0.3, 300, {"x": a32, "v": a64, "id": ai}, {"dt": 1e-4})
+    t, step, arrays, extra, frames = read_checkpoint(path)
+    assert (t, step) == (0.3, 300) and arrays["id"].dtype == np.int64
+    assert all(np.array_equal(arrays[k], v) for k, v in {"x": a32, "v": a64, "id": ai}.items())
+    with h5py.File(path, "a") as f:  # a crash after deleting the old one, before the rename: the new one is used
+        f.move("checkpoint", "checkpoint_tmp")
+    assert read_checkpoint(path)[1] == 300
+    with h5py.File(path, "a") as f:  # ... unless it was not complete
+        del f["checkpoint_tmp"].attrs["complete"]
+    with pytest.raises(InputError, match="no checkpoint"):
+        read_checkpoint(path)
+
+
+def test_checkpoint_errors(tmp_path):
+    missing = str(tmp_path / "nope.h5")
+    with pytest.raises(InputError, match="nope.h5"):
+        read_checkpoint(missing)
+    with pytest.raises(InputError, match="nope.h5"):
+        RunHDF5(missing, {}, mode="a")
+    empty = str(tmp_path / "empty.h5")
+    RunHDF5(empty, {}).close()
+    with pytest.raises(InputError, match="empty.h5.*no checkpoint"):
+        read_checkpoint(empty)
+
+
+def test_resume_truncate_and_append(tmp_path):
+    path = str(tmp_path / "run.h5")
+    with RunHDF5(path, {"scene": "s"}) as h:
+        for i in range(5):
+            h.write_metrics(0.05 * i, _metrics(i))
+            h.write_snapshot(0.05 * i, {"x": np.full((4, 3), i, np.float64)})
+            if i == 2:
+                h.write_checkpoint(0.1, 20, {"x": np.zeros(3)}, {})
+    t, step, _, _, frames = read_checkpoint(path)
+    assert (t, step, frames) == (0.1, 20, 3)  # checkpoint written after the snapshot at 0.1
+    with RunHDF5(path, {"resumed": 1}, mode="a") as h:
+        assert h.frames == 5 and h.rows == 5
+        h.truncate_to(t)
+        assert h.frames == 3 and h.rows == 3
+        h.write_geometry(np.zeros((3, 3)), np.zeros((1, 3), int), np.zeros((2, 3)))  # absent: written
+        h.write_metrics(0.15, _metrics(7))
+        assert h.write_snapshot(0.15, {"x": np.full((4, 3), 7.0)}) == 3
+    with h5py.File(path, "r") as f:
+        assert f.attrs["scene"] == "s" and f.attrs["resumed"] == 1
+        assert f["metrics/time"][()].tolist() == [0.0, 0.05, 0.1, 0.15]
+        assert f["metrics/flow/peak_speed"][()].tolist() == [0.07, 1.07, 2.07, 7.07]
+        assert f["metrics/beads/bead1/centroid"][3].tolist() == [7, 14, 21]
+        assert sorted(f["snapshots"]) == ["000000", "000001", "000002", "000003"]
+        assert f["snapshots/000003"].attrs["time"] == 0.15 and f["snapshots/000003/x"][0, 0] == 7.0
+
+
+def _frame(i, nb=6):
+    c = np.array([0.01 * i, 0.0, 0.002 * i])
+    pts = c + np.linspace(0, 1e-3, nb * 3).reshape(nb, 3)
+    return {"points": pts, "damage": np.full(nb, 0.1 * i), "plastic_strain": np.full(nb, 0.01 * i),
+            "fragment": np.arange(nb) % 2, "centroid": c}
+
+
+def _add(u, i, t, wall):
+    u.add_frame(t, wall_points=wall + i, beads={"bead1": _frame(i), "bead2": _frame(i + 10)},
+                fluid_points=np.full((8, 3), float(i)), point_width=5e-4)
+
+
+def test_usd_frames_and_append(tmp_path):
+    from pxr import Usd, UsdGeom
+
+    path = str(tmp_path / "run.usdc")
+    faces = np.array([[0, 1, 2], [0, 2, 3]])
+    wall = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]], float) * 0.01
+    u = RunUSD(path, time_codes_per_second=100, wall_faces=faces, bead_names=["bead1", "bead2"])
+    for i in range(3):
+        _add(u, i, 0.05 * i, wall)
+    u.close()
+
+    st = Usd.Stage.Open(path)
+    assert st.GetDefaultPrim().GetPath() == "/Run" and st.GetTimeCodesPerSecond() == 100
+    assert (st.GetStartTimeCode(), st.GetEndTimeCode()) == (0.0, 10.0)
+    mesh = UsdGeom.Mesh(st.GetPrimAtPath("/Run/Stomach"))
+    assert mesh.GetPointsAttr().GetTimeSamples() == [0.0, 5.0, 10.0]
+    assert list(mesh.GetFaceVertexIndicesAttr().Get()) == [0, 1, 2, 0, 2, 3]
+    assert mesh.GetFaceVertexCountsAttr().GetNumTimeSamples() == 0
+    assert np.allclose(np.array(mesh.GetPointsAttr().Get(5.0)), wall + 1)
+    for name, off in (("bead1", 0), ("bead2", 10)):
+        p = UsdGeom.Points(st.GetPrimAtPath(f"/Run/Beads/{name}"))
+        assert p.GetPointsAttr().GetTimeSamples() == [0.0, 5.0, 10.0]
+        assert p.GetWidthsAttr().GetNumTimeSamples() == 0 and list(p.GetWidthsAttr().Get()) == [pytest.approx(5e-4)]
+        assert p.GetWidthsInterpolation() == UsdGeom.Tokens.constant
+        pv = UsdGeom.PrimvarsAPI(p.GetPrim())
+        for v in ("damage", "plasticStrain", "fragment"):
+            assert pv.GetPrimvar(v).GetTimeSamples() == [0.0, 5.0, 10.0]
+            assert pv.GetPrimvar(v).GetInterpolation() == UsdGeom.Tokens.vertex
+        assert np.allclose(np.array(pv.GetPrimvar("damage").Get(10.0)), 0.1 * (2 + off))
+        assert list(pv.GetPrimvar("fragment").Get(10.0)) == [0, 1, 0, 1, 0, 1]
+        c = UsdGeom.BasisCurves(st.GetPrimAtPath(f"/Run/Paths/{name}"))
+        assert c.GetTypeAttr().Get() == UsdGeom.Tokens.linear
+        path_pts = np.array(c.GetPointsAttr().Get(10.0))
+        assert path_pts.shape == (3, 3) and np.allclose(path_pts, [_frame(i + off)["centroid"] for i in range(3)])
+        assert list(c.GetCurveVertexCountsAttr().Get(10.0)) == [3]
+    fluid = UsdGeom.Points(st.GetPrimAtPath("/Run/Fluid"))
+    assert fluid.GetPointsAttr().GetTimeSamples() == [0.0, 5.0, 10.0]
+    del st
+
+    u = RunUSD.reopen(path)
+    u.truncate_after(0.05)
+    assert u.frames == 2 and u.stage.GetEndTimeCode() == 5.0
+    _add(u, 7, 0.1, wall)
+    u.close()
+    st = Usd.Stage.Open(path)
+    mesh = UsdGeom.Mesh(st.GetPrimAtPath("/Run/Stomach"))
+    assert mesh.GetPointsAttr().GetTimeSamples() == [0.0, 5.0, 10.0] and st.GetEndTimeCode() == 10.0
+    assert np.allclose(np.array(mesh.GetPointsAttr().Get(10.0)), wall + 7)
+    b1 = UsdGeom.Points(st.GetPrimAtPath("/Run/Beads/bead1"))
+    assert b1.GetPointsAttr().GetTimeSamples() == [0.0, 5.0, 10.0]
+    assert np.allclose(np.array(b1.GetPointsAttr().Get(10.0)), _frame(7)["points"], atol=1e-7)
+    c = UsdGeom.BasisCurves(st.GetPrimAtPath("/Run/Paths/bead1"))
+    assert np.allclose(np.array(c.GetPointsAttr().Get(10.0)), [_frame(i)["centroid"] for i in (0, 1, 7)])

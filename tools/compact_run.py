@@ -1,0 +1,50 @@
+"""Copy a run's HDF5 file without the bulk: every group but the snapshots and the checkpoint as they are, and in
+each snapshot the solid particles and only the fluid particles within a slab around the bend plane through the
+pylorus (what `warpgut plot` draws). For bringing runs back from a remote GPU.
+
+    python tools/compact_run.py runs/ep/ep_ys100.h5 small/ep_ys100.h5 [--slab 2]  (slab half-width in dx)
+"""
+
+import argparse
+import os
+
+import h5py
+import numpy as np
+
+
+def compact(src: str, dst: str, slab: float = 2.0) -> None:
+    os.makedirs(os.path.dirname(os.path.abspath(dst)), exist_ok=True)
+    with h5py.File(src, "r") as a, h5py.File(dst, "w") as b:
+        for k, v in a.attrs.items():
+            b.attrs[k] = v
+        for name in a:
+            if name not in ("snapshots", "checkpoint"):
+                a.copy(name, b)
+        dx = float(a.attrs["dx"])
+        y0 = float(a["geometry"].attrs["pylorus_point"][1]) if "geometry" in a else 0.0
+        out = b.create_group("snapshots")
+        for key, g in a["snapshots"].items():
+            nf = int(g.attrs["n_fluid"])
+            x = g["x"][()]
+            keep = np.concatenate([np.abs(x[:nf, 1] - y0) < slab * dx, np.ones(len(x) - nf, bool)])
+            h = out.create_group(key)
+            for k, v in g.attrs.items():
+                h.attrs[k] = v
+            h.attrs["n_fluid"] = int(keep[:nf].sum())
+            for k in g:
+                d = g[k][()]
+                h.create_dataset(k, data=d[keep] if len(d) == len(x) else d, compression="gzip")
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("src")
+    ap.add_argument("dst")
+    ap.add_argument("--slab", type=float, default=2.0, help="fluid kept within this many dx of the pylorus's y")
+    args = ap.parse_args(argv)
+    compact(args.src, args.dst, args.slab)
+    print(f"{args.dst}: {os.path.getsize(args.dst) / 1e6:.1f} MB (from {os.path.getsize(args.src) / 1e6:.1f} MB)")
+
+
+if __name__ == "__main__":
+    main()

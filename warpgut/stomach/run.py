@@ -1,0 +1,251 @@
+"""`warpgut run`: a meal scene in the moving antrum, with time-sampled USD for playback and HDF5 for numbers
+(metrics over time, particle snapshots, a checkpoint that --resume continues from)."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import time as _time
+
+import numpy as np
+
+from warpgut.errors import InputError, InstabilityError
+
+CPU_PRESET = {"dx": 2.5e-3, "end_time": 0.05, "output_interval": 0.01}
+"""The default scene on a CPU: coarse (beads 5 particles across) and short, to show the pipeline in ~2 minutes."""
+
+LEAK_TOLERANCE = 0.5
+"""A fluid particle farther than this many dx outside the moving wall surface has gone through it."""
+
+
+def _flow_metrics(model, info, x, v, dx, prev):
+    """Peak speed, sphincter and terminal-antrum jet speeds, duodenal volume and transpyloric flux [SI]."""
+    nf = model.fluid_count
+    xf, vf = x[:nf], v[:nf]
+    speed = np.linalg.norm(vf, axis=1)
+    rel = xf - info.pylorus_point
+    along = rel @ info.pylorus_tangent
+    radial = np.linalg.norm(rel - along[:, None] * info.pylorus_tangent, axis=1)
+    vt = vf @ info.pylorus_tangent
+    vol = dx**3  # fluid particle volume at rho0
+    duo = float(np.count_nonzero(along > 0.0)) * vol
+    throat = (np.abs(along) < 1.5 * dx) & (radial < 0.5 * info.motility.table.sphincter_open_diameter)
+    terminal = (along < 0.0) & (along > -0.030) & (radial < 0.02)
+    out = {
+        "flow/peak_speed": float(speed.max()) if nf else 0.0,
+        "flow/duodenal_volume": duo,
+        "flow/sphincter_speed": float(vt[throat].mean()) if np.any(throat) else 0.0,
+        "flow/peak_retrograde_speed": float(max(0.0, -vt[terminal].min())) if np.any(terminal) else 0.0,
+        "flow/peak_forward_speed": float(max(0.0, vt[terminal].max())) if np.any(terminal) else 0.0,
+        "flow/sphincter_diameter": float(info.motility.sphincter_diameter(prev["t"])),
+    }
+    out["flow/transpyloric_flux"] = (duo - prev["duo"]) / (prev["t"] - prev["t_prev"]) if prev["t"] > prev["t_prev"] else 0.0
+    return out
+
+
+class _LeakMeter:
+    """Fluid particles outside the moving wall (wp.Mesh of the wall at the output time, signed distance)."""
+
+    def __init__(self, model, info):
+        import warp as wp
+
+        self.wp = wp
+        self.info = info
+        self.dev = model.device
+        self.nf = model.fluid_count
+        faces = np.asarray(info.geometry.mesh.faces, np.int32).ravel()
+        self.mesh = wp.Mesh(points=wp.array(np.asarray(info.geometry.mesh.vertices, np.float32), dtype=wp.vec3, device=self.dev),
+                            indices=wp.array(faces, dtype=wp.int32, device=self.dev))
+        self.d = wp.zeros(self.nf, dtype=float, device=self.dev)
+
+    def __call__(self, t, particle_x, dx):
+        from warpgut.kernels import geometry as gk
+
+        wp = self.wp
+        self.mesh.points.assign(np.asarray(self.info.motility.node_positions(t), np.float32))
+        self.mesh.refit()
+        if self.nf == 0:
+            return 0, 0.0
+        wp.launch(gk.mesh_signed_distance, dim=self.nf, inputs=[self.mesh.id, particle_x[: self.nf], 0.05],
+                  outputs=[self.d], device=self.dev)
+        d = self.d.numpy()
+        return int(np.count_nonzero(d > LEAK_TOLERANCE * dx)), float(d.max())
+
+
+def _state_arrays(state) -> dict:
+    return {k: v for k, v in state.numpy().items() if k != "time"}
+
+
+def run_meal(scene=None, *, out: str = "out", device=None, dx: float | None = None, end_time: float | None = None,
+             output_interval: float | None = None, resume: bool = False, fluid_stride: int = 4,
+             snapshot_every: int = 1, surface: bool = True, settle: bool = True, progress: bool = True,
+             log=print) -> dict:
+    """Run a meal scene (a path to a USD stage, a MealScene, or None: the elastic-plastic baseline ep_ys100 on the
+    best device, with CPU_PRESET on a CPU) and write <out>/<name>.usd and <out>/<name>.h5; returns a summary.
+
+    Every output interval: the HDF5 metrics row (per bead: centroid, elongation, fragments, volume, surface area,
+    average damage, peak plastic strain; flow: peak speed, sphincter and jet speeds, duodenal volume,
+    transpyloric flux, fluid mass, leaks through the wall), a particle snapshot every ``snapshot_every`` outputs,
+    a USD frame (wall, beads with damage / plastic strain / fragment primvars, centroid paths, every
+    ``fluid_stride``-th fluid particle; 0 = no fluid), and the checkpoint. resume=True continues from the
+    checkpoint in <out>/<name>.h5 (same scene and dx), truncating what was written after it; the neighbour lists
+    are rebuilt at every checkpoint so that a resumed run repeats an uninterrupted one. settle: damp the start
+    before t = 0 (meal.settle_meal; False starts from the lattice as built).
+    """
+    import warp as wp
+
+    import warpgut as wg
+    from warpgut import analysis
+    from warpgut.output import RunHDF5, RunUSD, read_checkpoint
+    from warpgut.stomach.author import paper_scene
+    from warpgut.stomach.meal import build_meal, settle_meal
+    from warpgut.stomach.scene import MealScene, read_scene, with_overrides
+
+    dev = wp.get_device(device) if device else wp.get_preferred_device()
+    if scene is None:
+        scene = paper_scene("ep_ys100")
+        if dev.is_cpu:
+            scene = with_overrides(scene, **CPU_PRESET)
+    elif not isinstance(scene, MealScene):
+        scene = read_scene(scene)
+    scene = with_overrides(scene, dx=dx, end_time=end_time, output_interval=output_interval)
+    dx, interval = float(scene.dx), float(scene.output_interval)
+    if int(snapshot_every) < 1 or int(fluid_stride) < 0:
+        raise InputError("snapshot_every must be >= 1 and fluid_stride >= 0")
+    os.makedirs(out, exist_ok=True)
+    h5_path, usd_path = os.path.join(out, f"{scene.name}.h5"), os.path.join(out, f"{scene.name}.usd")
+    ckpt = None
+    if resume:
+        ckpt = read_checkpoint(h5_path)
+    t_build = _time.perf_counter()
+    model, info = build_meal(scene, dx=dx, device=dev)
+    sim = wg.Simulation(model)
+    nf, ns = model.fluid_count, model.solid_count
+    body_solid = model.particle_body_np[nf:]
+    names = info.bead_names
+    d0 = {b: d for b, d in zip(info.bead_bodies, info.bead_diameters)}
+    solid_volume = model.particle_mass.numpy()[nf:] / model.particle_rho0[nf:]
+    fluid_mass = float(model.particle_mass.numpy()[:nf].sum())
+    leak = _LeakMeter(model, info)
+    attrs = {"scene_name": scene.name, "version": wg.__version__, "dx": dx, "device": str(dev),
+             "output_interval": interval, "end_time": float(scene.end_time), "particles": model.particle_count,
+             "fluid_particles": nf, "solid_particles": ns, "wall_particles": model.wall_count,
+             "scene": json.dumps({"name": scene.name, "fill_level": scene.fill_level, "beads": [
+                 {"name": b.name, "center": list(b.center), "diameter": b.diameter, "material": b.material}
+                 for b in scene.beads], "motility": scene.motility_table().to_dict()})}
+    if ckpt is not None:
+        t0, step0, arrays, extra, _ = ckpt
+        if extra.get("particles") != model.particle_count or abs(extra.get("dx", 0.0) - dx) > 1e-12 * dx:
+            raise InputError(f"{h5_path}: its checkpoint is of another scene or dx ({extra}); resume needs the same")
+        sim.restore(arrays, t0, step0, extra["dt"])
+        frame = int(extra["frame"])
+        prev = extra["prev"]
+        h5 = RunHDF5(h5_path, attrs, mode="a")
+        h5.truncate_to(t0)
+        usd = RunUSD.reopen(usd_path)
+        usd.truncate_after(t0)
+        log(f"warpgut: resuming {scene.name} at t = {t0:.4g} s (step {step0})")
+    else:
+        frame = 0
+        prev = {"t": 0.0, "t_prev": 0.0, "duo": 0.0}
+        if settle:
+            t_settle = _time.perf_counter()
+            ts = settle_meal(sim, dx, scene.gravity)
+            log(f"warpgut: settled the start over {ts:.3g} s ({_time.perf_counter() - t_settle:.1f} s wall)")
+        h5 = RunHDF5(h5_path, attrs)
+        h5.write_geometry(info.geometry.mesh.vertices, info.geometry.mesh.faces, info.geometry.centreline.points,
+                          model.wall_rest_x.numpy())
+        h5.file["geometry"].attrs["pylorus_point"] = info.pylorus_point
+        h5.file["geometry"].attrs["pylorus_tangent"] = info.pylorus_tangent
+        mats = [{**vars(scene.materials[b.material]), "name": b.material} for b in scene.beads]
+        h5.write_bead_info(names, info.bead_diameters, mats)
+        usd = RunUSD(usd_path, time_codes_per_second=1.0 / interval, wall_faces=info.geometry.mesh.faces,
+                     bead_names=names, fluid=fluid_stride > 0)
+    log(f"warpgut {wg.__version__}: {scene.name} on {dev}: {nf} fluid + {ns} solid + {model.wall_count} wall particles, "
+        f"dx = {dx * 1e3:.2f} mm, dt = {sim.dt:.3g} s, to t = {scene.end_time} s (built in "
+        f"{_time.perf_counter() - t_build:.1f} s)")
+
+    def output():
+        nonlocal frame
+        t = sim.time
+        st = sim.state
+        x, v = st.particle_x.numpy(), st.particle_v.numpy()
+        prev["t_prev"], prev["t"] = prev["t"], t
+        metrics = _flow_metrics(model, info, x, v, dx, prev)
+        prev["duo"] = metrics["flow/duodenal_volume"]
+        leaks, worst = leak(t, st.particle_x, dx)
+        metrics.update({"flow/fluid_mass": fluid_mass, "flow/leaked_particles": leaks, "flow/max_outside_m": worst})
+        beads_usd = {}
+        snap = {"x": x, "v": v, "rho": st.particle_rho.numpy()}
+        if ns:
+            xs = x[nf:]
+            dmg, eps = st.solid_damage.numpy(), st.solid_plastic_strain.numpy()
+            frags = analysis.fragments(xs, body_solid, dx, damage=dmg, volume=solid_volume)
+            bm = analysis.bead_metrics(xs, body_solid, dx, damage=dmg, plastic_strain=eps, initial_diameter=d0,
+                                       volume=solid_volume, surface=surface, device=str(dev))
+            for name, b in zip(names, info.bead_bodies):
+                e = bm[b]
+                key = f"beads/{name}/"
+                metrics.update({key + "centroid": np.asarray(e["centroid"]), key + "elongation": e["elongation"],
+                                key + "fragments": e["fragment_count"], key + "volume": e["volume"],
+                                key + "surface_area": e["surface_area"] if surface else math.nan,
+                                key + "average_damage": e["average_damage"],
+                                key + "peak_plastic_strain": e["peak_plastic_strain"],
+                                key + "debris_particles": e["debris_particles"]})
+                sel = body_solid == b
+                beads_usd[name] = {"points": xs[sel], "damage": dmg[sel], "plastic_strain": eps[sel],
+                                   "fragment": frags.labels[sel].astype(np.int32), "centroid": np.asarray(e["centroid"])}
+            snap.update({"body": body_solid.astype(np.int32), "damage": dmg, "plastic_strain": eps,
+                         "fragment": frags.labels.astype(np.int32)})
+        h5.write_metrics(t, metrics)
+        if frame % int(snapshot_every) == 0:
+            k = h5.write_snapshot(t, snap)
+            h5.file["snapshots"][f"{k:06d}"].attrs["n_fluid"] = nf
+        usd.add_frame(t, wall_points=info.motility.node_positions(t), beads=beads_usd,
+                      fluid_points=x[:nf:fluid_stride] if fluid_stride else None, point_width=dx)
+        frame += 1
+        # checkpoint: fresh neighbour lists here, in this run and in any run resumed from here
+        sim.solver.update_neighbors(sim.state, force=True)
+        h5.write_checkpoint(t, sim.steps, _state_arrays(sim.state),
+                            {"dt": sim.dt, "frame": frame, "prev": prev, "particles": model.particle_count, "dx": dx})
+        if leaks:
+            raise InstabilityError(f"{leaks} fluid particles went through the wall by t = {t:.4g} s (farthest "
+                                   f"{worst * 1e3:.2f} mm outside); outputs kept in {out}", t, sim.steps)
+        return metrics
+
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=float(scene.end_time), initial=sim.time, unit="s", bar_format=
+                   "{l_bar}{bar}| {n:.3f}/{total:.3g} s [{elapsed}<{remaining}, {postfix}]")
+    wall0, steps0, last = _time.perf_counter(), sim.steps, {}
+    try:
+        if ckpt is None:
+            last = output()
+        while sim.time < scene.end_time - 1e-9:
+            t_next = min(frame * interval, float(scene.end_time))
+            while sim.time < t_next - 1e-9:
+                sim.step()
+                if bar is not None and sim.steps % 50 == 0:
+                    rate = (sim.steps - steps0) * model.particle_count / max(_time.perf_counter() - wall0, 1e-9)
+                    bar.n = min(sim.time, bar.total)
+                    bar.set_postfix_str(f"dt {sim.dt:.2g} s, {rate:.3g} particle-steps/s")
+            last = output()
+    finally:
+        if bar is not None:
+            bar.n = min(sim.time, bar.total)
+            bar.close()
+        h5.close()
+        usd.close()
+    wall = _time.perf_counter() - wall0
+    steps = sim.steps - steps0
+    summary = {"scene": scene.name, "device": str(dev), "dx": dx, "end_time": sim.time, "steps": steps,
+               "wall_s": wall, "particles": model.particle_count, "fluid": nf, "solid": ns, "walls": model.wall_count,
+               "particle_steps_per_s": steps * model.particle_count / wall if wall > 0 else 0.0,
+               "outputs": {"usd": usd_path, "hdf5": h5_path},
+               "last": {k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in last.items()}}
+    log(f"done: {steps} steps in {wall:.1f} s ({summary['particle_steps_per_s']:.3g} particle-steps/s); "
+        f"outputs {usd_path}, {h5_path}")
+    return summary

@@ -1,0 +1,477 @@
+"""Meal scenes as USD stages (paper §2.3-2.5): the antral wall with its motility, the digesta, the beads and
+their materials, gravity and the run settings; read, checked and written here (pxr and trimesh are imported
+inside the functions).
+
+Stage layout (SI units, Z up, metersPerUnit 1):
+
+- ``/World``: run settings ``warpgut:dx`` [m], ``warpgut:endTime`` [s], ``warpgut:outputInterval`` [s],
+  ``warpgut:contactStiffness`` [N/m], ``warpgut:schema`` (1).
+- ``/World/PhysicsScene``: ``UsdPhysics.Scene`` (gravity direction and magnitude).
+- ``/World/Stomach``: ``UsdGeom.Mesh`` of the closed antral wall at rest; ``warpgut:centreline`` (points from
+  the proximal cut through the pylorus into the duodenum), ``warpgut:pylorusArcLength`` [m],
+  ``warpgut:motility`` (JSON of MotilityTable.to_dict), ``warpgut:procedural`` (JSON of the make_antrum
+  arguments, when the mesh is the procedural one: the builder then rebuilds it exactly). Time-sampled points
+  are refused for now (the motility model drives the wall).
+- ``/World/Digesta``: ``warpgut:fillLevel`` [m] (height of the free surface), ``warpgut:density``
+  [kg/m^3], ``warpgut:viscosity`` [Pa s].
+- ``/World/Materials/<name>``: ``UsdShade.Material`` with ``UsdPhysics.MaterialAPI`` (density, static and
+  dynamic friction, restitution) and ``warpgut:`` attributes for the solid law (SOLID_ATTRS).
+- ``/World/Beads/<name>``: ``UsdGeom.Sphere`` (radius, translate), bound to its material with the
+  "physics" purpose.
+
+Any ``warpgut:`` attribute a prim does not know is an error naming it, as is a bead outside the wall, above
+the fill level, or overlapping another (check_scene), before any compute.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from warpgut.errors import InputError
+from warpgut.materials import ContactParams, FluidMaterial, SolidMaterial
+
+SCHEMA = 1
+
+SOLID_ATTRS = {
+    "warpgut:kind": ("kind", str),
+    "warpgut:bulkModulus": ("bulk_modulus", float),
+    "warpgut:poissonRatio": ("poisson_ratio", float),
+    "warpgut:yieldStress": ("yield_stress", float),
+    "warpgut:hardening": ("hardening", float),
+    "warpgut:thresholdStrain": ("threshold_strain", float),
+    "warpgut:weibullModulus": ("weibull_modulus", float),
+    "warpgut:flawDensity": ("flaw_density", float),
+    "warpgut:crackSpeed": ("crack_speed", float),
+    "warpgut:tensileCorrection": ("tensile_correction", float),
+    "warpgut:gradientCorrection": ("gradient_correction", bool),
+}
+"""``warpgut:`` attribute of a bead material -> (SolidMaterial field, type)."""
+
+WORLD_ATTRS = {"warpgut:dx", "warpgut:endTime", "warpgut:outputInterval", "warpgut:contactStiffness",
+               "warpgut:schema"}
+STOMACH_ATTRS = {"warpgut:centreline", "warpgut:pylorusArcLength", "warpgut:motility", "warpgut:procedural"}
+DIGESTA_ATTRS = {"warpgut:fillLevel", "warpgut:density", "warpgut:viscosity"}
+BEAD_ATTRS: set = set()
+
+
+@dataclass(frozen=True)
+class BeadSpec:
+    """One bead: a sphere of a named material."""
+
+    name: str
+    center: tuple
+    """Centre [m]."""
+    diameter: float
+    """Diameter [m]."""
+    material: str
+    """Key into MealScene.materials."""
+
+
+@dataclass
+class MealScene:
+    """A meal configuration: everything a run needs, as read from (or written to) a USD stage."""
+
+    name: str
+    procedural: dict | None = field(default_factory=dict)
+    """make_antrum keyword arguments (procedural geometry), or None for a user mesh (mesh_points etc.)."""
+    mesh_points: np.ndarray | None = None
+    """Rest vertices of a user's wall mesh [m] (procedural None)."""
+    mesh_faces: np.ndarray | None = None
+    centreline: np.ndarray | None = None
+    """Centreline points of a user's mesh [m], proximal first."""
+    pylorus_s: float | None = None
+    """Arc length of the sphincter along a user's centreline [m] (None: its last point)."""
+    motility: dict = field(default_factory=dict)
+    """MotilityTable.to_dict() (empty: the default pattern)."""
+    fluid: FluidMaterial = field(default_factory=lambda: FluidMaterial(1000.0, 0.2, name="digesta"))
+    fill_level: float = 0.0
+    """Height z of the digesta's free surface [m] (the procedural antrum's proximal cut is z = 0)."""
+    materials: dict = field(default_factory=dict)
+    """name -> SolidMaterial."""
+    friction: float = 0.25
+    restitution: float = 0.6
+    contact_stiffness: float = 10.0
+    beads: list = field(default_factory=list)
+    """BeadSpec list."""
+    gravity: tuple = (0.0, 0.0, -9.81)
+    dx: float = 1.0e-3
+    """Particle spacing of the run [m] (a run may override it)."""
+    end_time: float = 12.0
+    """Simulated time [s]."""
+    output_interval: float = 0.05
+    """Time between outputs [s]."""
+    _geometry: object = field(default=None, init=False, repr=False, compare=False)
+
+    # derived ---------------------------------------------------------------------------------------------
+    def geometry(self):
+        """The AntrumGeometry (built once)."""
+        if self._geometry is None:
+            from warpgut.stomach.geometry import from_mesh, make_antrum
+
+            if self.procedural is not None:
+                self._geometry = make_antrum(**self.procedural)
+            else:
+                import trimesh
+
+                mesh = trimesh.Trimesh(self.mesh_points, self.mesh_faces, process=False)
+                self._geometry = from_mesh(mesh, self.centreline, pylorus_s=self.pylorus_s)
+        return self._geometry
+
+    def motility_table(self):
+        from warpgut.stomach.motility import MotilityTable
+
+        return MotilityTable.from_dict(self.motility) if self.motility else MotilityTable()
+
+    @property
+    def contact(self) -> ContactParams:
+        return ContactParams(stiffness=self.contact_stiffness, restitution=self.restitution, friction=self.friction)
+
+
+# ----------------------------------------------------------------------------------------------------------
+# checks
+
+
+def _finite_positive(value, what):
+    v = float(value)
+    if not (math.isfinite(v) and v > 0.0):
+        raise InputError(f"{what} must be a positive finite number, got {value!r}")
+    return v
+
+
+def check_scene(scene: MealScene, *, dx: float | None = None) -> dict:
+    """Refuse a scene that cannot run, before any compute (InputError naming the problem): settings, materials,
+    bead placement (inside the wall at t = 0 with a clearance of one particle spacing, below the fill level,
+    not overlapping). Returns facts about it (fill volume [m^3], per-bead clearance [m])."""
+    import warp as wp
+
+    from warpgut.kernels import geometry as gk
+    from warpgut.stomach.motility import AntralMotility
+
+    dx = _finite_positive(dx if dx is not None else scene.dx, f"scene {scene.name!r}: dx [m]")
+    _finite_positive(scene.end_time, f"scene {scene.name!r}: end time [s]")
+    _finite_positive(scene.output_interval, f"scene {scene.name!r}: output interval [s]")
+    scene.contact  # validates friction, restitution, stiffness
+    if not math.isfinite(float(scene.fill_level)):
+        raise InputError(f"scene {scene.name!r}: fill level must be finite, got {scene.fill_level!r}")
+    geom = scene.geometry()
+    names = set()
+    for b in scene.beads:
+        if b.name in names:
+            raise InputError(f"scene {scene.name!r}: two beads are named {b.name!r}")
+        names.add(b.name)
+        if b.material not in scene.materials:
+            raise InputError(f"bead {b.name!r}: material {b.material!r} is not defined (known: {sorted(scene.materials)})")
+        _finite_positive(b.diameter, f"bead {b.name!r}: diameter [m]")
+        if b.diameter < 3.0 * dx:
+            raise InputError(f"bead {b.name!r}: diameter {b.diameter * 1e3:.2f} mm is under 3 particle spacings "
+                             f"(dx {dx * 1e3:.2f} mm)")
+    # wall at t = 0 (the default wave train is already under way)
+    mot = AntralMotility(geom, scene.motility_table())
+    verts = np.asarray(mot.node_positions(0.0), dtype=np.float32)
+    dev = wp.get_device("cpu")
+    mesh = wp.Mesh(points=wp.array(verts, dtype=wp.vec3, device=dev),
+                   indices=wp.array(np.asarray(geom.mesh.faces, np.int32).ravel(), dtype=wp.int32, device=dev))
+    centres = np.array([b.center for b in scene.beads], dtype=np.float32).reshape(-1, 3)
+    clearance = {}
+    if len(centres):
+        d = wp.zeros(len(centres), dtype=float, device=dev)
+        wp.launch(gk.mesh_signed_distance, dim=len(centres), inputs=[mesh.id, wp.array(centres, dtype=wp.vec3, device=dev),
+                                                                     1.0], outputs=[d], device=dev)
+        d = d.numpy()
+        for b, di in zip(scene.beads, d):
+            r = 0.5 * b.diameter
+            if di >= 0.0:
+                raise InputError(f"bead {b.name!r} at {np.round(np.array(b.center) * 1e3, 2).tolist()} mm lies outside "
+                                 f"the stomach wall (its centre is {di * 1e3:.2f} mm outside)")
+            if -di < r + dx:
+                raise InputError(f"bead {b.name!r}: its surface comes within {(-di - r) * 1e3:.2f} mm of the wall at t = 0 "
+                                 f"(needs one particle spacing, {dx * 1e3:.2f} mm, of liquid between)")
+            if b.center[2] + r > scene.fill_level - 0.5 * dx:
+                raise InputError(f"bead {b.name!r}: its top (z = {(b.center[2] + r) * 1e3:.2f} mm) is above the fill level "
+                                 f"(z = {scene.fill_level * 1e3:.2f} mm)")
+            clearance[b.name] = float(-di - r)
+        for i, a in enumerate(scene.beads):
+            for b in scene.beads[i + 1:]:
+                gap = float(np.linalg.norm(np.subtract(a.center, b.center))) - 0.5 * (a.diameter + b.diameter)
+                if gap < dx:
+                    raise InputError(f"beads {a.name!r} and {b.name!r} overlap or touch (gap {gap * 1e3:.2f} mm; "
+                                     f"needs one particle spacing, {dx * 1e3:.2f} mm)")
+    return {"clearance_m": clearance}
+
+
+# ----------------------------------------------------------------------------------------------------------
+# USD
+
+
+def _attr(prim, name, default=None):
+    a = prim.GetAttribute(name)
+    if not a or not a.HasAuthoredValue():
+        return default
+    return a.Get()
+
+
+def _f32(v):
+    """A UsdPhysics float attribute (32-bit) as the decimal it was written from (7 significant digits)."""
+    return None if v is None else float(f"{float(v):.7g}")
+
+
+def _check_attrs(prim, known: set):
+    for a in prim.GetAttributes():
+        n = a.GetName()
+        if n.startswith("warpgut:") and n not in known:
+            raise InputError(f"{prim.GetPath()}: unknown attribute {n!r} (known: {sorted(known)})")
+
+
+def read_scene(path) -> MealScene:
+    """Read a meal scene from a USD stage (see the module docstring); InputError for a missing file, a missing
+    prim, an unknown warpgut attribute or a bad value."""
+    from pxr import Usd, UsdGeom, UsdPhysics, UsdShade
+
+    path = os.fspath(path)
+    if not os.path.exists(path):
+        raise InputError(f"scene file not found: {path}")
+    stage = Usd.Stage.Open(path)
+    if stage is None:
+        raise InputError(f"scene {path}: not a USD stage")
+    name = os.path.splitext(os.path.basename(path))[0]
+    world = stage.GetPrimAtPath("/World")
+    if not world:
+        raise InputError(f"scene {path}: no /World prim")
+    _check_attrs(world, WORLD_ATTRS)
+    kw = {"name": name}
+    for attr, key in (("warpgut:dx", "dx"), ("warpgut:endTime", "end_time"), ("warpgut:outputInterval", "output_interval"),
+                      ("warpgut:contactStiffness", "contact_stiffness")):
+        v = _attr(world, attr)
+        if v is not None:
+            kw[key] = float(v)
+    # gravity
+    for prim in stage.Traverse():
+        if prim.IsA(UsdPhysics.Scene):
+            ps = UsdPhysics.Scene(prim)
+            g_dir = np.array(ps.GetGravityDirectionAttr().Get() or (0, 0, -1), dtype=np.float64)
+            g_mag = ps.GetGravityMagnitudeAttr().Get()
+            g_mag = 9.81 if g_mag is None or not math.isfinite(g_mag) or g_mag < 0 else float(g_mag)
+            if np.linalg.norm(g_dir) == 0.0:
+                g_dir = np.array([0.0, 0.0, -1.0])
+            kw["gravity"] = tuple((g_mag * g_dir / np.linalg.norm(g_dir)).tolist())
+            break
+    # stomach
+    st = stage.GetPrimAtPath("/World/Stomach")
+    if not st or not st.IsA(UsdGeom.Mesh):
+        raise InputError(f"scene {path}: no stomach mesh (a UsdGeom.Mesh at /World/Stomach)")
+    _check_attrs(st, STOMACH_ATTRS)
+    refs = st.GetMetadata("references")
+    for ref in (list(refs.prependedItems) + list(refs.appendedItems) + list(refs.explicitItems)) if refs else []:
+        asset = ref.assetPath
+        if asset and not os.path.exists(os.path.join(os.path.dirname(os.path.abspath(path)), asset)):
+            raise InputError(f"scene {path}: /World/Stomach references a missing file {asset!r}")
+    mesh = UsdGeom.Mesh(st)
+    if mesh.GetPointsAttr().GetNumTimeSamples() > 0:
+        raise InputError(f"scene {path}: /World/Stomach has time-sampled points; warpgut drives the wall with its "
+                         "motility model only (remove the samples, or give the motility table)")
+    pts = np.array(mesh.GetPointsAttr().Get(), dtype=np.float64)
+    counts = np.array(mesh.GetFaceVertexCountsAttr().Get())
+    idx = np.array(mesh.GetFaceVertexIndicesAttr().Get(), dtype=np.int64)
+    if len(pts) == 0 or len(counts) == 0 or np.any(counts != 3):
+        raise InputError(f"scene {path}: the stomach mesh must be a non-empty triangle mesh")
+    faces = idx.reshape(-1, 3)
+    proc = _attr(st, "warpgut:procedural")
+    mot = _attr(st, "warpgut:motility")
+    try:
+        kw["motility"] = json.loads(mot) if mot else {}
+        procedural = json.loads(proc) if proc else None
+    except json.JSONDecodeError as exc:
+        raise InputError(f"scene {path}: /World/Stomach JSON attribute is not valid JSON: {exc}") from exc
+    centre = _attr(st, "warpgut:centreline")
+    if procedural is not None:
+        from warpgut.stomach.geometry import make_antrum
+
+        try:
+            geom = make_antrum(**procedural)
+        except TypeError as exc:
+            raise InputError(f"scene {path}: warpgut:procedural: {exc}") from exc
+        same = geom.mesh.vertices.shape == pts.shape and np.allclose(geom.mesh.vertices, pts, atol=1e-6)
+        if not same:
+            procedural = None  # the user moved the vertices: rig the authored mesh
+    if procedural is None:
+        if centre is None:
+            raise InputError(f"scene {path}: a user mesh needs warpgut:centreline on /World/Stomach")
+        kw.update(procedural=None, mesh_points=pts, mesh_faces=faces, centreline=np.array(centre, dtype=np.float64),
+                  pylorus_s=_attr(st, "warpgut:pylorusArcLength"))
+    else:
+        kw["procedural"] = procedural
+    # digesta
+    dg = stage.GetPrimAtPath("/World/Digesta")
+    if not dg:
+        raise InputError(f"scene {path}: no /World/Digesta prim")
+    _check_attrs(dg, DIGESTA_ATTRS)
+    kw["fluid"] = FluidMaterial(float(_attr(dg, "warpgut:density", 1000.0)), float(_attr(dg, "warpgut:viscosity", 0.2)),
+                                name="digesta")
+    kw["fill_level"] = float(_attr(dg, "warpgut:fillLevel", 0.0))
+    # materials
+    materials, frictions, restitutions = {}, set(), set()
+    mats = stage.GetPrimAtPath("/World/Materials")
+    for prim in (mats.GetChildren() if mats else []):
+        _check_attrs(prim, set(SOLID_ATTRS))
+        fields = {"name": prim.GetName()}
+        for attr, (fname, kind) in SOLID_ATTRS.items():
+            v = _attr(prim, attr)
+            if v is not None:
+                fields[fname] = kind(v)
+        if prim.HasAPI(UsdPhysics.MaterialAPI):
+            pm = UsdPhysics.MaterialAPI(prim)
+            dens = _f32(pm.GetDensityAttr().Get())
+            if dens:
+                fields["density"] = dens
+            mu = _f32(pm.GetDynamicFrictionAttr().Get())
+            e = _f32(pm.GetRestitutionAttr().Get())
+            if mu is not None:
+                frictions.add(mu)
+            if e is not None:
+                restitutions.add(e)
+        try:
+            materials[prim.GetName()] = SolidMaterial(**fields)
+        except TypeError as exc:
+            raise InputError(f"{prim.GetPath()}: {exc}") from exc
+    if len(frictions) > 1 or len(restitutions) > 1:
+        raise InputError(f"scene {path}: bead materials disagree on friction {sorted(frictions)} or restitution "
+                         f"{sorted(restitutions)}; warpgut uses one contact law per scene")
+    if frictions:
+        kw["friction"] = frictions.pop()
+    if restitutions:
+        kw["restitution"] = restitutions.pop()
+    kw["materials"] = materials
+    # beads
+    beads = []
+    bp = stage.GetPrimAtPath("/World/Beads")
+    for prim in (bp.GetChildren() if bp else []):
+        if not prim.IsA(UsdGeom.Sphere):
+            raise InputError(f"{prim.GetPath()}: beads must be UsdGeom.Sphere prims, got {prim.GetTypeName()!r}")
+        _check_attrs(prim, BEAD_ATTRS)
+        sph = UsdGeom.Sphere(prim)
+        xf = UsdGeom.Xformable(prim).ComputeLocalToWorldTransform(Usd.TimeCode.Default())
+        centre_ = xf.ExtractTranslation()
+        scale = (xf.GetRow3(0).GetLength() + xf.GetRow3(1).GetLength() + xf.GetRow3(2).GetLength()) / 3.0
+        rel = UsdShade.MaterialBindingAPI(prim).GetDirectBinding(materialPurpose="physics").GetMaterialPath()
+        if not rel:
+            raise InputError(f"{prim.GetPath()}: no physics material bound (UsdShade.MaterialBindingAPI, purpose physics)")
+        beads.append(BeadSpec(prim.GetName(), tuple(float(c) for c in centre_), 2.0 * float(sph.GetRadiusAttr().Get()) * scale,
+                              rel.name))
+    kw["beads"] = beads
+    return MealScene(**kw)
+
+
+def _write_stomach(stage, prim_path, scene):
+    from pxr import Gf, Sdf, UsdGeom, Vt
+
+    geom = scene.geometry()
+    mesh = UsdGeom.Mesh.Define(stage, prim_path)
+    mesh.CreatePointsAttr(Vt.Vec3fArray.FromNumpy(np.asarray(geom.mesh.vertices, np.float32)))
+    mesh.CreateFaceVertexCountsAttr(Vt.IntArray.FromNumpy(np.full(len(geom.mesh.faces), 3, np.int32)))
+    mesh.CreateFaceVertexIndicesAttr(Vt.IntArray.FromNumpy(np.asarray(geom.mesh.faces, np.int32).ravel()))
+    mesh.CreateSubdivisionSchemeAttr(UsdGeom.Tokens.none)
+    mesh.CreateDisplayColorAttr([Gf.Vec3f(0.85, 0.55, 0.55)])
+    mesh.CreateDisplayOpacityAttr([0.3])
+    sp = mesh.GetPrim()
+    sp.CreateAttribute("warpgut:centreline", Sdf.ValueTypeNames.Point3fArray).Set(
+        Vt.Vec3fArray.FromNumpy(np.asarray(geom.centreline.points, np.float32)))
+    sp.CreateAttribute("warpgut:pylorusArcLength", Sdf.ValueTypeNames.Double).Set(float(geom.centreline.pylorus_s))
+    if scene.procedural is not None:
+        sp.CreateAttribute("warpgut:procedural", Sdf.ValueTypeNames.String).Set(json.dumps(scene.procedural))
+    return sp
+
+
+def write_scene(scene: MealScene, path, *, stomach_file=None) -> str:
+    """Write a meal scene as a USD stage (see the module docstring); returns the path.
+
+    stomach_file: write the wall mesh into this USD file instead (once; an existing one is reused when it holds the
+    same mesh) and reference it from /World/Stomach, so that scenes sharing one antrum share one file; the path is
+    stored relative to the scene."""
+    from pxr import Gf, Sdf, Usd, UsdGeom, UsdPhysics, UsdShade
+
+    path = os.fspath(path)
+    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+    if os.path.exists(path):
+        os.remove(path)
+    stage = Usd.Stage.CreateNew(path)
+    UsdGeom.SetStageUpAxis(stage, UsdGeom.Tokens.z)
+    UsdGeom.SetStageMetersPerUnit(stage, 1.0)
+    world = UsdGeom.Xform.Define(stage, "/World").GetPrim()
+    stage.SetDefaultPrim(world)
+    world.SetDocumentation(f"warpgut meal scene {scene.name!r}")
+    for attr, val, typ in (("warpgut:dx", scene.dx, Sdf.ValueTypeNames.Double),
+                           ("warpgut:endTime", scene.end_time, Sdf.ValueTypeNames.Double),
+                           ("warpgut:outputInterval", scene.output_interval, Sdf.ValueTypeNames.Double),
+                           ("warpgut:contactStiffness", scene.contact_stiffness, Sdf.ValueTypeNames.Double),
+                           ("warpgut:schema", SCHEMA, Sdf.ValueTypeNames.Int)):
+        world.CreateAttribute(attr, typ).Set(val)
+    g = np.asarray(scene.gravity, dtype=np.float64)
+    ps = UsdPhysics.Scene.Define(stage, "/World/PhysicsScene")
+    gm = float(np.linalg.norm(g))
+    ps.CreateGravityDirectionAttr(Gf.Vec3f(*(g / gm if gm > 0 else np.array([0.0, 0.0, -1.0])).tolist()))
+    ps.CreateGravityMagnitudeAttr(gm)
+    # stomach (the motility is the scene's; the mesh may live in a shared file)
+    if stomach_file is None:
+        sp = _write_stomach(stage, "/World/Stomach", scene)
+    else:
+        stomach_file = os.path.abspath(os.fspath(stomach_file))
+        shared = Usd.Stage.Open(stomach_file) if os.path.exists(stomach_file) else None
+        if shared is None or not np.allclose(np.array(UsdGeom.Mesh(shared.GetPrimAtPath("/Stomach")).GetPointsAttr().Get()),
+                                             scene.geometry().mesh.vertices, atol=1e-6):
+            shared = Usd.Stage.CreateNew(stomach_file) if shared is None else shared
+            UsdGeom.SetStageUpAxis(shared, UsdGeom.Tokens.z)
+            UsdGeom.SetStageMetersPerUnit(shared, 1.0)
+            shared.SetDefaultPrim(_write_stomach(shared, "/Stomach", scene))
+            shared.GetRootLayer().Save()
+        sp = UsdGeom.Mesh.Define(stage, "/World/Stomach").GetPrim()
+        rel = os.path.relpath(stomach_file, os.path.dirname(os.path.abspath(path)))
+        sp.GetReferences().AddReference(rel if rel.startswith(".") else "./" + rel, "/Stomach")
+    sp.CreateAttribute("warpgut:motility", Sdf.ValueTypeNames.String).Set(json.dumps(scene.motility_table().to_dict()))
+    # digesta
+    dg = UsdGeom.Scope.Define(stage, "/World/Digesta").GetPrim()
+    for attr, val in (("warpgut:fillLevel", scene.fill_level), ("warpgut:density", scene.fluid.density),
+                      ("warpgut:viscosity", scene.fluid.viscosity)):
+        dg.CreateAttribute(attr, Sdf.ValueTypeNames.Double).Set(float(val))
+    # materials
+    UsdGeom.Scope.Define(stage, "/World/Materials")
+    mat_prims = {}
+    for key, mt in scene.materials.items():
+        m = UsdShade.Material.Define(stage, f"/World/Materials/{key}")
+        pm = UsdPhysics.MaterialAPI.Apply(m.GetPrim())
+        pm.CreateDensityAttr(float(mt.density))
+        pm.CreateDynamicFrictionAttr(float(scene.friction))
+        pm.CreateStaticFrictionAttr(float(scene.friction))
+        pm.CreateRestitutionAttr(float(scene.restitution))
+        for attr, (fname, kind) in SOLID_ATTRS.items():
+            v = getattr(mt, fname)
+            if v is None:
+                continue
+            typ = {str: Sdf.ValueTypeNames.Token, float: Sdf.ValueTypeNames.Double, bool: Sdf.ValueTypeNames.Bool}[kind]
+            m.GetPrim().CreateAttribute(attr, typ).Set(kind(v))
+        mat_prims[key] = m
+    # beads
+    UsdGeom.Scope.Define(stage, "/World/Beads")
+    colours = [(0.5, 0.2, 0.7), (0.2, 0.6, 0.3), (0.9, 0.5, 0.1), (0.1, 0.2, 0.6), (0.8, 0.2, 0.3), (0.9, 0.8, 0.1)]
+    for k, b in enumerate(scene.beads):
+        s = UsdGeom.Sphere.Define(stage, f"/World/Beads/{b.name}")
+        s.CreateRadiusAttr(0.5 * float(b.diameter))
+        s.AddTranslateOp().Set(Gf.Vec3d(*[float(c) for c in b.center]))
+        s.CreateDisplayColorAttr([Gf.Vec3f(*colours[k % len(colours)])])
+        if b.material not in mat_prims:
+            raise InputError(f"bead {b.name!r}: material {b.material!r} is not defined (known: {sorted(mat_prims)})")
+        UsdShade.MaterialBindingAPI.Apply(s.GetPrim()).Bind(mat_prims[b.material], UsdShade.Tokens.weakerThanDescendants,
+                                                            "physics")
+    stage.GetRootLayer().Save()
+    return path
+
+
+def with_overrides(scene: MealScene, **kw) -> MealScene:
+    """A copy of the scene with some fields replaced (dx, end_time, output_interval ...)."""
+    out = replace(scene, **{k: v for k, v in kw.items() if v is not None})
+    out._geometry = scene._geometry
+    return out
