@@ -13,6 +13,9 @@ MOTION_OSCILLATE = wp.constant(2)
 MOTION_RING = wp.constant(3)
 """Ring-rigged group (warpgut.walls.RingMotion): prescribed_wall_motion leaves it at rest, and
 ring_rigged_wall_motion then moves it."""
+MOTION_SAMPLED = wp.constant(4)
+"""Mesh driven by time-sampled vertex positions (warpgut.walls.SampledMeshMotion): left at rest by
+prescribed_wall_motion, moved by sampled_mesh_wall_motion."""
 
 
 @wp.kernel
@@ -61,27 +64,20 @@ def ring_rigged_wall_motion(
     rig_lower: wp.array(dtype=wp.int32),
     rig_weight: wp.array(dtype=float),
     rig_radial: wp.array(dtype=wp.vec3),
-    rig_dweight: wp.array(dtype=float),
-    rig_tangent: wp.array(dtype=wp.vec3),
-    rest_n: wp.array(dtype=wp.vec3),
     ring_c: wp.array(dtype=float),
     ring_c_rate: wp.array(dtype=float),
     # outputs
     x_out: wp.array(dtype=wp.vec3),
     v_out: wp.array(dtype=wp.vec3),
-    n_out: wp.array(dtype=wp.vec3),
 ):
-    """Wall particles rigged to the antral rings (paper §2.2.2; warpgut.stomach.NodeRig), one thread per rigged
-    particle (pass the rigged group's range of the wall arrays, e.g. views wall_x[start:start + count]).
+    """Points rigged to the antral rings (paper §2.2.2; warpgut.stomach.NodeRig): wall particles or mesh vertices,
+    one thread per point (pass the rigged range, e.g. views wall_x[start:start + count]).
 
-    rest_x: rest positions [m] of the rigged particles; rig_lower: lower of the two nearest rings in the extended
-    numbering (0 and R + 1 are fixed virtual rings); rig_weight: weight w of ring lower + 1 [-]; rig_radial: offset
-    of the (surface) point from the centreline, perpendicular to it [m]; ring_c: extended ring contraction
-    fractions [-], shape [R + 2]; ring_c_rate: their time derivatives [1/s].
+    rest_x: rest positions [m]; rig_lower: lower of the two nearest rings in the extended numbering (0 and R + 1
+    are fixed virtual rings); rig_weight: weight w of ring lower + 1 [-]; rig_radial: offset of the (surface)
+    point from the centreline, perpendicular to it [m]; ring_c: extended ring contraction fractions [-], shape
+    [R + 2]; ring_c_rate: their time derivatives [1/s].
     x = rest - c radial [m] and v = -dc/dt radial [m/s], with c = (1 - w) ring_c[lower] + w ring_c[lower + 1].
-    The normal [-] turns with the deformation: n = F^-T n_rest / |F^-T n_rest|, F = dx/dX = I - c (I - t t) -
-    dc/ds radial t (rig_dweight: dw/ds [1/m]; rig_tangent: the centreline tangent t; centreline curvature
-    neglected), so that a wall flank steepened by a contraction pushes the fluid along its true normal.
     """
     i = wp.tid()
     k = rig_lower[i]
@@ -91,9 +87,82 @@ def ring_rigged_wall_motion(
     r = rig_radial[i]
     x_out[i] = rest_x[i] - c * r
     v_out[i] = -rate * r
-    t = rig_tangent[i]
-    c_s = (ring_c[k + 1] - ring_c[k]) * rig_dweight[i]
-    tt = wp.outer(t, t)
-    F = wp.identity(n=3, dtype=float) - c * (wp.identity(n=3, dtype=float) - tt) - c_s * wp.outer(r, t)
-    n = wp.transpose(wp.inverse(F)) * rest_n[i]
-    n_out[i] = wp.normalize(n)
+
+
+@wp.func
+def triangle_turned_normal(q0: wp.vec3, q1: wp.vec3, q2: wp.vec3, p0: wp.vec3, p1: wp.vec3, p2: wp.vec3,
+                           n_rest: wp.vec3) -> wp.vec3:
+    """A normal n_rest of a point on the rest triangle (p0, p1, p2) [m] turned with the triangle's move to (q0, q1,
+    q2): F^-T n_rest normalised, F the linear map of the rest frame (two edges and the normal scaled to sqrt of
+    twice the area) onto the current one: exact for rotations and uniform scalings. A collapsed triangle (a closed
+    sphincter) keeps n_rest."""
+    e1 = q1 - q0
+    e2 = q2 - q0
+    r1 = p1 - p0
+    r2 = p2 - p0
+    c = wp.cross(e1, e2)
+    c0 = wp.cross(r1, r2)
+    n = n_rest
+    if wp.length(c) > 1.0e-4 * wp.length(c0):
+        E = wp.matrix_from_cols(e1, e2, c / wp.sqrt(wp.length(c)))
+        E0 = wp.matrix_from_cols(r1, r2, c0 / wp.sqrt(wp.length(c0)))
+        F = E * wp.inverse(E0)
+        n = wp.normalize(wp.transpose(wp.inverse(F)) * n_rest)
+    return n
+
+
+@wp.kernel
+def embedded_wall_normals(
+    face: wp.array(dtype=wp.vec3i),
+    rest_n: wp.array(dtype=wp.vec3),
+    rest_p: wp.array(dtype=wp.vec3),
+    p: wp.array(dtype=wp.vec3),
+    # outputs
+    n_out: wp.array(dtype=wp.vec3),
+):
+    """Normals [-] of wall particles embedded in a moving mesh: each particle's rest normal turned with the mesh
+    triangle that holds its surface point (face: vertex ids; rest_p, p: rest and current vertices [m])."""
+    i = wp.tid()
+    f = face[i]
+    n_out[i] = triangle_turned_normal(p[f[0]], p[f[1]], p[f[2]], rest_p[f[0]], rest_p[f[1]], rest_p[f[2]], rest_n[i])
+
+
+@wp.kernel
+def sampled_mesh_wall_motion(
+    face: wp.array(dtype=wp.vec3i),
+    bary: wp.array(dtype=wp.vec3),
+    rest_x: wp.array(dtype=wp.vec3),
+    rest_n: wp.array(dtype=wp.vec3),
+    rest_p: wp.array(dtype=wp.vec3),
+    p0: wp.array(dtype=wp.vec3),
+    p1: wp.array(dtype=wp.vec3),
+    alpha: float,
+    inv_dt: float,
+    # outputs
+    x_out: wp.array(dtype=wp.vec3),
+    v_out: wp.array(dtype=wp.vec3),
+    n_out: wp.array(dtype=wp.vec3),
+):
+    """Wall particles embedded in a mesh whose vertices are given at sample times (a scene's time-sampled stomach
+    points), one thread per particle of the group (pass views of the group's range).
+
+    face: the mesh triangle (vertex indices) holding the particle's surface point, bary: its barycentric
+    coordinates [-], rest_x: the particle's rest position [m], rest_n: its rest normal into the fluid, rest_p:
+    the rest vertices [m]; p0, p1: the vertices [m] at the samples bracketing t, alpha in [0, 1] the fraction of
+    the way, inv_dt = 1 / (t1 - t0) [1/s] (0 outside the samples: the wall holds still).
+    The particle moves with its surface point on the linearly interpolated triangle (the layers behind the
+    surface with it, as the ring rig moves them), x = rest_x + sum b_i (p_i - rest_p_i), with
+    v = sum b_i (p1_i - p0_i) inv_dt [m/s], and the normal turns with the triangle (triangle_turned_normal).
+    """
+    i = wp.tid()
+    f = face[i]
+    b = bary[i]
+    q0 = (1.0 - alpha) * p0[f[0]] + alpha * p1[f[0]]
+    q1 = (1.0 - alpha) * p0[f[1]] + alpha * p1[f[1]]
+    q2 = (1.0 - alpha) * p0[f[2]] + alpha * p1[f[2]]
+    vel = inv_dt * (b[0] * (p1[f[0]] - p0[f[0]]) + b[1] * (p1[f[1]] - p0[f[1]]) + b[2] * (p1[f[2]] - p0[f[2]]))
+    n = triangle_turned_normal(q0, q1, q2, rest_p[f[0]], rest_p[f[1]], rest_p[f[2]], rest_n[i])
+    surf0 = b[0] * rest_p[f[0]] + b[1] * rest_p[f[1]] + b[2] * rest_p[f[2]]
+    x_out[i] = rest_x[i] + (b[0] * q0 + b[1] * q1 + b[2] * q2 - surf0)
+    v_out[i] = vel
+    n_out[i] = n

@@ -146,3 +146,32 @@ def test_resumed_run_repeats_the_uninterrupted_one(tiny_runs):
         assert np.array_equal(a["metrics/time"][()], b["metrics/time"][()])
         assert np.array_equal(a["metrics/beads/bead1/centroid"][()], b["metrics/beads/bead1/centroid"][()])
         assert len(a["snapshots"]) == len(b["snapshots"]) == 4
+
+
+def test_time_sampled_stomach_points_drive_the_wall(tmp_path, eb_scene):
+    """A scene whose stomach mesh carries time-sampled points (here the motility's own vertex positions every
+    2 ms) is driven by them: it round-trips through USD, and its wall particles at a sample time lie where the
+    ring-rigged wall puts them: 99 % within 5 % of dx, all within 25 % (near the closed sphincter, where the
+    coarse triangles' linear interpolation departs most from the rig's per-particle blend)."""
+    from warpgut.stomach.meal import build_meal
+
+    liquid = with_overrides(eb_scene)
+    liquid.beads, liquid.materials = [], {}
+    times = np.array([0.0, 0.002, 0.004, 0.006])
+    mot = liquid.wall_driver()
+    samples = np.array([mot.node_positions(t) for t in times])
+    sampled = with_overrides(liquid, wall_samples=(times, samples))
+    back = read_scene(write_scene(sampled, tmp_path / "sampled.usda"))
+    assert np.allclose(back.wall_samples[0], times) and np.abs(back.wall_samples[1] - samples).max() < 1e-7
+    walls = []
+    for scene in (liquid, back):
+        model, info = build_meal(scene, device="cpu")
+        solver = wg.SolverWCSPH(model)
+        st = model.state()
+        solver.update_walls(0.004, st.wall_x, st.wall_v, st.wall_normal)
+        walls.append((st.wall_x.numpy(), st.wall_normal.numpy()))
+    assert (model.wall_sampled_motion is not None) and walls[0][0].shape == walls[1][0].shape
+    err = np.linalg.norm(walls[0][0] - walls[1][0], axis=1)
+    assert np.percentile(err, 99) < 0.05 * DX and err.max() < 0.25 * DX
+    cos = np.sum(walls[0][1] * walls[1][1], axis=1)
+    assert np.percentile(cos, 1) > 0.99

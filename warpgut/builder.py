@@ -11,7 +11,8 @@ import warp as wp
 from warpgut.errors import InputError
 from warpgut.materials import ContactParams, FluidMaterial, SolidMaterial
 from warpgut.model import Model
-from warpgut.walls import RingMotion, StaticMotion, WallMotion, WallSamples, sample_mesh
+from warpgut.walls import (RingMotion, SampledMeshMotion, StaticMotion, WallMotion, WallSamples, embed_in_mesh, load_mesh,
+                           sample_mesh)
 
 SEARCH_SKIN = 0.3
 WALL_PRESSURE_MODELS = ("adami", "penalty")
@@ -316,6 +317,23 @@ class ModelBuilder:
             layers = 3 if self.wall_pressure == "adami" else 1
         samples = sample_mesh(geometry.mesh, self.dx, fluid_side="inside", layers=layers, closed=True)
         motion = RingMotion(motility, geometry.rig_samples(samples))
+        motion.embedding = embed_in_mesh(geometry.mesh, samples)  # for the normals: the triangle of each particle
+        group = self.add_wall(samples, motion)
+        self._antrum = (len(self._walls) - 1, motion)
+        return group
+
+    def add_wall_sampled_mesh(self, mesh, times, points, *, layers=None) -> int:
+        """Add a closed wall mesh (a trimesh, its rest shape) driven by vertex positions at sample times (times [s],
+        shape [K]; points [m], shape [K, V, 3]): walls.SampledMeshMotion, e.g. a scene's time-sampled stomach.
+        The mesh is sampled at dx (fluid inside, closed) and each particle embedded in its rest triangle; one
+        sampled or antral wall per model. Returns the wall group id."""
+        if self._antrum is not None:
+            raise InputError("the model already has a moving antral wall (ring-rigged or sampled): one per model")
+        motion = SampledMeshMotion(load_mesh(mesh), times, points)
+        if layers is None:
+            layers = 3 if self.wall_pressure == "adami" else 1
+        samples = sample_mesh(motion.rest_mesh, self.dx, fluid_side="inside", layers=layers, closed=True)
+        motion.embed(samples)
         group = self.add_wall(samples, motion)
         self._antrum = (len(self._walls) - 1, motion)
         return group
@@ -473,7 +491,19 @@ class ModelBuilder:
         rigged = self._antrum[1] if self._antrum is not None else None
         if any(isinstance(mo, RingMotion) and mo is not rigged for mo in self._motions):
             raise InputError("a RingMotion wall needs its rig: add it with add_wall_antrum, not add_wall")
-        if self._antrum is not None:
+        if any(isinstance(mo, SampledMeshMotion) and mo is not rigged for mo in self._motions):
+            raise InputError("a SampledMeshMotion wall needs its embedding: add it with add_wall_sampled_mesh")
+        if self._antrum is not None and isinstance(self._antrum[1], SampledMeshMotion):
+            index, motion = self._antrum
+            faces, bary, depth = motion.embedding
+            m.wall_sampled_start = int(sum(len(w) for w, _ in self._walls[:index]))
+            m.wall_sampled_count = len(depth)
+            m.wall_sampled_face = wp.array(faces, dtype=wp.vec3i, device=dev)
+            m.wall_sampled_bary = wp.array(bary, dtype=wp.vec3, device=dev)
+            m.wall_sampled_depth = wp.array(depth, dtype=float, device=dev)
+            m.wall_sampled_rest = wp.array(motion.rest_mesh.vertices, dtype=wp.vec3, device=dev)
+            m.wall_sampled_motion = motion
+        elif self._antrum is not None:
             index, motion = self._antrum
             rig = motion.rig
             m.wall_rig_start = int(sum(len(w) for w, _ in self._walls[:index]))
@@ -481,8 +511,12 @@ class ModelBuilder:
             m.wall_rig_lower = wp.array(rig.lower.astype(np.int32), dtype=wp.int32, device=dev)
             m.wall_rig_weight = wp.array(rig.weight, dtype=float, device=dev)
             m.wall_rig_radial = wp.array(rig.radial, dtype=wp.vec3, device=dev)
-            m.wall_rig_dweight = wp.array(rig.dweight, dtype=float, device=dev)
-            m.wall_rig_tangent = wp.array(rig.tangent, dtype=wp.vec3, device=dev)
+            m.wall_rig_face = wp.array(motion.embedding[0], dtype=wp.vec3i, device=dev)
+            vr = motion.motility.geometry.vertex_rig
+            m.wall_mesh_rest = wp.array(vr.rest, dtype=wp.vec3, device=dev)
+            m.wall_mesh_lower = wp.array(vr.lower.astype(np.int32), dtype=wp.int32, device=dev)
+            m.wall_mesh_weight = wp.array(vr.weight, dtype=float, device=dev)
+            m.wall_mesh_radial = wp.array(vr.radial, dtype=wp.vec3, device=dev)
             m.wall_ring_motion = motion
         m.wall_strength = self.wall_strength * c * c
         m.wall_r0 = self.dx

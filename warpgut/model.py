@@ -133,6 +133,19 @@ class Model:
         """Motion parameter rows, shape [group_count, 8]."""
         self.wall_ring_motion = None
         """warpgut.walls.RingMotion of the ring-rigged (antral) wall group, or None."""
+        self.wall_sampled_motion = None
+        """warpgut.walls.SampledMeshMotion of the wall group driven by sampled vertices, or None."""
+        self.wall_sampled_start: int = 0
+        """First wall particle of the sampled group: it holds [wall_sampled_start, + wall_sampled_count)."""
+        self.wall_sampled_count: int = 0
+        self.wall_sampled_face: wp.array | None = None
+        """Triangle (vertex ids) holding each sampled-group particle's surface point, shape [wall_sampled_count]."""
+        self.wall_sampled_bary: wp.array | None = None
+        """Barycentric coordinates of that point [-], shape [wall_sampled_count, 3]."""
+        self.wall_sampled_depth: wp.array | None = None
+        """Depth of each particle behind the surface [m], shape [wall_sampled_count]."""
+        self.wall_sampled_rest: wp.array | None = None
+        """Rest vertices of the sampled mesh [m], shape [V, 3]."""
         self.wall_rig_start: int = 0
         """First wall particle of the ring-rigged group: it holds [wall_rig_start, wall_rig_start + wall_rig_count)."""
         self.wall_rig_count: int = 0
@@ -142,10 +155,15 @@ class Model:
         virtual rings), shape [wall_rig_count]."""
         self.wall_rig_weight: wp.array | None = None
         """Weight of ring lower + 1 [-], shape [wall_rig_count]."""
-        self.wall_rig_dweight: wp.array | None = None
-        """d weight / ds of the rig's blend [1/m], shape [wall_rig_count]."""
-        self.wall_rig_tangent: wp.array | None = None
-        """Centreline tangent at each rigged particle, shape [wall_rig_count, 3]."""
+        self.wall_rig_face: wp.array | None = None
+        """Triangle (vertex ids) of the antral mesh holding each rigged particle's surface point (its normal turns
+        with it), shape [wall_rig_count]."""
+        self.wall_mesh_rest: wp.array | None = None
+        """Rest vertices of the antral mesh [m], shape [V, 3]; wall_mesh_lower, wall_mesh_weight, wall_mesh_radial:
+        their ring rig (as wall_rig_*)."""
+        self.wall_mesh_lower: wp.array | None = None
+        self.wall_mesh_weight: wp.array | None = None
+        self.wall_mesh_radial: wp.array | None = None
         self.wall_rig_radial: wp.array | None = None
         """Offset of each rigged particle's surface point from the centreline, perpendicular to it [m],
         shape [wall_rig_count, 3]."""

@@ -67,9 +67,18 @@ class SolverWCSPH:
         self._wall_v_half = wp.zeros(nw, dtype=wp.vec3, device=dev)
         self._wall_n_half = wp.clone(model.wall_normal)
         self._dt = wp.zeros(1, dtype=float, device=dev)
+        if model.wall_sampled_motion is not None:
+            # the two samples bracketing the current stage time (host -> device when the bracket changes)
+            nv = len(model.wall_sampled_motion.rest_mesh.vertices)
+            self._sm_p0 = wp.zeros(nv, dtype=wp.vec3, device=dev)
+            self._sm_p1 = wp.zeros(nv, dtype=wp.vec3, device=dev)
+            self._sm_k = -1
         if model.wall_ring_motion is not None:
             # ring contractions and their rates at the current stage time (host -> device each update)
             rings = model.wall_ring_motion.ring_count
+            nv = len(model.wall_mesh_rest)
+            self._mesh_x = wp.zeros(nv, dtype=wp.vec3, device=dev)
+            self._mesh_v = wp.zeros(nv, dtype=wp.vec3, device=dev)
             self._ring_c = wp.zeros(rings, dtype=float, device=dev)
             self._ring_c_rate = wp.zeros(rings, dtype=float, device=dev)
 
@@ -161,6 +170,24 @@ class SolverWCSPH:
             outputs=[wall_x, wall_v],
             device=m.device,
         )
+        if m.wall_sampled_motion is not None and m.wall_sampled_count:
+            if wall_n is None:
+                raise ValueError("update_walls: a sampled wall needs the normals array to turn")
+            mo = m.wall_sampled_motion
+            k, alpha, inv_dt = mo.bracket(float(t))
+            if k != self._sm_k:
+                self._sm_p0.assign(mo.points[k])
+                self._sm_p1.assign(mo.points[k + 1])
+                self._sm_k = k
+            a, b = m.wall_sampled_start, m.wall_sampled_start + m.wall_sampled_count
+            wp.launch(
+                walls.sampled_mesh_wall_motion,
+                dim=m.wall_sampled_count,
+                inputs=[m.wall_sampled_face, m.wall_sampled_bary, m.wall_rest_x[a:b], m.wall_normal[a:b],
+                        m.wall_sampled_rest, self._sm_p0, self._sm_p1, alpha, inv_dt],
+                outputs=[wall_x[a:b], wall_v[a:b], wall_n[a:b]],
+                device=m.device,
+            )
         if m.wall_ring_motion is not None and m.wall_rig_count:
             # antral wall (paper §2.2.2): ring contractions and rates on the host, nodes and normals on the device
             if wall_n is None:
@@ -172,9 +199,25 @@ class SolverWCSPH:
             wp.launch(
                 walls.ring_rigged_wall_motion,
                 dim=m.wall_rig_count,
-                inputs=[m.wall_rest_x[a:b], m.wall_rig_lower, m.wall_rig_weight, m.wall_rig_radial, m.wall_rig_dweight,
-                        m.wall_rig_tangent, m.wall_normal[a:b], self._ring_c, self._ring_c_rate],
-                outputs=[wall_x[a:b], wall_v[a:b], wall_n[a:b]],
+                inputs=[m.wall_rest_x[a:b], m.wall_rig_lower, m.wall_rig_weight, m.wall_rig_radial, self._ring_c,
+                        self._ring_c_rate],
+                outputs=[wall_x[a:b], wall_v[a:b]],
+                device=m.device,
+            )
+            # the antral mesh's vertices, whose triangles turn the particles' normals
+            wp.launch(
+                walls.ring_rigged_wall_motion,
+                dim=len(m.wall_mesh_rest),
+                inputs=[m.wall_mesh_rest, m.wall_mesh_lower, m.wall_mesh_weight, m.wall_mesh_radial, self._ring_c,
+                        self._ring_c_rate],
+                outputs=[self._mesh_x, self._mesh_v],
+                device=m.device,
+            )
+            wp.launch(
+                walls.embedded_wall_normals,
+                dim=m.wall_rig_count,
+                inputs=[m.wall_rig_face, m.wall_normal[a:b], m.wall_mesh_rest, self._mesh_x],
+                outputs=[wall_n[a:b]],
                 device=m.device,
             )
 
@@ -354,7 +397,8 @@ class SolverWCSPH:
             wp.copy(self._yield_half, state_in.solid_yield_stress)
             wp.copy(self._eps_half, state_in.solid_plastic_strain)
             self._solid_update(S_in, self._S_half, 0.5 * dt, self._yield_half, self._eps_half)
-        if m.wall_ring_motion is not None:  # other walls keep the model's normals
+        turning = m.wall_ring_motion is not None or m.wall_sampled_motion is not None
+        if turning:  # other walls keep the model's normals
             wp.copy(self._wall_n_half, state_in.wall_normal)
         self.update_walls(t + 0.5 * dt, self._wall_x_half, self._wall_v_half, self._wall_n_half)
 
@@ -388,7 +432,7 @@ class SolverWCSPH:
                 device=m.device,
             )
         wp.copy(state_out.particle_pressure, state_in.particle_pressure)
-        if m.wall_ring_motion is not None:
+        if turning:
             wp.copy(state_out.wall_normal, state_in.wall_normal)
         self.update_walls(t + dt, state_out.wall_x, state_out.wall_v, state_out.wall_normal)
         state_out.time = t + dt

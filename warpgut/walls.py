@@ -129,6 +129,83 @@ class RingMotion(WallMotion):
         return self._max_speed
 
 
+class SampledMeshMotion(WallMotion):
+    """A wall mesh driven by vertex positions given at sample times (a scene's time-sampled stomach points):
+    between samples the vertices move linearly; before the first and after the last they hold still.
+
+    times [s], shape [K >= 2], increasing; points [m], shape [K, V, 3], the vertices of ``rest_mesh`` (a trimesh,
+    the rest shape, whose wall particles the builder embeds in its triangles). The device's
+    prescribed_wall_motion leaves the group at rest (kind MOTION_SAMPLED); the solver launches
+    kernels/walls.py sampled_mesh_wall_motion with the bracketing samples.
+    """
+
+    kind = 4
+
+    def __init__(self, rest_mesh, times, points):
+        t = np.asarray(times, dtype=np.float64).reshape(-1)
+        p = np.asarray(points, dtype=np.float64)
+        nv = len(rest_mesh.vertices)
+        if len(t) < 2 or not np.all(np.isfinite(t)) or np.any(np.diff(t) <= 0.0):
+            raise InputError(f"sampled wall: need >= 2 increasing finite sample times, got {t.tolist()[:6]}")
+        if p.shape != (len(t), nv, 3) or not np.all(np.isfinite(p)):
+            raise InputError(f"sampled wall: points must have shape [{len(t)}, {nv}, 3] and be finite, got {p.shape}")
+        self.rest_mesh = rest_mesh
+        self.times, self.points = t, p
+        self.embedding = None
+        """(face vertex ids [n, 3], barycentric [n, 3], depth [n]) of the wall particles, set by the builder."""
+
+    def bracket(self, t: float):
+        """(k, alpha, inv_dt): samples k and k + 1 bracket t [s], alpha of the way [-], 1 / (t_k+1 - t_k) [1/s]
+        (0 before the first or after the last sample, where the wall holds still)."""
+        ts = self.times
+        if t <= ts[0]:
+            return 0, 0.0, 0.0
+        if t >= ts[-1]:
+            return len(ts) - 2, 1.0, 0.0
+        k = int(np.searchsorted(ts, t, side="right") - 1)
+        return k, float((t - ts[k]) / (ts[k + 1] - ts[k])), float(1.0 / (ts[k + 1] - ts[k]))
+
+    def node_positions(self, t: float) -> np.ndarray:
+        """The mesh vertices at time t [s], shape [V, 3] [m]."""
+        k, a, _ = self.bracket(float(t))
+        return (1.0 - a) * self.points[k] + a * self.points[k + 1]
+
+    def embed(self, samples: WallSamples):
+        """Embed wall particles sampled from rest_mesh (embed_in_mesh); kept in self.embedding."""
+        self.embedding = embed_in_mesh(self.rest_mesh, samples)
+        return self.embedding
+
+    def max_displacement(self, end_time):
+        return float(np.max(np.linalg.norm(self.points - self.rest_mesh.vertices[None], axis=2)))
+
+    def max_speed(self):
+        v = np.diff(self.points, axis=0) / np.diff(self.times)[:, None, None]
+        return float(np.max(np.linalg.norm(v, axis=2)))
+
+
+def embed_in_mesh(mesh, samples, device=None) -> tuple:
+    """(face vertex ids [n, 3] int32, barycentric coordinates [n, 3], depths [n] [m]) of wall particles sampled
+    from a mesh: the triangle of the mesh nearest each particle's surface point (points + depths * normals), by
+    Warp's mesh query on ``device`` (default: the preferred one)."""
+    import warp as wp
+
+    from warpgut.kernels import geometry as gk
+
+    dev = wp.get_device(device) if device is not None else wp.get_preferred_device()
+    surface = samples.points + samples.depths[:, None] * samples.normals
+    v = np.asarray(mesh.vertices, np.float64)
+    wm = wp.Mesh(points=wp.array(v.astype(np.float32), dtype=wp.vec3, device=dev),
+                 indices=wp.array(np.asarray(mesh.faces, np.int32).ravel(), dtype=wp.int32, device=dev))
+    face = wp.zeros(len(surface), dtype=wp.int32, device=dev)
+    bary = wp.zeros(len(surface), dtype=wp.vec3, device=dev)
+    wp.launch(gk.mesh_closest_point, dim=len(surface), inputs=[wm.id, wp.array(surface.astype(np.float32), dtype=wp.vec3,
+              device=dev), float(np.ptp(v, 0).max())], outputs=[face, bary], device=dev)
+    tri = face.numpy()
+    if np.any(tri < 0):
+        raise InputError("wall mesh: some wall particles found no triangle to embed in")
+    return np.asarray(mesh.faces, np.int32)[tri], bary.numpy().astype(np.float64), np.asarray(samples.depths, np.float64)
+
+
 @dataclass
 class WallSamples:
     """Wall particles before they join a model."""

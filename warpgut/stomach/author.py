@@ -78,11 +78,9 @@ def fill_level_for_volume(scene: MealScene, volume: float, *, dx: float = 1.0e-3
     """Height z [m] of the free surface that holds ``volume`` [m^3] of digesta (beads included) in the wall at
     t = 0, from a lattice at spacing dx."""
     from warpgut.stomach.meal import lattice_inside
-    from warpgut.stomach.motility import AntralMotility
 
     geom = scene.geometry()
-    mot = AntralMotility(geom, scene.motility_table())
-    pts = lattice_inside(mot.node_positions(0.0), geom.mesh.faces, dx, margin=0.0)
+    pts = lattice_inside(scene.wall_driver().node_positions(0.0), geom.mesh.faces, dx, margin=0.0)
     n = int(round(volume / dx**3))
     if not 0 < n <= len(pts):
         raise InputError(f"fluid volume {volume * 1e6:.1f} mL does not fit the lumen ({len(pts) * dx**3 * 1e6:.1f} mL)")
@@ -95,13 +93,11 @@ def random_beads(scene: MealScene, count: int, diameter: float, material: str, *
     """``count`` non-overlapping beads placed uniformly at random in the digesta (below the fill level, clear of
     the wall at t = 0 by one particle spacing): rejection sampling from lattice points of the lumen."""
     from warpgut.stomach.meal import lattice_inside
-    from warpgut.stomach.motility import AntralMotility
 
     dx = float(dx or scene.dx)
     r = 0.5 * float(diameter)
     geom = scene.geometry()
-    mot = AntralMotility(geom, scene.motility_table())
-    cand = lattice_inside(mot.node_positions(0.0), geom.mesh.faces, 0.5 * dx, margin=r + 1.5 * dx,
+    cand = lattice_inside(scene.wall_driver().node_positions(0.0), geom.mesh.faces, 0.5 * dx, margin=r + 1.5 * dx,
                           below=scene.fill_level - r - dx)
     if len(cand) == 0:
         raise InputError(f"no room for a {diameter * 1e3:.1f} mm bead below the fill level")

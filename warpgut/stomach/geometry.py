@@ -186,10 +186,6 @@ class NodeRig:
     """Weight of ring lower + 1 (extended numbering) [-], shape [n]; 1 - weight goes to ring lower."""
     radial: np.ndarray
     """Offset of the rest point from the centreline, perpendicular to it [m], shape [n, 3]."""
-    dweight: np.ndarray | None = None
-    """d weight / ds along the centreline [1/m], shape [n] (the axial gradient of the blend, for the normals)."""
-    tangent: np.ndarray | None = None
-    """Unit centreline tangent at the closest point, shape [n, 3]."""
 
     def __len__(self):
         return len(self.rest)
@@ -348,14 +344,7 @@ def rig_points(centreline: Centreline, ring_s, points, *, smoothing: float = NOD
     lower = np.clip(np.floor(u_ext), 0, n_ext - 2)
     frac = np.clip(u_ext - lower, 0.0, 1.0)
     weight = gaussian_ring_weight(frac, smoothing)
-    # dw/ds of the blend (gaussian_ring_weight's logistic, rescaled), zero where the point is clamped to a ring
-    a = 1.0 / float(smoothing) ** 2
-    lo_w = 1.0 / (1.0 + math.exp(0.5 * a))
-    sig = 1.0 / (1.0 + np.exp(-a * (frac - 0.5)))
-    inside = (u_ext - lower > 0.0) & (u_ext - lower < 1.0)
-    dweight = np.where(inside, a * sig * (1.0 - sig) / (1.0 - 2.0 * lo_w) / spacing, 0.0)
-    return NodeRig(rest=pts, s=s, lower=lower.astype(np.int32), weight=weight, radial=radial, dweight=dweight,
-                   tangent=tangent)
+    return NodeRig(rest=pts, s=s, lower=lower.astype(np.int32), weight=weight, radial=radial)
 
 
 # --------------------------------------------------------------------------------------------------------------

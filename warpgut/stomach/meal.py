@@ -31,7 +31,7 @@ class MealInfo:
     geometry: object
     """AntrumGeometry."""
     motility: object
-    """AntralMotility."""
+    """What moves the wall: AntralMotility, or SampledMeshMotion for time-sampled stomach points (node_positions)."""
     bead_names: list
     bead_bodies: list
     """Body id of each bead in the Model."""
@@ -46,7 +46,7 @@ class MealInfo:
 
 
 def lattice(mesh_vertices, faces, dx: float, *, below: float | None = None, origin_z: float | None = None,
-            device="cpu"):
+            device=None):
     """The points of a cubic lattice at spacing dx [m] over a closed mesh's bounding box (at or below z = ``below``
     [m] if given; z levels at origin_z - (k + 1/2) dx) and their signed distances to the mesh [m] (negative
     inside; Warp's mesh query)."""
@@ -64,7 +64,7 @@ def lattice(mesh_vertices, faces, dx: float, *, below: float | None = None, orig
     pts = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 3)
     if below is not None:
         pts = pts[pts[:, 2] <= below + 1e-9]
-    dev = wp.get_device(device)
+    dev = wp.get_device(device) if device is not None else wp.get_preferred_device()
     mesh = wp.Mesh(points=wp.array(v.astype(np.float32), dtype=wp.vec3, device=dev),
                    indices=wp.array(np.asarray(faces, np.int32).ravel(), dtype=wp.int32, device=dev))
     d = wp.zeros(len(pts), dtype=float, device=dev)
@@ -91,21 +91,22 @@ def build_meal(scene: MealScene, *, dx: float | None = None, device=None):
     import warp as wp
 
     import warpgut as wg
-    from warpgut.stomach.motility import AntralMotility
-
     dx = float(dx if dx is not None else scene.dx)
-    check_scene(scene, dx=dx)
-    geom = scene.geometry()
-    mot = AntralMotility(geom, scene.motility_table())
     dev = wp.get_device(device) if device is not None else wp.get_preferred_device()
+    check_scene(scene, dx=dx, device=dev)
+    geom = scene.geometry()
+    mot = scene.wall_driver()
 
     rest0 = mot.node_positions(0.0)
     depth = scene.fill_level - float(np.min(rest0[:, 2]))
     b = wg.ModelBuilder(dx, gravity=scene.gravity, reference_speed=reference_speed(scene.gravity, depth))
     fluid = b.add_fluid_material(scene.fluid)
-    wall_group = b.add_wall_antrum(geom, mot)
+    if scene.wall_samples is not None:
+        wall_group = b.add_wall_sampled_mesh(geom.mesh, *scene.wall_samples)
+    else:
+        wall_group = b.add_wall_antrum(geom, mot)
     # one lattice for the liquid and the beads, so that they meet with no gap or overlap (as in the rest case)
-    pts, dist = lattice(rest0, geom.mesh.faces, dx, below=scene.fill_level, origin_z=scene.fill_level)
+    pts, dist = lattice(rest0, geom.mesh.faces, dx, below=scene.fill_level, origin_z=scene.fill_level, device=dev)
     bead_pts, free = [], np.ones(len(pts), bool)
     for bead in scene.beads:
         inside = np.linalg.norm(pts - np.asarray(bead.center), axis=1) < 0.5 * bead.diameter

@@ -30,7 +30,7 @@ def _flow_metrics(model, info, x, v, dx, prev):
     vt = vf @ info.pylorus_tangent
     vol = dx**3  # fluid particle volume at rho0
     duo = float(np.count_nonzero(along > 0.0)) * vol
-    throat = (np.abs(along) < 1.5 * dx) & (radial < 0.5 * info.motility.table.sphincter_open_diameter)
+    throat = (np.abs(along) < 1.5 * dx) & (radial < info.geometry.rings[-1].rest_radius)
     terminal = (along < 0.0) & (along > -0.030) & (radial < 0.02)
     out = {
         "flow/peak_speed": float(speed.max()) if nf else 0.0,
@@ -38,7 +38,8 @@ def _flow_metrics(model, info, x, v, dx, prev):
         "flow/sphincter_speed": float(vt[throat].mean()) if np.any(throat) else 0.0,
         "flow/peak_retrograde_speed": float(max(0.0, -vt[terminal].min())) if np.any(terminal) else 0.0,
         "flow/peak_forward_speed": float(max(0.0, vt[terminal].max())) if np.any(terminal) else 0.0,
-        "flow/sphincter_diameter": float(info.motility.sphincter_diameter(prev["t"])),
+        "flow/sphincter_diameter": (float(info.motility.sphincter_diameter(prev["t"]))
+                                    if hasattr(info.motility, "sphincter_diameter") else math.nan),
     }
     out["flow/transpyloric_flux"] = (duo - prev["duo"]) / (prev["t"] - prev["t_prev"]) if prev["t"] > prev["t_prev"] else 0.0
     return out
@@ -103,6 +104,10 @@ def run_meal(scene=None, *, out: str = "out", device=None, dx: float | None = No
     from warpgut.stomach.scene import MealScene, read_scene, with_overrides
 
     dev = wp.get_device(device) if device else wp.get_preferred_device()
+    scene_text = None
+    if scene is not None and not isinstance(scene, MealScene) and os.fspath(scene).endswith(".usda"):
+        with open(os.fspath(scene)) as f:
+            scene_text = f.read()  # the scene as authored, kept in the HDF5 attributes
     if scene is None:
         scene = paper_scene("ep_ys100")
         if dev.is_cpu:
@@ -130,7 +135,7 @@ def run_meal(scene=None, *, out: str = "out", device=None, dx: float | None = No
     leak = _LeakMeter(model, info)
     attrs = {"scene_name": scene.name, "version": wg.__version__, "dx": dx, "device": str(dev),
              "output_interval": interval, "end_time": float(scene.end_time), "particles": model.particle_count,
-             "fluid_particles": nf, "solid_particles": ns, "wall_particles": model.wall_count,
+             "fluid_particles": nf, "solid_particles": ns, "wall_particles": model.wall_count, "scene_usda": scene_text,
              "scene": json.dumps({"name": scene.name, "fill_level": scene.fill_level, "beads": [
                  {"name": b.name, "center": list(b.center), "diameter": b.diameter, "material": b.material}
                  for b in scene.beads], "motility": scene.motility_table().to_dict()})}

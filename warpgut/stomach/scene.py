@@ -10,8 +10,9 @@ Stage layout (SI units, Z up, metersPerUnit 1):
 - ``/World/Stomach``: ``UsdGeom.Mesh`` of the closed antral wall at rest; ``warpgut:centreline`` (points from
   the proximal cut through the pylorus into the duodenum), ``warpgut:pylorusArcLength`` [m],
   ``warpgut:motility`` (JSON of MotilityTable.to_dict), ``warpgut:procedural`` (JSON of the make_antrum
-  arguments, when the mesh is the procedural one: the builder then rebuilds it exactly). Time-sampled points
-  are refused for now (the motility model drives the wall).
+  arguments, when the mesh is the procedural one: the builder then rebuilds it exactly). Time-sampled points,
+  where present, drive the wall instead of the motility model (walls.SampledMeshMotion; the default value,
+  or else the first sample, is the rest shape).
 - ``/World/Digesta``: ``warpgut:fillLevel`` [m] (height of the free surface), ``warpgut:density``
   [kg/m^3], ``warpgut:viscosity`` [Pa s].
 - ``/World/Materials/<name>``: ``UsdShade.Material`` with ``UsdPhysics.MaterialAPI`` (density, static and
@@ -86,6 +87,8 @@ class MealScene:
     """Centreline points of a user's mesh [m], proximal first."""
     pylorus_s: float | None = None
     """Arc length of the sphincter along a user's centreline [m] (None: its last point)."""
+    wall_samples: tuple | None = None
+    """(times [s] shape [K], vertex positions [m] shape [K, V, 3]) that drive the wall instead of the motility."""
     motility: dict = field(default_factory=dict)
     """MotilityTable.to_dict() (empty: the default pattern)."""
     fluid: FluidMaterial = field(default_factory=lambda: FluidMaterial(1000.0, 0.2, name="digesta"))
@@ -122,6 +125,16 @@ class MealScene:
                 self._geometry = from_mesh(mesh, self.centreline, pylorus_s=self.pylorus_s)
         return self._geometry
 
+    def wall_driver(self):
+        """What moves the wall: a SampledMeshMotion of the time-sampled points, or the AntralMotility of the table
+        (both give node_positions(t) of the mesh vertices)."""
+        from warpgut.stomach.motility import AntralMotility
+        from warpgut.walls import SampledMeshMotion
+
+        if self.wall_samples is not None:
+            return SampledMeshMotion(self.geometry().mesh, *self.wall_samples)
+        return AntralMotility(self.geometry(), self.motility_table())
+
     def motility_table(self):
         from warpgut.stomach.motility import MotilityTable
 
@@ -143,14 +156,13 @@ def _finite_positive(value, what):
     return v
 
 
-def check_scene(scene: MealScene, *, dx: float | None = None) -> dict:
+def check_scene(scene: MealScene, *, dx: float | None = None, device=None) -> dict:
     """Refuse a scene that cannot run, before any compute (InputError naming the problem): settings, materials,
     bead placement (inside the wall at t = 0 with a clearance of one particle spacing, below the fill level,
     not overlapping). Returns facts about it (fill volume [m^3], per-bead clearance [m])."""
     import warp as wp
 
     from warpgut.kernels import geometry as gk
-    from warpgut.stomach.motility import AntralMotility
 
     dx = _finite_positive(dx if dx is not None else scene.dx, f"scene {scene.name!r}: dx [m]")
     _finite_positive(scene.end_time, f"scene {scene.name!r}: end time [s]")
@@ -171,9 +183,8 @@ def check_scene(scene: MealScene, *, dx: float | None = None) -> dict:
             raise InputError(f"bead {b.name!r}: diameter {b.diameter * 1e3:.2f} mm is under 3 particle spacings "
                              f"(dx {dx * 1e3:.2f} mm)")
     # wall at t = 0 (the default wave train is already under way)
-    mot = AntralMotility(geom, scene.motility_table())
-    verts = np.asarray(mot.node_positions(0.0), dtype=np.float32)
-    dev = wp.get_device("cpu")
+    verts = np.asarray(scene.wall_driver().node_positions(0.0), dtype=np.float32)
+    dev = wp.get_device(device) if device is not None else wp.get_preferred_device()
     mesh = wp.Mesh(points=wp.array(verts, dtype=wp.vec3, device=dev),
                    indices=wp.array(np.asarray(geom.mesh.faces, np.int32).ravel(), dtype=wp.int32, device=dev))
     centres = np.array([b.center for b in scene.beads], dtype=np.float32).reshape(-1, 3)
@@ -271,10 +282,18 @@ def read_scene(path) -> MealScene:
         if asset and not os.path.exists(os.path.join(os.path.dirname(os.path.abspath(path)), asset)):
             raise InputError(f"scene {path}: /World/Stomach references a missing file {asset!r}")
     mesh = UsdGeom.Mesh(st)
-    if mesh.GetPointsAttr().GetNumTimeSamples() > 0:
-        raise InputError(f"scene {path}: /World/Stomach has time-sampled points; warpgut drives the wall with its "
-                         "motility model only (remove the samples, or give the motility table)")
-    pts = np.array(mesh.GetPointsAttr().Get(), dtype=np.float64)
+    pa = mesh.GetPointsAttr()
+    codes = pa.GetTimeSamples()
+    pts = pa.Get(Usd.TimeCode.Default())
+    if codes:
+        tps = stage.GetTimeCodesPerSecond()
+        samples = np.array([np.array(pa.Get(c), dtype=np.float64) for c in codes])
+        if pts is None:
+            pts = samples[0]
+        if samples.shape[1:] != np.asarray(pts).shape:
+            raise InputError(f"scene {path}: the stomach's time-sampled points change the vertex count")
+        kw["wall_samples"] = (np.array(codes, dtype=np.float64) / tps, samples)
+    pts = np.array(pts if pts is not None else [], dtype=np.float64)
     counts = np.array(mesh.GetFaceVertexCountsAttr().Get())
     idx = np.array(mesh.GetFaceVertexIndicesAttr().Get(), dtype=np.int64)
     if len(pts) == 0 or len(counts) == 0 or np.any(counts != 3):
@@ -392,7 +411,7 @@ def write_scene(scene: MealScene, path, *, stomach_file=None) -> str:
     stomach_file: write the wall mesh into this USD file instead (once; an existing one is reused when it holds the
     same mesh) and reference it from /World/Stomach, so that scenes sharing one antrum share one file; the path is
     stored relative to the scene."""
-    from pxr import Gf, Sdf, Usd, UsdGeom, UsdPhysics, UsdShade
+    from pxr import Gf, Sdf, Usd, UsdGeom, UsdPhysics, UsdShade, Vt
 
     path = os.fspath(path)
     os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
@@ -432,6 +451,16 @@ def write_scene(scene: MealScene, path, *, stomach_file=None) -> str:
         rel = os.path.relpath(stomach_file, os.path.dirname(os.path.abspath(path)))
         sp.GetReferences().AddReference(rel if rel.startswith(".") else "./" + rel, "/Stomach")
     sp.CreateAttribute("warpgut:motility", Sdf.ValueTypeNames.String).Set(json.dumps(scene.motility_table().to_dict()))
+    if scene.wall_samples is not None:
+        times, samples = scene.wall_samples
+        tps = 1000.0  # time codes per second: samples may be ms apart
+        stage.SetTimeCodesPerSecond(tps)
+        stage.SetStartTimeCode(float(times[0]) * tps)
+        stage.SetEndTimeCode(float(times[-1]) * tps)
+        pa = UsdGeom.Mesh(sp).GetPointsAttr()
+        pa.Set(Vt.Vec3fArray.FromNumpy(np.asarray(scene.geometry().mesh.vertices, np.float32)))  # the rest shape
+        for t, p in zip(times, samples):
+            pa.Set(Vt.Vec3fArray.FromNumpy(np.asarray(p, np.float32)), float(t) * tps)
     # digesta
     dg = UsdGeom.Scope.Define(stage, "/World/Digesta").GetPrim()
     for attr, val in (("warpgut:fillLevel", scene.fill_level), ("warpgut:density", scene.fluid.density),

@@ -1,0 +1,95 @@
+"""The paper's measures from run outputs, beside the paper's figures (REFERENCE §6), as JSON and a Markdown table.
+
+    python tools/results_table.py runs/liquid_only/liquid_only.h5 runs/ep_ys100/ep_ys100.h5 runs/eb_ts0025/eb_ts0025.h5
+
+Liquid: the mean axial speed through the sphincter section around 3 s (paper 10-20 mm/s), the peak retrograde
+and forward axial speeds in the terminal 30 mm during the TAC, 9-12 s (paper ~70 and ~25 mm/s), the leaks
+through the wall and the fluid mass. Beads: bead 1's elongation at 9.5, 9.75, 10 s and its peak, its fragments,
+area change and average damage at the end; all beads' total area."""
+
+import argparse
+import json
+
+import h5py
+import numpy as np
+
+PAPER = {
+    "ep": {"elongation_9.5": 1.40, "elongation_9.75": 1.60, "elongation_10": 1.44, "fragments_bead1": 15,
+           "peak_plastic_strain": 2.1, "total_area_cm2": "39 -> 41 (first TAC)"},
+    "eb": {"elongation": 1.16, "average_damage": "0 -> 0.52 (9-10 s)", "fragments_bead1": 235},
+    "liquid": {"sphincter_speed_mm_s_3s": "10-20", "retrograde_jet_mm_s": "~70", "forward_jet_mm_s": "~25"},
+}
+
+
+def _at(t, y, when):
+    k = int(np.argmin(np.abs(t - when)))
+    return float(y[k]), float(t[k])
+
+
+def summarize(path: str) -> dict:
+    with h5py.File(path, "r") as f:
+        m = f["metrics"]
+        t = m["time"][()]
+        out = {"file": path, "scene": f.attrs.get("scene_name", ""), "dx_mm": 1e3 * float(f.attrs["dx"]),
+               "device": f.attrs.get("device", ""), "t_end_s": float(t[-1]), "outputs": len(t)}
+        flow = m["flow"]
+        win = (t >= 2.5) & (t <= 3.5)
+        if np.any(win):
+            out["sphincter_speed_mm_s_2.5_3.5s"] = 1e3 * float(np.mean(flow["sphincter_speed"][()][win]))
+            out["sphincter_speed_mm_s_max_2.5_3.5s"] = 1e3 * float(np.max(flow["sphincter_speed"][()][win]))
+        tac = (t >= 9.0) & (t <= 12.0)
+        if np.any(tac):
+            rs, fs = flow["peak_retrograde_speed"][()], flow["peak_forward_speed"][()]
+            k = int(np.argmax(np.where(tac, rs, -1)))
+            out["retrograde_jet_mm_s"] = 1e3 * float(rs[k])
+            out["retrograde_jet_at_s"] = float(t[k])
+            k = int(np.argmax(np.where(tac, fs, -1)))
+            out["forward_jet_mm_s"] = 1e3 * float(fs[k])
+            out["forward_jet_at_s"] = float(t[k])
+        out["peak_speed_mm_s_max"] = 1e3 * float(np.max(flow["peak_speed"][()]))
+        out["leaked_particles_max"] = int(np.max(flow["leaked_particles"][()]))
+        fm = flow["fluid_mass"][()]
+        out["fluid_mass_kg"] = [float(fm[0]), float(fm[-1])]
+        if "beads" in m:
+            beads = m["beads"]
+            area0 = sum(float(beads[b]["surface_area"][0]) for b in beads)
+            area1 = sum(float(beads[b]["surface_area"][-1]) for b in beads)
+            out["total_area_cm2"] = [1e4 * area0, 1e4 * area1]
+            b1 = beads["bead1"]
+            el = b1["elongation"][()]
+            for when in (4.0, 9.5, 9.75, 10.0, 11.0):
+                if t[-1] >= when - 0.05:
+                    out[f"bead1_elongation_{when}"] = _at(t, el, when)[0]
+            k = int(np.argmax(el))
+            out["bead1_elongation_peak"] = [float(el[k]), float(t[k])]
+            out["bead1_fragments_end"] = int(b1["fragments"][-1])
+            out["bead1_fragments_max"] = int(np.max(b1["fragments"][()]))
+            a = b1["surface_area"][()]
+            out["bead1_area_change_pct"] = 100.0 * (float(a[-1]) / float(a[0]) - 1.0)
+            out["bead1_average_damage_end"] = float(b1["average_damage"][-1])
+            out["bead1_peak_plastic_strain_end"] = float(b1["peak_plastic_strain"][-1])
+            c = b1["centroid"][()]
+            out["bead1_path_mm"] = {"start": (1e3 * c[0]).round(2).tolist(), "end": (1e3 * c[-1]).round(2).tolist()}
+            out["fragments_end"] = {b: int(beads[b]["fragments"][-1]) for b in beads}
+    return out
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("files", nargs="+")
+    ap.add_argument("--json", default="", help="also write the summaries here")
+    args = ap.parse_args(argv)
+    rows = [summarize(p) for p in args.files]
+    for r in rows:
+        print(f"\n### {r['scene']} (dx {r['dx_mm']:.2f} mm, {r['device']}, to t = {r['t_end_s']:.2f} s)")
+        for k, v in r.items():
+            if k not in ("file", "scene", "dx_mm", "device", "t_end_s"):
+                print(f"- {k}: {json.dumps(v) if not isinstance(v, float) else f'{v:.4g}'}")
+    print("\npaper (REFERENCE §6):", json.dumps(PAPER))
+    if args.json:
+        with open(args.json, "w") as f:
+            json.dump({"runs": rows, "paper": PAPER}, f, indent=1)
+
+
+if __name__ == "__main__":
+    main()
