@@ -294,8 +294,9 @@ class ModelBuilder:
     def add_wall_antrum(self, geometry, motility=None, *, layers=None) -> int:
         """Add the antral wall of a warpgut.stomach.AntrumGeometry, moved by the antral motility (paper §2.2.2).
 
-        The mesh is sampled at dx (walls.sample_mesh, fluid inside, closed), each particle is rigged to the
-        rings (geometry.rig_samples: layers behind the surface move with their surface point), and the group
+        The mesh is sampled at dx (walls.sample_mesh, fluid inside, closed, the first layer dx/2 behind the
+        surface), each particle is rigged to the rings (geometry.rig_samples: layers behind the surface move with
+        their surface point), and the group
         moves as x = rest - c radial with the motility's ring contractions c(t) (walls.RingMotion).
         motility: a warpgut.stomach.AntralMotility, a MotilityTable, or None for the default pattern.
         layers: as in add_wall_mesh (default 3 with the "adami" wall pressure, 1 otherwise).
@@ -315,7 +316,8 @@ class ModelBuilder:
             raise InputError("the motility was made for another geometry: pass AntralMotility(geometry, table)")
         if layers is None:
             layers = 3 if self.wall_pressure == "adami" else 1
-        samples = sample_mesh(geometry.mesh, self.dx, fluid_side="inside", layers=layers, closed=True)
+        samples = sample_mesh(geometry.mesh, self.dx, fluid_side="inside", layers=layers, closed=True,
+                              depth0=0.5 * self.dx)
         motion = RingMotion(motility, geometry.rig_samples(samples))
         motion.embedding = embed_in_mesh(geometry.mesh, samples)  # for the normals: the triangle of each particle
         group = self.add_wall(samples, motion)
@@ -332,7 +334,8 @@ class ModelBuilder:
         motion = SampledMeshMotion(load_mesh(mesh), times, points)
         if layers is None:
             layers = 3 if self.wall_pressure == "adami" else 1
-        samples = sample_mesh(motion.rest_mesh, self.dx, fluid_side="inside", layers=layers, closed=True)
+        samples = sample_mesh(motion.rest_mesh, self.dx, fluid_side="inside", layers=layers, closed=True,
+                              depth0=0.5 * self.dx)
         motion.embed(samples)
         group = self.add_wall(samples, motion)
         self._antrum = (len(self._walls) - 1, motion)

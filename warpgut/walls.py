@@ -256,12 +256,15 @@ def _layers(points, normals, areas, dx, layers, depth0=0.0):
     return WallSamples(*(np.concatenate(a) for a in (pts, nrm, ar, vol, dep)))
 
 
-def sample_mesh(mesh, dx: float, *, fluid_side: str = "inside", layers: int = 1, closed: bool = True) -> WallSamples:
+def sample_mesh(mesh, dx: float, *, fluid_side: str = "inside", layers: int = 1, closed: bool = True,
+                depth0: float = 0.0) -> WallSamples:
     """Wall particles at the nodes of a triangle mesh refined until no edge exceeds dx [m].
 
     fluid_side: "inside" (a closed vessel; normals point against the outward vertex normals),
     "front" (along the vertex normals) or "back". closed=True refuses a mesh that is not watertight.
     layers > 1 adds copies of the nodes behind the surface at spacing dx (no-slip support only).
+    depth0 [m]: the first layer lies this far behind the mesh surface (dx/2: the surface half-way to liquid
+    resting at the penalty's reach dx, as sample_plane's depth0).
     """
     import trimesh
 
@@ -283,7 +286,8 @@ def sample_mesh(mesh, dx: float, *, fluid_side: str = "inside", layers: int = 1,
     normals = np.asarray(fine.vertex_normals, dtype=np.float64)
     if fluid_side in ("inside", "back"):
         normals = -normals
-    return _layers(np.asarray(fine.vertices, dtype=np.float64), normals, vertex_area, dx, layers)
+    points = np.asarray(fine.vertices, dtype=np.float64) - float(depth0) * normals
+    return _layers(points, normals, vertex_area, dx, layers, float(depth0))
 
 
 def sample_plane(origin, u, v, nu: int, nv: int, dx: float, normal, *, layers: int = 1,
