@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 
 
@@ -53,12 +54,12 @@ def _run(args) -> int:
 
 
 def _author(args) -> int:
-    from warpgut.stomach.author import PAPER_SCENES, author_scene, paper_scene
+    from warpgut.stomach.author import author_scene, paper_scene
     from warpgut.stomach.scene import write_scene
 
     settings = {k: v for k, v in (("dx", args.dx), ("end_time", args.end_time),
                                   ("output_interval", args.output_interval)) if v is not None}
-    name = args.name or __import__("os").path.splitext(__import__("os").path.basename(args.out))[0]
+    name = args.name or os.path.splitext(os.path.basename(args.out))[0]
     if args.paper:
         scene = paper_scene(args.paper, **settings)
         scene.name = name
@@ -82,8 +83,7 @@ def _author(args) -> int:
                              viscosity=args.viscosity, friction=args.friction, restitution=args.restitution,
                              motility=motility, **settings)
     path = write_scene(scene, args.out)
-    print(f"wrote {path}: {len(scene.beads)} beads, fill level z = {scene.fill_level * 1e3:.1f} mm"
-          + ("" if args.paper else f" (paper scenes: {', '.join(PAPER_SCENES)})"))
+    print(f"wrote {path}: {len(scene.beads)} beads, fill level z = {scene.fill_level * 1e3:.1f} mm")
     return 0
 
 

@@ -33,6 +33,7 @@ PARAMS = [
     Param("yield_stress", 100.0, "yield stress of the plastic bead (Table 1 baseline)", "Pa"),
     Param("threshold_strain", 0.025, "threshold strain of the brittle bead (Table 1 baseline)"),
     Param("tensile_correction", 0.3, "Gray's artificial-stress coefficient (0 = off)", positive=False),
+    Param("gradient_correction", 0, "Bonet & Lok kernel-gradient correction in the bead (1 = on)", choices=(0, 1)),
     Param("av_alpha", 1.0, "linear artificial-viscosity coefficient of the bead", positive=False),
     Param("av_beta", 1.0, "quadratic artificial-viscosity coefficient of the bead", positive=False),
     Param("prestress", 1, "1: the bead starts at the liquid's hydrostatic pressure; 0: unstressed", positive=False),
@@ -80,7 +81,8 @@ def build(p: dict):
     solid = builder.add_solid_material(wg.SolidMaterial(
         density=p["bead_density"], bulk_modulus=p["bulk_modulus"], poisson_ratio=p["poisson_ratio"], kind=kind,
         yield_stress=p["yield_stress"], threshold_strain=p["threshold_strain"], tensile_correction=p["tensile_correction"],
-        av_alpha=p["av_alpha"], av_beta=p["av_beta"], name=f"bead ({kind})"))
+        gradient_correction=bool(p["gradient_correction"]), av_alpha=p["av_alpha"], av_beta=p["av_beta"],
+        name=f"bead ({kind})"))
     # one lattice for both, (i + 1/2) dx sideways and k dx (k >= 1) up from the wall particles at z = 0
     # (its surface lies dx/2 above them); the bead centre on a lattice point
     axes = [(np.arange(n) + 0.5) * dx, (np.arange(n) + 0.5) * dx, (np.arange(nz) + 1.0) * dx]
