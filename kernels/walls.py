@@ -13,6 +13,8 @@ MOTION_OSCILLATE = wp.constant(2)
 MOTION_RING = wp.constant(3)
 """Ring-rigged group (warpgut.walls.RingMotion): prescribed_wall_motion leaves it at rest, and
 ring_rigged_wall_motion then moves it."""
+MOTION_PERISTALTIC = wp.constant(5)
+"""A tube along x whose radius carries a travelling sine wave (warpgut.walls.PeristalticMotion)."""
 MOTION_SAMPLED = wp.constant(4)
 """Mesh driven by time-sampled vertex positions (warpgut.walls.SampledMeshMotion): left at rest by
 prescribed_wall_motion, moved by sampled_mesh_wall_motion."""
@@ -24,15 +26,24 @@ def prescribed_wall_motion(
     group: wp.array(dtype=wp.int32),
     group_kind: wp.array(dtype=wp.int32),
     group_params: wp.array2d(dtype=float),
+    rest_n: wp.array(dtype=wp.vec3),
+    depth: wp.array(dtype=float),
     t: float,
     # outputs
     x_out: wp.array(dtype=wp.vec3),
     v_out: wp.array(dtype=wp.vec3),
+    n_out: wp.array(dtype=wp.vec3),
 ):
-    """Wall particle positions [m] and velocities [m/s] at time t [s] from their rest positions.
+    """Wall particle positions [m], velocities [m/s] and normals into the fluid [-] at time t [s] from their rest
+    positions and normals (rest_n; depth [m]: how far each lies behind the wall surface).
 
-    linear:    params (vx, vy, vz, t_start, t_stop): moves at v while t_start <= t < t_stop.
-    oscillate: params (ax, ay, az, omega, phase): x = x0 + a (sin(omega t + phase) - sin(phase)).
+    linear:      params (vx, vy, vz, t_start, t_stop): moves at v while t_start <= t < t_stop.
+    oscillate:   params (ax, ay, az, omega, phase): x = x0 + a (sin(omega t + phase) - sin(phase)).
+    peristaltic: params (a, phi, k, c, y0, z0): a tube along x about (y0, z0) whose surface radius is
+                 h = a (1 + phi sin(k (x - c t))) (Shapiro, Jaffrin & Weinberg 1969): each particle sits at
+                 radius h + depth in its rest direction e_r, moves radially with dh/dt, normal
+                 n = (h_x e_x - e_r) / |.|.
+    The other kinds keep the rest normal.
     """
     i = wp.tid()
     g = group[i]
@@ -54,8 +65,22 @@ def prescribed_wall_motion(
         phase = group_params[g, 4]
         x = x0 + (wp.sin(omega * t + phase) - wp.sin(phase)) * a
         vel = (omega * wp.cos(omega * t + phase)) * a
+    n = rest_n[i]
+    if kind == MOTION_PERISTALTIC:
+        a0 = group_params[g, 0]
+        phi = group_params[g, 1]
+        k = group_params[g, 2]
+        c = group_params[g, 3]
+        er = wp.vec3(0.0, x0[1] - group_params[g, 4], x0[2] - group_params[g, 5])
+        er = er / wp.length(er)
+        arg = k * (x0[0] - c * t)
+        h = a0 * (1.0 + phi * wp.sin(arg))
+        x = wp.vec3(x0[0], group_params[g, 4], group_params[g, 5]) + (h + depth[i]) * er
+        vel = (-a0 * phi * k * c * wp.cos(arg)) * er
+        n = wp.normalize(wp.vec3(a0 * phi * k * wp.cos(arg), 0.0, 0.0) - er)
     x_out[i] = x
     v_out[i] = vel
+    n_out[i] = n
 
 
 @wp.kernel

@@ -12,8 +12,8 @@ from warpgut.model import Model
 from warpgut.simulation import Simulation
 from warpgut.solver import SolverWCSPH
 from warpgut.state import State
-from warpgut.walls import (LinearMotion, OscillatingMotion, RingMotion, SampledMeshMotion, StaticMotion, WallSamples,
-                           sample_mesh, sample_plane)
+from warpgut.walls import (LinearMotion, OscillatingMotion, PeristalticMotion, RingMotion, SampledMeshMotion,
+                           StaticMotion, WallSamples, sample_mesh, sample_plane)
 
 __all__ = [
     "ContactParams",
@@ -27,6 +27,7 @@ __all__ = [
     "Model",
     "ModelBuilder",
     "OscillatingMotion",
+    "PeristalticMotion",
     "Simulation",
     "SolverWCSPH",
     "State",

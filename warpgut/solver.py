@@ -157,22 +157,20 @@ class SolverWCSPH:
             self.solid_params.max_damping_rate = 0.5 / dt
         return dt
 
-    def update_walls(self, t: float, wall_x: wp.array, wall_v: wp.array, wall_n: wp.array | None = None) -> None:
-        """Wall particle positions, velocities and (for the antral wall, into wall_n) normals at time t [s] from the
-        prescribed motions."""
+    def update_walls(self, t: float, wall_x: wp.array, wall_v: wp.array, wall_n: wp.array) -> None:
+        """Wall particle positions, velocities and normals at time t [s] from the prescribed motions."""
         m = self.model
         if m.wall_count == 0:
             return
         wp.launch(
             walls.prescribed_wall_motion,
             dim=m.wall_count,
-            inputs=[m.wall_rest_x, m.wall_group, m.wall_group_kind, m.wall_group_params, float(t)],
-            outputs=[wall_x, wall_v],
+            inputs=[m.wall_rest_x, m.wall_group, m.wall_group_kind, m.wall_group_params, m.wall_normal, m.wall_depth,
+                    float(t)],
+            outputs=[wall_x, wall_v, wall_n],
             device=m.device,
         )
         if m.wall_sampled_motion is not None and m.wall_sampled_count:
-            if wall_n is None:
-                raise ValueError("update_walls: a sampled wall needs the normals array to turn")
             mo = m.wall_sampled_motion
             k, alpha, inv_dt = mo.bracket(float(t))
             if k != self._sm_k:
@@ -190,8 +188,6 @@ class SolverWCSPH:
             )
         if m.wall_ring_motion is not None and m.wall_rig_count:
             # antral wall (paper §2.2.2): ring contractions and rates on the host, nodes and normals on the device
-            if wall_n is None:
-                raise ValueError("update_walls: an antral wall needs the normals array to turn")
             c, rate = m.wall_ring_motion.ring_state(t)
             self._ring_c.assign(c)  # float64 host -> float32 device
             self._ring_c_rate.assign(rate)
@@ -397,9 +393,6 @@ class SolverWCSPH:
             wp.copy(self._yield_half, state_in.solid_yield_stress)
             wp.copy(self._eps_half, state_in.solid_plastic_strain)
             self._solid_update(S_in, self._S_half, 0.5 * dt, self._yield_half, self._eps_half)
-        turning = m.wall_ring_motion is not None or m.wall_sampled_motion is not None
-        if turning:  # other walls keep the model's normals
-            wp.copy(self._wall_n_half, state_in.wall_normal)
         self.update_walls(t + 0.5 * dt, self._wall_x_half, self._wall_v_half, self._wall_n_half)
 
         # rates at t + dt/2, corrector to t + dt
@@ -432,7 +425,5 @@ class SolverWCSPH:
                 device=m.device,
             )
         wp.copy(state_out.particle_pressure, state_in.particle_pressure)
-        if turning:
-            wp.copy(state_out.wall_normal, state_in.wall_normal)
         self.update_walls(t + dt, state_out.wall_x, state_out.wall_v, state_out.wall_normal)
         state_out.time = t + dt

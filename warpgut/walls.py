@@ -80,6 +80,36 @@ class OscillatingMotion(WallMotion):
         return 2.0 * math.pi * self.frequency * float(np.linalg.norm(self.amplitude))
 
 
+@dataclass
+class PeristalticMotion(WallMotion):
+    """A tube along x about (y0, z0) whose surface radius carries a travelling sine wave,
+    h = a (1 + phi sin(2 pi (x - c t) / wavelength)) (Shapiro, Jaffrin & Weinberg 1969): mean radius a [m], occlusion
+    ratio phi [-], wavelength [m], wave speed c [m/s]. Its particles keep their rest direction about the axis and
+    their depth behind the surface (the particles' rest positions must not lie on the axis)."""
+
+    radius: float
+    occlusion: float
+    wavelength: float
+    speed: float
+    axis_yz: tuple[float, float] = (0.0, 0.0)
+    kind: int = field(default=5, init=False)
+
+    def __post_init__(self):
+        if not (self.radius > 0 and self.wavelength > 0 and 0.0 <= self.occlusion < 1.0):
+            raise InputError(f"peristaltic wall: radius and wavelength must be positive and 0 <= occlusion < 1, got "
+                             f"{self.radius}, {self.wavelength}, {self.occlusion}")
+
+    def params(self):
+        return [float(self.radius), float(self.occlusion), 2.0 * math.pi / float(self.wavelength), float(self.speed),
+                *map(float, self.axis_yz)]
+
+    def max_displacement(self, end_time):
+        return 2.0 * self.radius * self.occlusion
+
+    def max_speed(self):
+        return self.radius * self.occlusion * 2.0 * math.pi / self.wavelength * abs(self.speed)
+
+
 class RingMotion(WallMotion):
     """A wall rigged to the antral rings and moved by an AntralMotility (paper §2.2.2-2.2.3).
 

@@ -1,0 +1,48 @@
+"""The validation case "peristalsis" (Shapiro, Jaffrin & Weinberg 1969; REFERENCE §5) on the CPU device at a coarse
+resolution (a / dx = 4): the time-mean flow of a tube with a travelling wall wave against the long-wave,
+low-Reynolds theory Q / (pi a^2 c) = 1 + phi^2 / 2 - (1 - phi^2)^2 / (1 + 3 phi^2 / 2)."""
+
+import math
+
+import numpy as np
+import pytest
+
+import warpgut as wg
+from warpgut.validate import CASES, peristalsis, run_case
+
+
+def test_shapiro_flow_limits():
+    assert peristalsis.shapiro_flow(0.0) == 0.0  # no wave, no flow
+    assert peristalsis.shapiro_flow(1.0) == pytest.approx(1.5)  # full occlusion: the wave carries 1 + 1/2
+    phi = np.linspace(0.05, 0.95, 10)
+    assert np.all(np.diff([peristalsis.shapiro_flow(p) for p in phi]) > 0)
+
+
+def test_peristaltic_wall_moves_with_the_wave(device):
+    p = CASES["peristalsis"].resolve({"device": str(device)})
+    model, sim = peristalsis.build(p)
+    st = sim.state
+    a, phi, lam, c = p["radius"], p["occlusion"], p["wavelength"], p["wave_speed"]
+    t = 0.3 * lam / c
+    sim.solver.update_walls(t, st.wall_x, st.wall_v, st.wall_normal)
+    x, v, n = st.wall_x.numpy(), st.wall_v.numpy(), st.wall_normal.numpy()
+    depth = model.wall_depth.numpy()
+    arg = 2 * math.pi * (x[:, 0] - c * t) / lam
+    h = a * (1 + phi * np.sin(arg))
+    assert np.abs(np.hypot(x[:, 1], x[:, 2]) - (h + depth)).max() < 1e-7
+    er = np.stack([np.zeros(len(x)), x[:, 1], x[:, 2]], 1) / np.hypot(x[:, 1], x[:, 2])[:, None]
+    dh_dt = -a * phi * 2 * math.pi * c / lam * np.cos(arg)
+    assert np.abs(v - dh_dt[:, None] * er).max() < 1e-8
+    slope = a * phi * 2 * math.pi / lam * np.cos(arg)
+    expect = np.stack([slope, np.zeros(len(x)), np.zeros(len(x))], 1) - er
+    assert np.abs(n - expect / np.linalg.norm(expect, axis=1)[:, None]).max() < 1e-6
+
+
+def test_time_mean_flow_near_shapiro_at_coarse_resolution(device):
+    """a / dx = 4, phi = 0.4, Re = 0.5, a / lambda = 0.1, 1.2 periods: within 15 % of the theory (measured -11.4 %,
+    CPU); the 5 % of issue 5 needs finer dx (docs/validation.md)."""
+    res = run_case("peristalsis", {"device": str(device), "periods": 1.2, "tolerance": 0.15})
+    assert res["passed"] and 0.0 < res["measured"]["theta"], res["error"]
+    assert res["measured"]["density_error_end"] < 0.02
+    with pytest.raises(wg.InputError, match="occlusion"):
+        run_case("peristalsis", {"device": str(device), "occlusion": 1.2})
