@@ -503,7 +503,6 @@ class ModelBuilder:
             m.wall_sampled_count = len(depth)
             m.wall_sampled_face = wp.array(faces, dtype=wp.vec3i, device=dev)
             m.wall_sampled_bary = wp.array(bary, dtype=wp.vec3, device=dev)
-            m.wall_sampled_depth = wp.array(depth, dtype=float, device=dev)
             m.wall_sampled_rest = wp.array(motion.rest_mesh.vertices, dtype=wp.vec3, device=dev)
             m.wall_sampled_motion = motion
         elif self._antrum is not None:

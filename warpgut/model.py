@@ -142,8 +142,6 @@ class Model:
         """Triangle (vertex ids) holding each sampled-group particle's surface point, shape [wall_sampled_count]."""
         self.wall_sampled_bary: wp.array | None = None
         """Barycentric coordinates of that point [-], shape [wall_sampled_count, 3]."""
-        self.wall_sampled_depth: wp.array | None = None
-        """Depth of each particle behind the surface [m], shape [wall_sampled_count]."""
         self.wall_sampled_rest: wp.array | None = None
         """Rest vertices of the sampled mesh [m], shape [V, 3]."""
         self.wall_rig_start: int = 0
