@@ -47,7 +47,7 @@ def test_corrected_rates_of_a_linear_velocity_are_exact_at_every_particle(device
     without it."""
     eps = 0.5 * (A + A.T)
     for corr, tol in ((True, 2e-4), (False, None)):
-        x, drho, dS, _, _, mat = _block_rates(device, corr)
+        _, drho, dS, _, _, mat = _block_rates(device, corr)
         dev = 2.0 * mat.shear_modulus * (eps - np.trace(eps) / 3.0 * np.eye(3))
         err_rho = np.abs(drho + mat.density * np.trace(A)) / (mat.density * np.abs(np.trace(A)))
         err_S = np.abs(dS - dev).max(axis=(1, 2)) / np.abs(dev).max()

@@ -60,7 +60,8 @@ def test_bad_scene_files_are_refused(tmp_path, eb_scene):
     with pytest.raises(wg.InputError, match="not found"):
         read_scene(tmp_path / "missing.usda")
     path = str(write_scene(eb_scene, tmp_path / "eb.usda"))
-    text = open(path).read()
+    with open(path) as f:
+        text = f.read()
     bad = tmp_path / "typo.usda"
     bad.write_text(text.replace("double warpgut:thresholdStrain", "double warpgut:thresholdStrian"))
     with pytest.raises(wg.InputError, match="unknown attribute 'warpgut:thresholdStrian'"):
@@ -165,7 +166,7 @@ def test_time_sampled_stomach_points_drive_the_wall(tmp_path, eb_scene):
     assert np.allclose(back.wall_samples[0], times) and np.abs(back.wall_samples[1] - samples).max() < 1e-7
     walls = []
     for scene in (liquid, back):
-        model, info = build_meal(scene, device="cpu")
+        model, _ = build_meal(scene, device="cpu")
         solver = wg.SolverWCSPH(model)
         st = model.state()
         solver.update_walls(0.004, st.wall_x, st.wall_v, st.wall_normal)

@@ -36,8 +36,7 @@ def _walls(model, solver, t):
 
 def test_uniform_scaling_moves_the_particles_with_the_surface(device):
     _, model, solver = _model(device, lambda v: np.stack([v, 0.9 * v]))
-    motion = model.wall_sampled_motion
-    faces, bary, depth = motion.embedding
+    _, _, depth = model.wall_sampled_motion.embedding
     n0 = model.wall_normal.numpy().astype(np.float64)
     surface = model.wall_rest_x.numpy().astype(np.float64) + depth[:, None] * n0
     x, v, n = _walls(model, solver, 0.5)
@@ -53,7 +52,7 @@ def test_rotation_turns_the_normals_and_carries_the_layers(device):
     a = math.radians(30.0)
     R = np.array([[math.cos(a), -math.sin(a), 0.0], [math.sin(a), math.cos(a), 0.0], [0.0, 0.0, 1.0]])
     _, model, solver = _model(device, lambda v: np.stack([v, v @ R.T]))
-    faces, bary, depth = model.wall_sampled_motion.embedding
+    _, _, depth = model.wall_sampled_motion.embedding
     n0 = model.wall_normal.numpy().astype(np.float64)
     surface = model.wall_rest_x.numpy().astype(np.float64) + depth[:, None] * n0
     x, _, n = _walls(model, solver, 1.0)

@@ -81,7 +81,7 @@ def fill_level_for_volume(scene: MealScene, volume: float, *, dx: float = 1.0e-3
 
     geom = scene.geometry()
     pts = lattice_inside(scene.wall_driver().node_positions(0.0), geom.mesh.faces, dx, margin=0.0)
-    n = int(round(volume / dx**3))
+    n = round(volume / dx**3)
     if not 0 < n <= len(pts):
         raise InputError(f"fluid volume {volume * 1e6:.1f} mL does not fit the lumen ({len(pts) * dx**3 * 1e6:.1f} mL)")
     z = np.sort(pts[:, 2])

@@ -167,7 +167,7 @@ def check_scene(scene: MealScene, *, dx: float | None = None, device=None) -> di
     dx = _finite_positive(dx if dx is not None else scene.dx, f"scene {scene.name!r}: dx [m]")
     _finite_positive(scene.end_time, f"scene {scene.name!r}: end time [s]")
     _finite_positive(scene.output_interval, f"scene {scene.name!r}: output interval [s]")
-    scene.contact  # validates friction, restitution, stiffness
+    _ = scene.contact  # validates friction, restitution, stiffness
     if not math.isfinite(float(scene.fill_level)):
         raise InputError(f"scene {scene.name!r}: fill level must be finite, got {scene.fill_level!r}")
     geom = scene.geometry()

@@ -48,8 +48,8 @@ def tube_wall(radius: float, occlusion: float, wavelength: float, dx: float, lay
     """Wall samples of the tube at rest (radius a, the particles dx/2 + k dx behind the surface), axis x."""
     import warpgut as wg
 
-    nx = int(round(wavelength / dx))
-    nt = max(8, int(round(2.0 * math.pi * radius / dx)))
+    nx = round(wavelength / dx)
+    nt = max(8, round(2.0 * math.pi * radius / dx))
     x = (np.arange(nx) + 0.5) * dx
     th = 2.0 * math.pi * np.arange(nt) / nt
     X, T = np.meshgrid(x, th, indexing="ij")
@@ -73,7 +73,7 @@ def build(p: dict):
     a, phi, lam, c, dx = p["radius"], p["occlusion"], p["wavelength"], p["wave_speed"], p["dx"]
     if not 0.0 <= phi < 1.0:
         raise wg.InputError(f"peristalsis: --occlusion must lie in [0, 1), got {phi}")
-    nx = int(round(lam / dx))
+    nx = round(lam / dx)
     if abs(nx * dx - lam) > 1e-6 * lam:
         raise wg.InputError(f"peristalsis: --wavelength {lam} must be a whole multiple of --dx {dx}")
     if a * (1.0 - phi) < 1.5 * dx:
@@ -84,7 +84,7 @@ def build(p: dict):
     builder = wg.ModelBuilder(dx, smoothing_ratio=p["smoothing_ratio"], gravity=(0.0, 0.0, 0.0), reference_speed=u_max)
     mat = builder.add_fluid_material(wg.FluidMaterial(p["density"], p["viscosity"], name="liquid"))
     r_max = a * (1.0 + phi)
-    ny = int(math.ceil(r_max / dx)) + 1
+    ny = math.ceil(r_max / dx) + 1
     g = (np.arange(-ny, ny) + 0.5) * dx
     X, Y, Z = np.meshgrid((np.arange(nx) + 0.5) * dx, g, g, indexing="ij")
     pts = np.stack([X.ravel(), Y.ravel(), Z.ravel()], 1)
