@@ -29,6 +29,21 @@ CONTACT_WALL = wp.constant(-2)
 """Partner code of the wall slot (row 0) while the particle touches a wall."""
 
 
+@wp.func
+def wall_contact_overlap(r_aw: wp.vec3, n: wp.vec3, depth: float, area: float, dc: float, h: float) -> wp.vec2:
+    """(overlap delta [m], surface weight A_w W2D(s) [-]) of a solid particle with a wall node: the particle (a
+    sphere of diameter dc [m]) overlaps the wall surface, which lies ``depth`` [m] in front of the node along its
+    normal n, by delta = dc/2 - (r_aw . n - depth); the weight spreads the contact over the nodes within reach.
+    Both are 0 unless the node carries surface (area > 0) and delta > 0."""
+    out = wp.vec2(0.0, 0.0)
+    if area > 0.0:
+        dn = wp.dot(r_aw, n)
+        delta = 0.5 * dc - (dn - depth)
+        if delta > 0.0:
+            out = wp.vec2(delta, area * cubic_spline_w2d(wp.length(r_aw - dn * n), h))
+    return out
+
+
 @wp.kernel
 def count_contacts(
     nbr_count: wp.array(dtype=wp.int32),
@@ -65,13 +80,8 @@ def count_contacts(
                     cnt += 1.0
     for k in range(wall_nbr_count[i]):
         w = wall_nbr[k, i]
-        area = wall_area[w]
-        if area > 0.0:
-            r_aw = min_image(xi_ - wall_x[w], params.period)
-            n = wall_n[w]
-            dn = wp.dot(r_aw, n)
-            if 0.5 * dc - (dn - wall_depth[w]) > 0.0:
-                cnt += area * cubic_spline_w2d(wp.length(r_aw - dn * n), params.h)
+        r_aw = min_image(xi_ - wall_x[w], params.period)
+        cnt += wall_contact_overlap(r_aw, wall_n[w], wall_depth[w], wall_area[w], dc, params.h)[1]
     if cnt > 0.0:
         wp.atomic_add(body_contacts_out, bi, cnt)
 
@@ -227,21 +237,17 @@ def linear_spring_dashpot_contact(
     f_wall = wp.vec3(0.0)
     for k in range(wall_nbr_count[i]):
         w = wall_nbr[k, i]
-        area = wall_area[w]
-        if area > 0.0:
-            r_aw = min_image(xi_ - wall_x[w], params.period)
-            n = wall_n[w]
-            dn = wp.dot(r_aw, n)
-            delta = 0.5 * dc - (dn - wall_depth[w])
-            if delta > 0.0:
-                wgt = area * cubic_spline_w2d(wp.length(r_aw - dn * n), params.h)
-                if wgt > 0.0:
-                    fn_w = k_n * delta - c_w * wp.dot(vi - wall_v[w], n)
-                    f_wall += (wgt * fn_w) * n
-                    fn_sum += wgt * fn_w
-                    wsum += wgt
-                    n_sum += wgt * n
-                    vw_sum += wgt * wall_v[w]
+        n = wall_n[w]
+        ov = wall_contact_overlap(min_image(xi_ - wall_x[w], params.period), n, wall_depth[w], wall_area[w], dc,
+                                  params.h)
+        wgt = ov[1]
+        if wgt > 0.0:
+            fn_w = k_n * ov[0] - c_w * wp.dot(vi - wall_v[w], n)
+            f_wall += (wgt * fn_w) * n
+            fn_sum += wgt * fn_w
+            wsum += wgt
+            n_sum += wgt * n
+            vw_sum += wgt * wall_v[w]
     nl = wp.length(n_sum)
     if wsum > 0.0 and nl > 0.0:
         n = n_sum / nl

@@ -213,6 +213,34 @@ class SampledMeshMotion(WallMotion):
         return float(np.max(np.linalg.norm(v, axis=2)))
 
 
+def warp_mesh(vertices, faces, device=None):
+    """(wp.Mesh of the triangles faces [F, 3] over vertices [V, 3] [m], its device; default the preferred one)."""
+    import warp as wp
+
+    dev = wp.get_device(device) if device is not None else wp.get_preferred_device()
+    mesh = wp.Mesh(points=wp.array(np.asarray(vertices, np.float32), dtype=wp.vec3, device=dev),
+                   indices=wp.array(np.asarray(faces, np.int32).ravel(), dtype=wp.int32, device=dev))
+    return mesh, dev
+
+
+def signed_distances(vertices, faces, points, *, max_dist: float | None = None, device=None) -> np.ndarray:
+    """Signed distance [m] of each point to the closed mesh (faces over vertices): negative inside
+    (kernels/geometry.py mesh_signed_distance); +max_dist beyond max_dist [m] (default: the mesh's extent)."""
+    import warp as wp
+
+    from warpgut.kernels import geometry as gk
+
+    mesh, dev = warp_mesh(vertices, faces, device)
+    pts = np.asarray(points, np.float32).reshape(-1, 3)
+    if max_dist is None:
+        max_dist = float(np.ptp(np.asarray(vertices, np.float64), 0).max())
+    d = wp.zeros(len(pts), dtype=float, device=dev)
+    if len(pts):
+        wp.launch(gk.mesh_signed_distance, dim=len(pts), inputs=[mesh.id, wp.array(pts, dtype=wp.vec3, device=dev),
+                  float(max_dist)], outputs=[d], device=dev)
+    return d.numpy()
+
+
 def embed_in_mesh(mesh, samples, device=None) -> tuple:
     """(face vertex ids [n, 3] int32, barycentric coordinates [n, 3], depths [n] [m]) of wall particles sampled
     from a mesh: the triangle of the mesh nearest each particle's surface point (points + depths * normals), by
@@ -221,11 +249,9 @@ def embed_in_mesh(mesh, samples, device=None) -> tuple:
 
     from warpgut.kernels import geometry as gk
 
-    dev = wp.get_device(device) if device is not None else wp.get_preferred_device()
     surface = samples.points + samples.depths[:, None] * samples.normals
     v = np.asarray(mesh.vertices, np.float64)
-    wm = wp.Mesh(points=wp.array(v.astype(np.float32), dtype=wp.vec3, device=dev),
-                 indices=wp.array(np.asarray(mesh.faces, np.int32).ravel(), dtype=wp.int32, device=dev))
+    wm, dev = warp_mesh(v, mesh.faces, device)
     face = wp.zeros(len(surface), dtype=wp.int32, device=dev)
     bary = wp.zeros(len(surface), dtype=wp.vec3, device=dev)
     wp.launch(gk.mesh_closest_point, dim=len(surface), inputs=[wm.id, wp.array(surface.astype(np.float32), dtype=wp.vec3,

@@ -49,10 +49,8 @@ def lattice(mesh_vertices, faces, dx: float, *, below: float | None = None, orig
             device=None):
     """The points of a cubic lattice at spacing dx [m] over a closed mesh's bounding box (at or below z = ``below``
     [m] if given; z levels at origin_z - (k + 1/2) dx) and their signed distances to the mesh [m] (negative
-    inside; Warp's mesh query)."""
-    import warp as wp
-
-    from warpgut.kernels import geometry as gk
+    inside; walls.signed_distances)."""
+    from warpgut.walls import signed_distances
 
     v = np.asarray(mesh_vertices, dtype=np.float64)
     lo, hi = v.min(0), v.max(0)
@@ -64,14 +62,7 @@ def lattice(mesh_vertices, faces, dx: float, *, below: float | None = None, orig
     pts = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 3)
     if below is not None:
         pts = pts[pts[:, 2] <= below + 1e-9]
-    dev = wp.get_device(device) if device is not None else wp.get_preferred_device()
-    mesh = wp.Mesh(points=wp.array(v.astype(np.float32), dtype=wp.vec3, device=dev),
-                   indices=wp.array(np.asarray(faces, np.int32).ravel(), dtype=wp.int32, device=dev))
-    d = wp.zeros(len(pts), dtype=float, device=dev)
-    wp.launch(gk.mesh_signed_distance, dim=len(pts),
-              inputs=[mesh.id, wp.array(pts.astype(np.float32), dtype=wp.vec3, device=dev), float(np.ptp(v, 0).max())],
-              outputs=[d], device=dev)
-    return pts, d.numpy()
+    return pts, signed_distances(v, faces, pts, device=device)
 
 
 def lattice_inside(mesh_vertices, faces, dx: float, *, margin: float, **kw) -> np.ndarray:

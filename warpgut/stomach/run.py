@@ -51,13 +51,13 @@ class _LeakMeter:
     def __init__(self, model, info):
         import warp as wp
 
+        from warpgut.walls import warp_mesh
+
         self.wp = wp
         self.info = info
         self.dev = model.device
         self.nf = model.fluid_count
-        faces = np.asarray(info.geometry.mesh.faces, np.int32).ravel()
-        self.mesh = wp.Mesh(points=wp.array(np.asarray(info.geometry.mesh.vertices, np.float32), dtype=wp.vec3, device=self.dev),
-                            indices=wp.array(faces, dtype=wp.int32, device=self.dev))
+        self.mesh, _ = warp_mesh(info.geometry.mesh.vertices, info.geometry.mesh.faces, self.dev)
         self.d = wp.zeros(self.nf, dtype=float, device=self.dev)
 
     def __call__(self, t, particle_x, dx):

@@ -160,9 +160,7 @@ def check_scene(scene: MealScene, *, dx: float | None = None, device=None) -> di
     """Refuse a scene that cannot run, before any compute (InputError naming the problem): settings, materials,
     bead placement (inside the wall at t = 0 with a clearance of one particle spacing, below the fill level,
     not overlapping). Returns facts about it (fill volume [m^3], per-bead clearance [m])."""
-    import warp as wp
-
-    from warpgut.kernels import geometry as gk
+    from warpgut.walls import signed_distances
 
     dx = _finite_positive(dx if dx is not None else scene.dx, f"scene {scene.name!r}: dx [m]")
     _finite_positive(scene.end_time, f"scene {scene.name!r}: end time [s]")
@@ -183,17 +181,11 @@ def check_scene(scene: MealScene, *, dx: float | None = None, device=None) -> di
             raise InputError(f"bead {b.name!r}: diameter {b.diameter * 1e3:.2f} mm is under 3 particle spacings "
                              f"(dx {dx * 1e3:.2f} mm)")
     # wall at t = 0 (the default wave train is already under way)
-    verts = np.asarray(scene.wall_driver().node_positions(0.0), dtype=np.float32)
-    dev = wp.get_device(device) if device is not None else wp.get_preferred_device()
-    mesh = wp.Mesh(points=wp.array(verts, dtype=wp.vec3, device=dev),
-                   indices=wp.array(np.asarray(geom.mesh.faces, np.int32).ravel(), dtype=wp.int32, device=dev))
-    centres = np.array([b.center for b in scene.beads], dtype=np.float32).reshape(-1, 3)
+    centres = np.array([b.center for b in scene.beads], dtype=np.float64).reshape(-1, 3)
     clearance = {}
     if len(centres):
-        d = wp.zeros(len(centres), dtype=float, device=dev)
-        wp.launch(gk.mesh_signed_distance, dim=len(centres), inputs=[mesh.id, wp.array(centres, dtype=wp.vec3, device=dev),
-                                                                     1.0], outputs=[d], device=dev)
-        d = d.numpy()
+        d = signed_distances(scene.wall_driver().node_positions(0.0), geom.mesh.faces, centres, max_dist=1.0,
+                             device=device)
         for b, di in zip(scene.beads, d):
             r = 0.5 * b.diameter
             if di >= 0.0:
