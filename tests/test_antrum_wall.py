@@ -164,3 +164,18 @@ def test_ring_motion_through_add_wall_is_refused(geometry, device):
     b.add_wall(plate, RingMotion(AntralMotility(geometry)))
     with pytest.raises(wg.InputError, match="add_wall_antrum"):
         b.finalize(device)
+
+
+def test_tabulated_ring_state_matches_the_motility(geometry):
+    """RingMotion.ring_state interpolates a table of ring states (host time per step); against the motility
+    evaluated at each call: contractions within 1e-6 and rates within 1 % of the peak rate, from the first
+    ACW through the TAC, with stage times stepping forward and (as a restart does) back."""
+    motility = AntralMotility(geometry)
+    table, exact = RingMotion(motility), RingMotion(motility, table_step=0.0)
+    times = np.concatenate([np.arange(9.0, 12.0, 3.7e-4), np.arange(10.5, 11.0, 1.3e-3)])
+    dc = dr = peak = 0.0
+    for t in times:
+        (c1, r1), (c0, r0) = table.ring_state(t), exact.ring_state(t)
+        dc, dr, peak = max(dc, np.abs(c1 - c0).max()), max(dr, np.abs(r1 - r0).max()), max(peak, np.abs(r0).max())
+    assert peak > 0.1
+    assert dc < 1e-6 and dr < 0.01 * peak

@@ -58,3 +58,17 @@ def test_validate_cli_json_contract(device):
         assert key in res
     assert res["params"]["gap"] == 1e-3 and res["params"]["viscosity"] == 1e-3
     assert out.returncode == (0 if res["passed"] else 1)
+
+
+def test_every_case_help_renders_and_names_every_flag(capsys):
+    """`warpgut validate CASE --help` lists every parameter of the case (a '%' in a help text once broke argparse)."""
+    from warpgut.cli import main
+    from warpgut.validate import CASES
+
+    for name, case in CASES.items():
+        with pytest.raises(SystemExit) as stop:
+            main(["validate", name, "--help"])
+        assert stop.value.code == 0
+        usage = capsys.readouterr().out
+        missing = [p.name for p in case.params if "--" + p.name.replace("_", "-") not in usage]
+        assert not missing, f"{name}: flags missing from --help: {missing}"

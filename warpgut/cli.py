@@ -17,7 +17,8 @@ def _add_case_parsers(sub):
         cp = cases.add_parser(case.name, help=case.summary, description=case.summary)
         for p in case.params:
             flag = "--" + p.name.replace("_", "-")
-            kw = {"default": None, "help": f"{p.help}" + (f" [{p.unit}]" if p.unit else "") + f" (default {p.default})"}
+            help_text = p.help + (f" [{p.unit}]" if p.unit else "") + f" (default {p.default})"
+            kw = {"default": None, "help": help_text.replace("%", "%%")}  # argparse formats help with %
             kw["type"] = p.kind
             if p.choices:
                 kw["choices"] = p.choices

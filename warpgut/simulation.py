@@ -73,7 +73,9 @@ class Simulation:
         if rep["nonfinite"]:
             msg.append(f"{rep['nonfinite']} particles have non-finite position, velocity or density")
         if rep["escaped"]:
-            msg.append(f"{rep['escaped']} particles left the domain")
+            msg.append(f"{rep['escaped']} particles left the domain"
+                       + (" (through a wall whose penalty is too soft or that is too thin, or thrown out by a blow-up)"
+                          if self.model.wall_count else ""))
         if rep["density_error"] > self.density_tolerance:
             msg.append(
                 f"density departs {100 * rep['density_error']:.1f}% from the reference "

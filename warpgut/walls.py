@@ -119,21 +119,31 @@ class RingMotion(WallMotion):
     motility: warpgut.stomach.AntralMotility; rig: the warpgut.stomach.NodeRig of the wall particles (default the
     motility's own rig). The bounds are those of the motility applied to this rig.
     rate_dt: half-width [s] of the central difference that gives the contraction rates.
+    table_step: ring_state interpolates linearly in a table of states at this spacing [s], filled
+    ``TABLE_ROWS`` times at a time in one vectorised evaluation (0: evaluate the motility at every call; the
+    table differs from it by ~(table_step^2 / 8) |c''|, at the default 1e-5 s below 1e-6 in c and, at the
+    few instants where a rate changes sharply, up to ~0.5 % of the peak rate; it saves ~0.3 ms of host
+    time per step).
     """
 
     kind = 3
+    TABLE_ROWS = 2048
 
-    def __init__(self, motility, rig=None, *, rate_dt: float = 1.0e-4):
+    def __init__(self, motility, rig=None, *, rate_dt: float = 1.0e-4, table_step: float = 1.0e-5):
         if not (hasattr(motility, "extended_contraction") and hasattr(motility, "geometry")):
             raise InputError(f"RingMotion needs an AntralMotility, got {type(motility).__name__}")
         if not float(rate_dt) > 0.0:
             raise InputError(f"rate_dt must be positive, got {rate_dt!r}")
+        if not float(table_step) >= 0.0:
+            raise InputError(f"table_step must be >= 0, got {table_step!r}")
         if rig is not None and rig is not motility.rig:
             # the same wave pattern, bounded over this rig's points
             motility = type(motility)(motility.geometry, motility.table, rig=rig)
         self.motility = motility
         self.rig = motility.rig
         self.rate_dt = float(rate_dt)
+        self.table_step = float(table_step)
+        self._table = None  # (t0, c rows, rate rows)
         self._max_speed: float | None = None
 
     @property
@@ -141,14 +151,28 @@ class RingMotion(WallMotion):
         """Length of the extended ring arrays: the R rings and a fixed virtual ring at each end."""
         return int(self.motility.geometry.ring_count) + 2
 
+    def _exact_states(self, times):
+        dt = self.rate_dt
+        c = self.motility.extended_contraction(np.concatenate([times, times - dt, times + dt]))
+        n = len(times)
+        return c[:n], (c[2 * n:] - c[n:2 * n]) / (2.0 * dt)
+
     def ring_state(self, t: float):
         """(c, dc/dt) at time t [s]: extended ring contraction fractions [-] and their rates [1/s] (central
         difference over +-rate_dt), float64 numpy arrays of shape [R + 2] (NodeRig numbering)."""
         t = float(t)
-        dt = self.rate_dt
-        c = self.motility.extended_contraction(np.array([t, t - dt, t + dt]))
-        rate = (c[2] - c[1]) / (2.0 * dt)
-        return c[0], rate
+        if self.table_step <= 0.0:
+            c, rate = self._exact_states(np.array([t]))
+            return c[0], rate[0]
+        h, rows = self.table_step, self.TABLE_ROWS
+        if self._table is None or not (self._table[0] <= t <= self._table[0] + (rows - 2) * h):
+            t0 = t - 4.0 * h  # a few rows behind, for a stage time that steps back (a restart)
+            self._table = (t0, *self._exact_states(t0 + h * np.arange(rows)))
+        t0, c, rate = self._table
+        u = (t - t0) / h
+        k = min(int(u), rows - 2)
+        w = u - k
+        return (1.0 - w) * c[k] + w * c[k + 1], (1.0 - w) * rate[k] + w * rate[k + 1]
 
     def max_displacement(self, end_time):
         return self.motility.max_displacement(end_time)

@@ -173,6 +173,7 @@ def run_meal(scene=None, *, out: str = "out", device=None, dx: float | None = No
 
     def output():
         nonlocal frame
+        sim.check()  # an unstable state (non-finite, escaped, density) stops the run before it is written
         t = sim.time
         st = sim.state
         x, v = st.particle_x.numpy(), st.particle_v.numpy()

@@ -85,12 +85,24 @@ def run_case(name: str, overrides: dict | None = None) -> dict:
     return res
 
 
+def neighbor_reuse_param() -> Param:
+    """The switch between reused Verlet neighbour lists and a rebuild at every step (a cost-for-accuracy knob)."""
+    return Param("neighbor_reuse", 1, "reuse the Verlet neighbour lists across steps (1) or rebuild them every "
+                 "step (0)", choices=(0, 1))
+
+
+def sim_options(params: dict) -> dict:
+    """Simulation keyword arguments from a case's numerical flags (cfl, neighbor_reuse)."""
+    return {"cfl": params["cfl"], "neighbor_reuse": bool(params.get("neighbor_reuse", 1))}
+
+
 def common_params(dx: float, device_default: str | None = None) -> list[Param]:
     """Numerical parameters shared by the fluid cases."""
     return [
         Param("dx", dx, "initial particle spacing", "m"),
         Param("smoothing_ratio", 1.3, "h / dx"),
         Param("cfl", 1.0, "factor on the eq-4 time step"),
+        neighbor_reuse_param(),
         Param("device", device_default or "", "Warp device (cpu, cuda:0; empty = best present)", positive=False),
     ]
 

@@ -8,7 +8,7 @@ import math
 
 import numpy as np
 
-from warpgut.validate.base import Param, device_of, register
+from warpgut.validate.base import Param, device_of, neighbor_reuse_param, register, sim_options
 
 
 def _solid_params(stiffness: float):
@@ -20,6 +20,7 @@ def _solid_params(stiffness: float):
         Param("dx", 1.0e-3, "initial particle spacing", "m"),
         Param("smoothing_ratio", 1.3, "h / dx"),
         Param("cfl", 1.0, "factor on the time step"),
+        neighbor_reuse_param(),
         Param("device", "", "Warp device (cpu, cuda:0; empty = best present)", positive=False),
     ]
 
@@ -54,7 +55,7 @@ def run_bounce(p: dict) -> dict:
     b.add_wall(wg.sample_plane((-0.5 * n * dx, -0.5 * n * dx, 0.0), (1, 0, 0), (0, 1, 0), n, n, dx, (0, 0, 1)))
     b.set_contact(wg.ContactParams(stiffness=p["stiffness"], restitution=e, friction=0.0))
     model = b.finalize(device_of(p))
-    sim = wg.Simulation(model, cfl=p["cfl"])
+    sim = wg.Simulation(model, **sim_options(p))
     mass = model.particle_mass.numpy()
     touched, released, t_contact = False, False, 0.0
     max_contacts = 0.0
@@ -116,7 +117,7 @@ def run_slide(p: dict) -> dict:
     b.add_wall(wg.sample_plane((-4 * dx, -4 * dx, 0.0), (1, 0, 0), (0, 1, 0), nx, ny, dx, (0, 0, 1)))
     b.set_contact(wg.ContactParams(stiffness=p["stiffness"], restitution=p["restitution"], friction=mu))
     model = b.finalize(device_of(p))
-    sim = wg.Simulation(model, cfl=p["cfl"])
+    sim = wg.Simulation(model, **sim_options(p))
     mass = model.particle_mass.numpy()
     # settle on the plane at rest, then launch
     sim.settle(0.05, relaxation_time=0.01)
@@ -216,7 +217,7 @@ def run_incline(p: dict) -> dict:
 
     # stick
     model = _incline_model(p, p["stick_angle"], 4.0 * dx)
-    sim = wg.Simulation(model, cfl=p["cfl"])
+    sim = wg.Simulation(model, **sim_options(p))
     mass = model.particle_mass.numpy()
     sim.settle(p["settle_time"], relaxation_time=0.2 * p["settle_time"])
     ts, xs = [], []
@@ -243,7 +244,7 @@ def run_incline(p: dict) -> dict:
     a_ref = g * (math.sin(th_d) - mu * math.cos(th_d))
     travel = 0.5 * a_ref * p["slide_duration"] ** 2
     model = _incline_model(p, p["slide_angle"], travel + 4.0 * dx)
-    sim = wg.Simulation(model, cfl=p["cfl"])
+    sim = wg.Simulation(model, **sim_options(p))
     ts, vs = [], []
     while sim.time < p["slide_duration"]:
         sim.run(steps=10)

@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 
-from warpgut.validate.base import Param, common_params, device_of, register
+from warpgut.validate.base import Param, common_params, device_of, register, sim_options
 
 PARAMS = [
     Param("depth", 0.02, "depth H of the water column", "m"),
@@ -43,7 +43,7 @@ def run(p: dict) -> dict:
                                     depth0=0.5 * dx))
     builder.set_periodic((0, 0, 0), (width, width, 0), axes=(0, 1))
     model = builder.finalize(device_of(p))
-    sim = wg.Simulation(model, cfl=p["cfl"])
+    sim = wg.Simulation(model, **sim_options(p))
     if p["settle_time"] > 0:
         sim.settle(p["settle_time"], relaxation_time=4.0 * nz * dx / model.sound_speed)
 

@@ -18,7 +18,7 @@ import math
 
 import numpy as np
 
-from warpgut.validate.base import Param, device_of, register
+from warpgut.validate.base import Param, device_of, neighbor_reuse_param, register, sim_options
 
 PARAMS = [
     Param("radius", 5.0e-3, "mean tube radius a", "m"),
@@ -32,6 +32,7 @@ PARAMS = [
     Param("smoothing_ratio", 1.3, "h / dx"),
     Param("wall_layers", 3, "wall particle layers"),
     Param("cfl", 1.0, "factor on the eq-4 time step"),
+    neighbor_reuse_param(),
     Param("samples", 200, "samples of the flow rate over the run"),
     Param("tolerance", 0.05, "allowed relative error of the time-mean flow"),
     Param("device", "", "Warp device (cpu, cuda:0; empty = best present)", positive=False),
@@ -97,7 +98,7 @@ def build(p: dict):
     reach = r_max + (p["wall_layers"] + 2) * dx
     builder.set_bounds((-dx, -reach, -reach), (lam + dx, reach, reach))
     model = builder.finalize(device_of(p))
-    return model, wg.Simulation(model, cfl=p["cfl"])
+    return model, wg.Simulation(model, **sim_options(p))
 
 
 @register("peristalsis", "peristaltic tube: time-mean flow vs Shapiro, Jaffrin & Weinberg (1969)", PARAMS)

@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 
-from warpgut.validate.base import Param, common_params, device_of, register
+from warpgut.validate.base import Param, common_params, device_of, register, sim_options
 
 PARAMS = [
     Param("speed", 0.07, "piston speed", "m/s"),
@@ -46,7 +46,7 @@ def run(p: dict) -> dict:
     builder.add_wall(wg.sample_plane((0, 0, -dx), (0, 0, 1), (0, 1, 0), nz, n, dx, (1, 0, 0), layers=layers), piston)
     builder.set_periodic((0, 0, 0), (0, width, 0), axes=(1,))
     model = builder.finalize(device_of(p))
-    sim = wg.Simulation(model, cfl=p["cfl"])
+    sim = wg.Simulation(model, **sim_options(p))
 
     worst = {"behind_piston": 0, "below_bottom": 0, "beyond_end": 0}
     min_gap = math.inf

@@ -79,7 +79,7 @@ import math
 import numpy as np
 import warp as wp
 
-from warpgut.validate.base import Param, device_of, register
+from warpgut.validate.base import Param, device_of, neighbor_reuse_param, register, sim_options
 
 KL = 1.875104069
 """First root of cos(kL) cosh(kL) = -1 (REFERENCE §5 rounds it to 1.875)."""
@@ -106,6 +106,7 @@ PARAMS = [
     Param("dx", 0.005, "initial particle spacing (H / dx particles through the thickness)", "m"),
     Param("smoothing_ratio", 1.3, "h / dx"),
     Param("cfl", 1.0, "factor on the eq-4 time step"),
+    neighbor_reuse_param(),
     Param("sample_every", 5, "steps between samples of the tip displacement"),
     Param("device", "", "Warp device (cpu, cuda:0; empty = best present)", positive=False),
 ]
@@ -394,7 +395,7 @@ def build(p: dict):
     builder.set_bounds((-(nc + 4) * dx, -0.5 * H - reach, -W), (L + 4 * dx + reach, 0.5 * H + reach, 2 * W))
     dev = device_of(p)
     model = builder.finalize(dev)
-    sim = wg.Simulation(model, cfl=p["cfl"])
+    sim = wg.Simulation(model, **sim_options(p))
 
     x0 = model.particle_q0
     held = np.flatnonzero(x0[:, 0] < 0.0).astype(np.int32)

@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 
-from warpgut.validate.base import Param, common_params, device_of, register
+from warpgut.validate.base import Param, common_params, device_of, register, sim_options
 
 PARAMS = [
     Param("gap", 1.0e-3, "distance L between the plates", "m"),
@@ -61,7 +61,7 @@ def run(p: dict) -> dict:
                                     depth0=0.5 * dx))
     builder.set_periodic((0, 0, 0), (width, 0, width), axes=(0, 2))
     model = builder.finalize(device_of(p))
-    sim = wg.Simulation(model, cfl=p["cfl"])
+    sim = wg.Simulation(model, **sim_options(p))
 
     y0 = model.particle_q0[:, 1]
     centre = np.abs(y0 - 0.5 * gap) < 0.51 * dx  # the one or two particle rows nearest the centreline

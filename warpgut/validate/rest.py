@@ -22,7 +22,7 @@ import math
 
 import numpy as np
 
-from warpgut.validate.base import Param, device_of, register
+from warpgut.validate.base import Param, device_of, neighbor_reuse_param, register, sim_options
 
 PARAMS = [
     Param("kind", "plastic", "bead material", choices=("elastic", "plastic", "brittle")),
@@ -52,6 +52,7 @@ PARAMS = [
     Param("dx", 1.0e-3, "initial particle spacing (1.5 mm is too coarse: the plastic bead yields, see docs)", "m"),
     Param("smoothing_ratio", 1.3, "h / dx"),
     Param("cfl", 1.0, "factor on the eq-4 time step"),
+    neighbor_reuse_param(),
     Param("samples", 20, "centroid samples over the run"),
     Param("device", "", "Warp device (cpu, cuda:0; empty = best present)", positive=False),
 ]
@@ -103,7 +104,7 @@ def build(p: dict):
                                     depth0=0.5 * dx))
     builder.set_periodic((0, 0, 0), (width, width, 0), axes=(0, 1))
     model = builder.finalize(device_of(p))
-    sim = wg.Simulation(model, cfl=p["cfl"])
+    sim = wg.Simulation(model, **sim_options(p))
     stokes = 2.0 * (p["bead_density"] - p["density"]) * g * a * a / (9.0 * p["viscosity"])
     return model, sim, {"body": body, "centre": centre, "stokes_speed": stokes, "material": mat}
 

@@ -49,7 +49,7 @@ import math
 import numpy as np
 
 from warpgut.builder import SEARCH_SKIN
-from warpgut.validate.base import Param, device_of, register
+from warpgut.validate.base import Param, device_of, neighbor_reuse_param, register, sim_options
 
 PARAMS = [
     Param("inner_radius", 0.03, "inner radius of each ring", "m"),
@@ -68,6 +68,7 @@ PARAMS = [
     Param("smoothing_ratio", 1.5, "h / dx (1.5: Gray et al.; at 1.3 the corrected rings break too, at 1.7 the "
                                   "uncorrected ones hold)"),
     Param("cfl", 1.0, "factor on the eq-4 time step"),
+    neighbor_reuse_param(),
     Param("device", "", "Warp device (cpu, cuda:0; empty = best present)", positive=False),
 ]
 
@@ -130,7 +131,7 @@ def run(p: dict) -> dict:
     reach = 2.0 * speed * t_end + 4.0 * r_out
     builder.set_bounds((-reach, -reach, -W), (reach, reach, 2 * W))
     model = builder.finalize(device_of(p))
-    sim = wg.Simulation(model, cfl=p["cfl"])
+    sim = wg.Simulation(model, **sim_options(p))
     # the solid particles are the only ones, in the order given
     assert model.fluid_count == 0 and np.all(model.particle_body_np == body)
 

@@ -33,7 +33,7 @@ import time
 import numpy as np
 import warp as wp
 
-from warpgut.validate.base import Param, device_of, register
+from warpgut.validate.base import Param, device_of, neighbor_reuse_param, register, sim_options
 
 wp.set_module_options({"enable_backward": False})
 
@@ -174,7 +174,7 @@ class AxialBar:
         lateral = ijk[:, :2]
         self.core = np.all((lateral >= 1) & (lateral <= nx - 2), axis=1)
         self.gauge = self.middle & self.core
-        self.sim = wg.Simulation(model, cfl=p["cfl"])
+        self.sim = wg.Simulation(model, **sim_options(p))
         idx = np.flatnonzero(self.grip if drive == "grips" else np.ones(len(x0), bool)).astype(np.int32)
         self._idx = wp.array(idx, dtype=wp.int32, device=model.device)
         self._zrel = wp.array(z0[idx] - self.zc, dtype=float, device=model.device)
@@ -269,6 +269,7 @@ def common_bar_params(dx: float, width: int, length: int) -> list[Param]:
         Param("grip_layers", 4, "grip (end slab) layers at each end"),
         Param("smoothing_ratio", 1.3, "h / dx"),
         Param("cfl", 1.0, "factor on the eq-4 time step"),
+        neighbor_reuse_param(),
         Param("sample_every", 4, "steps between measurements"),
         Param("device", "", "Warp device (cpu, cuda:0; empty = best present)", positive=False),
     ]

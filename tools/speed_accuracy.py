@@ -1,0 +1,189 @@
+"""Error against wall time: the validation cases over resolutions and over the switches that trade cost for
+accuracy, on one device; JSON out and a log-log chart (one panel per case).
+
+    python tools/speed_accuracy.py --device cpu --preset cpu --out docs/bench/speed_accuracy_cpu.json \
+        --chart docs/speed_accuracy_cpu.png
+    python tools/speed_accuracy.py --device cuda:0 --preset gpu --out sa_gpu.json        # on the GPU machine
+    python tools/speed_accuracy.py --plot sa_gpu.json --chart docs/speed_accuracy_gpu.png  # chart here
+
+Each point is one `warpgut validate` run (same JSON contract) timed end to end (build, kernel launches,
+analysis; the first run of a case also pays Warp's kernel compilation, so every case starts with an untimed
+warm-up run at its coarsest setting). The switches: the resolution dx (the main series), the CFL factor on
+the eq-4 step, reuse of the Verlet neighbour lists (off = rebuilt every step), the smoothing length h / dx
+(the kernel's support, i.e. the neighbour count), and for the plate the Bonet-Lok gradient correction. The
+kernels are float32 only, so there is no precision switch. A run that goes unstable is recorded with its
+message and drawn as a cross at its wall time.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+
+# case -> (primary error key, base flags, resolution flag values, the switch variants run at the middle dx)
+PRESETS = {
+    "cpu": {
+        "poiseuille": ("centreline", {"gap": 2.0e-3, "viscosity": 4.0e-3, "force": 5.0e-4, "times": "0.045",
+                                      "steady_decay_times": 0},
+                       {"dx": [2.0e-3 / 10, 2.0e-3 / 15, 2.0e-3 / 20]},
+                       [{"cfl": 0.5}, {"neighbor_reuse": 0}, {"smoothing_ratio": 1.2}, {"smoothing_ratio": 1.5}]),
+        "hydrostatic": ("pressure", {"depth": 0.02, "steps": 1500, "settle_time": 0.1},
+                        {"dx": [0.02 / 10, 0.02 / 15, 0.02 / 20]},
+                        [{"cfl": 0.5}, {"neighbor_reuse": 0}, {"smoothing_ratio": 1.5}]),
+        "plate": ("period", {"length": 0.2, "thickness": 0.02},
+                  {"dx": [0.02 / 4, 0.02 / 5, 0.02 / 6]},
+                  [{"cfl": 0.5}, {"gradient_correction": 0}, {"smoothing_ratio": 1.5}]),
+        "peristalsis": ("theta", {"occlusion": 0.4, "periods": 1.2},
+                        {"dx": [0.005 / 3, 0.005 / 4, 0.005 / 5]},
+                        [{"cfl": 0.5}, {"neighbor_reuse": 0}, {"smoothing_ratio": 1.5}]),
+        "bounce": ("restitution", {"restitution": 0.6},
+                   {"dx": [2.0e-3, 1.5e-3, 1.0e-3]},
+                   [{"cfl": 0.5}]),
+    },
+    "gpu": {
+        "poiseuille": ("centreline", {"gap": 2.0e-3, "viscosity": 4.0e-3, "force": 5.0e-4, "times": "0.045",
+                                      "steady_decay_times": 0},
+                       {"dx": [2.0e-4, 1.0e-4, 5.0e-5]},
+                       [{"cfl": 0.5}, {"neighbor_reuse": 0}, {"smoothing_ratio": 1.2}, {"smoothing_ratio": 1.5}]),
+        "hydrostatic": ("pressure", {"depth": 0.02, "steps": 3000, "settle_time": 0.1},
+                        {"dx": [2.0e-3, 1.0e-3, 5.0e-4]},
+                        [{"cfl": 0.5}, {"neighbor_reuse": 0}, {"smoothing_ratio": 1.5}]),
+        "plate": ("period", {"length": 0.2, "thickness": 0.02},
+                  {"dx": [0.02 / 4, 0.02 / 6, 0.02 / 8, 0.02 / 12]},
+                  [{"cfl": 0.5}, {"gradient_correction": 0}, {"smoothing_ratio": 1.5}, {"neighbor_reuse": 0}]),
+        "peristalsis": ("theta", {"occlusion": 0.4, "periods": 1.2},
+                        {"dx": [0.005 / 4, 0.005 / 6, 0.005 / 8]},
+                        [{"cfl": 0.5}, {"neighbor_reuse": 0}, {"smoothing_ratio": 1.5}]),
+        "bounce": ("restitution", {"restitution": 0.6},
+                   {"dx": [2.0e-3, 1.0e-3, 5.0e-4]},
+                   [{"cfl": 0.5}]),
+    },
+}
+
+
+def _point(case: str, key: str, flags: dict, series: str) -> dict:
+    from warpgut.errors import InstabilityError
+    from warpgut.validate import run_case
+
+    t0 = time.perf_counter()
+    try:
+        res = run_case(case, flags)
+        err = res["error"][key]
+        out = {"error": float(abs(err)), "passed": res.get("passed"), "steps": res.get("steps"),
+               "particles": res.get("particles"), "unstable": None}
+    except InstabilityError as e:
+        out = {"error": None, "passed": False, "steps": getattr(e, "step", None), "particles": None,
+               "unstable": str(e)}
+    out.update({"case": case, "series": series, "flags": flags, "wall_s": time.perf_counter() - t0})
+    return out
+
+
+def run(preset: dict, device: str, cases: list[str], budget_s: float, out: str) -> list[dict]:
+    points: list[dict] = []
+    start = time.perf_counter()
+    for case in cases:
+        key, base, res_grid, variants = preset[case]
+        (res_key, res_values), = res_grid.items()
+        base = {**base, "device": device}
+        if time.perf_counter() - start > budget_s:
+            print(f"{case}: skipped (budget {budget_s:.0f} s spent)", flush=True)
+            continue
+        _point(case, key, {**base, res_key: res_values[0]}, "warm-up")  # compile the case's kernels, untimed
+        runs = [("dx", {res_key: v}) for v in res_values]
+        mid = res_values[len(res_values) // 2]
+        runs += [(",".join(f"{k}={v}" for k, v in var.items()), {res_key: mid, **var}) for var in variants]
+        for series, extra in runs:
+            if time.perf_counter() - start > budget_s:
+                print(f"{case} {series}: skipped (budget spent)", flush=True)
+                continue
+            p = _point(case, key, {**base, **extra}, series)
+            p["device"] = device
+            points.append(p)
+            e = "unstable" if p["error"] is None else f"{p['error']:.4g}"
+            print(f"{case:12s} {series:22s} {res_key}={extra[res_key]:.4g}  error={e:>9s}  wall={p['wall_s']:.2f} s",
+                  flush=True)
+            if out:
+                with open(out, "w") as f:
+                    json.dump({"device": device, "points": points}, f, indent=1)
+    return points
+
+
+def chart(data: dict, path: str, title: str = "") -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    points = data["points"]
+    cases = list(dict.fromkeys(p["case"] for p in points))
+    cols = min(3, len(cases))
+    rows = math.ceil(len(cases) / cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(4.2 * cols, 3.6 * rows), squeeze=False)
+    for ax, case in zip(axes.flat, cases):
+        pts = [p for p in points if p["case"] == case]
+        res = [p for p in pts if p["series"] == "dx" and p["error"] is not None]
+        if res:
+            ax.loglog([p["wall_s"] for p in res], [max(p["error"], 1e-6) for p in res], "o-k", label="dx")
+            for p in res:
+                ax.annotate(f"{p['flags']['dx'] * 1e3:.3g} mm", (p["wall_s"], max(p["error"], 1e-6)), fontsize=7,
+                            textcoords="offset points", xytext=(3, 3))
+        for p in pts:
+            if p["series"] == "dx":
+                continue
+            if p["error"] is None:
+                ax.plot([p["wall_s"]], [1.0], "x", ms=9, label=f"{p['series']} (unstable)")
+            else:
+                ax.loglog([p["wall_s"]], [max(p["error"], 1e-6)], "s", label=p["series"])
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_title(case)
+        ax.set_xlabel("wall time [s]")
+        ax.set_ylabel("relative error")
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(fontsize=6)
+    for ax in list(axes.flat)[len(cases):]:
+        ax.axis("off")
+    fig.suptitle(title or f"error against wall time, {data.get('device_name', data.get('device', ''))}")
+    fig.tight_layout()
+    fig.savefig(path, dpi=130)
+    print(f"chart: {path}")
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--device", default="cpu")
+    ap.add_argument("--preset", choices=sorted(PRESETS), default="cpu")
+    ap.add_argument("--cases", default="", help="comma-separated subset of the preset's cases")
+    ap.add_argument("--budget", type=float, default=math.inf, help="skip remaining points after this many seconds")
+    ap.add_argument("--out", default="", help="JSON of every point (written after each point)")
+    ap.add_argument("--chart", default="", help="PNG chart (needs matplotlib)")
+    ap.add_argument("--plot", default="", help="only draw the chart from this JSON")
+    args = ap.parse_args(argv)
+
+    if args.plot:
+        with open(args.plot) as f:
+            data = json.load(f)
+        chart(data, args.chart or args.plot.replace(".json", ".png"))
+        return 0
+    import warp as wp
+
+    wp.config.quiet = True
+    wp.init()
+    preset = PRESETS[args.preset]
+    cases = [c for c in args.cases.split(",") if c] or list(preset)
+    points = run(preset, args.device, cases, args.budget, args.out)
+    data = {"device": args.device, "device_name": wp.get_device(args.device).name, "preset": args.preset,
+            "points": points}
+    if args.out:
+        with open(args.out, "w") as f:
+            json.dump(data, f, indent=1)
+    if args.chart:
+        chart(data, args.chart)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
