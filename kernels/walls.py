@@ -84,6 +84,24 @@ def prescribed_wall_motion(
 
 
 @wp.kernel
+def interpolate_ring_table(
+    table_c: wp.array2d(dtype=float),
+    table_rate: wp.array2d(dtype=float),
+    row: int,
+    weight: float,
+    # outputs
+    ring_c: wp.array(dtype=float),
+    ring_c_rate: wp.array(dtype=float),
+):
+    """Ring contraction fractions [-] and their rates [1/s] between rows row and row + 1 of a table of ring states
+    (warpgut.walls.RingMotion.ring_table), (1 - weight) of the first and weight [-] of the second; one thread per
+    ring."""
+    i = wp.tid()
+    ring_c[i] = (1.0 - weight) * table_c[row, i] + weight * table_c[row + 1, i]
+    ring_c_rate[i] = (1.0 - weight) * table_rate[row, i] + weight * table_rate[row + 1, i]
+
+
+@wp.kernel
 def ring_rigged_wall_motion(
     rest_x: wp.array(dtype=wp.vec3),
     rig_lower: wp.array(dtype=wp.int32),

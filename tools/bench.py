@@ -4,6 +4,7 @@ Prints one JSON object: particles, steps, wall seconds, particle-steps per secon
 per-kernel breakdown (Warp's timing API on CUDA; host timers on CPU).
 
 usage: python tools/bench.py [--particles N] [--steps S] [--device DEV] [--dx DX]
+       python tools/bench.py --scene scenes/liquid_only.usda --dx 0.0012 --steps 300 --device cuda:0
 """
 
 from __future__ import annotations
@@ -49,6 +50,10 @@ def main(argv=None):
     ap.add_argument("--smoothing-ratio", type=float, default=1.3, help="h / dx")
     ap.add_argument("--wall-pressure", default="adami", choices=("adami", "penalty"))
     ap.add_argument("--no-reuse", action="store_true", help="rebuild the neighbour lists every step")
+    ap.add_argument("--scene", default="", help="time a meal scene (USD) at --dx in the moving antrum instead of the box")
+    ap.add_argument("--start-time", type=float, default=0.0, help="with --scene: time [s] of the wall motion to start at")
+    ap.add_argument("--sync-check", action="store_true",
+                    help="read the neighbour-list displacement check at every step (default on a GPU: a step late)")
     args = ap.parse_args(argv)
     wp.config.log_level = wp.LOG_WARNING
     wp.init()
@@ -56,9 +61,18 @@ def main(argv=None):
 
     device = wp.get_device(args.device) if args.device else wp.get_preferred_device()
     t_build = time.perf_counter()
-    model = build(args.particles, args.dx, device, args.smoothing_ratio, args.wall_pressure)
+    if args.scene:
+        from warpgut.stomach.meal import build_meal
+        from warpgut.stomach.scene import read_scene
+
+        model, _ = build_meal(read_scene(args.scene), dx=args.dx, device=device)
+    else:
+        model = build(args.particles, args.dx, device, args.smoothing_ratio, args.wall_pressure)
     t_build = time.perf_counter() - t_build
     sim = wg.Simulation(model, check_interval=0, neighbor_reuse=not args.no_reuse)
+    sim.solver.lagged_check = sim.solver.lagged_check and not args.sync_check
+    if args.start_time:
+        sim.state.time = args.start_time
     for _ in range(args.warmup):  # kernel compilation and first launches
         sim.step()
     wp.synchronize_device(device)
@@ -84,7 +98,8 @@ def main(argv=None):
             breakdown[name] = breakdown.get(name, 0.0) + r.elapsed / nb
     health = sim.health()
     out = {
-        "scene": "fluid box in a walled tank (still liquid, hydrostatic start)",
+        "scene": args.scene or "fluid box in a walled tank (still liquid, hydrostatic start)",
+        "lagged_check": sim.solver.lagged_check,
         "particles": model.particle_count,
         "wall_particles": model.wall_count,
         "dx_m": args.dx,

@@ -3,6 +3,8 @@ SPH solids (elastic, elastic-plastic, elastic-brittle beads with contact) when t
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
 import warp as wp
 
@@ -53,6 +55,15 @@ class SolverWCSPH:
         self._x_built = wp.zeros(n, dtype=wp.vec3, device=dev)
         self._wall_x_built = wp.zeros(nw, dtype=wp.vec3, device=dev)
         self._disp = wp.zeros(1, dtype=float, device=dev)
+        self.lagged_check = wp.get_device(dev).is_cuda and os.environ.get("WARPGUT_SYNC_CHECK", "") != "1"
+        """On a GPU the neighbour-list displacement check reads the previous step's figure (a pinned copy waited on
+        through an event), so that the host never waits for the device inside a step; False (on the CPU, or with
+        the environment variable WARPGUT_SYNC_CHECK=1) reads the current one."""
+        if self.lagged_check:
+            self._disp_host = wp.zeros(1, dtype=float, device="cpu", pinned=True)
+            self._disp_event = wp.Event(dev)
+            self._stream = wp.get_stream(dev)
+        self._disp_pending = False
         self._built = False
         self.rebuilds = 0
         """Number of neighbour-list builds so far."""
@@ -81,6 +92,12 @@ class SolverWCSPH:
             self._mesh_v = wp.zeros(nv, dtype=wp.vec3, device=dev)
             self._ring_c = wp.zeros(rings, dtype=float, device=dev)
             self._ring_c_rate = wp.zeros(rings, dtype=float, device=dev)
+            if model.wall_ring_motion.table_step > 0.0:
+                # the motion's table of ring states, uploaded when it is refilled, interpolated on the device
+                shape = (model.wall_ring_motion.TABLE_ROWS, rings)
+                self._ring_tab_c = wp.zeros(shape, dtype=float, device=dev)
+                self._ring_tab_rate = wp.zeros(shape, dtype=float, device=dev)
+                self._ring_tab_serial = -1
 
         p = fluid.SPHParams()
         p.h = model.h
@@ -188,9 +205,20 @@ class SolverWCSPH:
             )
         if m.wall_ring_motion is not None and m.wall_rig_count:
             # antral wall (paper §2.2.2): ring contractions and rates on the host, nodes and normals on the device
-            c, rate = m.wall_ring_motion.ring_state(t)
-            self._ring_c.assign(c)  # float64 host -> float32 device
-            self._ring_c_rate.assign(rate)
+            mo = m.wall_ring_motion
+            if mo.table_step > 0.0:
+                row, weight, c, rate, serial = mo.ring_table(t)
+                if serial != self._ring_tab_serial:
+                    self._ring_tab_c.assign(c)  # float64 host -> float32 device, once per table
+                    self._ring_tab_rate.assign(rate)
+                    self._ring_tab_serial = serial
+                wp.launch(walls.interpolate_ring_table, dim=mo.ring_count,
+                          inputs=[self._ring_tab_c, self._ring_tab_rate, int(row), float(weight)],
+                          outputs=[self._ring_c, self._ring_c_rate], device=m.device)
+            else:
+                c, rate = mo.ring_state(t)
+                self._ring_c.assign(c)  # float64 host -> float32 device
+                self._ring_c_rate.assign(rate)
             a, b = m.wall_rig_start, m.wall_rig_start + m.wall_rig_count
             wp.launch(
                 walls.ring_rigged_wall_motion,
@@ -237,21 +265,40 @@ class SolverWCSPH:
             setattr(self, capacity_attr, cap)
             setattr(self, list_attr, wp.zeros((cap, nq), dtype=wp.int32, device=m.device))
 
-    def _displacement(self, state: State) -> float:
-        """Largest displacement [m] of any particle or wall node since the last build (one device read)."""
+    def _launch_displacement(self, state: State) -> None:
         m = self.model
         self._disp.zero_()
         for x, x_ref in ((state.particle_x, self._x_built), (state.wall_x, self._wall_x_built)):
             if len(x):
                 wp.launch(neighbors.max_displacement, dim=len(x), inputs=[x, x_ref, wp.vec3(*m.period)],
                           outputs=[self._disp], device=m.device)
+
+    def _displacement(self, state: State) -> float:
+        """Largest displacement [m] of any particle or wall node since the last build (one device read)."""
+        self._launch_displacement(state)
         return float(self._disp.numpy()[0])
+
+    def _lagged_displacement(self, state: State) -> float:
+        """The largest displacement [m] since the last build as of the previous call (0 on the first call after a
+        build), and this state's queued for the next call: a pinned copy waited on through an event recorded a
+        step ago, so the host keeps launching while the device works. The rebuild then comes at most one step
+        late, which the limit (REBUILD_FRACTION of the skin, pairs approaching at twice a particle's
+        displacement) leaves room for."""
+        moved = 0.0
+        if self._disp_pending:
+            wp.synchronize_event(self._disp_event)
+            moved = float(self._disp_host.numpy()[0])
+        self._launch_displacement(state)
+        wp.copy(self._disp_host, self._disp, stream=self._stream)
+        self._stream.record_event(self._disp_event)
+        self._disp_pending = True
+        return moved
 
     def update_neighbors(self, state: State, force: bool = False) -> bool:
         """Rebuild the neighbour lists if needed (or if force); returns True when rebuilt."""
         m = self.model
         if self._built and self.neighbor_reuse and not force:
-            moved = self._displacement(state)
+            moved = self._lagged_displacement(state) if self.lagged_check else self._displacement(state)
             if 2.0 * moved <= self.REBUILD_FRACTION * self.skin:
                 return False
         self.grid.build(state.particle_x, m.grid_cell)
@@ -266,6 +313,7 @@ class SolverWCSPH:
             wp.copy(self._wall_x_built, state.wall_x)
         wp.copy(self._x_built, state.particle_x)
         self._built = True
+        self._disp_pending = False
         self.rebuilds += 1
         return True
 

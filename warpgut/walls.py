@@ -143,7 +143,7 @@ class RingMotion(WallMotion):
         self.rig = motility.rig
         self.rate_dt = float(rate_dt)
         self.table_step = float(table_step)
-        self._table = None  # (t0, c rows, rate rows)
+        self._table = None  # (first row index, c rows, rate rows, serial)
         self._max_speed: float | None = None
 
     @property
@@ -157,6 +157,22 @@ class RingMotion(WallMotion):
         n = len(times)
         return c[:n], (c[2 * n:] - c[n:2 * n]) / (2.0 * dt)
 
+    def ring_table(self, t: float):
+        """The table of ring states that holds time t [s] and where t lies in it: (row k, weight w, c rows, rate
+        rows, serial). Rows of shape [TABLE_ROWS, R + 2] sit at whole multiples of table_step, so the state at t
+        is (1 - w) row k + w row k + 1 whichever table holds t (a resumed run interpolates exactly as the
+        uninterrupted one did); serial changes whenever the table is refilled (the solver then uploads it once
+        and interpolates on the device). Needs table_step > 0."""
+        h, rows = self.table_step, self.TABLE_ROWS
+        g = float(t) / h
+        kg = math.floor(g)
+        if self._table is None or not (self._table[0] <= kg <= self._table[0] + rows - 2):
+            base = kg - 4  # a few rows behind, for a stage time that steps back (a restart)
+            serial = 0 if self._table is None else self._table[3] + 1
+            self._table = (base, *self._exact_states(h * (base + np.arange(rows))), serial)
+        base, c, rate, serial = self._table
+        return kg - base, g - kg, c, rate, serial
+
     def ring_state(self, t: float):
         """(c, dc/dt) at time t [s]: extended ring contraction fractions [-] and their rates [1/s] (central
         difference over +-rate_dt), float64 numpy arrays of shape [R + 2] (NodeRig numbering)."""
@@ -164,14 +180,7 @@ class RingMotion(WallMotion):
         if self.table_step <= 0.0:
             c, rate = self._exact_states(np.array([t]))
             return c[0], rate[0]
-        h, rows = self.table_step, self.TABLE_ROWS
-        if self._table is None or not (self._table[0] <= t <= self._table[0] + (rows - 2) * h):
-            t0 = t - 4.0 * h  # a few rows behind, for a stage time that steps back (a restart)
-            self._table = (t0, *self._exact_states(t0 + h * np.arange(rows)))
-        t0, c, rate = self._table
-        u = (t - t0) / h
-        k = min(int(u), rows - 2)
-        w = u - k
+        k, w, c, rate, _ = self.ring_table(t)
         return (1.0 - w) * c[k] + w * c[k + 1], (1.0 - w) * rate[k] + w * rate[k + 1]
 
     def max_displacement(self, end_time):
