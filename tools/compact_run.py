@@ -2,7 +2,7 @@
 each snapshot the solid particles and only the fluid particles within a slab around the bend plane through the
 pylorus (what `warpgut plot` draws). For bringing runs back from a remote GPU.
 
-    python tools/compact_run.py runs/ep/ep_ys100.h5 small/ep_ys100.h5 [--slab 2]  (slab half-width in dx)
+    python tools/compact_run.py runs/ep/ep_ys100.h5 small/ep_ys100.h5 [--slab 2] [--keep-checkpoint]
 """
 
 import argparse
@@ -12,13 +12,13 @@ import h5py
 import numpy as np
 
 
-def compact(src: str, dst: str, slab: float = 2.0) -> None:
+def compact(src: str, dst: str, slab: float = 2.0, keep_checkpoint: bool = False) -> None:
     os.makedirs(os.path.dirname(os.path.abspath(dst)), exist_ok=True)
     with h5py.File(src, "r") as a, h5py.File(dst, "w") as b:
         for k, v in a.attrs.items():
             b.attrs[k] = v
         for name in a:
-            if name not in ("snapshots", "checkpoint"):
+            if name not in ("snapshots", "checkpoint") or (name == "checkpoint" and keep_checkpoint):
                 a.copy(name, b)
         dx = float(a.attrs["dx"])
         y0 = float(a["geometry"].attrs["pylorus_point"][1]) if "geometry" in a else 0.0
@@ -41,8 +41,10 @@ def main(argv=None):
     ap.add_argument("src")
     ap.add_argument("dst")
     ap.add_argument("--slab", type=float, default=2.0, help="fluid kept within this many dx of the pylorus's y")
+    ap.add_argument("--keep-checkpoint", action="store_true",
+                    help="keep the checkpoint (the whole state, full precision) so that the run can go on elsewhere")
     args = ap.parse_args(argv)
-    compact(args.src, args.dst, args.slab)
+    compact(args.src, args.dst, args.slab, args.keep_checkpoint)
     print(f"{args.dst}: {os.path.getsize(args.dst) / 1e6:.1f} MB (from {os.path.getsize(args.src) / 1e6:.1f} MB)")
 
 

@@ -7,9 +7,9 @@
 #   tools/gpu_campaign.sh collect DIR     # pack now (logs, JSON, compacted HDF5, USD) into DIR
 #
 # Jobs: the three 12 s stomach runs of issue 4 (liquid only at dx 1.2 mm; the EP and EB baselines at
-# dx 1.5 mm), the peristalsis occlusion sweep of issue 5 at three resolutions, and the plate lengths and
-# thicknesses of issue 3. Runs write under $RUNS (default /root/runs); a stomach run stopped by the deadline
-# keeps its outputs up to the last output interval (warpgut run flushes as it goes).
+# dx 1.5 mm) and the peristalsis occlusion sweep of issue 5 at a / dx = 6 and 8. Runs write under $RUNS
+# (default /root/runs); a stomach run stopped by the deadline keeps its outputs up to the last output interval
+# (warpgut run flushes as it goes), and the packed HDF5 keeps its checkpoint, so it can go on elsewhere.
 set -uo pipefail
 RUNS=${RUNS:-/root/runs}
 DEV=${DEV:-cuda:0}
@@ -26,7 +26,7 @@ collect() {
   mkdir -p "$dest" "$RUNS/pack"
   for d in liquid ep eb; do
     for h in "$RUNS/$d"/*.h5; do
-      [ -e "$h" ] && python3 "$repo/tools/compact_run.py" "$h" "$RUNS/pack/$d.h5" >>"$RUNS/collect.log" 2>&1
+      [ -e "$h" ] && python3 "$repo/tools/compact_run.py" --keep-checkpoint "$h" "$RUNS/pack/$d.h5" >>"$RUNS/collect.log" 2>&1
     done
     for u in "$RUNS/$d"/*.usd; do
       [ -e "$u" ] && cp "$u" "$dest/$d.usd"
@@ -50,14 +50,8 @@ start)
   job eb "$secs" $stomach scenes/eb_ts0025.usda --out eb --dx 0.0015
   for phi in 0.2 0.4 0.6; do
     job "peri_$phi" "$secs" python3 "$repo/tools/sweep.py" peristalsis --set device=$DEV --set periods=1.2 \
-      --set occlusion=$phi --grid dx=0.0008333333333333334,0.000625,0.0004166666666666667 --out "$RUNS/peri_$phi.json"
+      --set occlusion=$phi --grid dx=0.0008333333333333334,0.000625 --out "$RUNS/peri_$phi.json"
   done
-  job plate_long "$secs" python3 "$repo/tools/sweep.py" plate --set device=$DEV --set periods=3 --set dx=0.00125 \
-    --grid length=0.3,0.2 --out "$RUNS/plate_long.json"
-  job plate_L03 "$secs" python3 "$repo/tools/sweep.py" plate --set device=$DEV --set length=0.3 --set periods=3 \
-    --grid dx=0.0025,0.0016666666666666668 --out "$RUNS/plate_L03.json"
-  job plate_H001 "$secs" python3 "$repo/tools/sweep.py" plate --set device=$DEV --set thickness=0.01 --set periods=2 \
-    --grid dx=0.00125,0.0008333333333333334,0.000625 --out "$RUNS/plate_H001.json"
   # the collector: after the deadline, pack everything into /root/collect
   (PYTHONUNBUFFERED=1 setsid nohup bash -c "sleep $((secs + 20)); cd '$repo' && RUNS='$RUNS' tools/gpu_campaign.sh collect /root/collect" \
     >"$RUNS/collector.log" 2>&1 &)
