@@ -15,6 +15,8 @@ MOTION_RING = wp.constant(3)
 ring_rigged_wall_motion then moves it."""
 MOTION_PERISTALTIC = wp.constant(5)
 """A tube along x whose radius carries a travelling sine wave (warpgut.walls.PeristalticMotion)."""
+MOTION_PERISTALTIC_TRAVELLING = wp.constant(6)
+"""The same tube with particles riding the wave along x (wrapped into the period), velocity dh/dt e_r."""
 MOTION_SAMPLED = wp.constant(4)
 """Mesh driven by time-sampled vertex positions (warpgut.walls.SampledMeshMotion): left at rest by
 prescribed_wall_motion, moved by sampled_mesh_wall_motion."""
@@ -39,6 +41,8 @@ def prescribed_wall_motion(
 
     linear:      params (vx, vy, vz, t_start, t_stop): moves at v while t_start <= t < t_stop.
     oscillate:   params (ax, ay, az, omega, phase): x = x0 + a (sin(omega t + phase) - sin(phase)).
+    peristaltic travelling: params (a, phi, k, c, y0, z0, x_lo): the same surface with particles riding the wave
+                 (x = x_lo + (x0 - x_lo + c t) mod lambda, radius h + depth constant), velocity dh/dt e_r.
     peristaltic: params (a, phi, k, c, y0, z0): a tube along x about (y0, z0) whose surface radius is
                  h = a (1 + phi sin(k (x - c t))) (Shapiro, Jaffrin & Weinberg 1969): each particle sits at
                  radius h + depth in its rest direction e_r, moves radially with dh/dt, normal
@@ -66,6 +70,23 @@ def prescribed_wall_motion(
         x = x0 + (wp.sin(omega * t + phase) - wp.sin(phase)) * a
         vel = (omega * wp.cos(omega * t + phase)) * a
     n = rest_n[i]
+    if kind == MOTION_PERISTALTIC_TRAVELLING:
+        # the wave frame: x advances at c, wrapped into [x_lo, x_lo + lambda); r = h + depth is then constant
+        a0 = group_params[g, 0]
+        phi = group_params[g, 1]
+        k = group_params[g, 2]
+        c = group_params[g, 3]
+        lam = 2.0 * wp.pi / k
+        x_lo = group_params[g, 6]
+        xs = x0[0] - x_lo + c * t
+        xs = xs - lam * wp.floor(xs / lam)
+        er = wp.vec3(0.0, x0[1] - group_params[g, 4], x0[2] - group_params[g, 5])
+        er = er / wp.length(er)
+        arg = k * x0[0]  # k (x - c t): the particle's phase of the wave never changes
+        h = a0 * (1.0 + phi * wp.sin(arg))
+        x = wp.vec3(x_lo + xs, group_params[g, 4], group_params[g, 5]) + (h + depth[i]) * er
+        vel = (-a0 * phi * k * c * wp.cos(arg)) * er
+        n = wp.normalize(wp.vec3(a0 * phi * k * wp.cos(arg), 0.0, 0.0) - er)
     if kind == MOTION_PERISTALTIC:
         a0 = group_params[g, 0]
         phi = group_params[g, 1]

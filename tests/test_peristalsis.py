@@ -18,8 +18,11 @@ def test_shapiro_flow_limits():
     assert np.all(np.diff([peristalsis.shapiro_flow(p) for p in phi]) > 0)
 
 
-def test_peristaltic_wall_moves_with_the_wave(device):
-    p = CASES["peristalsis"].resolve({"device": str(device)})
+@pytest.mark.parametrize("sampling", ["wave", "material"])
+def test_peristaltic_wall_moves_with_the_wave(device, sampling):
+    """Either wall sampling puts every particle at h(x, t) + depth with the wall material's velocity dh/dt e_r and
+    the surface normal; the wave-frame one stays inside the period and keeps the surface evenly sampled."""
+    p = CASES["peristalsis"].resolve({"device": str(device), "wall_sampling": sampling})
     model, sim = peristalsis.build(p)
     st = sim.state
     a, phi, lam, c = p["radius"], p["occlusion"], p["wavelength"], p["wave_speed"]
@@ -36,6 +39,16 @@ def test_peristaltic_wall_moves_with_the_wave(device):
     slope = a * phi * 2 * math.pi / lam * np.cos(arg)
     expect = np.stack([slope, np.zeros(len(x)), np.zeros(len(x))], 1) - er
     assert np.abs(n - expect / np.linalg.norm(expect, axis=1)[:, None]).max() < 1e-6
+    if sampling == "wave":
+        assert x[:, 0].min() >= 0.0 and x[:, 0].max() < lam
+        first = depth < model.dx
+        # surface particles per unit area of the surface: even along the wave (the material rings are not)
+        xs, r = x[first, 0], np.hypot(x[first, 1], x[first, 2])
+        bins = np.linspace(0.0, lam, 11)
+        count = np.histogram(xs, bins)[0]
+        area = np.histogram(xs, bins, weights=r)[0] / np.maximum(count, 1) * 2 * math.pi * np.diff(bins)
+        density = count / area
+        assert density.max() / density.min() < 1.1
 
 
 def test_time_mean_flow_near_shapiro_at_coarse_resolution(device):

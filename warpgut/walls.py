@@ -84,30 +84,42 @@ class OscillatingMotion(WallMotion):
 class PeristalticMotion(WallMotion):
     """A tube along x about (y0, z0) whose surface radius carries a travelling sine wave,
     h = a (1 + phi sin(2 pi (x - c t) / wavelength)) (Shapiro, Jaffrin & Weinberg 1969): mean radius a [m], occlusion
-    ratio phi [-], wavelength [m], wave speed c [m/s]. Its particles keep their rest direction about the axis and
-    their depth behind the surface (the particles' rest positions must not lie on the axis)."""
+    ratio phi [-], wavelength [m], wave speed c [m/s].
+
+    travelling=False: each particle keeps its rest x, direction about the axis and depth behind the surface and
+    moves radially (the wall's material points; rings laid at radius a stretch to (1 + phi) a and bunch at the
+    throat). travelling=True: the particles ride with the wave (x advances at c, wrapped into the period
+    [x_lo, x_lo + wavelength)), so a wall sampled evenly on the surface at t = 0 (wave_frame_tube_wall) stays even,
+    and each carries the velocity of the wall material where it is, dh/dt e_r. The particles' rest positions must
+    not lie on the axis."""
 
     radius: float
     occlusion: float
     wavelength: float
     speed: float
     axis_yz: tuple[float, float] = (0.0, 0.0)
+    travelling: bool = False
+    x_lo: float = 0.0
     kind: int = field(default=5, init=False)
 
     def __post_init__(self):
         if not (self.radius > 0 and self.wavelength > 0 and 0.0 <= self.occlusion < 1.0):
             raise InputError(f"peristaltic wall: radius and wavelength must be positive and 0 <= occlusion < 1, got "
                              f"{self.radius}, {self.wavelength}, {self.occlusion}")
+        if self.travelling:
+            self.kind = 6
 
     def params(self):
-        return [float(self.radius), float(self.occlusion), 2.0 * math.pi / float(self.wavelength), float(self.speed),
+        base = [float(self.radius), float(self.occlusion), 2.0 * math.pi / float(self.wavelength), float(self.speed),
                 *map(float, self.axis_yz)]
+        return base + [float(self.x_lo)] if self.travelling else base
 
     def max_displacement(self, end_time):
-        return 2.0 * self.radius * self.occlusion
+        return 2.0 * self.radius * self.occlusion + (float(self.wavelength) if self.travelling else 0.0)
 
     def max_speed(self):
-        return self.radius * self.occlusion * 2.0 * math.pi / self.wavelength * abs(self.speed)
+        wall = self.radius * self.occlusion * 2.0 * math.pi / self.wavelength * abs(self.speed)
+        return wall
 
 
 class RingMotion(WallMotion):

@@ -31,6 +31,9 @@ PARAMS = [
     Param("dx", 1.25e-3, "initial particle spacing (a / dx particles across the mean radius)", "m"),
     Param("smoothing_ratio", 1.3, "h / dx"),
     Param("wall_layers", 3, "wall particle layers"),
+    Param("wall_sampling", "material", "wave: wall particles ride the wave, sampled evenly on the surface (their velocity "
+          "that of the wall material); material: they are the wall's material points (rings at radius a that move "
+          "radially, stretching to (1 + phi) a)", choices=("wave", "material")),
     Param("cfl", 1.0, "factor on the eq-4 time step"),
     neighbor_reuse_param(),
     Param("samples", 200, "samples of the flow rate over the run"),
@@ -67,6 +70,34 @@ def tube_wall(radius: float, occlusion: float, wavelength: float, dx: float, lay
     return wg.WallSamples(*(np.concatenate(a) for a in (pts, nrm, ar, vol, dep)))
 
 
+def wave_frame_tube_wall(radius: float, occlusion: float, wavelength: float, dx: float, layers: int):
+    """Wall samples of the tube as it stands at t = 0 (surface radius h(x) = a (1 + phi sin(2 pi x / lambda))),
+    even on the surface: at each x = (i + 1/2) dx, layer k (dx/2 + k dx behind the surface) holds
+    round(2 pi (h + d) / dx) particles, each with the volume of its share of the shell and (first layer) its share
+    of the surface area; for PeristalticMotion(travelling=True), under which the sampling stays even."""
+    import warpgut as wg
+
+    nx = round(wavelength / dx)
+    k = 2.0 * math.pi / wavelength
+    pts, nrm, ar, vol, dep = [], [], [], [], []
+    for i in range(nx):
+        x = (i + 0.5) * dx
+        h = radius * (1.0 + occlusion * math.sin(k * x))
+        stretch = math.hypot(1.0, radius * occlusion * k * math.cos(k * x))
+        for layer in range(int(layers)):
+            d = (0.5 + layer) * dx
+            r = h + d
+            nt = max(8, round(2.0 * math.pi * r / dx))
+            th = 2.0 * math.pi * (np.arange(nt) + 0.5 * (i % 2)) / nt
+            er = np.stack([np.zeros(nt), np.cos(th), np.sin(th)], 1)
+            pts.append(np.array([x, 0.0, 0.0]) + r * er)
+            nrm.append(-er)
+            ar.append(np.full(nt, 2.0 * math.pi * h / nt * dx * stretch if layer == 0 else 0.0))
+            vol.append(np.full(nt, 2.0 * math.pi * r / nt * dx * dx))
+            dep.append(np.full(nt, d))
+    return wg.WallSamples(*(np.concatenate(a) for a in (pts, nrm, ar, vol, dep)))
+
+
 def build(p: dict):
     """The Model and Simulation of the peristaltic tube for resolved parameters p."""
     import warpgut as wg
@@ -92,8 +123,12 @@ def build(p: dict):
     h0 = a * (1.0 + phi * np.sin(2.0 * math.pi * pts[:, 0] / lam))
     pts = pts[np.hypot(pts[:, 1], pts[:, 2]) <= h0 - 0.5 * dx]
     builder.add_fluid_particles(pts, mat)
-    motion = wg.PeristalticMotion(a, phi, lam, c)
-    builder.add_wall(tube_wall(a, phi, lam, dx, p["wall_layers"]), motion)
+    if p["wall_sampling"] == "wave":
+        motion = wg.PeristalticMotion(a, phi, lam, c, travelling=True)
+        builder.add_wall(wave_frame_tube_wall(a, phi, lam, dx, p["wall_layers"]), motion)
+    else:
+        motion = wg.PeristalticMotion(a, phi, lam, c)
+        builder.add_wall(tube_wall(a, phi, lam, dx, p["wall_layers"]), motion)
     builder.set_periodic((0.0, 0.0, 0.0), (lam, 0.0, 0.0), axes=(0,))
     reach = r_max + (p["wall_layers"] + 2) * dx
     builder.set_bounds((-dx, -reach, -reach), (lam + dx, reach, reach))
