@@ -7,6 +7,6 @@ defined in docs/validation.md), tolerance, passed.
 
 from warpgut.validate.base import CASES, Case, Param, run_case
 from warpgut.validate import (  # noqa: F401  (register the cases)
-    brittle_bar, contact_cases, hydrostatic, peristalsis, piston, plate, poiseuille, rest, rings, yield_block)
+    brittle_bar, contact_cases, drift, hydrostatic, peristalsis, piston, plate, poiseuille, rest, rings, yield_block)
 
 __all__ = ["CASES", "Case", "Param", "run_case"]
