@@ -111,6 +111,25 @@ def run(preset: dict, device: str, cases: list[str], budget_s: float, out: str) 
     return points
 
 
+def observed_orders(points: list[dict]) -> dict:
+    """Per case: the observed convergence order, the least-squares slope of log(error) against log(dx) over its
+    resolution series (and the order between each pair of successive resolutions)."""
+    import numpy as np
+
+    orders = {}
+    for case in dict.fromkeys(p["case"] for p in points):
+        res = sorted((p for p in points if p["case"] == case and p["series"] == "dx" and p["error"]),
+                     key=lambda p: -p["flags"]["dx"])
+        if len(res) < 2:
+            continue
+        dx = np.log([p["flags"]["dx"] for p in res])
+        err = np.log([p["error"] for p in res])
+        orders[case] = {"dx": [p["flags"]["dx"] for p in res], "error": [p["error"] for p in res],
+                        "order": float(np.polyfit(dx, err, 1)[0]),
+                        "pairwise": [float((err[i + 1] - err[i]) / (dx[i + 1] - dx[i])) for i in range(len(res) - 1)]}
+    return orders
+
+
 def chart(data: dict, path: str, title: str = "") -> None:
     import matplotlib
 
@@ -152,6 +171,12 @@ def chart(data: dict, path: str, title: str = "") -> None:
     print(f"chart: {path}")
 
 
+def _print_orders(orders: dict) -> None:
+    for case, o in orders.items():
+        errs = ", ".join(f"{d * 1e3:.4g} mm: {e:.3g}" for d, e in zip(o["dx"], o["error"]))
+        print(f"{case:12s} observed order {o['order']:+.2f} ({errs})")
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--device", default="cpu")
@@ -166,6 +191,7 @@ def main(argv=None) -> int:
     if args.plot:
         with open(args.plot) as f:
             data = json.load(f)
+        _print_orders(observed_orders(data["points"]))
         chart(data, args.chart or args.plot.replace(".json", ".png"))
         return 0
     import warp as wp
@@ -176,7 +202,8 @@ def main(argv=None) -> int:
     cases = [c for c in args.cases.split(",") if c] or list(preset)
     points = run(preset, args.device, cases, args.budget, args.out)
     data = {"device": args.device, "device_name": wp.get_device(args.device).name, "preset": args.preset,
-            "points": points}
+            "points": points, "orders": observed_orders(points)}
+    _print_orders(data["orders"])
     if args.out:
         with open(args.out, "w") as f:
             json.dump(data, f, indent=1)

@@ -581,6 +581,7 @@ def bead_metrics(
     smoothing: float = 0.5,
     min_surface_fraction: float = 0.5,
     device="cpu",
+    precomputed_fragments=None,
 ) -> dict[int, dict]:
     """All bead measures, per body, as a JSON-serialisable dict ``{body_id: {...}}``.
 
@@ -611,6 +612,8 @@ def bead_metrics(
         surface: compute the surfaces (False skips the marching cubes, leaving the surface fields None).
         h, level, resolution, smoothing, device: as :func:`surface_area`.
         min_surface_fraction: see ``fragment_areas`` above.
+        precomputed_fragments: the :func:`fragments` result of the same particles and options, if the caller
+            has it (it is not computed again).
     """
     x = _positions(x)
     n = x.shape[0]
@@ -619,7 +622,7 @@ def bead_metrics(
     eps = None if plastic_strain is None else _per_particle(plastic_strain, n, "plastic_strain")
     vol = None if volume is None else _per_particle(volume, n, "volume")
     mas = None if mass is None else _per_particle(mass, n, "mass")
-    frags = fragments(
+    frags = precomputed_fragments if precomputed_fragments is not None else fragments(
         x,
         body,
         dx,

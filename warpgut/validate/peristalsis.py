@@ -31,6 +31,8 @@ PARAMS = [
     Param("dx", 1.25e-3, "initial particle spacing (a / dx particles across the mean radius)", "m"),
     Param("smoothing_ratio", 1.3, "h / dx"),
     Param("wall_layers", 3, "wall particle layers"),
+    Param("fill", "rings", "how the liquid starts: rings that follow the tube (meeting the wall at dx/2 all round) "
+          "or a cubic lattice cut at r <= h - dx/2 (a staircase)", choices=("rings", "lattice")),
     Param("wall_sampling", "material", "wave: wall particles ride the wave, sampled evenly on the surface (their velocity "
           "that of the wall material); material: they are the wall's material points (rings at radius a that move "
           "radially, stretching to (1 + phi) a)", choices=("wave", "material")),
@@ -98,6 +100,27 @@ def wave_frame_tube_wall(radius: float, occlusion: float, wavelength: float, dx:
     return wg.WallSamples(*(np.concatenate(a) for a in (pts, nrm, ar, vol, dep)))
 
 
+def ring_fill(radius: float, occlusion: float, wavelength: float, dx: float) -> np.ndarray:
+    """Liquid particle positions [m] that follow the tube: at each x = (i + 1/2) dx, rings at r = h - (k + 1/2) dx
+    (h = a (1 + phi sin(2 pi x / lambda))) of round(2 pi r / dx) particles, and one on the axis for the remainder
+    below dx/2. Unlike a cubic lattice cut at r <= h - dx/2, whose staircase leaves gaps of up to ~1.4 dx before
+    the wall's rings, the liquid meets the wall at dx/2 all round."""
+    pts = []
+    for i in range(round(wavelength / dx)):
+        x = (i + 0.5) * dx
+        r = radius * (1.0 + occlusion * math.sin(2.0 * math.pi * x / wavelength)) - 0.5 * dx
+        k = 0
+        while r >= 0.5 * dx:
+            nt = max(3, round(2.0 * math.pi * r / dx))
+            th = 2.0 * math.pi * (np.arange(nt) + 0.5 * ((i + k) % 2)) / nt
+            pts.append(np.stack([np.full(nt, x), r * np.cos(th), r * np.sin(th)], 1))
+            r -= dx
+            k += 1
+        if r > -0.25 * dx:
+            pts.append(np.array([[x, 0.0, 0.0]]))
+    return np.concatenate(pts)
+
+
 def build(p: dict):
     """The Model and Simulation of the peristaltic tube for resolved parameters p."""
     import warpgut as wg
@@ -117,11 +140,14 @@ def build(p: dict):
     mat = builder.add_fluid_material(wg.FluidMaterial(p["density"], p["viscosity"], name="liquid"))
     r_max = a * (1.0 + phi)
     ny = math.ceil(r_max / dx) + 1
-    g = (np.arange(-ny, ny) + 0.5) * dx
-    X, Y, Z = np.meshgrid((np.arange(nx) + 0.5) * dx, g, g, indexing="ij")
-    pts = np.stack([X.ravel(), Y.ravel(), Z.ravel()], 1)
-    h0 = a * (1.0 + phi * np.sin(2.0 * math.pi * pts[:, 0] / lam))
-    pts = pts[np.hypot(pts[:, 1], pts[:, 2]) <= h0 - 0.5 * dx]
+    if p["fill"] == "rings":
+        pts = ring_fill(a, phi, lam, dx)
+    else:
+        g = (np.arange(-ny, ny) + 0.5) * dx
+        X, Y, Z = np.meshgrid((np.arange(nx) + 0.5) * dx, g, g, indexing="ij")
+        pts = np.stack([X.ravel(), Y.ravel(), Z.ravel()], 1)
+        h0 = a * (1.0 + phi * np.sin(2.0 * math.pi * pts[:, 0] / lam))
+        pts = pts[np.hypot(pts[:, 1], pts[:, 2]) <= h0 - 0.5 * dx]
     builder.add_fluid_particles(pts, mat)
     if p["wall_sampling"] == "wave":
         motion = wg.PeristalticMotion(a, phi, lam, c, travelling=True)
