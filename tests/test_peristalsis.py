@@ -51,9 +51,21 @@ def test_peristaltic_wall_moves_with_the_wave(device, sampling):
         assert density.max() / density.min() < 1.1
 
 
+def test_ring_fill_follows_the_tube():
+    """The ring fill holds the tube's volume (particles x dx^3 against pi a^2 (1 + phi^2 / 2) lambda, within 3 %) and
+    keeps every particle dx/2 (to 1e-9) inside the wall surface; the lattice fill holds ~(1 - dx / (2a))^2 of it."""
+    a, phi, lam, dx = 0.005, 0.4, 0.05, 0.00125
+    pts = peristalsis.ring_fill(a, phi, lam, dx)
+    volume = math.pi * a * a * (1.0 + phi * phi / 2.0) * lam
+    assert len(pts) * dx**3 == pytest.approx(volume, rel=0.03)
+    h = a * (1.0 + phi * np.sin(2.0 * math.pi * pts[:, 0] / lam))
+    assert np.max(np.hypot(pts[:, 1], pts[:, 2]) - h) <= -0.5 * dx + 1e-9
+
+
 def test_time_mean_flow_near_shapiro_at_coarse_resolution(device):
-    """a / dx = 4, phi = 0.4, Re = 0.5, a / lambda = 0.1, 1.2 periods: within 15 % of the theory (measured -11.4 %,
-    CPU); the 5 % of issue 5 needs finer dx (docs/validation.md)."""
+    """a / dx = 4, phi = 0.4, Re = 0.5, a / lambda = 0.1, 1.2 periods, the ring fill: within 15 % of the theory
+    (measured +6.8 % on the CPU; the cubic-lattice fill gives -11.4 %); the 5 % of issue 5 needs a / dx >= 6
+    (docs/validation.md)."""
     res = run_case("peristalsis", {"device": str(device), "periods": 1.2, "tolerance": 0.15})
     assert res["passed"] and 0.0 < res["measured"]["theta"], res["error"]
     assert res["measured"]["density_error_end"] < 0.02

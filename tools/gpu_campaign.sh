@@ -55,8 +55,8 @@ start)
   job peri_long "$secs" python3 "$repo/tools/sweep.py" peristalsis --set device=$DEV --set periods=1.2 \
     --set occlusion=0.4 --set wavelength=0.1 --set wave_speed=0.02 --set viscosity=0.2 \
     --grid dx=0.0008333333333333334,0.000625 --out "$RUNS/peri_long.json"
-  # the collector: after the deadline, pack everything into /root/collect
-  (PYTHONUNBUFFERED=1 setsid nohup bash -c "sleep $((secs + 20)); cd '$repo' && RUNS='$RUNS' tools/gpu_campaign.sh collect /root/collect" \
+  # the collector (unless NO_COLLECTOR=1: the caller packs): after the deadline, pack everything into /root/collect
+  [ "${NO_COLLECTOR:-0}" = 1 ] || (PYTHONUNBUFFERED=1 setsid nohup bash -c "sleep $((secs + 20)); cd '$repo' && RUNS='$RUNS' tools/gpu_campaign.sh collect /root/collect" \
     >"$RUNS/collector.log" 2>&1 &)
   echo "started; deadline in $secs s"
   ;;

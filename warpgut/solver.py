@@ -204,7 +204,8 @@ class SolverWCSPH:
                 device=m.device,
             )
         if m.wall_ring_motion is not None and m.wall_rig_count:
-            # antral wall (paper §2.2.2): ring contractions and rates on the host, nodes and normals on the device
+            # antral wall (paper §2.2.2): ring contractions and rates from the motion (a table interpolated on the
+            # device, or the host evaluation), then nodes and normals on the device
             mo = m.wall_ring_motion
             if mo.table_step > 0.0:
                 row, weight, c, rate, serial = mo.ring_table(t)

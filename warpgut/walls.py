@@ -118,8 +118,7 @@ class PeristalticMotion(WallMotion):
         return 2.0 * self.radius * self.occlusion + (float(self.wavelength) if self.travelling else 0.0)
 
     def max_speed(self):
-        wall = self.radius * self.occlusion * 2.0 * math.pi / self.wavelength * abs(self.speed)
-        return wall
+        return self.radius * self.occlusion * 2.0 * math.pi / self.wavelength * abs(self.speed)
 
 
 class RingMotion(WallMotion):

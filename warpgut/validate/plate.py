@@ -157,7 +157,7 @@ def mirror_partners(x0: np.ndarray, held: np.ndarray, dx: float) -> np.ndarray:
 
 
 def clamped_solver(model, held: np.ndarray, cfl: float, partner: np.ndarray | None = None,
-                   idle: np.ndarray | None = None):
+                   idle: np.ndarray | None = None, neighbor_reuse: bool = True):
     """A SolverWCSPH whose particles ``held`` (indices) never move: the clamp block.
 
     Their accelerations are zeroed after each rate evaluation (both the predictor's and the corrector's), so
@@ -177,7 +177,7 @@ def clamped_solver(model, held: np.ndarray, cfl: float, partner: np.ndarray | No
 
     class ClampedSolver(SolverWCSPH):
         def __init__(self):
-            super().__init__(model, cfl=cfl)
+            super().__init__(model, cfl=cfl, neighbor_reuse=neighbor_reuse)
             self._held = wp.array(np.asarray(held, np.int32), dtype=wp.int32, device=dev)
             self._partner = None if partner is None else wp.array(np.asarray(partner, np.int32), dtype=wp.int32,
                                                                   device=dev)
@@ -401,7 +401,7 @@ def build(p: dict):
     held = np.flatnonzero(x0[:, 0] < 0.0).astype(np.int32)
     partner = mirror_partners(x0, held, dx) if p["clamp"] == "mirror" else None
     idle = np.flatnonzero(x0[:, 0] < 0.5 * dx - 2.0 * model.h).astype(np.int32)
-    sim.solver = clamped_solver(model, held, p["cfl"], partner, idle)
+    sim.solver = clamped_solver(model, held, p["cfl"], partner, idle, neighbor_reuse=sim_options(p)["neighbor_reuse"])
     sim.dt = sim.solver.time_step(sim.state)
 
     info = {"held": held, "tip": x0[:, 0] > L - dx, "T_ref": T_ref, "amplitude": amplitude,
