@@ -33,12 +33,12 @@ PRESETS = {
         "hydrostatic": ("pressure", {"depth": 0.02, "steps": 1500, "settle_time": 0.1},
                         {"dx": [0.02 / 10, 0.02 / 15, 0.02 / 20]},
                         [{"cfl": 0.5}, {"neighbor_reuse": 0}, {"smoothing_ratio": 1.5}]),
-        "plate": ("period", {"length": 0.2, "thickness": 0.02},
-                  {"dx": [0.02 / 4, 0.02 / 5, 0.02 / 6]},
-                  [{"cfl": 0.5}, {"gradient_correction": 0}, {"smoothing_ratio": 1.5}]),
+        "plate": ("period", {"length": 0.2, "thickness": 0.02, "periods": 1.2},
+                  {"dx": [0.02 / 4, 0.02 / 6]},
+                  [{"cfl": 0.5}, {"gradient_correction": 0}]),
         "peristalsis": ("theta", {"occlusion": 0.4, "periods": 1.2},
                         {"dx": [0.005 / 3, 0.005 / 4, 0.005 / 5]},
-                        [{"cfl": 0.5}, {"neighbor_reuse": 0}, {"smoothing_ratio": 1.5}]),
+                        [{"cfl": 0.5}, {"neighbor_reuse": 0}, {"fill": "lattice"}]),
         "bounce": ("restitution", {"restitution": 0.6},
                    {"dx": [2.0e-3, 1.5e-3, 1.0e-3]},
                    [{"cfl": 0.5}]),
@@ -51,12 +51,12 @@ PRESETS = {
         "hydrostatic": ("pressure", {"depth": 0.02, "steps": 3000, "settle_time": 0.1},
                         {"dx": [2.0e-3, 1.0e-3, 5.0e-4]},
                         [{"cfl": 0.5}, {"neighbor_reuse": 0}, {"smoothing_ratio": 1.5}]),
-        "plate": ("period", {"length": 0.2, "thickness": 0.02},
+        "plate": ("period", {"length": 0.2, "thickness": 0.02, "periods": 1.2},
                   {"dx": [0.02 / 4, 0.02 / 6, 0.02 / 8, 0.02 / 12]},
                   [{"cfl": 0.5}, {"gradient_correction": 0}, {"smoothing_ratio": 1.5}, {"neighbor_reuse": 0}]),
         "peristalsis": ("theta", {"occlusion": 0.4, "periods": 1.2},
                         {"dx": [0.005 / 4, 0.005 / 6, 0.005 / 8]},
-                        [{"cfl": 0.5}, {"neighbor_reuse": 0}, {"smoothing_ratio": 1.5}]),
+                        [{"cfl": 0.5}, {"neighbor_reuse": 0}, {"fill": "lattice"}]),
         "bounce": ("restitution", {"restitution": 0.6},
                    {"dx": [2.0e-3, 1.0e-3, 5.0e-4]},
                    [{"cfl": 0.5}]),
@@ -65,7 +65,7 @@ PRESETS = {
 
 
 def _point(case: str, key: str, flags: dict, series: str) -> dict:
-    from warpgut.errors import InstabilityError
+    from warpgut.errors import InputError, InstabilityError
     from warpgut.validate import run_case
 
     t0 = time.perf_counter()
@@ -77,6 +77,8 @@ def _point(case: str, key: str, flags: dict, series: str) -> dict:
     except InstabilityError as e:
         out = {"error": None, "passed": False, "steps": getattr(e, "step", None), "particles": None,
                "unstable": str(e)}
+    except InputError as e:  # a switch this case's geometry does not allow (e.g. h / dx against a periodic width)
+        out = {"error": None, "passed": False, "steps": None, "particles": None, "unstable": None, "invalid": str(e)}
     out.update({"case": case, "series": series, "flags": flags, "wall_s": time.perf_counter() - t0})
     return out
 
@@ -93,7 +95,7 @@ def run(preset: dict, device: str, cases: list[str], budget_s: float, out: str) 
             continue
         _point(case, key, {**base, res_key: res_values[0]}, "warm-up")  # compile the case's kernels, untimed
         runs = [("dx", {res_key: v}) for v in res_values]
-        mid = res_values[len(res_values) // 2]
+        mid = res_values[(len(res_values) - 1) // 2]  # the switches at the coarser middle resolution
         runs += [(",".join(f"{k}={v}" for k, v in var.items()), {res_key: mid, **var}) for var in variants]
         for series, extra in runs:
             if time.perf_counter() - start > budget_s:
@@ -102,7 +104,7 @@ def run(preset: dict, device: str, cases: list[str], budget_s: float, out: str) 
             p = _point(case, key, {**base, **extra}, series)
             p["device"] = device
             points.append(p)
-            e = "unstable" if p["error"] is None else f"{p['error']:.4g}"
+            e = ("invalid" if p.get("invalid") else "unstable") if p["error"] is None else f"{p['error']:.4g}"
             print(f"{case:12s} {series:22s} {res_key}={extra[res_key]:.4g}  error={e:>9s}  wall={p['wall_s']:.2f} s",
                   flush=True)
             if out:
@@ -152,6 +154,8 @@ def chart(data: dict, path: str, title: str = "") -> None:
         for p in pts:
             if p["series"] == "dx":
                 continue
+            if p.get("invalid"):
+                continue
             if p["error"] is None:
                 ax.plot([p["wall_s"]], [1.0], "x", ms=9, label=f"{p['series']} (unstable)")
             else:
@@ -185,14 +189,21 @@ def main(argv=None) -> int:
     ap.add_argument("--budget", type=float, default=math.inf, help="skip remaining points after this many seconds")
     ap.add_argument("--out", default="", help="JSON of every point (written after each point)")
     ap.add_argument("--chart", default="", help="PNG chart (needs matplotlib)")
-    ap.add_argument("--plot", default="", help="only draw the chart from this JSON")
+    ap.add_argument("--plot", default="", help="only draw the chart from this JSON (comma-separated: merged)")
     args = ap.parse_args(argv)
 
     if args.plot:
-        with open(args.plot) as f:
-            data = json.load(f)
-        _print_orders(observed_orders(data["points"]))
-        chart(data, args.chart or args.plot.replace(".json", ".png"))
+        parts = []
+        for name in args.plot.split(","):
+            with open(name) as f:
+                parts.append(json.load(f))
+        data = {**parts[0], "points": [p for d in parts for p in d["points"]]}
+        data["orders"] = observed_orders(data["points"])
+        if args.out:
+            with open(args.out, "w") as f:
+                json.dump(data, f, indent=1)
+        _print_orders(data["orders"])
+        chart(data, args.chart or args.plot.split(",")[0].replace(".json", ".png"))
         return 0
     import warp as wp
 
