@@ -7,7 +7,7 @@
 #   tools/gpu_campaign.sh collect DIR     # pack now (logs, JSON, compacted HDF5, USD) into DIR
 #
 # Jobs: the three 12 s stomach runs of issue 4 (liquid only at dx 1.2 mm; the EP and EB baselines at
-# dx 1.5 mm) and the peristalsis occlusion sweep of issue 5 at a / dx = 6 and 8. Runs write under $RUNS
+# dx 1.5 mm) and the peristalsis occlusion sweep of issue 5 at a / dx = 8, 10 and 13. Runs write under $RUNS
 # (default /root/runs); a stomach run stopped by the deadline keeps its outputs up to the last output interval
 # (warpgut run flushes as it goes), and the packed HDF5 keeps its checkpoint, so it can go on elsewhere.
 set -uo pipefail
@@ -50,7 +50,7 @@ start)
   job eb "$secs" $stomach scenes/eb_ts0025.usda --out eb --dx 0.0015
   for phi in 0.2 0.4 0.6; do
     job "peri_$phi" "$secs" python3 "$repo/tools/sweep.py" peristalsis --set device=$DEV --set periods=1.2 \
-      --set occlusion=$phi --grid dx=0.0008333333333333334,0.000625 --out "$RUNS/peri_$phi.json"
+      --set occlusion=$phi --grid dx=0.000625,0.0005,0.00038461538461538462 --out "$RUNS/peri_$phi.json"
   done
   job peri_long "$secs" python3 "$repo/tools/sweep.py" peristalsis --set device=$DEV --set periods=1.2 \
     --set occlusion=0.4 --set wavelength=0.1 --set wave_speed=0.02 --set viscosity=0.2 \
