@@ -1,21 +1,11 @@
 """tools/speed_accuracy.py: the observed order it reports is the slope of log error against log dx."""
 
-import importlib.util
-import pathlib
-
 import pytest
-
-
-def _load_tool():
-    path = pathlib.Path(__file__).resolve().parents[1] / "tools" / "speed_accuracy.py"
-    spec = importlib.util.spec_from_file_location("warpgut_tools_speed_accuracy", path)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+from _tools import load_tool
 
 
 def test_observed_order_of_synthetic_series():
-    sa = _load_tool()
+    sa = load_tool("speed_accuracy")
     points = [{"case": "a", "series": "dx", "flags": {"dx": dx}, "error": 3.0 * dx**2} for dx in (0.4, 0.2, 0.1)]
     points += [{"case": "b", "series": "dx", "flags": {"dx": dx}, "error": 0.5 * dx} for dx in (0.3, 0.1)]
     points += [{"case": "a", "series": "cfl=0.5", "flags": {"dx": 0.2}, "error": 1.0},  # switches: not in the order

@@ -14,24 +14,14 @@ its threshold. The small cases of the tool, on the CPU device (~35 s on one core
   density check, which tells the user to raise the reference speed.
 """
 
-import importlib.util
 import math
-import pathlib
 
 import pytest
+from _tools import load_tool
 
 import warpgut as wg
 
-
-def _load_tool():
-    path = pathlib.Path(__file__).resolve().parents[1] / "tools" / "stability.py"
-    spec = importlib.util.spec_from_file_location("warpgut_tools_stability", path)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
-
-
-st = _load_tool()
+st = load_tool("stability")
 
 
 # CFL factor -----------------------------------------------------------------------------------------------------

@@ -40,6 +40,7 @@ import math
 import numpy as np
 
 from warpgut.validate.base import Param, device_of, neighbor_reuse_param, register, sim_options
+from warpgut.validate.peristalsis import tube_lattice
 
 PARAMS = [
     Param("ratio", 0.3, "bead to tube radius lambda = r / R, 0 < lambda < 1", positive=False),
@@ -137,11 +138,7 @@ def lattice_tube_wall(radius: float, length: float, dx: float, layers: int):
     """
     import warpgut as wg
 
-    nx = round(length / dx)
-    ny = math.ceil((radius + layers * dx) / dx) + 1
-    g = (np.arange(-ny, ny) + 0.5) * dx
-    X, Y, Z = np.meshgrid((np.arange(nx) + 0.5) * dx, g, g, indexing="ij")
-    pts = np.stack([X.ravel(), Y.ravel(), Z.ravel()], 1)
+    pts = tube_lattice(round(length / dx), radius + layers * dx, dx)
     r = np.hypot(pts[:, 1], pts[:, 2])
     keep = (r > radius - 0.5 * dx) & (r <= radius + layers * dx)
     pts, r = pts[keep], r[keep]
@@ -166,10 +163,7 @@ def build(p: dict):
                             kind="elastic", name="bead (elastic, neutrally buoyant)")
     solid = builder.add_solid_material(bead)
     # one lattice for both: (i + 1/2) dx along the axis and across it (symmetric about the axis)
-    ny = math.ceil(R / dx) + 1
-    g = (np.arange(-ny, ny) + 0.5) * dx
-    X, Y, Z = np.meshgrid((np.arange(nx) + 0.5) * dx, g, g, indexing="ij")
-    pts = np.stack([X.ravel(), Y.ravel(), Z.ravel()], 1)
+    pts = tube_lattice(nx, R, dx)
     pts = pts[np.hypot(pts[:, 1], pts[:, 2]) <= R - 0.5 * dx]
     centre = np.array([(nx // 2 + 0.5) * dx, 0.0, 0.0])
     inside = np.linalg.norm(pts - centre, axis=1) < r

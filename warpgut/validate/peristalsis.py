@@ -100,6 +100,15 @@ def wave_frame_tube_wall(radius: float, occlusion: float, wavelength: float, dx:
     return wg.WallSamples(*(np.concatenate(a) for a in (pts, nrm, ar, vol, dep)))
 
 
+def tube_lattice(nx: int, reach: float, dx: float) -> np.ndarray:
+    """Points [m] of the cubic lattice (i + 1/2) dx on every axis, nx along x from 0 and -reach..reach across
+    (rounded out to whole dx, symmetric about the axis): the lattice that a tube along x is cut from."""
+    ny = math.ceil(reach / dx) + 1
+    g = (np.arange(-ny, ny) + 0.5) * dx
+    X, Y, Z = np.meshgrid((np.arange(nx) + 0.5) * dx, g, g, indexing="ij")
+    return np.stack([X.ravel(), Y.ravel(), Z.ravel()], 1)
+
+
 def ring_fill(radius: float, occlusion: float, wavelength: float, dx: float) -> np.ndarray:
     """Liquid particle positions [m] that follow the tube: at each x = (i + 1/2) dx, rings at r = h - (k + 1/2) dx
     (h = a (1 + phi sin(2 pi x / lambda))) of round(2 pi r / dx) particles, and one on the axis for the remainder
@@ -139,13 +148,10 @@ def build(p: dict):
     builder = wg.ModelBuilder(dx, smoothing_ratio=p["smoothing_ratio"], gravity=(0.0, 0.0, 0.0), reference_speed=u_max)
     mat = builder.add_fluid_material(wg.FluidMaterial(p["density"], p["viscosity"], name="liquid"))
     r_max = a * (1.0 + phi)
-    ny = math.ceil(r_max / dx) + 1
     if p["fill"] == "rings":
         pts = ring_fill(a, phi, lam, dx)
     else:
-        g = (np.arange(-ny, ny) + 0.5) * dx
-        X, Y, Z = np.meshgrid((np.arange(nx) + 0.5) * dx, g, g, indexing="ij")
-        pts = np.stack([X.ravel(), Y.ravel(), Z.ravel()], 1)
+        pts = tube_lattice(nx, r_max, dx)
         h0 = a * (1.0 + phi * np.sin(2.0 * math.pi * pts[:, 0] / lam))
         pts = pts[np.hypot(pts[:, 1], pts[:, 2]) <= h0 - 0.5 * dx]
     builder.add_fluid_particles(pts, mat)
