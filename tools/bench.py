@@ -4,7 +4,7 @@ Prints one JSON object: particles, steps, wall seconds, particle-steps per secon
 per-kernel breakdown (Warp's timing API on CUDA; host timers on CPU).
 
 usage: python tools/bench.py [--particles N] [--steps S] [--device DEV] [--dx DX]
-       python tools/bench.py --scene scenes/liquid_only.usda --dx 0.0012 --steps 300 --device cuda:0
+       python tools/bench.py --scene scenes/liquid_only.usda --dx 0.0012 --steps 300 --device cuda:0 [--advance 1]
 """
 
 from __future__ import annotations
@@ -51,7 +51,9 @@ def main(argv=None):
     ap.add_argument("--wall-pressure", default="adami", choices=("adami", "penalty"))
     ap.add_argument("--no-reuse", action="store_true", help="rebuild the neighbour lists every step")
     ap.add_argument("--scene", default="", help="time a meal scene (USD) at --dx in the moving antrum instead of the box")
-    ap.add_argument("--start-time", type=float, default=0.0, help="with --scene: time [s] of the wall motion to start at")
+    ap.add_argument("--advance", type=float, default=0.0,
+                    help="with --scene: simulated time [s] of wall motion run, untimed, after the settling and before "
+                         "the timed steps (the wall at a later phase of its motion)")
     ap.add_argument("--sync-check", action="store_true",
                     help="read the neighbour-list displacement check at every step (default on a GPU: a step late)")
     args = ap.parse_args(argv)
@@ -65,19 +67,26 @@ def main(argv=None):
         from warpgut.stomach.meal import build_meal
         from warpgut.stomach.scene import read_scene
 
-        model, _ = build_meal(read_scene(args.scene), dx=args.dx, device=device)
+        scene = read_scene(args.scene)
+        model, _ = build_meal(scene, dx=args.dx, device=device)
     else:
         model = build(args.particles, args.dx, device, args.smoothing_ratio, args.wall_pressure)
     t_build = time.perf_counter() - t_build
     sim = wg.Simulation(model, check_interval=0, neighbor_reuse=not args.no_reuse)
     sim.solver.lagged_check = sim.solver.lagged_check and not args.sync_check
-    if args.start_time:
-        sim.state.time = args.start_time
+    settle_s = advance_steps = 0
+    if args.scene:  # as `warpgut run` starts: the liquid settled into the wall at t = 0, then the wall moving
+        from warpgut.stomach.meal import settle_meal
+
+        settle_s = settle_meal(sim, args.dx, scene.gravity)
+        while sim.time < args.advance:
+            sim.step()
+            advance_steps += 1
     for _ in range(args.warmup):  # kernel compilation and first launches
         sim.step()
     wp.synchronize_device(device)
 
-    rebuilds0 = sim.solver.rebuilds
+    rebuilds0, t_timed = sim.solver.rebuilds, sim.time
     t0 = time.perf_counter()
     for _ in range(args.steps):
         sim.step()
@@ -106,6 +115,10 @@ def main(argv=None):
         "smoothing_ratio": args.smoothing_ratio,
         "wall_pressure": args.wall_pressure,
         "steps": args.steps,
+        "settle_s": settle_s,
+        "advance_steps": advance_steps,
+        "timed_from_s": t_timed,
+        "dt_s": sim.dt,
         "wall_seconds": wall,
         "neighbor_reuse": not args.no_reuse,
         "neighbor_rebuilds": rebuilds,

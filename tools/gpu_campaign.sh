@@ -7,7 +7,7 @@
 #   tools/gpu_campaign.sh collect DIR     # pack now (logs, JSON, compacted HDF5, USD) into DIR
 #
 # Jobs: the three 12 s stomach runs of issue 4 (liquid only at dx 1.2 mm; the EP and EB baselines at
-# dx 1.5 mm) and the peristalsis occlusion sweep of issue 5 at a / dx = 8, 10 and 13. Runs write under $RUNS
+# dx 1.5 mm), the peristalsis occlusion sweep of issue 5 at a / dx = 10 and 13, and issue 3's long plates. Runs write under $RUNS
 # (default /root/runs); a stomach run stopped by the deadline keeps its outputs up to the last output interval
 # (warpgut run flushes as it goes), and the packed HDF5 keeps its checkpoint, so it can go on elsewhere.
 set -uo pipefail
@@ -21,22 +21,22 @@ job() {  # job NAME SECONDS CMD...: one background job in its own session, logge
   (cd "$RUNS" && PYTHONUNBUFFERED=1 setsid nohup timeout "$secs" "$@" >"$RUNS/$name.log" 2>&1 &)
 }
 
-collect() {
+collect() {  # into DEST: one compacted HDF5 and one USD per stomach run, and results.tar.gz (logs, JSON)
   local dest=$1
   mkdir -p "$dest" "$RUNS/pack"
   for d in liquid ep eb; do
     for h in "$RUNS/$d"/*.h5; do
-      [ -e "$h" ] && python3 "$repo/tools/compact_run.py" --keep-checkpoint "$h" "$RUNS/pack/$d.h5" >>"$RUNS/collect.log" 2>&1
+      [ -e "$h" ] && python3 "$repo/tools/compact_run.py" --keep-checkpoint "$h" "$dest/$d.h5" >>"$RUNS/collect.log" 2>&1
     done
     for u in "$RUNS/$d"/*.usd; do
-      [ -e "$u" ] && cp "$u" "$dest/$d.usd"
+      [ -e "$u" ] && gzip -c "$u" >"$dest/$d.usd.gz"
     done
   done
   cp "$RUNS"/*.log "$RUNS"/*.json "$RUNS/pack/" 2>/dev/null
   nvidia-smi --query-gpu=name,memory.used --format=csv >"$RUNS/pack/gpu.txt" 2>&1
   tar -C "$RUNS/pack" -czf "$dest/results.tar.gz" .
   ls -l "$dest"
-  touch "$dest/done"
+  touch "$dest.done"
 }
 
 case "${1:-}" in
@@ -48,13 +48,18 @@ start)
   job liquid "$secs" $stomach scenes/liquid_only.usda --out liquid --dx 0.0012
   job ep "$secs" $stomach scenes/ep_ys100.usda --out ep --dx 0.0015
   job eb "$secs" $stomach scenes/eb_ts0025.usda --out eb --dx 0.0015
-  for phi in 0.2 0.4 0.6; do
-    job "peri_$phi" "$secs" python3 "$repo/tools/sweep.py" peristalsis --set device=$DEV --set periods=1.2 \
-      --set occlusion=$phi --grid dx=0.000625,0.0005,0.00038461538461538462 --out "$RUNS/peri_$phi.json"
+  # peristalsis (issue 5): phi 0.2 needs a / dx >= 13 for 5 %; all three occlusions at a / dx = 13, phi 0.2 also at 10
+  peri="python3 $repo/tools/sweep.py peristalsis --set device=$DEV --set periods=1.2"
+  job peri_0.2 "$secs" $peri --set occlusion=0.2 --grid dx=0.0005,0.00038461538461538462 --out "$RUNS/peri_0.2.json"
+  for phi in 0.4 0.6; do
+    job "peri_$phi" "$secs" $peri --set occlusion=$phi --grid dx=0.00038461538461538462 --out "$RUNS/peri_$phi.json"
   done
-  job peri_long "$secs" python3 "$repo/tools/sweep.py" peristalsis --set device=$DEV --set periods=1.2 \
-    --set occlusion=0.4 --set wavelength=0.1 --set wave_speed=0.02 --set viscosity=0.2 \
-    --grid dx=0.0008333333333333334,0.000625 --out "$RUNS/peri_long.json"
+  # plate (issue 3): the L = 0.3 m plate's long record at H / dx = 16, against L = 0.2 m, a smaller amplitude
+  # and the tensile correction on: which of them removes the drift of the zero crossings
+  plate="python3 $repo/tools/sweep.py plate --set device=$DEV --set periods=3 --set dx=0.00125"
+  job plate_L "$secs" $plate --grid length=0.2,0.3 --out "$RUNS/plate_L.json"
+  job plate_amp "$secs" $plate --set length=0.3 --set tip_speed=0.02 --out "$RUNS/plate_amp.json"
+  job plate_tc "$secs" $plate --set length=0.3 --set tensile_correction=0.3 --out "$RUNS/plate_tc.json"
   # the collector (unless NO_COLLECTOR=1: the caller packs): after the deadline, pack everything into /root/collect
   [ "${NO_COLLECTOR:-0}" = 1 ] || (PYTHONUNBUFFERED=1 setsid nohup bash -c "sleep $((secs + 20)); cd '$repo' && RUNS='$RUNS' tools/gpu_campaign.sh collect /root/collect" \
     >"$RUNS/collector.log" 2>&1 &)

@@ -1,0 +1,21 @@
+"""tools/bench.py on a meal scene: it times the run as `warpgut run` starts it (liquid settled at t = 0, the wall
+moving), so the timed steps are those of a healthy run, not of a blow-up."""
+
+import json
+import pathlib
+
+from tests._tools import load_tool
+
+SCENE = pathlib.Path(__file__).resolve().parents[1] / "scenes" / "liquid_only.usda"
+
+
+def test_scene_bench_times_a_healthy_run(capsys):
+    bench = load_tool("bench")
+    bench.main(["--scene", str(SCENE), "--dx", "0.004", "--steps", "20", "--warmup", "2", "--device", "cpu",
+                "--advance", "0.002"])
+    out = json.loads(capsys.readouterr().out)
+    assert out["settle_s"] > 0.0
+    assert out["timed_from_s"] >= 0.002 and out["advance_steps"] > 0
+    assert out["final_density_error"] < 0.05  # the Tait liquid's bound; a blow-up is many orders beyond it
+    assert out["final_max_speed_m_s"] < 0.5  # the antral flow is ~0.1 m/s
+    assert out["particle_steps_per_second"] > 0.0 and out["neighbor_rebuilds"] < out["steps"]
