@@ -23,44 +23,42 @@ import math
 import sys
 import time
 
-# case -> (primary error key, base flags, resolution flag values, the switch variants run at the middle dx)
-PRESETS = {
+# case -> (primary error key, base flags, the switch variants run at the middle resolution)
+CASES = {
+    "poiseuille": ("centreline", {"gap": 2.0e-3, "viscosity": 4.0e-3, "force": 5.0e-4, "times": "0.045",
+                                  "steady_decay_times": 0},
+                   [{"cfl": 0.5}, {"neighbor_reuse": 0}, {"smoothing_ratio": 1.2}, {"smoothing_ratio": 1.5}]),
+    "hydrostatic": ("pressure", {"depth": 0.02, "steps": 1500, "settle_time": 0.1},
+                    [{"cfl": 0.5}, {"neighbor_reuse": 0}, {"smoothing_ratio": 1.5}]),
+    "plate": ("period", {"length": 0.2, "thickness": 0.02, "periods": 1.2},
+              [{"cfl": 0.5}, {"gradient_correction": 0}]),
+    "peristalsis": ("theta", {"occlusion": 0.4, "periods": 1.2},
+                    [{"cfl": 0.5}, {"neighbor_reuse": 0}, {"fill": "lattice"}]),
+    "bounce": ("restitution", {"restitution": 0.6}, [{"cfl": 0.5}]),
+}
+# preset -> case -> (resolution flag values, base flags changed, further variants)
+PRESET_GRIDS = {
     "cpu": {
-        "poiseuille": ("centreline", {"gap": 2.0e-3, "viscosity": 4.0e-3, "force": 5.0e-4, "times": "0.045",
-                                      "steady_decay_times": 0},
-                       {"dx": [2.0e-3 / 10, 2.0e-3 / 15, 2.0e-3 / 20]},
-                       [{"cfl": 0.5}, {"neighbor_reuse": 0}, {"smoothing_ratio": 1.2}, {"smoothing_ratio": 1.5}]),
-        "hydrostatic": ("pressure", {"depth": 0.02, "steps": 1500, "settle_time": 0.1},
-                        {"dx": [0.02 / 10, 0.02 / 15, 0.02 / 20]},
-                        [{"cfl": 0.5}, {"neighbor_reuse": 0}, {"smoothing_ratio": 1.5}]),
-        "plate": ("period", {"length": 0.2, "thickness": 0.02, "periods": 1.2},
-                  {"dx": [0.02 / 4, 0.02 / 6]},
-                  [{"cfl": 0.5}, {"gradient_correction": 0}]),
-        "peristalsis": ("theta", {"occlusion": 0.4, "periods": 1.2},
-                        {"dx": [0.005 / 3, 0.005 / 4, 0.005 / 5]},
-                        [{"cfl": 0.5}, {"neighbor_reuse": 0}, {"fill": "lattice"}]),
-        "bounce": ("restitution", {"restitution": 0.6},
-                   {"dx": [2.0e-3, 1.5e-3, 1.0e-3]},
-                   [{"cfl": 0.5}]),
+        "poiseuille": ({"dx": [2.0e-3 / 10, 2.0e-3 / 15, 2.0e-3 / 20]}, {}, []),
+        "hydrostatic": ({"dx": [0.02 / 10, 0.02 / 15, 0.02 / 20]}, {}, []),
+        "plate": ({"dx": [0.02 / 4, 0.02 / 6]}, {}, []),
+        "peristalsis": ({"dx": [0.005 / 3, 0.005 / 4, 0.005 / 5]}, {}, []),
+        "bounce": ({"dx": [2.0e-3, 1.5e-3, 1.0e-3]}, {}, []),
     },
     "gpu": {
-        "poiseuille": ("centreline", {"gap": 2.0e-3, "viscosity": 4.0e-3, "force": 5.0e-4, "times": "0.045",
-                                      "steady_decay_times": 0},
-                       {"dx": [2.0e-4, 1.0e-4, 5.0e-5]},
-                       [{"cfl": 0.5}, {"neighbor_reuse": 0}, {"smoothing_ratio": 1.2}, {"smoothing_ratio": 1.5}]),
-        "hydrostatic": ("pressure", {"depth": 0.02, "steps": 3000, "settle_time": 0.1},
-                        {"dx": [2.0e-3, 1.0e-3, 5.0e-4]},
-                        [{"cfl": 0.5}, {"neighbor_reuse": 0}, {"smoothing_ratio": 1.5}]),
-        "plate": ("period", {"length": 0.2, "thickness": 0.02, "periods": 1.2},
-                  {"dx": [0.02 / 4, 0.02 / 6, 0.02 / 8, 0.02 / 12]},
-                  [{"cfl": 0.5}, {"gradient_correction": 0}, {"smoothing_ratio": 1.5}, {"neighbor_reuse": 0}]),
-        "peristalsis": ("theta", {"occlusion": 0.4, "periods": 1.2},
-                        {"dx": [0.005 / 4, 0.005 / 6, 0.005 / 8]},
-                        [{"cfl": 0.5}, {"neighbor_reuse": 0}, {"fill": "lattice"}]),
-        "bounce": ("restitution", {"restitution": 0.6},
-                   {"dx": [2.0e-3, 1.0e-3, 5.0e-4]},
-                   [{"cfl": 0.5}]),
+        "poiseuille": ({"dx": [2.0e-4, 1.0e-4, 5.0e-5]}, {}, []),
+        "hydrostatic": ({"dx": [2.0e-3, 1.0e-3, 5.0e-4]}, {"steps": 3000}, []),
+        "plate": ({"dx": [0.02 / 4, 0.02 / 6, 0.02 / 8, 0.02 / 12]}, {},
+                  [{"smoothing_ratio": 1.5}, {"neighbor_reuse": 0}]),
+        "peristalsis": ({"dx": [0.005 / 4, 0.005 / 6, 0.005 / 8]}, {}, []),
+        "bounce": ({"dx": [2.0e-3, 1.0e-3, 5.0e-4]}, {}, []),
     },
+}
+# preset -> case -> (primary error key, base flags, resolution flag values, switch variants)
+PRESETS = {
+    name: {case: (CASES[case][0], {**CASES[case][1], **base}, res, CASES[case][2] + extra)
+           for case, (res, base, extra) in grids.items()}
+    for name, grids in PRESET_GRIDS.items()
 }
 
 

@@ -36,6 +36,12 @@ def cleary_xi(smoothing_ratio: float) -> float:
     return float(1.0 / s)
 
 
+def cleary_time_step(h: float, wave_speed: float, mu: float = 0.0, rho: float = 1.0, smoothing_ratio: float = 1.3) -> float:
+    """The eq-4 step of one material at rest density, 0.5 h / (c + 2 xi mu / (h rho)) [s] (the host twin of the
+    kernel fluid.cleary_time_step, for the step a scene will take before it is built)."""
+    return 0.5 * h / (wave_speed + 2.0 * cleary_xi(smoothing_ratio) * mu / (h * rho))
+
+
 def _lattice(smoothing_ratio: float):
     """Offsets (in units of dx) of the cubic-lattice neighbours inside the support, with r and dW/dr (h = ratio)."""
     h = float(smoothing_ratio)

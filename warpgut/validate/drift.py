@@ -151,7 +151,7 @@ def lattice_tube_wall(radius: float, length: float, dx: float, layers: int):
 def build(p: dict):
     """The Model and Simulation of the bead in the tube for resolved parameters p; returns (model, sim, info)."""
     import warpgut as wg
-    from warpgut.builder import cleary_xi
+    from warpgut.builder import cleary_time_step
 
     info = _check(p)
     R, dx, r, nx, length = p["radius"], p["dx"], info["r"], info["nx"], info["length"]
@@ -176,8 +176,8 @@ def build(p: dict):
     builder.add_solid_particles(pts[inside], solid, velocity=(u_bead, 0.0, 0.0))
     # the time step's other limits, and a contact spring soft enough not to shorten it (the bead touches nothing)
     h = p["smoothing_ratio"] * dx
-    dt_solid = 0.5 * h / bead.p_wave_speed
-    dt_liquid = 0.5 * h / (info["sound_speed"] + 2.0 * cleary_xi(p["smoothing_ratio"]) * mu / (h * rho))
+    dt_solid = cleary_time_step(h, bead.p_wave_speed)
+    dt_liquid = cleary_time_step(h, info["sound_speed"], mu, rho, p["smoothing_ratio"])
     dt_other = min(dt_solid, dt_liquid)
     builder.set_contact(wg.ContactParams(stiffness=0.25 * rho * dx**3 * (0.2 / dt_other) ** 2))
     builder.add_wall(lattice_tube_wall(R, length, dx, p["wall_layers"]))
