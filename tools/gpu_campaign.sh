@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # The GPU runs of one session, started together on one GPU machine that holds them for a fixed time.
 #
-#   tools/gpu_campaign.sh start SECONDS   # from the repo root: every job in the background (setsid), each
+#   [JOBS='liquid peri'] tools/gpu_campaign.sh start SECONDS   # from the repo root: the jobs in the background (setsid), each
 #                                         # stopped after SECONDS; then the collector packs the results
 #   tools/gpu_campaign.sh status          # progress lines of every job
 #   tools/gpu_campaign.sh collect DIR     # pack now (logs, JSON, compacted HDF5, USD) into DIR
@@ -15,9 +15,12 @@ RUNS=${RUNS:-/root/runs}
 DEV=${DEV:-cuda:0}
 repo=$(pwd)
 
-job() {  # job NAME SECONDS CMD...: one background job in its own session, logged to $RUNS/NAME.log
-  local name=$1 secs=$2
+job() {  # job NAME SECONDS CMD...: one background job in its own session, logged to $RUNS/NAME.log; only the
+         # jobs whose name starts with a word of $JOBS (default: all)
+  local name=$1 secs=$2 w
   shift 2
+  for w in ${JOBS:-liquid ep eb peri plate}; do [[ $name == "$w"* ]] && break; w=""; done
+  [ -n "$w" ] || return 0
   (cd "$RUNS" && PYTHONUNBUFFERED=1 setsid nohup timeout "$secs" "$@" >"$RUNS/$name.log" 2>&1 &)
 }
 
@@ -50,14 +53,14 @@ start)
   job eb "$secs" $stomach scenes/eb_ts0025.usda --out eb --dx 0.0015
   # peristalsis (issue 5): phi 0.2 needs a / dx >= 13 for 5 %; all three occlusions at a / dx = 13, phi 0.2 also at 10
   peri="python3 $repo/tools/sweep.py peristalsis --set device=$DEV --set periods=1.2"
-  job peri_0.2 "$secs" $peri --set occlusion=0.2 --grid dx=0.0005,0.00038461538461538462 --out "$RUNS/peri_0.2.json"
+  job peri_0.2 "$secs" $peri --set occlusion=0.2 --grid dx=0.00038461538461538462,0.0005 --out "$RUNS/peri_0.2.json"
   for phi in 0.4 0.6; do
     job "peri_$phi" "$secs" $peri --set occlusion=$phi --grid dx=0.00038461538461538462 --out "$RUNS/peri_$phi.json"
   done
   # plate (issue 3): the L = 0.3 m plate's long record at H / dx = 16, against L = 0.2 m, a smaller amplitude
   # and the tensile correction on: which of them removes the drift of the zero crossings
   plate="python3 $repo/tools/sweep.py plate --set device=$DEV --set periods=3 --set dx=0.00125"
-  job plate_L "$secs" $plate --grid length=0.2,0.3 --out "$RUNS/plate_L.json"
+  job plate_L "$secs" $plate --grid length=0.3,0.2 --out "$RUNS/plate_L.json"
   job plate_amp "$secs" $plate --set length=0.3 --set tip_speed=0.02 --out "$RUNS/plate_amp.json"
   job plate_tc "$secs" $plate --set length=0.3 --set tensile_correction=0.3 --out "$RUNS/plate_tc.json"
   # the collector (unless NO_COLLECTOR=1: the caller packs): after the deadline, pack everything into /root/collect
