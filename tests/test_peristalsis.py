@@ -63,10 +63,10 @@ def test_ring_fill_follows_the_tube():
 
 
 def test_time_mean_flow_near_shapiro_at_coarse_resolution(device):
-    """a / dx = 4, phi = 0.4, Re = 0.5, a / lambda = 0.1, 1.2 periods, the ring fill: within 15 % of the theory
-    (measured +6.8 % on the CPU; the cubic-lattice fill gives -11.4 %); the 5 % of issue 5 needs a / dx >= 6
-    (docs/validation.md)."""
-    res = run_case("peristalsis", {"device": str(device), "periods": 1.2, "tolerance": 0.15})
+    """a / dx = 4, phi = 0.4, Re = 0.5, a / lambda = 0.1, 1.2 periods, the ring fill and the evenly sampled wall:
+    within issue 5's 5 % of the theory (measured +1.3 % on the CPU; the material-ring wall gives +6.8 %, the
+    cubic-lattice fill -11.4 %; docs/validation.md)."""
+    res = run_case("peristalsis", {"device": str(device), "periods": 1.2, "tolerance": 0.05})
     assert res["passed"] and 0.0 < res["measured"]["theta"], res["error"]
     assert res["measured"]["density_error_end"] < 0.02
     with pytest.raises(wg.InputError, match="occlusion"):

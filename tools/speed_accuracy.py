@@ -33,7 +33,7 @@ CASES = {
     "plate": ("period", {"length": 0.2, "thickness": 0.02, "periods": 1.2},
               [{"cfl": 0.5}, {"gradient_correction": 0}]),
     "peristalsis": ("theta", {"occlusion": 0.4, "periods": 1.2},
-                    [{"cfl": 0.5}, {"neighbor_reuse": 0}, {"fill": "lattice"}]),
+                    [{"cfl": 0.5}, {"neighbor_reuse": 0}, {"fill": "lattice"}, {"wall_sampling": "material"}]),
     "bounce": ("restitution", {"restitution": 0.6}, [{"cfl": 0.5}]),
 }
 # preset -> case -> (resolution flag values, base flags changed, further variants)

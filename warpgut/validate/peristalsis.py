@@ -9,7 +9,10 @@ rise per wavelength (the periodic box), long waves and Re << 1, the time-mean fl
 Measured: Q(t) = (1 / lambda) sum_f V_f v_x,f over the liquid (its mean axial momentum per length over rho), averaged
 over the last whole wave period of the run. Defaults: a = 5 mm, lambda = 50 mm (a / lambda = 0.1), c = 10 mm/s,
 mu = 0.1 Pa s (Re = rho c a / mu = 0.5), phi = 0.4. The wall particles sit dx/2 (and 1.5, 2.5 dx) behind the
-surface, the liquid fills the lumen to dx/2 from it, as the plane walls and the meal builder do.
+surface, the liquid fills the lumen to dx/2 from it, as the plane walls and the meal builder do. They ride the wave,
+sampled evenly on the surface at every instant, so each keeps the volume it was given: the tube's material rings,
+whose particles bunch at the throat and spread at the crest under fixed volumes, pump 5-11 % too much at
+a / dx = 6 (an effective amplitude ~0.07 dx too large), the even wall 1-5 % at a / dx = 4.
 """
 
 from __future__ import annotations
@@ -33,9 +36,10 @@ PARAMS = [
     Param("wall_layers", 3, "wall particle layers"),
     Param("fill", "rings", "how the liquid starts: rings that follow the tube (meeting the wall at dx/2 all round) "
           "or a cubic lattice cut at r <= h - dx/2 (a staircase)", choices=("rings", "lattice")),
-    Param("wall_sampling", "material", "wave: wall particles ride the wave, sampled evenly on the surface (their velocity "
+    Param("wall_sampling", "wave", "wave: wall particles ride the wave, sampled evenly on the surface (their velocity "
           "that of the wall material); material: they are the wall's material points (rings at radius a that move "
-          "radially, stretching to (1 + phi) a)", choices=("wave", "material")),
+          "radially, bunching at the throat and thinning at the crest, whose fixed particle volumes then overstate "
+          "the wave's amplitude)", choices=("wave", "material")),
     Param("cfl", 1.0, "factor on the eq-4 time step"),
     neighbor_reuse_param(),
     Param("samples", 200, "samples of the flow rate over the run"),
