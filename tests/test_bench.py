@@ -4,7 +4,7 @@ moving), so the timed steps are those of a healthy run, not of a blow-up."""
 import json
 import pathlib
 
-from tests._tools import load_tool
+from _tools import load_tool
 
 SCENE = pathlib.Path(__file__).resolve().parents[1] / "scenes" / "liquid_only.usda"
 
