@@ -14,7 +14,6 @@ import json
 import math
 import time
 
-import numpy as np
 import warp as wp
 
 
