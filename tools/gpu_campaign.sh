@@ -51,7 +51,7 @@ start)
   job liquid "$secs" $stomach scenes/liquid_only.usda --out liquid --dx 0.0012
   job ep "$secs" $stomach scenes/ep_ys100.usda --out ep --dx 0.0015
   job eb "$secs" $stomach scenes/eb_ts0025.usda --out eb --dx 0.0015
-  # peristalsis (issue 5): phi 0.2 needs a / dx >= 13 for 5 %; all three occlusions at a / dx = 13, phi 0.2 also at 10
+  # peristalsis (issue 5): the finer points of the convergence, all three occlusions at a / dx = 13, phi 0.2 also at 10
   peri="python3 $repo/tools/sweep.py peristalsis --set device=$DEV --set periods=1.2"
   job peri_0.2 "$secs" $peri --set occlusion=0.2 --grid dx=0.00038461538461538462,0.0005 --out "$RUNS/peri_0.2.json"
   for phi in 0.4 0.6; do

@@ -11,7 +11,7 @@ over the last whole wave period of the run. Defaults: a = 5 mm, lambda = 50 mm (
 mu = 0.1 Pa s (Re = rho c a / mu = 0.5), phi = 0.4. The wall particles sit dx/2 (and 1.5, 2.5 dx) behind the
 surface, the liquid fills the lumen to dx/2 from it, as the plane walls and the meal builder do. They ride the wave,
 sampled evenly on the surface at every instant, so each keeps the volume it was given: the tube's material rings,
-whose particles bunch at the throat and spread at the crest under fixed volumes, pump 5-11 % too much at
+whose particles bunch at the throat and spread at the crest under fixed volumes, pump 3-11 % too much at
 a / dx = 6 (an effective amplitude ~0.07 dx too large), the even wall 1-5 % at a / dx = 4.
 """
 
