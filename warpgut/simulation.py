@@ -153,7 +153,7 @@ class Simulation:
             from tqdm import tqdm
 
             bar = tqdm(total=end_time if end_time is not None else steps, unit="s" if end_time else "step",
-                       bar_format="{l_bar}{bar}| {n:.4g}/{total:.4g} [{elapsed}<{remaining}, {postfix}]")
+                       bar_format="{l_bar}{bar}| {n:.4g}/{total:.4g} [{elapsed}<{remaining}{postfix}]")
         next_out = self.time + callback_interval if callback_interval else math.inf
         start_steps, start_time = self.steps, self.time
         try:

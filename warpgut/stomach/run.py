@@ -226,7 +226,7 @@ def run_meal(scene=None, *, out: str = "out", device=None, dx: float | None = No
         from tqdm import tqdm
 
         bar = tqdm(total=float(scene.end_time), initial=sim.time, unit="s", bar_format=
-                   "{l_bar}{bar}| {n:.3f}/{total:.3g} s [{elapsed}<{remaining}, {postfix}]")
+                   "{l_bar}{bar}| {n:.3f}/{total:.3g} s [{elapsed}<{remaining}{postfix}]")
     wall0, steps0, last = _time.perf_counter(), sim.steps, {}
     try:
         if ckpt is None:
