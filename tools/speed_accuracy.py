@@ -135,7 +135,7 @@ def chart(data: dict, path: str, title: str = "") -> None:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    from matplotlib.ticker import FuncFormatter, LogLocator
+    from matplotlib.ticker import LogLocator, StrMethodFormatter
 
     points = data["points"]
     cases = list(dict.fromkeys(p["case"] for p in points))
@@ -163,8 +163,8 @@ def chart(data: dict, path: str, title: str = "") -> None:
         ax.set_yscale("log")
         for axis in (ax.xaxis, ax.yaxis):  # plain numbers at 1, 2 and 5 of each decade (no overlapping labels)
             axis.set_minor_locator(LogLocator(subs=(2.0, 5.0)))
-            axis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
-            axis.set_minor_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
+            axis.set_major_formatter(StrMethodFormatter("{x:g}"))
+            axis.set_minor_formatter(StrMethodFormatter("{x:g}"))
         ax.set_title(case)
         ax.set_xlabel("wall time [s]")
         ax.set_ylabel("relative error")

@@ -401,7 +401,7 @@ def build(p: dict):
     held = np.flatnonzero(x0[:, 0] < 0.0).astype(np.int32)
     partner = mirror_partners(x0, held, dx) if p["clamp"] == "mirror" else None
     idle = np.flatnonzero(x0[:, 0] < 0.5 * dx - 2.0 * model.h).astype(np.int32)
-    sim.solver = clamped_solver(model, held, p["cfl"], partner, idle, neighbor_reuse=sim_options(p)["neighbor_reuse"])
+    sim.solver = clamped_solver(model, held, p["cfl"], partner, idle, neighbor_reuse=sim.solver.neighbor_reuse)
     sim.dt = sim.solver.time_step(sim.state)
 
     info = {"held": held, "tip": x0[:, 0] > L - dx, "T_ref": T_ref, "amplitude": amplitude,
