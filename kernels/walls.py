@@ -30,14 +30,22 @@ def prescribed_wall_motion(
     group_params: wp.array2d(dtype=float),
     rest_n: wp.array(dtype=wp.vec3),
     depth: wp.array(dtype=float),
+    rest_area: wp.array(dtype=float),
+    rest_volume: wp.array(dtype=float),
+    stretch: int,
     t: float,
     # outputs
     x_out: wp.array(dtype=wp.vec3),
     v_out: wp.array(dtype=wp.vec3),
     n_out: wp.array(dtype=wp.vec3),
+    area_out: wp.array(dtype=float),
+    volume_out: wp.array(dtype=float),
 ):
-    """Wall particle positions [m], velocities [m/s] and normals into the fluid [-] at time t [s] from their rest
-    positions and normals (rest_n; depth [m]: how far each lies behind the wall surface).
+    """Wall particle positions [m], velocities [m/s], normals into the fluid [-], surface areas [m^2] and volumes
+    [m^3] at time t [s] from their rest positions and normals (rest_n; depth [m]: how far each lies behind the wall
+    surface) and their rest areas and volumes. The areas and volumes scale with the stretch J of the wall surface
+    (current over rest area) where the motion stretches it and stretch = 1 (the peristaltic material wall); else
+    they keep their rest values.
 
     linear:      params (vx, vy, vz, t_start, t_stop): moves at v while t_start <= t < t_stop.
     oscillate:   params (ax, ay, az, omega, phase): x = x0 + a (sin(omega t + phase) - sin(phase)).
@@ -46,7 +54,8 @@ def prescribed_wall_motion(
     peristaltic: params (a, phi, k, c, y0, z0): a tube along x about (y0, z0) whose surface radius is
                  h = a (1 + phi sin(k (x - c t))) (Shapiro, Jaffrin & Weinberg 1969): each particle sits at
                  radius h + depth in its rest direction e_r, moves radially with dh/dt, normal
-                 n = (h_x e_x - e_r) / |.|.
+                 n = (h_x e_x - e_r) / |.|; its rest sampling is the cylinder r = a, so the surface stretches by
+                 J = (h / a) sqrt(1 + h_x^2).
     The other kinds keep the rest normal.
     """
     i = wp.tid()
@@ -70,6 +79,7 @@ def prescribed_wall_motion(
         x = x0 + (wp.sin(omega * t + phase) - wp.sin(phase)) * a
         vel = (omega * wp.cos(omega * t + phase)) * a
     n = rest_n[i]
+    J = float(1.0)
     if kind == MOTION_PERISTALTIC_TRAVELLING:
         # the wave frame: x advances at c, wrapped into [x_lo, x_lo + lambda); r = h + depth is then constant
         a0 = group_params[g, 0]
@@ -98,10 +108,15 @@ def prescribed_wall_motion(
         h = a0 * (1.0 + phi * wp.sin(arg))
         x = wp.vec3(x0[0], group_params[g, 4], group_params[g, 5]) + (h + depth[i]) * er
         vel = (-a0 * phi * k * c * wp.cos(arg)) * er
-        n = wp.normalize(wp.vec3(a0 * phi * k * wp.cos(arg), 0.0, 0.0) - er)
+        hx = a0 * phi * k * wp.cos(arg)
+        n = wp.normalize(wp.vec3(hx, 0.0, 0.0) - er)
+        if stretch != 0:
+            J = h / a0 * wp.sqrt(1.0 + hx * hx)
     x_out[i] = x
     v_out[i] = vel
     n_out[i] = n
+    area_out[i] = J * rest_area[i]
+    volume_out[i] = J * rest_volume[i]
 
 
 @wp.kernel
@@ -154,41 +169,73 @@ def ring_rigged_wall_motion(
 
 
 @wp.func
-def triangle_turned_normal(q0: wp.vec3, q1: wp.vec3, q2: wp.vec3, p0: wp.vec3, p1: wp.vec3, p2: wp.vec3,
-                           n_rest: wp.vec3) -> wp.vec3:
-    """A normal n_rest of a point on the rest triangle (p0, p1, p2) [m] turned with the triangle's move to (q0, q1,
-    q2): F^-T n_rest normalised, F the linear map of the rest frame (two edges and the normal scaled to sqrt of
-    twice the area) onto the current one: exact for rotations and uniform scalings. A collapsed triangle (a closed
-    sphincter) keeps n_rest."""
-    e1 = q1 - q0
-    e2 = q2 - q0
-    r1 = p1 - p0
-    r2 = p2 - p0
-    c = wp.cross(e1, e2)
-    c0 = wp.cross(r1, r2)
-    n = n_rest
-    if wp.length(c) > 1.0e-4 * wp.length(c0):
-        E = wp.matrix_from_cols(e1, e2, c / wp.sqrt(wp.length(c)))
-        E0 = wp.matrix_from_cols(r1, r2, c0 / wp.sqrt(wp.length(c0)))
-        F = E * wp.inverse(E0)
-        n = wp.normalize(wp.transpose(wp.inverse(F)) * n_rest)
-    return n
+def moved_surface_point(x: wp.array(dtype=wp.vec3), rest_x: wp.array(dtype=wp.vec3), rest_surface: wp.array(dtype=wp.vec3),
+                        k: int) -> wp.vec3:
+    """Where the surface point of wall particle k now is: its rest surface point moved by the particle's
+    displacement (the layers behind a moving mesh wall move with their surface point)."""
+    return rest_surface[k] + (x[k] - rest_x[k])
 
 
 @wp.kernel
-def embedded_wall_normals(
-    face: wp.array(dtype=wp.vec3i),
+def surface_accumulate(
+    faces: wp.array(dtype=wp.vec3i),
+    x: wp.array(dtype=wp.vec3),
+    rest_x: wp.array(dtype=wp.vec3),
+    rest_surface: wp.array(dtype=wp.vec3),
+    # outputs
+    n_acc: wp.array(dtype=wp.vec3),
+    area_acc: wp.array(dtype=float),
+):
+    """Per-node sums over the triangles faces (node ids) of a moving mesh wall's surface, whose nodes are the
+    surface points of its first-layer particles (x, rest_x: current and rest positions [m]; rest_surface: rest
+    surface points [m]): each face's area vector cross(p1 - p0, p2 - p0) [m^2] into n_acc and a third of its area
+    [m^2] into area_acc, for surface_normals_stretch; one thread per face, the outputs zeroed first."""
+    f = faces[wp.tid()]
+    p0 = moved_surface_point(x, rest_x, rest_surface, f[0])
+    cr = wp.cross(moved_surface_point(x, rest_x, rest_surface, f[1]) - p0,
+                  moved_surface_point(x, rest_x, rest_surface, f[2]) - p0)
+    third = wp.length(cr) / 6.0
+    for k in range(3):
+        wp.atomic_add(n_acc, f[k], cr)
+        wp.atomic_add(area_acc, f[k], third)
+
+
+@wp.kernel
+def surface_normals_stretch(
+    n_acc: wp.array(dtype=wp.vec3),
+    area_acc: wp.array(dtype=float),
+    rest_vertex_area: wp.array(dtype=float),
+    n_surface: int,
+    sign: float,
     rest_n: wp.array(dtype=wp.vec3),
-    rest_p: wp.array(dtype=wp.vec3),
-    p: wp.array(dtype=wp.vec3),
+    rest_area: wp.array(dtype=float),
+    rest_volume: wp.array(dtype=float),
+    stretch: int,
     # outputs
     n_out: wp.array(dtype=wp.vec3),
+    area_out: wp.array(dtype=float),
+    volume_out: wp.array(dtype=float),
 ):
-    """Normals [-] of wall particles embedded in a moving mesh: each particle's rest normal turned with the mesh
-    triangle that holds its surface point (face: vertex ids; rest_p, p: rest and current vertices [m])."""
+    """Normals [-], areas [m^2] and volumes [m^3] of a moving mesh wall group whose first n_surface particles sit
+    under the nodes of a triangle mesh (its surface; the layers behind follow in the same order, particle i
+    belonging to node i mod n_surface), from surface_accumulate's sums at the current positions: the node's
+    area-weighted normal, turned by sign (+1 or -1) to the fluid's side, and (stretch = 1) the rest area and volume
+    times J = current over rest node area (rest_vertex_area [m^2]), so that particles bunched by a contraction
+    share the surface they cover (stretch = 0: rest values). A node whose faces have (nearly) collapsed, the closed
+    sphincter, keeps rest_n."""
     i = wp.tid()
-    f = face[i]
-    n_out[i] = triangle_turned_normal(p[f[0]], p[f[1]], p[f[2]], rest_p[f[0]], rest_p[f[1]], rest_p[f[2]], rest_n[i])
+    k = i % n_surface
+    a = n_acc[k]
+    L = wp.length(a)
+    n = rest_n[i]
+    if L > 6.0e-3 * rest_vertex_area[k]:  # |sum of area vectors| is 6 x the node area on a flat patch
+        n = (sign / L) * a
+    J = float(1.0)
+    if stretch != 0 and rest_vertex_area[k] > 0.0:
+        J = area_acc[k] / rest_vertex_area[k]
+    n_out[i] = n
+    area_out[i] = J * rest_area[i]
+    volume_out[i] = J * rest_volume[i]
 
 
 @wp.kernel
@@ -196,7 +243,6 @@ def sampled_mesh_wall_motion(
     face: wp.array(dtype=wp.vec3i),
     bary: wp.array(dtype=wp.vec3),
     rest_x: wp.array(dtype=wp.vec3),
-    rest_n: wp.array(dtype=wp.vec3),
     rest_p: wp.array(dtype=wp.vec3),
     p0: wp.array(dtype=wp.vec3),
     p1: wp.array(dtype=wp.vec3),
@@ -205,18 +251,18 @@ def sampled_mesh_wall_motion(
     # outputs
     x_out: wp.array(dtype=wp.vec3),
     v_out: wp.array(dtype=wp.vec3),
-    n_out: wp.array(dtype=wp.vec3),
 ):
     """Wall particles embedded in a mesh whose vertices are given at sample times (a scene's time-sampled stomach
     points), one thread per particle of the group (pass views of the group's range).
 
     face: the mesh triangle (vertex indices) holding the particle's surface point, bary: its barycentric
-    coordinates [-], rest_x: the particle's rest position [m], rest_n: its rest normal into the fluid, rest_p:
-    the rest vertices [m]; p0, p1: the vertices [m] at the samples bracketing t, alpha in [0, 1] the fraction of
-    the way, inv_dt = 1 / (t1 - t0) [1/s] (0 outside the samples: the wall holds still).
+    coordinates [-], rest_x: the particle's rest position [m], rest_p: the rest vertices [m]; p0, p1: the vertices
+    [m] at the samples bracketing t, alpha in [0, 1] the fraction of the way, inv_dt = 1 / (t1 - t0) [1/s] (0
+    outside the samples: the wall holds still).
     The particle moves with its surface point on the linearly interpolated triangle (the layers behind the
     surface with it, as the ring rig moves them), x = rest_x + sum b_i (p_i - rest_p_i), with
-    v = sum b_i (p1_i - p0_i) inv_dt [m/s], and the normal turns with the triangle (triangle_turned_normal).
+    v = sum b_i (p1_i - p0_i) inv_dt [m/s]; the normals and areas follow from the moved particles
+    (surface_accumulate, surface_normals_stretch).
     """
     i = wp.tid()
     f = face[i]
@@ -225,8 +271,6 @@ def sampled_mesh_wall_motion(
     q1 = (1.0 - alpha) * p0[f[1]] + alpha * p1[f[1]]
     q2 = (1.0 - alpha) * p0[f[2]] + alpha * p1[f[2]]
     vel = inv_dt * (b[0] * (p1[f[0]] - p0[f[0]]) + b[1] * (p1[f[1]] - p0[f[1]]) + b[2] * (p1[f[2]] - p0[f[2]]))
-    n = triangle_turned_normal(q0, q1, q2, rest_p[f[0]], rest_p[f[1]], rest_p[f[2]], rest_n[i])
     surf0 = b[0] * rest_p[f[0]] + b[1] * rest_p[f[1]] + b[2] * rest_p[f[2]]
     x_out[i] = rest_x[i] + (b[0] * q0 + b[1] * q1 + b[2] * q2 - surf0)
     v_out[i] = vel
-    n_out[i] = n

@@ -7,7 +7,7 @@ import warp as wp
 
 import warpgut as wg
 from warpgut.stomach import AntralMotility, make_antrum
-from warpgut.walls import RingMotion
+from warpgut.walls import RingMotion, surface_normals_areas
 
 DX = 4.0e-3
 T_PEAK = 10.99  # TAC peak of the default pattern [s] (docs/stomach.md)
@@ -38,7 +38,7 @@ def antrum(geometry, device):
 def _walls_at(model, solver, t):
     x = wp.zeros(model.wall_count, dtype=wp.vec3, device=model.device)
     v = wp.zeros(model.wall_count, dtype=wp.vec3, device=model.device)
-    solver.update_walls(t, x, v, wp.clone(model.wall_normal))
+    solver.update_walls(t, x, v, wp.clone(model.wall_normal), wp.clone(model.wall_area), wp.clone(model.wall_volume))
     return x.numpy().astype(np.float64), v.numpy().astype(np.float64)
 
 
@@ -179,3 +179,35 @@ def test_tabulated_ring_state_matches_the_motility(geometry):
         dc, dr, peak = max(dc, np.abs(c1 - c0).max()), max(dr, np.abs(r1 - r0).max()), max(peak, np.abs(r0).max())
     assert peak > 0.1
     assert dc < 1e-6 and dr < 0.01 * peak
+
+
+@pytest.mark.parametrize("t", [T_PEAK, 5.0])
+def test_wall_normals_and_areas_follow_the_moving_surface(antrum, t):
+    """The rigged wall's normals and areas come from its moving surface (the particles' surface points, refined to
+    dx; kernels/walls.py surface_accumulate): they match the host's area-weighted normals and node areas of that
+    surface (walls.surface_normals_areas) to float32, every layer takes its node's, the areas sum to the moved
+    surface's area (the rest sum to the rest mesh's), which the rest areas overstate at the TAC peak by > 5 %;
+    volumes scale as the areas; the static plate keeps its own."""
+    _, model, solver, _, n_plate = antrum
+    st = model.state()
+    solver.update_walls(t, *solver.wall_arrays(st))
+    a, b = model.wall_surface_start, model.wall_surface_start + model.wall_surface_count
+    k = model.wall_surface_nodes
+    assert (a, b) == (model.wall_rig_start, model.wall_rig_start + model.wall_rig_count) and (b - a) % k == 0
+    x, rest = st.wall_x.numpy().astype(np.float64)[a:b], model.wall_rest_x.numpy().astype(np.float64)[a:b]
+    surface = model.wall_surface_rest_points.numpy().astype(np.float64) + (x[:k] - rest[:k])
+    faces = model.wall_surface_faces.numpy()
+    n_host, area_host, _ = surface_normals_areas(surface, faces, model.wall_normal.numpy()[a:a + k])
+    n = st.wall_normal.numpy()[a:b]
+    closed = area_host < 1e-3 * model.wall_surface_rest_area.numpy()  # collapsed nodes keep their rest normal
+    assert np.all(np.sum(n[:k][~closed] * n_host[~closed], axis=1) > 0.9999)
+    assert np.abs(n - np.tile(n[:k], ((b - a) // k, 1))).max() == 0.0
+    area, rest_area = st.wall_area.numpy()[a:b].astype(np.float64), model.wall_area.numpy()[a:b].astype(np.float64)
+    assert rest_area.sum() == pytest.approx(model.wall_surface_rest_area.numpy().sum(), rel=1e-4)
+    assert area.sum() == pytest.approx(area_host.sum(), rel=1e-4)
+    surf = rest_area > 0
+    ratio = st.wall_volume.numpy()[a:b] / model.wall_volume.numpy()[a:b]
+    assert np.allclose(ratio[surf], area[surf] / rest_area[surf], rtol=1e-5)
+    assert np.all(st.wall_area.numpy()[:n_plate] == model.wall_area.numpy()[:n_plate])
+    if t == T_PEAK:
+        assert rest_area.sum() > 1.05 * area.sum()

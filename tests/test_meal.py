@@ -169,7 +169,7 @@ def test_time_sampled_stomach_points_drive_the_wall(tmp_path, eb_scene):
         model, _ = build_meal(scene, device="cpu")
         solver = wg.SolverWCSPH(model)
         st = model.state()
-        solver.update_walls(0.004, st.wall_x, st.wall_v, st.wall_normal)
+        solver.update_walls(0.004, *solver.wall_arrays(st))
         walls.append((st.wall_x.numpy(), st.wall_normal.numpy()))
     assert (model.wall_sampled_motion is not None) and walls[0][0].shape == walls[1][0].shape
     err = np.linalg.norm(walls[0][0] - walls[1][0], axis=1)

@@ -27,7 +27,7 @@ def test_peristaltic_wall_moves_with_the_wave(device, sampling):
     st = sim.state
     a, phi, lam, c = p["radius"], p["occlusion"], p["wavelength"], p["wave_speed"]
     t = 0.3 * lam / c
-    sim.solver.update_walls(t, st.wall_x, st.wall_v, st.wall_normal)
+    sim.solver.update_walls(t, *sim.solver.wall_arrays(st))
     x, v, n = st.wall_x.numpy(), st.wall_v.numpy(), st.wall_normal.numpy()
     depth = model.wall_depth.numpy()
     arg = 2 * math.pi * (x[:, 0] - c * t) / lam
@@ -64,10 +64,40 @@ def test_ring_fill_follows_the_tube():
 
 def test_time_mean_flow_near_shapiro_at_coarse_resolution(device):
     """a / dx = 4, phi = 0.4, Re = 0.5, a / lambda = 0.1, 1.2 periods, the ring fill and the evenly sampled wall:
-    within issue 5's 5 % of the theory (measured +1.3 % on the CPU; the material-ring wall gives +6.8 %, the
-    cubic-lattice fill -11.4 %; docs/validation.md)."""
+    within issue 5's 5 % of the theory (measured +1.3 % on the CPU; the material-ring wall -0.6 %, +6.8 % with its
+    rest areas; the cubic-lattice fill -11.4 %; docs/validation.md)."""
     res = run_case("peristalsis", {"device": str(device), "periods": 1.2, "tolerance": 0.05})
     assert res["passed"] and 0.0 < res["measured"]["theta"], res["error"]
     assert res["measured"]["density_error_end"] < 0.02
     with pytest.raises(wg.InputError, match="occlusion"):
         run_case("peristalsis", {"device": str(device), "occlusion": 1.2})
+
+
+@pytest.mark.parametrize("stretch", [1, 0])
+def test_material_wall_areas_follow_the_surface(device, stretch):
+    """The material rings' surface areas (rest: the cylinder r = a) scale with the surface's stretch
+    J = (h / a) sqrt(1 + h_x^2): they sum to the wavy tube's area int 2 pi h sqrt(1 + h_x^2) dx (within 1e-3) and
+    cover it evenly (area per unit of surface within 1 % along the wave); wall_stretch = 0 keeps the rest areas."""
+    p = CASES["peristalsis"].resolve({"device": str(device), "wall_sampling": "material", "wall_stretch": stretch})
+    model, sim = peristalsis.build(p)
+    st = sim.state
+    a, phi, lam, c = p["radius"], p["occlusion"], p["wavelength"], p["wave_speed"]
+    t = 0.3 * lam / c
+    sim.solver.update_walls(t, *sim.solver.wall_arrays(st))
+    x, area, rest = st.wall_x.numpy().astype(np.float64), st.wall_area.numpy(), model.wall_area.numpy()
+    k = 2 * math.pi / lam
+    s = np.linspace(0.0, lam, 20001)[:-1] + lam / 40000
+    h, hx = a * (1 + phi * np.sin(k * (s - c * t))), a * phi * k * np.cos(k * (s - c * t))
+    surface = float(np.sum(2 * math.pi * h * np.hypot(1.0, hx)) * lam / len(s))
+    if not stretch:
+        assert np.array_equal(area, rest) and np.array_equal(st.wall_volume.numpy(), model.wall_volume.numpy())
+        return
+    assert area.sum() == pytest.approx(surface, rel=1e-3)
+    bins = np.linspace(0.0, lam, 11)
+    per_bin = np.histogram(x[:, 0], bins, weights=area)[0]
+    sb = np.histogram(s, bins, weights=2 * math.pi * h * np.hypot(1.0, hx) * lam / len(s))[0]
+    assert np.abs(per_bin / sb - 1.0).max() < 0.01
+    vol = st.wall_volume.numpy() / model.wall_volume.numpy()
+    arg = k * (x[:, 0] - c * t)
+    J = (1 + phi * np.sin(arg)) * np.hypot(1.0, a * phi * k * np.cos(arg))
+    assert np.allclose(vol, J, rtol=1e-5)

@@ -26,35 +26,41 @@ def _model(device, points, times=(0.0, 1.0)):
     return mesh, model, wg.SolverWCSPH(model)
 
 
+def _surface(model):
+    """The surface point of each wall particle (its embedding in the rest mesh) and its depth behind it [m]."""
+    faces, bary, depth = model.wall_sampled_motion.embedding
+    rest = model.wall_sampled_motion.rest_mesh.vertices
+    return np.einsum("nk,nkd->nd", bary, rest[faces]), depth
+
+
 def _walls(model, solver, t):
     x = wp.zeros(model.wall_count, dtype=wp.vec3, device=model.device)
     v = wp.zeros(model.wall_count, dtype=wp.vec3, device=model.device)
     n = wp.clone(model.wall_normal)
-    solver.update_walls(t, x, v, n)
+    solver.update_walls(t, x, v, n, wp.clone(model.wall_area), wp.clone(model.wall_volume))
     return x.numpy().astype(np.float64), v.numpy().astype(np.float64), n.numpy().astype(np.float64)
 
 
 def test_uniform_scaling_moves_the_particles_with_the_surface(device):
     _, model, solver = _model(device, lambda v: np.stack([v, 0.9 * v]))
-    _, _, depth = model.wall_sampled_motion.embedding
+    surface, _ = _surface(model)
+    rest = model.wall_rest_x.numpy().astype(np.float64)
     n0 = model.wall_normal.numpy().astype(np.float64)
-    surface = model.wall_rest_x.numpy().astype(np.float64) + depth[:, None] * n0
     x, v, n = _walls(model, solver, 0.5)
-    assert np.abs(x - (0.95 * surface - depth[:, None] * n0)).max() < 2e-7
+    assert np.abs(x - (rest - 0.05 * surface)).max() < 2e-7  # the surface point scaled, the layers with it
     assert np.abs(v - (-0.1 * surface)).max() < 2e-6  # d/dt of (1 - 0.1 t) x_surface [m/s]
-    assert np.abs(n - n0).max() < 1e-5  # a uniform scaling keeps the normals
+    assert np.all(np.sum(n * n0, axis=1) > 0.999)  # the nodes shift alike: the normals stay (to the layers' offset)
     # before the first sample and after the last the wall holds still
     x_end, v_end, _ = _walls(model, solver, 2.0)
-    assert np.abs(x_end - (0.9 * surface - depth[:, None] * n0)).max() < 2e-7 and np.abs(v_end).max() == 0.0
+    assert np.abs(x_end - (rest - 0.1 * surface)).max() < 2e-7 and np.abs(v_end).max() == 0.0
 
 
 def test_rotation_turns_the_normals_and_carries_the_layers(device):
     a = math.radians(30.0)
     R = np.array([[math.cos(a), -math.sin(a), 0.0], [math.sin(a), math.cos(a), 0.0], [0.0, 0.0, 1.0]])
     _, model, solver = _model(device, lambda v: np.stack([v, v @ R.T]))
-    _, _, depth = model.wall_sampled_motion.embedding
+    surface, _ = _surface(model)
     n0 = model.wall_normal.numpy().astype(np.float64)
-    surface = model.wall_rest_x.numpy().astype(np.float64) + depth[:, None] * n0
     x, _, n = _walls(model, solver, 1.0)
     assert np.abs(n - n0 @ R.T).max() < 1e-4
     rest = model.wall_rest_x.numpy().astype(np.float64)

@@ -10,7 +10,9 @@ Each point is one `warpgut validate` run (same JSON contract) timed end to end (
 analysis; the first run of a case also pays Warp's kernel compilation, so every case starts with an untimed
 warm-up run at its coarsest setting). The switches: the resolution dx (the main series), the CFL factor on
 the eq-4 step, reuse of the Verlet neighbour lists (off = rebuilt every step), the smoothing length h / dx
-(the kernel's support, i.e. the neighbour count), and for the plate the Bonet-Lok gradient correction. The
+(the kernel's support, i.e. the neighbour count), for the plate the Bonet-Lok gradient correction, and for the
+peristaltic tube the liquid's fill and the wall's sampling (material rings with and without the areas that follow
+the surface's stretch). The
 kernels are float32 only, so there is no precision switch. A run that goes unstable is recorded with its
 message and drawn as a cross at its wall time.
 """
@@ -33,7 +35,8 @@ CASES = {
     "plate": ("period", {"length": 0.2, "thickness": 0.02, "periods": 1.2},
               [{"cfl": 0.5}, {"gradient_correction": 0}]),
     "peristalsis": ("theta", {"occlusion": 0.4, "periods": 1.2},
-                    [{"cfl": 0.5}, {"neighbor_reuse": 0}, {"fill": "lattice"}, {"wall_sampling": "material"}]),
+                    [{"cfl": 0.5}, {"neighbor_reuse": 0}, {"fill": "lattice"}, {"wall_sampling": "material"},
+                     {"wall_sampling": "material", "wall_stretch": 0}]),
     "bounce": ("restitution", {"restitution": 0.6}, [{"cfl": 0.5}]),
 }
 # preset -> case -> (resolution flag values, base flags changed, further variants)

@@ -11,8 +11,8 @@ import warp as wp
 from warpgut.errors import InputError
 from warpgut.materials import ContactParams, FluidMaterial, SolidMaterial
 from warpgut.model import Model
-from warpgut.walls import (RingMotion, SampledMeshMotion, StaticMotion, WallMotion, WallSamples, embed_in_mesh, load_mesh,
-                           sample_mesh)
+from warpgut.walls import (RingMotion, SampledMeshMotion, StaticMotion, WallMotion, WallSamples, load_mesh, sample_mesh,
+                           surface_normals_areas)
 
 SEARCH_SKIN = 0.3
 WALL_PRESSURE_MODELS = ("adami", "penalty")
@@ -73,6 +73,23 @@ def _vec3(name, value):
     return a
 
 
+def _moving_surface(samples):
+    """(faces, rest surface points [m], rest node areas [m^2], sign) of a moving mesh wall, whose surface nodes are
+    the surface points (points + depths * normals) of its first len(areas) samples (walls.sample_mesh); every
+    layer's normals are set to the surface node's area-weighted normal (walls.surface_normals_areas, the rule
+    kernels/walls.py applies as the wall moves), so that the wall at rest has the normals it will have in motion.
+    Call after rigging or embedding (they read the sampled normals)."""
+    if samples.faces is None:
+        raise InputError("a moving mesh wall needs samples taken from a mesh (walls.sample_mesh)")
+    n_surf = int(samples.faces.max()) + 1
+    if len(samples) % n_surf:
+        raise InputError("moving mesh wall: the samples are not whole layers of the surface nodes")
+    surface = samples.points[:n_surf] + samples.depths[:n_surf, None] * samples.normals[:n_surf]
+    normals, area, sign = surface_normals_areas(surface, samples.faces, samples.normals[:n_surf])
+    samples.normals = np.tile(normals, (len(samples) // n_surf, 1))
+    return samples.faces, surface, area, sign
+
+
 class ModelBuilder:
     """Builds a Model of WCSPH fluid particles and moving walls (paper §2.1.1, §2.1.6).
 
@@ -90,6 +107,9 @@ class ModelBuilder:
             pressure extrapolated from the fluid, Adami et al. 2012, and the penalty stays as a guard) or
             "penalty" (paper §2.1.6: the penalty alone replaces the pressure of wall pairs). "adami" needs
             wall layers covering the kernel support (3 layers up to h = 1.5 dx).
+        wall_stretch: a deforming wall's particles carry their rest area and volume times the local stretch of
+            the surface (Model.wall_stretch); False keeps the rest values (the material rings of a contraction
+            then overstate the wall where they bunch).
     """
 
     def __init__(
@@ -104,6 +124,7 @@ class ModelBuilder:
         wall_exponents=(4.0, 2.0),
         density_diffusion: float = 0.1,
         wall_pressure: str = "adami",
+        wall_stretch: bool = True,
     ):
         dx = float(dx)
         if not math.isfinite(dx) or dx <= 0.0:
@@ -132,6 +153,7 @@ class ModelBuilder:
         if wall_pressure not in WALL_PRESSURE_MODELS:
             raise InputError(f"wall_pressure must be one of {WALL_PRESSURE_MODELS}, got {wall_pressure!r}")
         self.wall_pressure = wall_pressure
+        self.wall_stretch = bool(wall_stretch)
 
         self.materials: list = []
         self._x: list[np.ndarray] = []
@@ -325,9 +347,8 @@ class ModelBuilder:
         samples = sample_mesh(geometry.mesh, self.dx, fluid_side="inside", layers=layers, closed=True,
                               depth0=0.5 * self.dx)
         motion = RingMotion(motility, geometry.rig_samples(samples))
-        motion.embedding = embed_in_mesh(geometry.mesh, samples)  # for the normals: the triangle of each particle
         group = self.add_wall(samples, motion)
-        self._antrum = (len(self._walls) - 1, motion)
+        self._antrum = (len(self._walls) - 1, motion, _moving_surface(samples))
         return group
 
     def add_wall_sampled_mesh(self, mesh, times, points, *, layers=None) -> int:
@@ -344,7 +365,7 @@ class ModelBuilder:
                               depth0=0.5 * self.dx)
         motion.embed(samples)
         group = self.add_wall(samples, motion)
-        self._antrum = (len(self._walls) - 1, motion)
+        self._antrum = (len(self._walls) - 1, motion, _moving_surface(samples))
         return group
 
     # domain --------------------------------------------------------------------------------
@@ -502,8 +523,17 @@ class ModelBuilder:
             raise InputError("a RingMotion wall needs its rig: add it with add_wall_antrum, not add_wall")
         if any(isinstance(mo, SampledMeshMotion) and mo is not rigged for mo in self._motions):
             raise InputError("a SampledMeshMotion wall needs its embedding: add it with add_wall_sampled_mesh")
+        if self._antrum is not None:
+            index, motion, (faces, surface, vertex_area, sign) = self._antrum
+            m.wall_surface_start = int(sum(len(w) for w, _ in self._walls[:index]))
+            m.wall_surface_count = len(self._walls[index][0])
+            m.wall_surface_nodes = len(vertex_area)
+            m.wall_surface_faces = wp.array(faces, dtype=wp.vec3i, device=dev)
+            m.wall_surface_rest_points = wp.array(surface, dtype=wp.vec3, device=dev)
+            m.wall_surface_rest_area = wp.array(vertex_area, dtype=float, device=dev)
+            m.wall_surface_sign = float(sign)
         if self._antrum is not None and isinstance(self._antrum[1], SampledMeshMotion):
-            index, motion = self._antrum
+            index, motion, _ = self._antrum
             faces, bary, depth = motion.embedding
             m.wall_sampled_start = int(sum(len(w) for w, _ in self._walls[:index]))
             m.wall_sampled_count = len(depth)
@@ -512,25 +542,20 @@ class ModelBuilder:
             m.wall_sampled_rest = wp.array(motion.rest_mesh.vertices, dtype=wp.vec3, device=dev)
             m.wall_sampled_motion = motion
         elif self._antrum is not None:
-            index, motion = self._antrum
+            index, motion, _ = self._antrum
             rig = motion.rig
             m.wall_rig_start = int(sum(len(w) for w, _ in self._walls[:index]))
             m.wall_rig_count = len(rig)
             m.wall_rig_lower = wp.array(rig.lower.astype(np.int32), dtype=wp.int32, device=dev)
             m.wall_rig_weight = wp.array(rig.weight, dtype=float, device=dev)
             m.wall_rig_radial = wp.array(rig.radial, dtype=wp.vec3, device=dev)
-            m.wall_rig_face = wp.array(motion.embedding[0], dtype=wp.vec3i, device=dev)
-            vr = motion.motility.geometry.vertex_rig
-            m.wall_mesh_rest = wp.array(vr.rest, dtype=wp.vec3, device=dev)
-            m.wall_mesh_lower = wp.array(vr.lower.astype(np.int32), dtype=wp.int32, device=dev)
-            m.wall_mesh_weight = wp.array(vr.weight, dtype=float, device=dev)
-            m.wall_mesh_radial = wp.array(vr.radial, dtype=wp.vec3, device=dev)
             m.wall_ring_motion = motion
         m.wall_strength = self.wall_strength * c * c
         m.wall_r0 = self.dx
         m.wall_exponents = self.wall_exponents
         m.density_diffusion = self.density_diffusion
         m.wall_adami = self.wall_pressure == "adami"
+        m.wall_stretch = self.wall_stretch
 
         m.period = tuple(self._period.tolist())
         m.period_lo = tuple(self._period_lo.tolist())

@@ -119,9 +119,13 @@ class Model:
         self.wall_normal: wp.array | None = None
         """Wall normals into the fluid, shape [wall_count, 3]."""
         self.wall_area: wp.array | None = None
-        """Surface area per wall node [m^2] (0 behind the surface), shape [wall_count]."""
+        """Surface area per wall node at rest [m^2] (0 behind the surface), shape [wall_count]."""
         self.wall_volume: wp.array | None = None
-        """Volume per wall particle for the viscous term [m^3], shape [wall_count]."""
+        """Volume per wall particle at rest (viscous term, Adami wall sums) [m^3], shape [wall_count]."""
+        self.wall_stretch: bool = True
+        """A deforming wall's particles (antral rings, sampled meshes, the peristaltic material wall) carry their
+        rest area and volume times the local area stretch of the surface (State.wall_area, wall_volume), so that
+        particles bunched by a contraction represent the surface they share; False keeps the rest values."""
         self.wall_depth: wp.array | None = None
         """Distance of each wall particle behind the wall surface [m], shape [wall_count]."""
         self.wall_group: wp.array | None = None
@@ -153,18 +157,24 @@ class Model:
         virtual rings), shape [wall_rig_count]."""
         self.wall_rig_weight: wp.array | None = None
         """Weight of ring lower + 1 [-], shape [wall_rig_count]."""
-        self.wall_rig_face: wp.array | None = None
-        """Triangle (vertex ids) of the antral mesh holding each rigged particle's surface point (its normal turns
-        with it), shape [wall_rig_count]."""
-        self.wall_mesh_rest: wp.array | None = None
-        """Rest vertices of the antral mesh [m], shape [V, 3]; wall_mesh_lower, wall_mesh_weight, wall_mesh_radial:
-        their ring rig (as wall_rig_*)."""
-        self.wall_mesh_lower: wp.array | None = None
-        self.wall_mesh_weight: wp.array | None = None
-        self.wall_mesh_radial: wp.array | None = None
         self.wall_rig_radial: wp.array | None = None
         """Offset of each rigged particle's surface point from the centreline, perpendicular to it [m],
         shape [wall_rig_count, 3]."""
+        self.wall_surface_start: int = 0
+        """First particle of the moving mesh wall (antral or sampled) whose normals and areas follow its moving
+        surface: it holds [wall_surface_start, + wall_surface_count), its first wall_surface_nodes particles under
+        the nodes of the triangles wall_surface_faces and each later layer in the same order (0 particles: none)."""
+        self.wall_surface_count: int = 0
+        self.wall_surface_nodes: int = 0
+        self.wall_surface_faces: wp.array | None = None
+        """Triangles over the surface nodes (ids local to the group), shape [F, 3]."""
+        self.wall_surface_rest_points: wp.array | None = None
+        """Rest surface point of each surface node (the first-layer particle's, on the mesh) [m], shape
+        [wall_surface_nodes, 3]."""
+        self.wall_surface_rest_area: wp.array | None = None
+        """Rest area of each surface node (a third of its triangles') [m^2], shape [wall_surface_nodes]."""
+        self.wall_surface_sign: float = 1.0
+        """+1 or -1: the orientation that turns the triangles' area vectors to the fluid's side."""
 
         self.wall_strength: float = 0.0
         """Penalty strength D [m^2/s^2]."""
@@ -209,4 +219,6 @@ class Model:
         s.wall_x = wp.clone(self.wall_rest_x)
         s.wall_v = wp.zeros(self.wall_count, dtype=wp.vec3, device=self.device)
         s.wall_normal = wp.clone(self.wall_normal)
+        s.wall_area = wp.clone(self.wall_area)
+        s.wall_volume = wp.clone(self.wall_volume)
         return s

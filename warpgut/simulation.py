@@ -34,7 +34,7 @@ class Simulation:
         self.solver = SolverWCSPH(model, cfl=cfl, neighbor_reuse=neighbor_reuse)
         self.state = model.state()
         self._next = model.state()
-        self.solver.update_walls(0.0, self.state.wall_x, self.state.wall_v, self.state.wall_normal)
+        self.solver.update_walls(0.0, *self.solver.wall_arrays(self.state))
         self.check_interval = int(check_interval)
         self.density_tolerance = float(density_tolerance)
         self.dt_interval = int(dt_interval)
@@ -122,6 +122,8 @@ class Simulation:
             if k != "time":
                 getattr(self.state, k).assign(a)
         self.state.time, self.steps, self.dt = float(time), int(steps), float(dt)
+        # the walls at that time (a checkpoint written before State held wall areas and volumes lacks them)
+        self.solver.update_walls(self.state.time, *self.solver.wall_arrays(self.state))
         if self.model.solid_count:
             self.solver.solid_params.max_damping_rate = 0.5 / self.dt
         self.solver.update_neighbors(self.state, force=True)

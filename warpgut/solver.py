@@ -77,6 +77,8 @@ class SolverWCSPH:
         self._wall_x_half = wp.zeros(nw, dtype=wp.vec3, device=dev)
         self._wall_v_half = wp.zeros(nw, dtype=wp.vec3, device=dev)
         self._wall_n_half = wp.clone(model.wall_normal)
+        self._wall_area_half = wp.clone(model.wall_area)
+        self._wall_volume_half = wp.clone(model.wall_volume)
         self._dt = wp.zeros(1, dtype=float, device=dev)
         if model.wall_sampled_motion is not None:
             # the two samples bracketing the current stage time (host -> device when the bracket changes)
@@ -87,9 +89,6 @@ class SolverWCSPH:
         if model.wall_ring_motion is not None:
             # ring contractions and their rates at the current stage time (host -> device each update)
             rings = model.wall_ring_motion.ring_count
-            nv = len(model.wall_mesh_rest)
-            self._mesh_x = wp.zeros(nv, dtype=wp.vec3, device=dev)
-            self._mesh_v = wp.zeros(nv, dtype=wp.vec3, device=dev)
             self._ring_c = wp.zeros(rings, dtype=float, device=dev)
             self._ring_c_rate = wp.zeros(rings, dtype=float, device=dev)
             if model.wall_ring_motion.table_step > 0.0:
@@ -98,6 +97,10 @@ class SolverWCSPH:
                 self._ring_tab_c = wp.zeros(shape, dtype=float, device=dev)
                 self._ring_tab_rate = wp.zeros(shape, dtype=float, device=dev)
                 self._ring_tab_serial = -1
+        if model.wall_surface_count:
+            # per-node sums of the moving surface's triangles (kernels/walls.py surface_accumulate)
+            self._surf_n = wp.zeros(model.wall_surface_nodes, dtype=wp.vec3, device=dev)
+            self._surf_area = wp.zeros(model.wall_surface_nodes, dtype=float, device=dev)
 
         p = fluid.SPHParams()
         p.h = model.h
@@ -174,17 +177,20 @@ class SolverWCSPH:
             self.solid_params.max_damping_rate = 0.5 / dt
         return dt
 
-    def update_walls(self, t: float, wall_x: wp.array, wall_v: wp.array, wall_n: wp.array) -> None:
-        """Wall particle positions, velocities and normals at time t [s] from the prescribed motions."""
+    def update_walls(self, t: float, wall_x: wp.array, wall_v: wp.array, wall_n: wp.array, wall_area: wp.array,
+                     wall_volume: wp.array) -> None:
+        """Wall particle positions, velocities, normals, surface areas and volumes at time t [s] from the prescribed
+        motions (the areas and volumes following the wall surface's stretch where Model.wall_stretch is set)."""
         m = self.model
         if m.wall_count == 0:
             return
+        stretch = int(m.wall_stretch)
         wp.launch(
             walls.prescribed_wall_motion,
             dim=m.wall_count,
             inputs=[m.wall_rest_x, m.wall_group, m.wall_group_kind, m.wall_group_params, m.wall_normal, m.wall_depth,
-                    float(t)],
-            outputs=[wall_x, wall_v, wall_n],
+                    m.wall_area, m.wall_volume, stretch, float(t)],
+            outputs=[wall_x, wall_v, wall_n, wall_area, wall_volume],
             device=m.device,
         )
         if m.wall_sampled_motion is not None and m.wall_sampled_count:
@@ -198,14 +204,14 @@ class SolverWCSPH:
             wp.launch(
                 walls.sampled_mesh_wall_motion,
                 dim=m.wall_sampled_count,
-                inputs=[m.wall_sampled_face, m.wall_sampled_bary, m.wall_rest_x[a:b], m.wall_normal[a:b],
-                        m.wall_sampled_rest, self._sm_p0, self._sm_p1, alpha, inv_dt],
-                outputs=[wall_x[a:b], wall_v[a:b], wall_n[a:b]],
+                inputs=[m.wall_sampled_face, m.wall_sampled_bary, m.wall_rest_x[a:b], m.wall_sampled_rest, self._sm_p0,
+                        self._sm_p1, alpha, inv_dt],
+                outputs=[wall_x[a:b], wall_v[a:b]],
                 device=m.device,
             )
         if m.wall_ring_motion is not None and m.wall_rig_count:
             # antral wall (paper §2.2.2): ring contractions and rates from the motion (a table interpolated on the
-            # device, or the host evaluation), then nodes and normals on the device
+            # device, or the host evaluation), then the rigged particles on the device
             mo = m.wall_ring_motion
             if mo.table_step > 0.0:
                 row, weight, c, rate, serial = mo.ring_table(t)
@@ -229,20 +235,20 @@ class SolverWCSPH:
                 outputs=[wall_x[a:b], wall_v[a:b]],
                 device=m.device,
             )
-            # the antral mesh's vertices, whose triangles turn the particles' normals
+        if m.wall_surface_count:
+            # the moving mesh wall's normals and areas from its surface particles as they now stand
+            a, b = m.wall_surface_start, m.wall_surface_start + m.wall_surface_count
+            self._surf_n.zero_()
+            self._surf_area.zero_()
+            wp.launch(walls.surface_accumulate, dim=len(m.wall_surface_faces),
+                      inputs=[m.wall_surface_faces, wall_x[a:b], m.wall_rest_x[a:b], m.wall_surface_rest_points],
+                      outputs=[self._surf_n, self._surf_area], device=m.device)
             wp.launch(
-                walls.ring_rigged_wall_motion,
-                dim=len(m.wall_mesh_rest),
-                inputs=[m.wall_mesh_rest, m.wall_mesh_lower, m.wall_mesh_weight, m.wall_mesh_radial, self._ring_c,
-                        self._ring_c_rate],
-                outputs=[self._mesh_x, self._mesh_v],
-                device=m.device,
-            )
-            wp.launch(
-                walls.embedded_wall_normals,
-                dim=m.wall_rig_count,
-                inputs=[m.wall_rig_face, m.wall_normal[a:b], m.wall_mesh_rest, self._mesh_x],
-                outputs=[wall_n[a:b]],
+                walls.surface_normals_stretch,
+                dim=m.wall_surface_count,
+                inputs=[self._surf_n, self._surf_area, m.wall_surface_rest_area, m.wall_surface_nodes,
+                        m.wall_surface_sign, m.wall_normal[a:b], m.wall_area[a:b], m.wall_volume[a:b], stretch],
+                outputs=[wall_n[a:b], wall_area[a:b], wall_volume[a:b]],
                 device=m.device,
             )
 
@@ -318,13 +324,14 @@ class SolverWCSPH:
         self.rebuilds += 1
         return True
 
-    def _rates(self, x, v, rho, pressure, wall_x, wall_v, S=None, damage=None, *, wall_n=None, contact_in=None,
-               contact_out=None, tau=0.0):
-        """Rates at (x, v, rho, walls) into self._acc, self._drho (and self._dS); contact_in / contact_out are
-        (partner, xi) history arrays, read and written by the contact over tau [s] (solids only)."""
+    def _rates(self, x, v, rho, pressure, walls_now, S=None, damage=None, *, contact_in=None, contact_out=None,
+               tau=0.0):
+        """Rates at (x, v, rho, walls) into self._acc, self._drho (and self._dS); walls_now: the wall particles'
+        (positions, velocities, normals, areas, volumes) at the stage time; contact_in / contact_out are (partner,
+        xi) history arrays, read and written by the contact over tau [s] (solids only)."""
         m = self.model
         nf, ns = m.fluid_count, m.solid_count
-        wall_n = m.wall_normal if wall_n is None else wall_n
+        wall_x, wall_v, wall_n, wall_area, wall_volume = walls_now
         if nf:
             wp.launch(
                 fluid.tait_eos,
@@ -357,7 +364,7 @@ class SolverWCSPH:
                 inputs=[
                     self._nbr_count, self._nbr, x, v, rho, self._p_over_rho2, m.particle_mass, m.particle_material,
                     m.material_rho0, m.material_c, m.material_mu,
-                    self._wall_nbr_count, self._wall_nbr, wall_x, wall_v, wall_n, m.wall_area, m.wall_volume,
+                    self._wall_nbr_count, self._wall_nbr, wall_x, wall_v, wall_n, wall_area, wall_volume,
                     m.wall_depth, self._wall_p, self._wall_rho, self._sigma_rho2, self._art, self.params,
                 ],
                 outputs=[self._drho, self._acc],
@@ -390,7 +397,7 @@ class SolverWCSPH:
             wp.launch(
                 contact.count_contacts,
                 dim=ns,
-                inputs=[self._nbr_count, self._nbr, x, m.particle_body, *walls_in, wall_n, m.wall_area,
+                inputs=[self._nbr_count, self._nbr, x, m.particle_body, *walls_in, wall_n, wall_area,
                         m.wall_depth, self.params, sp],
                 outputs=[self._body_contacts],
                 device=m.device,
@@ -401,7 +408,7 @@ class SolverWCSPH:
                 contact.linear_spring_dashpot_contact,
                 dim=ns,
                 inputs=[self._nbr_count, self._nbr, x, v, m.particle_mass, m.particle_body, m.body_mass,
-                        self._body_contacts, *walls_in, wall_v, wall_n, m.wall_area, m.wall_depth,
+                        self._body_contacts, *walls_in, wall_v, wall_n, wall_area, m.wall_depth,
                         *contact_in, self.params, sp, self._k_t, self._zeta_t, float(tau)],
                 outputs=[self._acc, *contact_out, self._contact_overflow],
                 device=m.device,
@@ -428,8 +435,7 @@ class SolverWCSPH:
         hist_in = (state_in.contact_partner, state_in.contact_xi)
         # rates at t, predictor to t + dt/2
         self._rates(state_in.particle_x, state_in.particle_v, state_in.particle_rho, state_in.particle_pressure,
-                    state_in.wall_x, state_in.wall_v, S_in, state_in.solid_damage, wall_n=state_in.wall_normal,
-                    contact_in=hist_in,
+                    self.wall_arrays(state_in), S_in, state_in.solid_damage, contact_in=hist_in,
                     contact_out=(self._contact_partner_half, self._contact_xi_half) if ns else None, tau=0.5 * dt)
         wp.launch(
             integrate.midpoint_predict,
@@ -442,11 +448,13 @@ class SolverWCSPH:
             wp.copy(self._yield_half, state_in.solid_yield_stress)
             wp.copy(self._eps_half, state_in.solid_plastic_strain)
             self._solid_update(S_in, self._S_half, 0.5 * dt, self._yield_half, self._eps_half)
-        self.update_walls(t + 0.5 * dt, self._wall_x_half, self._wall_v_half, self._wall_n_half)
+        walls_half = (self._wall_x_half, self._wall_v_half, self._wall_n_half, self._wall_area_half,
+                      self._wall_volume_half)
+        self.update_walls(t + 0.5 * dt, *walls_half)
 
         # rates at t + dt/2, corrector to t + dt
-        self._rates(self._x_half, self._v_half, self._rho_half, self._p_half, self._wall_x_half, self._wall_v_half,
-                    self._S_half if ns else S_in, state_in.solid_damage, wall_n=self._wall_n_half, contact_in=hist_in,
+        self._rates(self._x_half, self._v_half, self._rho_half, self._p_half, walls_half,
+                    self._S_half if ns else S_in, state_in.solid_damage, contact_in=hist_in,
                     contact_out=(state_out.contact_partner, state_out.contact_xi), tau=dt)
         wp.launch(
             integrate.midpoint_correct,
@@ -474,5 +482,10 @@ class SolverWCSPH:
                 device=m.device,
             )
         wp.copy(state_out.particle_pressure, state_in.particle_pressure)
-        self.update_walls(t + dt, state_out.wall_x, state_out.wall_v, state_out.wall_normal)
+        self.update_walls(t + dt, *self.wall_arrays(state_out))
         state_out.time = t + dt
+
+    @staticmethod
+    def wall_arrays(state: State) -> tuple:
+        """A state's wall arrays in update_walls' order: positions, velocities, normals, areas, volumes."""
+        return state.wall_x, state.wall_v, state.wall_normal, state.wall_area, state.wall_volume

@@ -42,6 +42,11 @@ class State:
         self.wall_normal: wp.array | None = None
         """Wall particle unit normals into the fluid [-], shape [wall_count, 3]: the model's, turned by a deforming
         (antral) wall."""
+        self.wall_area: wp.array | None = None
+        """Surface area each wall particle represents [m^2], shape [wall_count]: the model's rest area times the
+        local stretch of a deforming wall's surface (Model.wall_stretch)."""
+        self.wall_volume: wp.array | None = None
+        """Volume each wall particle represents [m^3], shape [wall_count]: the rest volume times the same stretch."""
 
     def numpy(self) -> dict[str, np.ndarray | float]:
         """Host copies of every array, keyed by attribute name."""

@@ -320,6 +320,9 @@ class WallSamples:
     """Volume represented by each particle for the viscous term [m^3], shape [n]."""
     depths: np.ndarray
     """Distance of each particle behind the wall surface [m] (Morris et al. 1997 no-slip), shape [n]."""
+    faces: np.ndarray | None = None
+    """Triangles [F, 3] over the first layer's particles (the refined mesh whose nodes they are; layers are stored
+    one after the other), or None for samples not taken from a mesh."""
 
     def __len__(self):
         return len(self.points)
@@ -343,7 +346,7 @@ def load_mesh(source):
     return mesh
 
 
-def _layers(points, normals, areas, dx, layers, depth0=0.0):
+def _layers(points, normals, areas, dx, layers, depth0=0.0, faces=None):
     if int(layers) < 1:
         raise InputError(f"wall layers must be >= 1, got {layers}")
     pts, nrm, ar, vol, dep = [], [], [], [], []
@@ -353,7 +356,7 @@ def _layers(points, normals, areas, dx, layers, depth0=0.0):
         ar.append(areas if k == 0 else np.zeros_like(areas))
         vol.append(areas * dx)
         dep.append(np.full(len(points), depth0 + k * dx))
-    return WallSamples(*(np.concatenate(a) for a in (pts, nrm, ar, vol, dep)))
+    return WallSamples(*(np.concatenate(a) for a in (pts, nrm, ar, vol, dep)), faces=faces)
 
 
 def sample_mesh(mesh, dx: float, *, fluid_side: str = "inside", layers: int = 1, closed: bool = True,
@@ -387,7 +390,27 @@ def sample_mesh(mesh, dx: float, *, fluid_side: str = "inside", layers: int = 1,
     if fluid_side in ("inside", "back"):
         normals = -normals
     points = np.asarray(fine.vertices, dtype=np.float64) - float(depth0) * normals
-    return _layers(points, normals, vertex_area, dx, layers, float(depth0))
+    return _layers(points, normals, vertex_area, dx, layers, float(depth0), np.asarray(fine.faces, np.int32))
+
+
+def surface_normals_areas(points, faces, reference_normals=None):
+    """Unit normals (sums of the incident faces' area vectors) and areas (a third of each incident face) of the
+    vertices of the triangles faces [F, 3] over points [V, 3] [m], the host twin of kernels/walls.py
+    surface_accumulate and surface_normals_stretch; with reference_normals [V, 3] the normals are turned to their side
+    (the fluid's). Returns (normals [V, 3], areas [V] [m^2], sign: +1 or -1, the orientation taken)."""
+    p = np.asarray(points, np.float64)
+    f = np.asarray(faces, np.int64)
+    cr = np.cross(p[f[:, 1]] - p[f[:, 0]], p[f[:, 2]] - p[f[:, 0]])
+    acc = np.zeros_like(p)
+    area = np.zeros(len(p))
+    for k in range(3):
+        np.add.at(acc, f[:, k], cr)
+        np.add.at(area, f[:, k], np.linalg.norm(cr, axis=1) / 6.0)
+    n = acc / np.maximum(np.linalg.norm(acc, axis=1), 1e-300)[:, None]
+    sign = 1.0
+    if reference_normals is not None and np.sum(n * reference_normals) < 0.0:
+        sign = -1.0
+    return sign * n, area, sign
 
 
 def sample_plane(origin, u, v, nu: int, nv: int, dx: float, normal, *, layers: int = 1,

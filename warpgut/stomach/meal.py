@@ -147,5 +147,5 @@ def settle_meal(sim, dx: float, gravity) -> float:
     t = settle_time(dx, gravity)
     if t > 0:
         sim.settle(t)
-        sim.solver.update_walls(0.0, sim.state.wall_x, sim.state.wall_v, sim.state.wall_normal)
+        sim.solver.update_walls(0.0, *sim.solver.wall_arrays(sim.state))
     return t

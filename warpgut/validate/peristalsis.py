@@ -40,6 +40,8 @@ PARAMS = [
           "that of the wall material); material: they are the wall's material points (rings at radius a that move "
           "radially, bunching at the throat and thinning at the crest, whose fixed particle volumes then overstate "
           "the wave's amplitude)", choices=("wave", "material")),
+    Param("wall_stretch", 1, "wall particles carry their rest area and volume times the surface's local stretch (1; "
+          "it corrects the material rings' bunching) or keep them (0)", choices=(0, 1)),
     Param("cfl", 1.0, "factor on the eq-4 time step"),
     neighbor_reuse_param(),
     Param("samples", 200, "samples of the flow rate over the run"),
@@ -149,7 +151,8 @@ def build(p: dict):
                             f"than 1.5 dx; refine --dx")
     # the liquid's sound speed: 10 x the fastest flow, ~ c (1 + phi)^2 / (1 - phi)^2 at the throat (mass balance)
     u_max = abs(c) * max(2.0, (1.0 + phi) ** 2 / (1.0 - phi) ** 2)
-    builder = wg.ModelBuilder(dx, smoothing_ratio=p["smoothing_ratio"], gravity=(0.0, 0.0, 0.0), reference_speed=u_max)
+    builder = wg.ModelBuilder(dx, smoothing_ratio=p["smoothing_ratio"], gravity=(0.0, 0.0, 0.0), reference_speed=u_max,
+                              wall_stretch=bool(p["wall_stretch"]))
     mat = builder.add_fluid_material(wg.FluidMaterial(p["density"], p["viscosity"], name="liquid"))
     r_max = a * (1.0 + phi)
     if p["fill"] == "rings":
