@@ -40,8 +40,8 @@ class State:
         self.wall_v: wp.array | None = None
         """Wall particle velocities [m/s], shape [wall_count, 3]."""
         self.wall_normal: wp.array | None = None
-        """Wall particle unit normals into the fluid [-], shape [wall_count, 3]: the model's, turned by a deforming
-        (antral) wall."""
+        """Wall particle unit normals into the fluid [-], shape [wall_count, 3]: the model's, or a moving mesh wall's
+        (antral, sampled) from its surface as it stands (kernels/walls.py surface_normals_stretch)."""
         self.wall_area: wp.array | None = None
         """Surface area each wall particle represents [m^2], shape [wall_count]: the model's rest area times the
         local stretch of a deforming wall's surface (Model.wall_stretch)."""
