@@ -176,3 +176,18 @@ def test_time_sampled_stomach_points_drive_the_wall(tmp_path, eb_scene):
     assert np.percentile(err, 99) < 0.05 * DX and err.max() < 0.25 * DX
     cos = np.sum(walls[0][1] * walls[1][1], axis=1)
     assert np.percentile(cos, 1) > 0.99
+
+
+def test_default_run_on_the_cpu_preset_settles_and_runs(tmp_path):
+    """`warpgut run` with no scene (the EP baseline on the CPU preset, dx 2.5 mm, to 0.05 s): the settle and the run
+    stay healthy (a closed-sphincter blow-up in the settle once escaped the tiny scenes), no liquid goes through the
+    wall and the liquid's mass is the same in every metrics row."""
+    import h5py
+
+    from warpgut.stomach.run import run_meal
+
+    res = run_meal(None, out=str(tmp_path), device="cpu", progress=False, log=lambda *a: None)
+    assert res["steps"] > 100 and res["last"]["flow/leaked_particles"] == 0
+    with h5py.File(res["outputs"]["hdf5"], "r") as f:
+        mass = f["metrics/flow/fluid_mass"][:]
+    assert len(mass) >= 2 and np.all(mass == mass[0]) and mass[0] > 0.0

@@ -91,7 +91,10 @@ def build_meal(scene: MealScene, *, dx: float | None = None, device=None):
 
     rest0 = mot.node_positions(0.0)
     depth = scene.fill_level - float(np.min(rest0[:, 2]))
-    b = wg.ModelBuilder(dx, gravity=scene.gravity, reference_speed=reference_speed(scene.gravity, depth))
+    # the wall's areas keep their rest values (wall_stretch=False): with the stretch the closed sphincter's neck,
+    # one or two spacings long at coarse dx, lets liquid in during the settle and shoots it through (docs/stomach.md)
+    b = wg.ModelBuilder(dx, gravity=scene.gravity, reference_speed=reference_speed(scene.gravity, depth),
+                        wall_stretch=False)
     fluid = b.add_fluid_material(scene.fluid)
     if scene.wall_samples is not None:
         wall_group = b.add_wall_sampled_mesh(geom.mesh, *scene.wall_samples)
