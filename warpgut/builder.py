@@ -524,32 +524,29 @@ class ModelBuilder:
         if any(isinstance(mo, SampledMeshMotion) and mo is not rigged for mo in self._motions):
             raise InputError("a SampledMeshMotion wall needs its embedding: add it with add_wall_sampled_mesh")
         if self._antrum is not None:
+            # the moving mesh wall (one per model): its range, its surface, and its motion's arrays
             index, motion, (faces, surface, vertex_area, sign) = self._antrum
-            m.wall_surface_start = int(sum(len(w) for w, _ in self._walls[:index]))
-            m.wall_surface_count = len(self._walls[index][0])
+            start, count = int(sum(len(w) for w, _ in self._walls[:index])), len(self._walls[index][0])
+            m.wall_surface_start, m.wall_surface_count = start, count
             m.wall_surface_nodes = len(vertex_area)
             m.wall_surface_faces = wp.array(faces, dtype=wp.vec3i, device=dev)
             m.wall_surface_rest_points = wp.array(surface, dtype=wp.vec3, device=dev)
             m.wall_surface_rest_area = wp.array(vertex_area, dtype=float, device=dev)
             m.wall_surface_sign = float(sign)
-        if self._antrum is not None and isinstance(self._antrum[1], SampledMeshMotion):
-            index, motion, _ = self._antrum
-            faces, bary, depth = motion.embedding
-            m.wall_sampled_start = int(sum(len(w) for w, _ in self._walls[:index]))
-            m.wall_sampled_count = len(depth)
-            m.wall_sampled_face = wp.array(faces, dtype=wp.vec3i, device=dev)
-            m.wall_sampled_bary = wp.array(bary, dtype=wp.vec3, device=dev)
-            m.wall_sampled_rest = wp.array(motion.rest_mesh.vertices, dtype=wp.vec3, device=dev)
-            m.wall_sampled_motion = motion
-        elif self._antrum is not None:
-            index, motion, _ = self._antrum
-            rig = motion.rig
-            m.wall_rig_start = int(sum(len(w) for w, _ in self._walls[:index]))
-            m.wall_rig_count = len(rig)
-            m.wall_rig_lower = wp.array(rig.lower.astype(np.int32), dtype=wp.int32, device=dev)
-            m.wall_rig_weight = wp.array(rig.weight, dtype=float, device=dev)
-            m.wall_rig_radial = wp.array(rig.radial, dtype=wp.vec3, device=dev)
-            m.wall_ring_motion = motion
+            if isinstance(motion, SampledMeshMotion):
+                tri, bary, _ = motion.embedding
+                m.wall_sampled_start, m.wall_sampled_count = start, count
+                m.wall_sampled_face = wp.array(tri, dtype=wp.vec3i, device=dev)
+                m.wall_sampled_bary = wp.array(bary, dtype=wp.vec3, device=dev)
+                m.wall_sampled_rest = wp.array(motion.rest_mesh.vertices, dtype=wp.vec3, device=dev)
+                m.wall_sampled_motion = motion
+            else:
+                rig = motion.rig
+                m.wall_rig_start, m.wall_rig_count = start, count
+                m.wall_rig_lower = wp.array(rig.lower.astype(np.int32), dtype=wp.int32, device=dev)
+                m.wall_rig_weight = wp.array(rig.weight, dtype=float, device=dev)
+                m.wall_rig_radial = wp.array(rig.radial, dtype=wp.vec3, device=dev)
+                m.wall_ring_motion = motion
         m.wall_strength = self.wall_strength * c * c
         m.wall_r0 = self.dx
         m.wall_exponents = self.wall_exponents
