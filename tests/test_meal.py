@@ -153,7 +153,10 @@ def test_time_sampled_stomach_points_drive_the_wall(tmp_path, eb_scene):
     """A scene whose stomach mesh carries time-sampled points (here the motility's own vertex positions every
     2 ms) is driven by them: it round-trips through USD, and its wall particles at a sample time lie where the
     ring-rigged wall puts them: 99 % within 5 % of dx, all within 25 % (near the closed sphincter, where the
-    coarse triangles' linear interpolation departs most from the rig's per-particle blend)."""
+    coarse triangles' linear interpolation departs most from the rig's per-particle blend). With either wall the
+    liquid starts at least the penalty's reach r0 = dx from every wall particle (the fill keeps clear of the
+    host's positions of the wall at t = 0, which are the device's)."""
+    from scipy.spatial import cKDTree
     from warpgut.stomach.meal import build_meal
 
     liquid = with_overrides(eb_scene)
@@ -169,6 +172,9 @@ def test_time_sampled_stomach_points_drive_the_wall(tmp_path, eb_scene):
         model, _ = build_meal(scene, device="cpu")
         solver = wg.SolverWCSPH(model)
         st = model.state()
+        solver.update_walls(0.0, *solver.wall_arrays(st))
+        gap, _ = cKDTree(st.wall_x.numpy()).query(st.particle_x.numpy()[:model.fluid_count])
+        assert gap.min() >= DX * (1.0 - 1e-5)
         solver.update_walls(0.004, *solver.wall_arrays(st))
         walls.append((st.wall_x.numpy(), st.wall_normal.numpy()))
     assert (model.wall_sampled_motion is not None) and walls[0][0].shape == walls[1][0].shape

@@ -14,7 +14,7 @@ import warpgut as wg
 DX = 2.0e-3
 
 
-def _model(device, points, times=(0.0, 1.0)):
+def _model(device, points, times=(0.0, 1.0), builder=False):
     import trimesh
 
     mesh = trimesh.creation.icosphere(subdivisions=2, radius=0.02)
@@ -23,7 +23,7 @@ def _model(device, points, times=(0.0, 1.0)):
     b.add_fluid_block((-0.005, -0.005, -0.005), (0.005, 0.005, 0.005), fluid)
     b.add_wall_sampled_mesh(mesh, times, points(mesh.vertices))
     model = b.finalize(device)
-    return mesh, model, wg.SolverWCSPH(model)
+    return (mesh, model, wg.SolverWCSPH(model)) + ((b,) if builder else ())
 
 
 def _surface(model):
@@ -58,13 +58,16 @@ def test_uniform_scaling_moves_the_particles_with_the_surface(device):
 def test_rotation_turns_the_normals_and_carries_the_layers(device):
     a = math.radians(30.0)
     R = np.array([[math.cos(a), -math.sin(a), 0.0], [math.sin(a), math.cos(a), 0.0], [0.0, 0.0, 1.0]])
-    _, model, solver = _model(device, lambda v: np.stack([v, v @ R.T]))
+    _, model, solver, builder = _model(device, lambda v: np.stack([v, v @ R.T]), builder=True)
     surface, _ = _surface(model)
     n0 = model.wall_normal.numpy().astype(np.float64)
     x, _, n = _walls(model, solver, 1.0)
     assert np.abs(n - n0 @ R.T).max() < 1e-4
     rest = model.wall_rest_x.numpy().astype(np.float64)
     assert np.abs(x - (rest + surface @ R.T - surface)).max() < 1e-6
+    # the builder's host positions (moved triangles' normals) are the device's under a rigid turn, to float32
+    assert np.abs(builder.moving_wall_positions(1.0) - x).max() < 1e-6
+    assert np.abs(builder.moving_wall_positions(0.0) - rest).max() < 1e-6
 
 
 def test_bad_samples_are_refused(device):

@@ -368,6 +368,15 @@ class ModelBuilder:
         self._antrum = (len(self._walls) - 1, motion, _moving_surface(samples))
         return group
 
+    def moving_wall_positions(self, t: float) -> np.ndarray:
+        """Host positions [m] at time t [s] of the particles of the model's moving mesh wall (add_wall_antrum or
+        add_wall_sampled_mesh), shape [n, 3]: e.g. to keep a fill clear of a wall that is not at rest at t."""
+        if self._antrum is None:
+            raise InputError("moving_wall_positions: the model has no antral or sampled-mesh wall")
+        index, motion, _ = self._antrum
+        samples = self._walls[index][0]
+        return motion.positions(samples, t) if isinstance(motion, SampledMeshMotion) else motion.positions(t)
+
     # domain --------------------------------------------------------------------------------
     def set_periodic(self, lo, hi, axes) -> None:
         """Make the given axes (0, 1, 2) periodic over [lo[k], hi[k]) [m]."""

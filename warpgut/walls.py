@@ -194,6 +194,11 @@ class RingMotion(WallMotion):
         k, w, c, rate, _ = self.ring_table(t)
         return (1.0 - w) * c[k] + w * c[k + 1], (1.0 - w) * rate[k] + w * rate[k + 1]
 
+    def positions(self, t: float) -> np.ndarray:
+        """Host positions [m] of the rigged wall particles at time t [s], shape [n, 3] (the device's
+        ring_rigged_wall_motion, evaluated in float64 without the ring table)."""
+        return self.motility.node_positions(float(t))
+
     def max_displacement(self, end_time):
         return self.motility.max_displacement(end_time)
 
@@ -243,6 +248,15 @@ class SampledMeshMotion(WallMotion):
         """The mesh vertices at time t [s], shape [V, 3] [m]."""
         k, a, _ = self.bracket(float(t))
         return (1.0 - a) * self.points[k] + a * self.points[k + 1]
+
+    def positions(self, samples: WallSamples, t: float) -> np.ndarray:
+        """Host positions [m] at time t [s] of the embedded wall particles (shape [n, 3]): each one moved by the
+        displacement of its surface point in its triangle, as the device's sampled_mesh_wall_motion moves it."""
+        if self.embedding is None:
+            raise InputError("sampled wall: positions() needs the embedding (the builder's embed) first")
+        tri, bary, _ = self.embedding
+        moved = self.node_positions(t)[tri] - self.rest_mesh.vertices[tri]
+        return samples.points + np.einsum("ij,ijk->ik", bary, moved)
 
     def embed(self, samples: WallSamples):
         """Embed wall particles sampled from rest_mesh (embed_in_mesh); kept in self.embedding."""

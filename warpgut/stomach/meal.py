@@ -74,8 +74,8 @@ def lattice_inside(mesh_vertices, faces, dx: float, *, margin: float, **kw) -> n
 def build_meal(scene: MealScene, *, dx: float | None = None, device=None):
     """The Model of a meal scene and its MealInfo. The scene is checked first (check_scene); the fluid fills the
     lumen of the wall at t = 0 (the default wave train is already under way) up to the fill level, at least dx
-    from the wall particles (the penalty's reach r0, where it is idle; they lie dx/2 behind the mesh surface, so
-    the liquid fills the lumen to dx/2 from its surface), at hydrostatic density; each bead is the lattice
+    from every wall particle (the penalty's reach r0, where it is idle; they lie dx/2 behind the mesh surface, so
+    the liquid fills the lumen to dx/2 from its surface, and stays clear of the closed sphincter's crowded nodes), at hydrostatic density; each bead is the lattice
     points within its sphere (one lattice for both, so no gap or overlap where they meet), compressed by the
     liquid's hydrostatic pressure. The liquid still has to close its lattice gap of up to dx at the wall:
     settle_meal does that before t = 0. A scene without beads builds a liquid-only model (no solid kernels, the fluid's time
@@ -107,7 +107,12 @@ def build_meal(scene: MealScene, *, dx: float | None = None, device=None):
         inside = np.linalg.norm(pts - np.asarray(bead.center), axis=1) < 0.5 * bead.diameter
         bead_pts.append(pts[inside])
         free &= ~inside
-    pts = pts[free & (dist <= -0.5 * dx)]
+    # at least the penalty's reach r0 = dx from every wall particle: where the wall's nodes crowd (the closed
+    # sphincter's ring pulled onto the centreline) the distance to the degenerate mesh does not hold them off
+    from scipy.spatial import cKDTree
+
+    near_wall, _ = cKDTree(b.moving_wall_positions(0.0)).query(pts, distance_upper_bound=dx)
+    pts = pts[free & (dist <= -0.5 * dx) & (near_wall >= dx * (1.0 - 1e-6))]
     rho = b.hydrostatic_density(pts, (0.0, 0.0, scene.fill_level), fluid)
     n_fluid = b.add_fluid_particles(pts, fluid, density=rho)
     mats = {name: b.add_solid_material(m) for name, m in scene.materials.items() if any(x.material == name for x in scene.beads)}
