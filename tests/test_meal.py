@@ -197,3 +197,32 @@ def test_default_run_on_the_cpu_preset_settles_and_runs(tmp_path):
     with h5py.File(res["outputs"]["hdf5"], "r") as f:
         mass = f["metrics/flow/fluid_mass"][:]
     assert len(mass) >= 2 and np.all(mass == mass[0]) and mass[0] > 0.0
+
+
+def test_sphincter_flux_of_a_uniform_stream_is_its_speed_times_the_section():
+    """The throat metrics of a plug flow u along the pylorus axis through a lumen of radius R (a lattice at dx,
+    tilted): mean and peak axial speed u, volume rate u dx^2 times the particles in one section (and u pi R^2 within
+    the 4 % by which a lattice disc 8 dx in radius misses the disc's area)."""
+    from types import SimpleNamespace
+
+    from warpgut.stomach.run import _flow_metrics
+
+    dx, R, u = 5.0e-4, 4.0e-3, 0.015
+    tangent = np.array([0.6, 0.0, -0.8])
+    g = np.arange(-12, 13) * dx
+    p = np.stack(np.meshgrid(g, g, g, indexing="ij"), -1).reshape(-1, 3)
+    p = p[np.hypot(p[:, 0], p[:, 1]) < R]  # a cylinder along z, turned onto the tangent
+    e1 = np.cross(tangent, [0.0, 1.0, 0.0])
+    e1 /= np.linalg.norm(e1)
+    e2 = np.cross(tangent, e1)
+    origin = np.array([0.09, 0.0, -0.065])
+    x = origin + p[:, :1] * e1 + p[:, 1:2] * e2 + p[:, 2:] * tangent
+    v = np.tile(u * tangent, (len(x), 1))
+    info = SimpleNamespace(pylorus_point=origin, pylorus_tangent=tangent, motility=None,
+                           geometry=SimpleNamespace(rings=[SimpleNamespace(rest_radius=2.0 * R)]))
+    m = _flow_metrics(SimpleNamespace(fluid_count=len(x)), info, x, v, dx, {"t": 0.0, "t_prev": 0.0, "duo": 0.0})
+    assert m["flow/sphincter_speed"] == pytest.approx(u, rel=1e-6)
+    assert m["flow/sphincter_peak_speed"] == pytest.approx(u, rel=1e-6)
+    disc = np.count_nonzero(p[:, 2] == 0.0)  # the lattice's particles in one section
+    assert m["flow/sphincter_flux"] == pytest.approx(u * disc * dx**2, rel=1e-6)
+    assert m["flow/sphincter_flux"] == pytest.approx(u * math.pi * R**2, rel=0.05)

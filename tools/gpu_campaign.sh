@@ -63,6 +63,10 @@ start)
   job plate_L "$secs" $plate --grid length=0.3,0.2 --out "$RUNS/plate_L.json"
   job plate_amp "$secs" $plate --set length=0.3 --set tip_speed=0.02 --out "$RUNS/plate_amp.json"
   job plate_tc "$secs" $plate --set length=0.3 --set tensile_correction=0.3 --out "$RUNS/plate_tc.json"
+  job plate_L03 "$secs" $plate --set length=0.3 --out "$RUNS/plate_L03.json"
+  # the thinner plate (H = 10 mm, L / H = 20) at H / dx = 12, over the 1.5 periods of the default fit
+  job plate_H "$secs" python3 "$repo/tools/sweep.py" plate --set device="$DEV" --set periods=1.5 --set thickness=0.01 \
+    --set dx=0.00083333333333333333 --out "$RUNS/plate_H.json"
   # the collector (unless NO_COLLECTOR=1: the caller packs): after the deadline, pack everything into /root/collect
   [ "${NO_COLLECTOR:-0}" = 1 ] || (PYTHONUNBUFFERED=1 setsid nohup bash -c "sleep $((secs + 20)); cd '$repo' && RUNS='$RUNS' tools/gpu_campaign.sh collect /root/collect" \
     >"$RUNS/collector.log" 2>&1 &)

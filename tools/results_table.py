@@ -37,6 +37,10 @@ def summarize(path: str) -> dict:
         if np.any(win):
             out["sphincter_speed_mm_s_2.5_3.5s"] = 1e3 * float(np.mean(flow["sphincter_speed"][()][win]))
             out["sphincter_speed_mm_s_max_2.5_3.5s"] = 1e3 * float(np.max(flow["sphincter_speed"][()][win]))
+            if "sphincter_flux" in flow:  # runs since session 8
+                out["sphincter_flux_mL_s_2.5_3.5s"] = 1e6 * float(np.mean(flow["sphincter_flux"][()][win]))
+                v = flow["sphincter_peak_speed"][()][win]
+                out["sphincter_peak_speed_mm_s_max_2.5_3.5s"] = 1e3 * float(v[np.argmax(np.abs(v))])
         tac = (t >= 9.0) & (t <= 12.0)
         if np.any(tac):
             rs, fs = flow["peak_retrograde_speed"][()], flow["peak_forward_speed"][()]

@@ -20,7 +20,8 @@ LEAK_TOLERANCE = 0.5
 
 
 def _flow_metrics(model, info, x, v, dx, prev):
-    """Peak speed, sphincter and terminal-antrum jet speeds, duodenal volume and transpyloric flux [SI]."""
+    """Peak speed, sphincter speeds (mean and largest axial velocity in the throat, + toward the duodenum) and
+    volume flux, terminal-antrum jet speeds, duodenal volume and transpyloric flux [SI]."""
     nf = model.fluid_count
     xf, vf = x[:nf], v[:nf]
     speed = np.linalg.norm(vf, axis=1)
@@ -36,6 +37,9 @@ def _flow_metrics(model, info, x, v, dx, prev):
         "flow/peak_speed": float(speed.max()) if nf else 0.0,
         "flow/duodenal_volume": duo,
         "flow/sphincter_speed": float(vt[throat].mean()) if np.any(throat) else 0.0,
+        # volume rate through the pylorus section: the throat slab's volume flux over its length 3 dx
+        "flow/sphincter_flux": float(vt[throat].sum()) * vol / (3.0 * dx),
+        "flow/sphincter_peak_speed": float(vt[throat][np.argmax(np.abs(vt[throat]))]) if np.any(throat) else 0.0,
         "flow/peak_retrograde_speed": float(max(0.0, -vt[terminal].min())) if np.any(terminal) else 0.0,
         "flow/peak_forward_speed": float(max(0.0, vt[terminal].max())) if np.any(terminal) else 0.0,
         "flow/sphincter_diameter": (float(info.motility.sphincter_diameter(prev["t"]))
