@@ -154,8 +154,11 @@ def test_time_sampled_stomach_points_drive_the_wall(tmp_path, eb_scene):
     2 ms) is driven by them: it round-trips through USD, and its wall particles at a sample time lie where the
     ring-rigged wall puts them: 99 % within 5 % of dx, all within 25 % (near the closed sphincter, where the
     coarse triangles' linear interpolation departs most from the rig's per-particle blend). With either wall the
-    liquid starts at least the penalty's reach r0 = dx from every wall particle (the fill keeps clear of the
-    host's positions of the wall at t = 0, which are the device's)."""
+    liquid starts within 10 % of the penalty's reach r0 = dx from every wall particle or farther (the fill keeps
+    clear of the host's positions of the wall at t = 0, which are the device's), and the duodenum is full: its
+    particles' volume within 5 % of its lumen beyond the pylorus section (a lattice kept dx/2 inside the wall held
+    26 % less at this dx)."""
+    import trimesh.intersections as ti
     from scipy.spatial import cKDTree
     from warpgut.stomach.meal import build_meal
 
@@ -169,12 +172,19 @@ def test_time_sampled_stomach_points_drive_the_wall(tmp_path, eb_scene):
     assert np.allclose(back.wall_samples[0], times) and np.abs(back.wall_samples[1] - samples).max() < 1e-7
     walls = []
     for scene in (liquid, back):
-        model, _ = build_meal(scene, device="cpu")
+        model, info = build_meal(scene, device="cpu")
         solver = wg.SolverWCSPH(model)
         st = model.state()
         solver.update_walls(0.0, *solver.wall_arrays(st))
-        gap, _ = cKDTree(st.wall_x.numpy()).query(st.particle_x.numpy()[:model.fluid_count])
-        assert gap.min() >= DX * (1.0 - 1e-5)
+        x_fluid = st.particle_x.numpy()[:model.fluid_count].astype(np.float64)
+        gap, _ = cKDTree(st.wall_x.numpy()).query(x_fluid)
+        assert gap.min() >= 0.9 * DX * (1.0 - 1e-5)
+        p, n = info.pylorus_point, info.pylorus_tangent
+        v, f = ti.slice_faces_plane(mot.node_positions(0.0), info.geometry.mesh.faces, n, p)[:2]
+        a, b, c = (v[f[:, k]] - p for k in range(3))
+        lumen = np.einsum("ij,ij->i", a, np.cross(b, c)).sum() / 6.0  # divergence theorem; the cut adds nothing
+        duodenal = np.count_nonzero((x_fluid - p) @ n > 0.0) * DX**3
+        assert duodenal == pytest.approx(lumen, rel=0.05)
         solver.update_walls(0.004, *solver.wall_arrays(st))
         walls.append((st.wall_x.numpy(), st.wall_normal.numpy()))
     assert (model.wall_sampled_motion is not None) and walls[0][0].shape == walls[1][0].shape
@@ -226,3 +236,33 @@ def test_sphincter_flux_of_a_uniform_stream_is_its_speed_times_the_section():
     disc = np.count_nonzero(p[:, 2] == 0.0)  # the lattice's particles in one section
     assert m["flow/sphincter_flux"] == pytest.approx(u * disc * dx**2, rel=1e-6)
     assert m["flow/sphincter_flux"] == pytest.approx(u * math.pi * R**2, rel=0.05)
+
+
+def test_equalize_duodenum_gives_the_closed_part_the_antrums_hydrostatic_pressure():
+    """equalize_duodenum on a still block split by a 'pylorus' plane x = 0: the particles beyond it take the Tait
+    density of rho0 g depth below the other part's free surface (its top particle + dx/2), their masses scale so
+    that m / rho stays, and the other part is left as it was."""
+    from types import SimpleNamespace
+
+    from warpgut.stomach.meal import equalize_duodenum
+
+    dx, g = 2.0e-3, 9.81
+    b = wg.ModelBuilder(dx, gravity=(0.0, 0.0, -g), reference_speed=1.0)
+    fluid = b.add_fluid_material(wg.FluidMaterial(1000.0, 0.01))
+    b.add_fluid_block((-0.02, -0.01, -0.03), (0.02, 0.01, 0.0), fluid)
+    b.set_bounds((-0.05, -0.05, -0.05), (0.05, 0.05, 0.05))
+    model = b.finalize("cpu")
+    sim = wg.Simulation(model)
+    x = sim.state.particle_x.numpy().astype(np.float64)
+    rho_before, m_before = sim.state.particle_rho.numpy().copy(), model.particle_mass.numpy().copy()
+    info = SimpleNamespace(pylorus_point=np.zeros(3), pylorus_tangent=np.array([1.0, 0.0, 0.0]))
+    change = equalize_duodenum(sim, info, dx, (0.0, 0.0, -g))
+    rho, m = sim.state.particle_rho.numpy(), model.particle_mass.numpy()
+    duo = x[:, 0] > 0.0
+    level = x[~duo, 2].max() + 0.5 * dx
+    c = float(model.material_c.numpy()[0])
+    p = 1000.0 * g * (level - x[duo, 2])
+    assert np.allclose(rho[duo], 1000.0 * (1.0 + 7.0 * p / (1000.0 * c * c)) ** (1.0 / 7.0), rtol=1e-6)
+    assert np.allclose(m[duo] / rho[duo], m_before[duo] / rho_before[duo], rtol=1e-6)
+    assert np.array_equal(rho[~duo], rho_before[~duo]) and np.array_equal(m[~duo], m_before[~duo])
+    assert change == pytest.approx(np.max(np.abs(rho[duo] / rho_before[duo] - 1.0)), rel=1e-4)

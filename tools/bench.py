@@ -67,7 +67,7 @@ def main(argv=None):
         from warpgut.stomach.scene import read_scene
 
         scene = read_scene(args.scene)
-        model, _ = build_meal(scene, dx=args.dx, device=device)
+        model, info = build_meal(scene, dx=args.dx, device=device)
     else:
         model = build(args.particles, args.dx, device, args.smoothing_ratio, args.wall_pressure)
     t_build = time.perf_counter() - t_build
@@ -75,7 +75,7 @@ def main(argv=None):
     sim.solver.lagged_check = sim.solver.lagged_check and not args.sync_check
     settle_s = advance_steps = 0
     if args.scene:  # as `warpgut run` starts: the liquid settled into the wall at t = 0, then the wall moving
-        settle_s = settle_meal(sim, args.dx, scene.gravity)
+        settle_s = settle_meal(sim, args.dx, scene.gravity, info)
         while sim.time < args.advance:
             sim.step()
             advance_steps += 1

@@ -65,6 +65,53 @@ def lattice(mesh_vertices, faces, dx: float, *, below: float | None = None, orig
     return pts, signed_distances(v, faces, pts, device=device)
 
 
+DUODENUM_OVERFILL = 1.02
+"""How much more than its lumen the duodenum's liquid starts to fill, compressed (build_meal), so that no void
+survives the settle; equalize_duodenum then sets its pressure. With 1.005 the settled duodenum (dx 3 mm) still
+drained its pressure within 0.3 s (density 1006.8 -> 1001.7 kg/m^3, its top liquid sinking 0.3 dx); with 1.02 it
+holds 1003.7 at 2.5 s (docs/stomach.md §3)."""
+
+DUODENUM_MAX_COMPRESSION = 1.05
+"""Bound on that start compression (at dx 4 mm the duodenum, ~3 spacings across, would need ~1.4)."""
+
+
+def duodenal_lumen(mesh_vertices, faces, point, normal) -> float:
+    """Volume [m^3] of a closed mesh's lumen beyond the plane through point [m] with normal (toward the part), by
+    the divergence theorem over the faces trimesh's slice_faces_plane keeps (the cut adds nothing about a point
+    on it)."""
+    import trimesh.intersections as ti
+
+    p = np.asarray(point, np.float64)
+    v, f = ti.slice_faces_plane(np.asarray(mesh_vertices, np.float64), np.asarray(faces), np.asarray(normal, np.float64), p)[:2]
+    a, b, c = (v[f[:, k]] - p for k in range(3))
+    return float(np.einsum("ij,ij->i", a, np.cross(b, c)).sum() / 6.0)
+
+
+def onto_offset_surface(mesh_vertices, faces, points, depth: float, device=None) -> np.ndarray:
+    """Each point moved along the line from its closest point on the mesh (Warp's mesh query) to ``depth`` [m]
+    from that point, on the point's side; a point on the surface (within 1e-3 depth) is returned as NaN."""
+    import warp as wp
+
+    from warpgut.kernels import geometry as gk
+    from warpgut.walls import warp_mesh
+
+    v = np.asarray(mesh_vertices, np.float64)
+    pts = np.asarray(points, np.float64).reshape(-1, 3)
+    if len(pts) == 0:
+        return pts.copy()
+    mesh, dev = warp_mesh(v, faces, device)
+    face = wp.zeros(len(pts), dtype=wp.int32, device=dev)
+    bary = wp.zeros(len(pts), dtype=wp.vec3, device=dev)
+    wp.launch(gk.mesh_closest_point, dim=len(pts), inputs=[mesh.id, wp.array(pts.astype(np.float32), dtype=wp.vec3,
+              device=dev), float(np.ptp(v, 0).max())], outputs=[face, bary], device=dev)
+    closest = np.einsum("ij,ijk->ik", bary.numpy().astype(np.float64), v[np.asarray(faces)[face.numpy()]])
+    u = pts - closest
+    ln = np.linalg.norm(u, axis=1)
+    out = closest + depth * u / np.maximum(ln, 1e-300)[:, None]
+    out[ln < 1e-3 * depth] = np.nan
+    return out
+
+
 def lattice_inside(mesh_vertices, faces, dx: float, *, margin: float, **kw) -> np.ndarray:
     """The points of lattice() at least ``margin`` [m] inside the mesh."""
     pts, d = lattice(mesh_vertices, faces, dx, **kw)
@@ -75,7 +122,10 @@ def build_meal(scene: MealScene, *, dx: float | None = None, device=None):
     """The Model of a meal scene and its MealInfo. The scene is checked first (check_scene); the fluid fills the
     lumen of the wall at t = 0 (the default wave train is already under way) up to the fill level, at least dx
     from every wall particle (the penalty's reach r0, where it is idle; they lie dx/2 behind the mesh surface, so
-    the liquid fills the lumen to dx/2 from its surface, and stays clear of the closed sphincter's crowded nodes), at hydrostatic density; each bead is the lattice
+    the liquid fills the lumen to dx/2 from its surface, and stays clear of the closed sphincter's crowded nodes;
+    in the closed duodenum the lattice's outer points move onto the surface offset by dx/2, and its liquid starts
+    compressed by its lumen over its particles' volume times DUODENUM_OVERFILL, so that it is full), at
+    hydrostatic density; each bead is the lattice
     points within its sphere (one lattice for both, so no gap or overlap where they meet), compressed by the
     liquid's hydrostatic pressure. The liquid still has to close its lattice gap of up to dx at the wall:
     settle_meal does that before t = 0. A scene without beads builds a liquid-only model (no solid kernels, the fluid's time
@@ -102,18 +152,41 @@ def build_meal(scene: MealScene, *, dx: float | None = None, device=None):
         wall_group = b.add_wall_antrum(geom, mot)
     # one lattice for the liquid and the beads, so that they meet with no gap or overlap (as in the rest case)
     pts, dist = lattice(rest0, geom.mesh.faces, dx, below=scene.fill_level, origin_z=scene.fill_level, device=dev)
+    cl = geom.centreline
+    p_pt, p_t, _ = cl.evaluate(cl.pylorus_s)
+    # the duodenum is full (paper §2.4; it is closed while the sphincter is): its lattice points within dx/2 of the
+    # surface (beyond 2 dx of the pylorus section: not into the closed sphincter's neck, where at dx 4 mm they blew the
+    # settle up) move onto the surface offset by dx/2, where the liquid rests against the wall, so that its particles
+    # fill its lumen (a cubic lattice kept dx/2 inside it leaves ~0.26 dx of the wall's area empty: 26 % of the
+    # duodenum at dx 3 mm, 12 % at 1.2 mm, which the opening sphincter filled with a spurious jet)
+    shell = ((pts - np.asarray(p_pt)) @ np.asarray(p_t) > 2.0 * dx) & (dist > -0.5 * dx) & (dist <= 0.0)
+    pts[shell] = onto_offset_surface(rest0, geom.mesh.faces, pts[shell], 0.5 * dx, device=dev)
+    dist[shell] = np.where(np.isfinite(pts[shell, 0]), -0.5 * dx, np.inf)
     bead_pts, free = [], np.ones(len(pts), bool)
     for bead in scene.beads:
         inside = np.linalg.norm(pts - np.asarray(bead.center), axis=1) < 0.5 * bead.diameter
         bead_pts.append(pts[inside])
         free &= ~inside
-    # at least the penalty's reach r0 = dx from every wall particle: where the wall's nodes crowd (the closed
-    # sphincter's ring pulled onto the centreline) the distance to the degenerate mesh does not hold them off
+    # within 10 % of the penalty's reach r0 = dx from every wall particle or farther: where the wall's nodes crowd
+    # (the closed sphincter's ring pulled onto the centreline) the distance to the degenerate mesh does not hold
+    # them off; and no two liquid points closer than dx/2 (the duodenum's moved ones)
     from scipy.spatial import cKDTree
 
-    near_wall, _ = cKDTree(b.moving_wall_positions(0.0)).query(pts, distance_upper_bound=dx)
-    pts = pts[free & (dist <= -0.5 * dx) & (near_wall >= dx * (1.0 - 1e-6))]
+    fill = free & (dist <= -0.5 * dx)
+    fill[fill] = cKDTree(b.moving_wall_positions(0.0)).query(pts[fill], distance_upper_bound=dx)[0] >= 0.9 * dx
+    ids = np.flatnonzero(fill)
+    for i, j in sorted(cKDTree(pts[ids]).query_pairs(0.5 * dx)):
+        if fill[ids[i]] and fill[ids[j]]:
+            fill[ids[j]] = False
+    pts = pts[fill]
     rho = b.hydrostatic_density(pts, (0.0, 0.0, scene.fill_level), fluid)
+    # the closed duodenum starts compressed by the ratio of its lumen to its particles' volume (and 0.5 % more), so
+    # that the settle leaves no void in it: a closed lumen of this stiff liquid holds a pressure set by how
+    # exactly it is filled; equalize_duodenum then gives it the antrum's hydrostatic pressure
+    duo = (pts - np.asarray(p_pt)) @ np.asarray(p_t) > 0.0
+    if np.any(duo):
+        fill_ratio = duodenal_lumen(rest0, geom.mesh.faces, p_pt, p_t) / (np.count_nonzero(duo) * dx**3)
+        rho[duo] *= min(DUODENUM_OVERFILL * fill_ratio, DUODENUM_MAX_COMPRESSION)
     n_fluid = b.add_fluid_particles(pts, fluid, density=rho)
     mats = {name: b.add_solid_material(m) for name, m in scene.materials.items() if any(x.material == name for x in scene.beads)}
     g = float(np.linalg.norm(scene.gravity))
@@ -134,8 +207,6 @@ def build_meal(scene: MealScene, *, dx: float | None = None, device=None):
     pad = 8.0 * dx
     b.set_bounds(v.min(0) - pad, v.max(0) + pad)
     model = b.finalize(dev)
-    cl = geom.centreline
-    p_pt, p_t, _ = cl.evaluate(cl.pylorus_s)
     info = MealInfo(scene, geom, mot, [x.name for x in scene.beads], bodies, [x.diameter for x in scene.beads], n_fluid,
                     wall_group, np.asarray(p_pt, np.float64), np.asarray(p_t, np.float64))
     return model, info
@@ -147,13 +218,51 @@ def settle_time(dx: float, gravity) -> float:
     return 4.0 * math.sqrt(2.0 * dx / g) if g > 0 else 0.0
 
 
-def settle_meal(sim, dx: float, gravity) -> float:
+def settle_meal(sim, dx: float, gravity, info: MealInfo | None = None) -> float:
     """Let the liquid and beads come to rest in the wall at t = 0 (Simulation.settle over settle_time, velocities
     damped with a quarter of it as relaxation time); the clock then restarts at 0 and the wall is put back at its
-    t = 0 place (it moved on during the settling by < 0.1 dx at the default pattern's ~2 mm/s). Returns the
-    settling time [s]."""
+    t = 0 place (it moved on during the settling by < 0.1 dx at the default pattern's ~2 mm/s). With the meal's
+    info, the duodenum then takes the antrum's hydrostatic pressure (equalize_duodenum). Returns the settling time
+    [s]."""
     t = settle_time(dx, gravity)
     if t > 0:
         sim.settle(t)
         sim.solver.update_walls(0.0, *sim.solver.wall_arrays(sim.state))
+    if info is not None:
+        equalize_duodenum(sim, info, dx, gravity)
     return t
+
+
+def equalize_duodenum(sim, info: MealInfo, dx: float, gravity) -> float:
+    """Give the liquid beyond the pylorus section (the duodenum, closed while the sphincter is) the hydrostatic
+    pressure below the antrum's free surface: each particle's density from the Tait EOS (eq 3) for p = rho0 g
+    depth below the highest antral liquid particle + dx/2, its mass scaled to keep its volume m / rho. A closed
+    lumen's pressure is set by how exactly it was filled, and this liquid is stiff (rho c^2 = 85 kPa at c = 9.2 m/s:
+    0.75 % of volume is 630 Pa, the hydrostatic head across the antrum); the settled duodenum's pressure step shot
+    a jet through the opening sphincter. Call before t = 0 (the fluid's mass is then conserved from t = 0).
+    Returns the largest relative density change [-]."""
+    m = sim.model
+    nf = m.fluid_count
+    if nf == 0:
+        return 0.0
+    x = sim.state.particle_x.numpy()[:nf].astype(np.float64)
+    duo = (x - info.pylorus_point) @ info.pylorus_tangent > 0.0
+    if not np.any(duo) or np.all(duo):
+        return 0.0
+    g = np.asarray(gravity, np.float64)
+    gn = float(np.linalg.norm(g))
+    down = g / gn if gn > 0.0 else np.zeros(3)
+    level = float(np.min(x[~duo] @ down)) - 0.5 * dx  # the antrum's free surface, along gravity [m]
+    mat = m.particle_material.numpy()[:nf]
+    rho0, c = m.material_rho0.numpy()[mat], m.material_c.numpy()[mat]
+    p = rho0 * gn * np.maximum(0.0, x @ down - level)
+    rho_h = rho0 * (1.0 + 7.0 * p / (rho0 * c * c)) ** (1.0 / 7.0)
+    rho = sim.state.particle_rho.numpy().copy()
+    mass = m.particle_mass.numpy().copy()
+    scale = rho_h[duo] / rho[:nf][duo]
+    ids = np.flatnonzero(duo)
+    rho[ids] = rho_h[duo]
+    mass[ids] *= scale
+    sim.state.particle_rho.assign(rho.astype(np.float32))
+    m.particle_mass.assign(mass.astype(np.float32))
+    return float(np.max(np.abs(scale - 1.0)))

@@ -135,7 +135,6 @@ def run_meal(scene=None, *, out: str = "out", device=None, dx: float | None = No
     names = info.bead_names
     d0 = {b: d for b, d in zip(info.bead_bodies, info.bead_diameters)}
     solid_volume = model.particle_mass.numpy()[nf:] / model.particle_rho0[nf:]
-    fluid_mass = float(model.particle_mass.numpy()[:nf].sum())
     leak = _LeakMeter(model, info)
     attrs = {"scene_name": scene.name, "version": wg.__version__, "dx": dx, "device": str(dev),
              "output_interval": interval, "end_time": float(scene.end_time), "particles": model.particle_count,
@@ -147,6 +146,8 @@ def run_meal(scene=None, *, out: str = "out", device=None, dx: float | None = No
         t0, step0, arrays, extra, _ = ckpt
         if extra.get("particles") != model.particle_count or abs(extra.get("dx", 0.0) - dx) > 1e-12 * dx:
             raise InputError(f"{h5_path}: its checkpoint is of another scene or dx ({extra}); resume needs the same")
+        if "particle_mass" in arrays:  # the masses as the run's start left them (equalize_duodenum)
+            model.particle_mass.assign(arrays.pop("particle_mass"))
         sim.restore(arrays, t0, step0, extra["dt"])
         frame = int(extra["frame"])
         prev = extra["prev"]
@@ -160,7 +161,7 @@ def run_meal(scene=None, *, out: str = "out", device=None, dx: float | None = No
         prev = {"t": 0.0, "t_prev": 0.0, "duo": 0.0}
         if settle:
             t_settle = _time.perf_counter()
-            ts = settle_meal(sim, dx, scene.gravity)
+            ts = settle_meal(sim, dx, scene.gravity, info)
             log(f"warpgut: settled the start over {ts:.3g} s ({_time.perf_counter() - t_settle:.1f} s wall)")
         h5 = RunHDF5(h5_path, attrs)
         h5.write_geometry(info.geometry.mesh.vertices, info.geometry.mesh.faces, info.geometry.centreline.points,
@@ -185,6 +186,7 @@ def run_meal(scene=None, *, out: str = "out", device=None, dx: float | None = No
         metrics = _flow_metrics(model, info, x, v, dx, prev)
         prev["duo"] = metrics["flow/duodenal_volume"]
         leaks, worst = leak(t, st.particle_x, dx)
+        fluid_mass = float(model.particle_mass.numpy()[:nf].astype(np.float64).sum())  # masses fixed from t = 0
         metrics.update({"flow/fluid_mass": fluid_mass, "flow/leaked_particles": leaks, "flow/max_outside_m": worst})
         beads_usd = {}
         snap = {"x": x, "v": v, "rho": st.particle_rho.numpy()}
@@ -218,7 +220,7 @@ def run_meal(scene=None, *, out: str = "out", device=None, dx: float | None = No
         frame += 1
         # checkpoint: fresh neighbour lists here, in this run and in any run resumed from here
         sim.solver.update_neighbors(sim.state, force=True)
-        h5.write_checkpoint(t, sim.steps, _state_arrays(sim.state),
+        h5.write_checkpoint(t, sim.steps, {**_state_arrays(sim.state), "particle_mass": model.particle_mass.numpy()},
                             {"dt": sim.dt, "frame": frame, "prev": prev, "particles": model.particle_count, "dx": dx})
         if leaks:
             raise InstabilityError(f"{leaks} fluid particles went through the wall by t = {t:.4g} s (farthest "
