@@ -120,8 +120,8 @@ def lattice_inside(mesh_vertices, faces, dx: float, *, margin: float, **kw) -> n
 
 def build_meal(scene: MealScene, *, dx: float | None = None, device=None):
     """The Model of a meal scene and its MealInfo. The scene is checked first (check_scene); the fluid fills the
-    lumen of the wall at t = 0 (the default wave train is already under way) up to the fill level, at least dx
-    from every wall particle (the penalty's reach r0, where it is idle; they lie dx/2 behind the mesh surface, so
+    lumen of the wall at t = 0 (the default wave train is already under way) up to the fill level, at least 0.9 dx
+    from every wall particle (near the penalty's reach r0 = dx, where it is idle; they lie dx/2 behind the mesh surface, so
     the liquid fills the lumen to dx/2 from its surface, and stays clear of the closed sphincter's crowded nodes;
     in the closed duodenum the lattice's outer points move onto the surface offset by dx/2, and its liquid starts
     compressed by its lumen over its particles' volume times DUODENUM_OVERFILL, so that it is full), at
@@ -180,8 +180,8 @@ def build_meal(scene: MealScene, *, dx: float | None = None, device=None):
             fill[ids[j]] = False
     pts = pts[fill]
     rho = b.hydrostatic_density(pts, (0.0, 0.0, scene.fill_level), fluid)
-    # the closed duodenum starts compressed by the ratio of its lumen to its particles' volume (and 0.5 % more), so
-    # that the settle leaves no void in it: a closed lumen of this stiff liquid holds a pressure set by how
+    # the closed duodenum starts compressed by the ratio of its lumen to its particles' volume (times
+    # DUODENUM_OVERFILL, at most DUODENUM_MAX_COMPRESSION), so that the settle leaves no void in it: a closed lumen of this stiff liquid holds a pressure set by how
     # exactly it is filled; equalize_duodenum then gives it the antrum's hydrostatic pressure
     duo = (pts - np.asarray(p_pt)) @ np.asarray(p_t) > 0.0
     if np.any(duo):
