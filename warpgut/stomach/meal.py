@@ -69,7 +69,7 @@ DUODENUM_OVERFILL = 1.02
 """How much more than its lumen the duodenum's liquid starts to fill, compressed (build_meal), so that no void
 survives the settle; equalize_duodenum then sets its pressure. With 1.005 the settled duodenum (dx 3 mm) still
 drained its pressure within 0.3 s (density 1006.8 -> 1001.7 kg/m^3, its top liquid sinking 0.3 dx); with 1.02 it
-holds 1003.7 at 2.5 s (docs/stomach.md §3)."""
+holds 1002.2 at 2.5 s (docs/stomach.md §3)."""
 
 DUODENUM_MAX_COMPRESSION = 1.05
 """Bound on that start compression (at dx 4 mm the duodenum, ~3 spacings across, would need ~1.4)."""
