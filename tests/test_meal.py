@@ -158,9 +158,8 @@ def test_time_sampled_stomach_points_drive_the_wall(tmp_path, eb_scene):
     clear of the host's positions of the wall at t = 0, which are the device's), and the duodenum is full: its
     particles' volume within 5 % of its lumen beyond the pylorus section (a lattice kept dx/2 inside the wall held
     26 % less at this dx)."""
-    import trimesh.intersections as ti
     from scipy.spatial import cKDTree
-    from warpgut.stomach.meal import build_meal
+    from warpgut.stomach.meal import build_meal, duodenal_lumen
 
     liquid = with_overrides(eb_scene)
     liquid.beads, liquid.materials = [], {}
@@ -180,9 +179,7 @@ def test_time_sampled_stomach_points_drive_the_wall(tmp_path, eb_scene):
         gap, _ = cKDTree(st.wall_x.numpy()).query(x_fluid)
         assert gap.min() >= 0.9 * DX * (1.0 - 1e-5)
         p, n = info.pylorus_point, info.pylorus_tangent
-        v, f = ti.slice_faces_plane(mot.node_positions(0.0), info.geometry.mesh.faces, n, p)[:2]
-        a, b, c = (v[f[:, k]] - p for k in range(3))
-        lumen = np.einsum("ij,ij->i", a, np.cross(b, c)).sum() / 6.0  # divergence theorem; the cut adds nothing
+        lumen = duodenal_lumen(mot.node_positions(0.0), info.geometry.mesh.faces, p, n)
         duodenal = np.count_nonzero((x_fluid - p) @ n > 0.0) * DX**3
         assert duodenal == pytest.approx(lumen, rel=0.05)
         solver.update_walls(0.004, *solver.wall_arrays(st))
@@ -266,3 +263,16 @@ def test_equalize_duodenum_gives_the_closed_part_the_antrums_hydrostatic_pressur
     assert np.allclose(m[duo] / rho[duo], m_before[duo] / rho_before[duo], rtol=1e-6)
     assert np.array_equal(rho[~duo], rho_before[~duo]) and np.array_equal(m[~duo], m_before[~duo])
     assert change == pytest.approx(np.max(np.abs(rho[duo] / rho_before[duo] - 1.0)), rel=1e-4)
+
+
+def test_duodenal_lumen_is_the_volume_beyond_the_cut():
+    """duodenal_lumen of a 2 x 2 x 2 cube (volume 8) cut by the plane x = 0.5 is 0.5 x 4 = 2 [m^3], and by the
+    tilted plane through its centre, half of it."""
+    import trimesh
+
+    from warpgut.stomach.meal import duodenal_lumen
+
+    box = trimesh.creation.box(extents=(2.0, 2.0, 2.0))
+    assert duodenal_lumen(box.vertices, box.faces, (0.5, 0.0, 0.0), (1.0, 0.0, 0.0)) == pytest.approx(2.0, rel=1e-12)
+    tilted = np.array([1.0, 2.0, 0.5]) / np.linalg.norm([1.0, 2.0, 0.5])
+    assert duodenal_lumen(box.vertices, box.faces, (0.0, 0.0, 0.0), tilted) == pytest.approx(4.0, rel=1e-12)

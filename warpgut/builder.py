@@ -66,6 +66,12 @@ def gradient_normalisation(smoothing_ratio: float) -> float:
     return 1.0 / kappa
 
 
+def tait_density(pressure, rho0, c):
+    """Density [kg/m^3] whose Tait pressure (eq 3, gamma = 7; kernels/fluid.py tait_pressure) is ``pressure``
+    [Pa], for rest density rho0 [kg/m^3] and sound speed c [m/s]; numpy arrays broadcast."""
+    return rho0 * (1.0 + 7.0 * pressure / (rho0 * c * c)) ** (1.0 / 7.0)
+
+
 def _vec3(name, value):
     a = np.asarray(value, dtype=np.float64).reshape(-1)
     if a.shape != (3,) or not np.all(np.isfinite(a)):
@@ -279,7 +285,7 @@ class ModelBuilder:
         c = self.reference_speed / self.mach
         x = np.asarray(points, dtype=np.float64).reshape(-1, 3)
         p = mat.density * np.maximum(0.0, (x - _vec3("surface_point", surface_point)) @ self.gravity)
-        return mat.density * (1.0 + 7.0 * p / (mat.density * c * c)) ** (1.0 / 7.0)
+        return tait_density(p, mat.density, c)
 
     def add_fluid_block(self, lo, hi, material: int, velocity=None, hydrostatic: bool = False) -> int:
         """Fill the box [lo, hi] [m] with a cubic lattice of fluid particles at spacing dx (centres at dx/2
@@ -374,8 +380,7 @@ class ModelBuilder:
         if self._antrum is None:
             raise InputError("moving_wall_positions: the model has no antral or sampled-mesh wall")
         index, motion, _ = self._antrum
-        samples = self._walls[index][0]
-        return motion.positions(samples, t) if isinstance(motion, SampledMeshMotion) else motion.positions(t)
+        return motion.positions(self._walls[index][0], t)
 
     # domain --------------------------------------------------------------------------------
     def set_periodic(self, lo, hi, axes) -> None:

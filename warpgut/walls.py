@@ -34,6 +34,10 @@ class WallMotion:
         """Upper bound of the wall speed [m/s]."""
         return 0.0
 
+    def positions(self, samples: WallSamples, t: float) -> np.ndarray:
+        """Host positions [m] at time t [s] of the wall particles ``samples`` this motion moves, shape [n, 3]."""
+        raise InputError(f"{type(self).__name__}: no host positions (the device moves this wall)")
+
 
 class StaticMotion(WallMotion):
     """A wall that does not move."""
@@ -194,9 +198,9 @@ class RingMotion(WallMotion):
         k, w, c, rate, _ = self.ring_table(t)
         return (1.0 - w) * c[k] + w * c[k + 1], (1.0 - w) * rate[k] + w * rate[k + 1]
 
-    def positions(self, t: float) -> np.ndarray:
-        """Host positions [m] of the rigged wall particles at time t [s], shape [n, 3] (the device's
-        ring_rigged_wall_motion, evaluated in float64 without the ring table)."""
+    def positions(self, samples: WallSamples, t: float) -> np.ndarray:
+        """Host positions [m] of the rigged wall particles (the rig's, made from ``samples``) at time t [s], shape
+        [n, 3] (the device's ring_rigged_wall_motion, evaluated in float64 without the ring table)."""
         return self.motility.node_positions(float(t))
 
     def max_displacement(self, end_time):

@@ -153,13 +153,13 @@ def build_meal(scene: MealScene, *, dx: float | None = None, device=None):
     # one lattice for the liquid and the beads, so that they meet with no gap or overlap (as in the rest case)
     pts, dist = lattice(rest0, geom.mesh.faces, dx, below=scene.fill_level, origin_z=scene.fill_level, device=dev)
     cl = geom.centreline
-    p_pt, p_t, _ = cl.evaluate(cl.pylorus_s)
+    p_pt, p_t = (np.asarray(a, np.float64) for a in cl.evaluate(cl.pylorus_s)[:2])
     # the duodenum is full (paper §2.4; it is closed while the sphincter is): its lattice points within dx/2 of the
     # surface (beyond 2 dx of the pylorus section: not into the closed sphincter's neck, where at dx 4 mm they blew the
     # settle up) move onto the surface offset by dx/2, where the liquid rests against the wall, so that its particles
     # fill its lumen (a cubic lattice kept dx/2 inside it leaves ~0.26 dx of the wall's area empty: 26 % of the
     # duodenum at dx 3 mm, 12 % at 1.2 mm, which the opening sphincter filled with a spurious jet)
-    shell = ((pts - np.asarray(p_pt)) @ np.asarray(p_t) > 2.0 * dx) & (dist > -0.5 * dx) & (dist <= 0.0)
+    shell = ((pts - p_pt) @ p_t > 2.0 * dx) & (dist > -0.5 * dx) & (dist <= 0.0)
     pts[shell] = onto_offset_surface(rest0, geom.mesh.faces, pts[shell], 0.5 * dx, device=dev)
     dist[shell] = np.where(np.isfinite(pts[shell, 0]), -0.5 * dx, np.inf)
     bead_pts, free = [], np.ones(len(pts), bool)
@@ -183,7 +183,7 @@ def build_meal(scene: MealScene, *, dx: float | None = None, device=None):
     # the closed duodenum starts compressed by the ratio of its lumen to its particles' volume (times
     # DUODENUM_OVERFILL, at most DUODENUM_MAX_COMPRESSION), so that the settle leaves no void in it: a closed lumen of this stiff liquid holds a pressure set by how
     # exactly it is filled; equalize_duodenum then gives it the antrum's hydrostatic pressure
-    duo = (pts - np.asarray(p_pt)) @ np.asarray(p_t) > 0.0
+    duo = (pts - p_pt) @ p_t > 0.0
     if np.any(duo):
         fill_ratio = duodenal_lumen(rest0, geom.mesh.faces, p_pt, p_t) / (np.count_nonzero(duo) * dx**3)
         rho[duo] *= min(DUODENUM_OVERFILL * fill_ratio, DUODENUM_MAX_COMPRESSION)
@@ -208,7 +208,7 @@ def build_meal(scene: MealScene, *, dx: float | None = None, device=None):
     b.set_bounds(v.min(0) - pad, v.max(0) + pad)
     model = b.finalize(dev)
     info = MealInfo(scene, geom, mot, [x.name for x in scene.beads], bodies, [x.diameter for x in scene.beads], n_fluid,
-                    wall_group, np.asarray(p_pt, np.float64), np.asarray(p_t, np.float64))
+                    wall_group, p_pt, p_t)
     return model, info
 
 
@@ -241,6 +241,8 @@ def equalize_duodenum(sim, info: MealInfo, dx: float, gravity) -> float:
     0.75 % of volume is 630 Pa, the hydrostatic head across the antrum); the settled duodenum's pressure step shot
     a jet through the opening sphincter. Call before t = 0 (the fluid's mass is then conserved from t = 0).
     Returns the largest relative density change [-]."""
+    from warpgut.builder import tait_density
+
     m = sim.model
     nf = m.fluid_count
     if nf == 0:
@@ -256,7 +258,7 @@ def equalize_duodenum(sim, info: MealInfo, dx: float, gravity) -> float:
     mat = m.particle_material.numpy()[:nf]
     rho0, c = m.material_rho0.numpy()[mat], m.material_c.numpy()[mat]
     p = rho0 * gn * np.maximum(0.0, x @ down - level)
-    rho_h = rho0 * (1.0 + 7.0 * p / (rho0 * c * c)) ** (1.0 / 7.0)
+    rho_h = tait_density(p, rho0, c)
     rho = sim.state.particle_rho.numpy().copy()
     mass = m.particle_mass.numpy().copy()
     scale = rho_h[duo] / rho[:nf][duo]

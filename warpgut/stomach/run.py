@@ -172,6 +172,8 @@ def run_meal(scene=None, *, out: str = "out", device=None, dx: float | None = No
         h5.write_bead_info(names, info.bead_diameters, mats)
         usd = RunUSD(usd_path, time_codes_per_second=1.0 / interval, wall_faces=info.geometry.mesh.faces,
                      bead_names=names, fluid=fluid_stride > 0)
+    masses = model.particle_mass.numpy().copy()  # fixed from t = 0 (after the settle's equalize_duodenum)
+    fluid_mass = float(masses[:nf].astype(np.float64).sum())
     log(f"warpgut {wg.__version__}: {scene.name} on {dev}: {nf} fluid + {ns} solid + {model.wall_count} wall particles, "
         f"dx = {dx * 1e3:.2f} mm, dt = {sim.dt:.3g} s, to t = {scene.end_time} s (built in "
         f"{_time.perf_counter() - t_build:.1f} s)")
@@ -186,7 +188,6 @@ def run_meal(scene=None, *, out: str = "out", device=None, dx: float | None = No
         metrics = _flow_metrics(model, info, x, v, dx, prev)
         prev["duo"] = metrics["flow/duodenal_volume"]
         leaks, worst = leak(t, st.particle_x, dx)
-        fluid_mass = float(model.particle_mass.numpy()[:nf].astype(np.float64).sum())  # masses fixed from t = 0
         metrics.update({"flow/fluid_mass": fluid_mass, "flow/leaked_particles": leaks, "flow/max_outside_m": worst})
         beads_usd = {}
         snap = {"x": x, "v": v, "rho": st.particle_rho.numpy()}
@@ -220,7 +221,7 @@ def run_meal(scene=None, *, out: str = "out", device=None, dx: float | None = No
         frame += 1
         # checkpoint: fresh neighbour lists here, in this run and in any run resumed from here
         sim.solver.update_neighbors(sim.state, force=True)
-        h5.write_checkpoint(t, sim.steps, {**_state_arrays(sim.state), "particle_mass": model.particle_mass.numpy()},
+        h5.write_checkpoint(t, sim.steps, {**_state_arrays(sim.state), "particle_mass": masses},
                             {"dt": sim.dt, "frame": frame, "prev": prev, "particles": model.particle_count, "dx": dx})
         if leaks:
             raise InstabilityError(f"{leaks} fluid particles went through the wall by t = {t:.4g} s (farthest "
