@@ -1,5 +1,8 @@
 """Run output: RunHDF5 metrics, snapshots, checkpoints and resume; RunUSD time samples and append (synthetic data)."""
 
+import subprocess
+import sys
+
 import h5py
 import numpy as np
 import pytest
@@ -33,6 +36,19 @@ def test_metrics_rows_and_late_key(tmp_path):
         assert f["metrics/beads/bead1/fragments"][()].tolist() == [1, 2, 3]
         flux = f["metrics/flow/transpyloric_flux"][()]
         assert np.isnan(flux[:2]).all() and flux[2] == 1e-6
+
+
+def test_read_while_running(tmp_path):
+    """A run's HDF5 reads in another process (open_h5 takes no file lock) while the run holds it open and writes."""
+    path = str(tmp_path / "run.h5")
+    read = ("import sys; from warpgut.output import open_h5\n"
+            "with open_h5(sys.argv[1]) as f:\n"
+            "    print(f['metrics/time'].shape[0], int(f['metrics/beads/bead1/fragments'][-1]))")
+    with RunHDF5(path, {}) as h:
+        for i in range(2):
+            h.write_metrics(0.1 * i, _metrics(i))
+            out = subprocess.run([sys.executable, "-c", read, path], capture_output=True, text=True, check=True)
+            assert out.stdout.split() == [str(i + 1), str(i + 1)]
 
 
 def test_geometry_beads_snapshots(tmp_path):

@@ -15,6 +15,7 @@ its threshold. The small cases of the tool, on the CPU device (~35 s on one core
 """
 
 import math
+import re
 
 import pytest
 from _tools import load_tool
@@ -61,6 +62,7 @@ def test_solid_far_above_the_cfl_limit_stops_naming_the_cfl_factor(device, cfl):
     assert r["status"] == "unstable"
     assert "density departs" in r["message"] and "a solid straining or breaking up" in r["message"]
     assert "lower the CFL factor" in r["message"]
+    assert _worst(r["message"])[0] == "solid"  # the message names the particle that departs most
 
 
 @pytest.mark.parametrize("cfl", [4.0, 30.0])
@@ -121,6 +123,15 @@ def test_too_high_a_mach_number_stops_on_the_density_error(device):
     assert "density departs" in r["message"] and "limit 10%" in r["message"]
     assert "raise the reference speed" in r["message"]
     assert r["max_density_error"] > 0.1
+    kind, ratio, beyond = _worst(r["message"])
+    assert kind == "fluid" and abs(ratio - 1.0) > 0.1 and beyond >= 1
+
+
+def _worst(message: str) -> tuple[str, float, int]:
+    """(kind, rho / rho0, particles beyond the limit) of the worst particle an InstabilityError names."""
+    m = re.search(r"worst: (fluid|solid) particle \d+.*rho / rho0 = ([0-9.]+), (\d+) particles beyond", message)
+    assert m, message
+    return m.group(1), float(m.group(2)), int(m.group(3))
 
 
 def test_at_mach_0_1_the_density_error_stays_small(fluid_cfl_1):

@@ -11,10 +11,12 @@ import os
 import h5py
 import numpy as np
 
+from warpgut.output import open_h5
+
 
 def compact(src: str, dst: str, slab: float = 2.0, keep_checkpoint: bool = False) -> None:
     os.makedirs(os.path.dirname(os.path.abspath(dst)), exist_ok=True)
-    with h5py.File(src, "r") as a, h5py.File(dst, "w") as b:
+    with open_h5(src) as a, h5py.File(dst, "w") as b:
         for k, v in a.attrs.items():
             b.attrs[k] = v
         for name in a:

@@ -10,8 +10,9 @@ area change and average damage at the end; all beads' total area."""
 import argparse
 import json
 
-import h5py
 import numpy as np
+
+from warpgut.output import open_h5
 
 PAPER = {
     "ep": {"elongation_9.5": 1.40, "elongation_9.75": 1.60, "elongation_10": 1.44, "fragments_bead1": 15,
@@ -27,7 +28,7 @@ def _at(t, y, when):
 
 
 def summarize(path: str) -> dict:
-    with h5py.File(path, "r") as f:
+    with open_h5(path) as f:
         m = f["metrics"]
         t = m["time"][()]
         out = {"file": path, "scene": f.attrs.get("scene_name", ""), "dx_mm": 1e3 * float(f.attrs["dx"]),

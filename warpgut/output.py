@@ -27,13 +27,15 @@ def _gz(group, name: str, a: np.ndarray, store_f32: bool = False):
     return group.create_dataset(name, data=a, compression="gzip" if a.size > 1 else None)
 
 
-def _open_h5(path: str, mode: str):
+def open_h5(path: str, mode: str = "r"):
+    """An HDF5 file with a clear error for a missing or unreadable one; read mode takes no file lock, so the
+    outputs of a run still being written can be read."""
     import h5py
 
     if mode != "w" and not os.path.isfile(path):
         raise InputError(f"{path}: no such HDF5 file")
     try:
-        return h5py.File(path, mode)
+        return h5py.File(path, mode, locking=False) if mode == "r" else h5py.File(path, mode)
     except OSError as e:
         raise InputError(f"{path}: cannot open as HDF5 ({e})") from e
 
@@ -45,7 +47,7 @@ def read_checkpoint(path: str):
     to :meth:`RunHDF5.write_checkpoint`, ``frames`` the snapshot count at the checkpoint.
     Raises :class:`InputError` naming the file if it is missing, unreadable or holds no complete checkpoint.
     """
-    with _open_h5(path, "r") as f:
+    with open_h5(path, "r") as f:
         g = f.get("checkpoint")
         if g is None:  # a crash between deleting the old checkpoint and renaming the new one leaves it here
             g = f.get("checkpoint_tmp")
@@ -75,7 +77,7 @@ class RunHDF5:
         if mode == "w":
             os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
         self.path = path
-        self.file = _open_h5(path, mode)
+        self.file = open_h5(path, mode)
         for k, v in (attrs or {}).items():
             if v is not None:
                 self.file.attrs[k] = _attr(v)

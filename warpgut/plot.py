@@ -54,8 +54,10 @@ def nearest_snapshots(h5file, times) -> list[str]:
     """
     import h5py
 
+    from warpgut.output import open_h5
+
     if not isinstance(h5file, h5py.File):
-        with h5py.File(h5file, "r") as f:
+        with open_h5(h5file) as f:
             return nearest_snapshots(f, times)
     names, t = _snapshot_times(h5file)
     if not names:
@@ -316,12 +318,12 @@ def plot_run(out_dir: str, *, times: list[float] | None = None, dest: str | None
     shape and velocity pictures (nearest snapshot to each; default 4 spread evenly over the run).
     Figures whose data are missing are skipped. Returns the paths written.
     """
-    import h5py
+    from warpgut.output import open_h5
 
     path = _find_h5(out_dir, h5_name)
     dest = dest or os.path.join(out_dir, "plots")
     paths: list[str] = []
-    with h5py.File(path, "r") as f:
+    with open_h5(path) as f:
         if "metrics" not in f or "time" not in f["metrics"]:
             raise InputError(f"plot_run: {path!r} has no metrics (metrics/time missing)")
         os.makedirs(dest, exist_ok=True)

@@ -6,6 +6,7 @@ import math
 import warnings
 from collections.abc import Callable
 
+import numpy as np
 import warp as wp
 
 from warpgut.errors import InstabilityError
@@ -66,6 +67,21 @@ class Simulation:
         return {"nonfinite": int(c[0]), "escaped": int(c[1]), "density_error": float(e[0]), "max_speed": float(e[1]),
                 "contact_history_overflow": self.solver.contact_history_overflow}
 
+    def _worst_density(self) -> str:
+        """Where the density departs most from its material's reference (host side, on a failed check only)."""
+        m = self.model
+        rho = self.state.particle_rho.numpy()
+        ratio = rho / m.material_rho0.numpy()[m.particle_material.numpy()]
+        i = int(np.argmax(np.abs(ratio - 1.0)))
+        x = self.state.particle_x.numpy()[i]
+        if i < m.fluid_count:
+            what = f"fluid particle {i}"
+        else:
+            body = m.particle_body_np[i] if m.particle_body_np is not None else -1
+            what = f"solid particle {i} (body {int(body)})"
+        return (f"worst: {what} at ({x[0]:.4g}, {x[1]:.4g}, {x[2]:.4g}) m, rho / rho0 = {ratio[i]:.3f}, "
+                f"{int(np.count_nonzero(np.abs(ratio - 1.0) > self.density_tolerance))} particles beyond the limit")
+
     def check(self) -> dict:
         """Raise InstabilityError, naming what failed, if the current state is unhealthy."""
         rep = self.health()
@@ -92,6 +108,8 @@ class Simulation:
                 f"{rep['contact_history_overflow']} contact evaluations found no free history slot by t = "
                 f"{self.time:.6g} s: their tangential springs restarted from zero; raise ContactParams.history_slots",
                 RuntimeWarning, stacklevel=2)
+        if msg and rep["density_error"] > self.density_tolerance:
+            msg.append(self._worst_density())
         if msg:
             raise InstabilityError(
                 f"simulation unstable at t = {self.time:.6g} s (step {self.steps}): " + "; ".join(msg),
