@@ -159,6 +159,7 @@ def test_time_sampled_stomach_points_drive_the_wall(tmp_path, eb_scene):
     particles' volume within 5 % of its lumen beyond the pylorus section (a lattice kept dx/2 inside the wall held
     26 % less at this dx)."""
     from scipy.spatial import cKDTree
+
     from warpgut.stomach.meal import build_meal, duodenal_lumen
 
     liquid = with_overrides(eb_scene)

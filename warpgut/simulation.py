@@ -102,14 +102,13 @@ class Simulation:
                    "the fluid is too compressible here; raise the reference speed (sound speed) or lower the CFL "
                    "factor")
             )
+            msg.append(self._worst_density())
         if rep["contact_history_overflow"] and not self._warned_overflow:
             self._warned_overflow = True
             warnings.warn(
                 f"{rep['contact_history_overflow']} contact evaluations found no free history slot by t = "
                 f"{self.time:.6g} s: their tangential springs restarted from zero; raise ContactParams.history_slots",
                 RuntimeWarning, stacklevel=2)
-        if msg and rep["density_error"] > self.density_tolerance:
-            msg.append(self._worst_density())
         if msg:
             raise InstabilityError(
                 f"simulation unstable at t = {self.time:.6g} s (step {self.steps}): " + "; ".join(msg),

@@ -303,25 +303,34 @@ def signed_distances(vertices, faces, points, *, max_dist: float | None = None, 
     return d.numpy()
 
 
-def embed_in_mesh(mesh, samples, device=None) -> tuple:
-    """(face vertex ids [n, 3] int32, barycentric coordinates [n, 3], depths [n] [m]) of wall particles sampled
-    from a mesh: the triangle of the mesh nearest each particle's surface point (points + depths * normals), by
-    Warp's mesh query on ``device`` (default: the preferred one)."""
+def mesh_closest_faces(vertices, faces, points, device=None) -> tuple:
+    """(face id [n] int32, barycentric coordinates [n, 3] float64) of the triangle of the mesh (faces over vertices
+    [m]) nearest each point, by Warp's mesh query (kernels/geometry.py mesh_closest_point) within the mesh's
+    extent; face -1 where none was found."""
     import warp as wp
 
     from warpgut.kernels import geometry as gk
 
+    v = np.asarray(vertices, np.float64)
+    pts = np.asarray(points, np.float32).reshape(-1, 3)
+    wm, dev = warp_mesh(v, faces, device)
+    face = wp.zeros(len(pts), dtype=wp.int32, device=dev)
+    bary = wp.zeros(len(pts), dtype=wp.vec3, device=dev)
+    if len(pts):
+        wp.launch(gk.mesh_closest_point, dim=len(pts), inputs=[wm.id, wp.array(pts, dtype=wp.vec3, device=dev),
+                  float(np.ptp(v, 0).max())], outputs=[face, bary], device=dev)
+    return face.numpy(), bary.numpy().astype(np.float64)
+
+
+def embed_in_mesh(mesh, samples, device=None) -> tuple:
+    """(face vertex ids [n, 3] int32, barycentric coordinates [n, 3], depths [n] [m]) of wall particles sampled
+    from a mesh: the triangle of the mesh nearest each particle's surface point (points + depths * normals), by
+    Warp's mesh query on ``device`` (default: the preferred one)."""
     surface = samples.points + samples.depths[:, None] * samples.normals
-    v = np.asarray(mesh.vertices, np.float64)
-    wm, dev = warp_mesh(v, mesh.faces, device)
-    face = wp.zeros(len(surface), dtype=wp.int32, device=dev)
-    bary = wp.zeros(len(surface), dtype=wp.vec3, device=dev)
-    wp.launch(gk.mesh_closest_point, dim=len(surface), inputs=[wm.id, wp.array(surface.astype(np.float32), dtype=wp.vec3,
-              device=dev), float(np.ptp(v, 0).max())], outputs=[face, bary], device=dev)
-    tri = face.numpy()
+    tri, bary = mesh_closest_faces(mesh.vertices, mesh.faces, surface, device)
     if np.any(tri < 0):
         raise InputError("wall mesh: some wall particles found no triangle to embed in")
-    return np.asarray(mesh.faces, np.int32)[tri], bary.numpy().astype(np.float64), np.asarray(samples.depths, np.float64)
+    return np.asarray(mesh.faces, np.int32)[tri], bary, np.asarray(samples.depths, np.float64)
 
 
 @dataclass

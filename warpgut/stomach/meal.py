@@ -90,21 +90,14 @@ def duodenal_lumen(mesh_vertices, faces, point, normal) -> float:
 def onto_offset_surface(mesh_vertices, faces, points, depth: float, device=None) -> np.ndarray:
     """Each point moved along the line from its closest point on the mesh (Warp's mesh query) to ``depth`` [m]
     from that point, on the point's side; a point on the surface (within 1e-3 depth) is returned as NaN."""
-    import warp as wp
-
-    from warpgut.kernels import geometry as gk
-    from warpgut.walls import warp_mesh
+    from warpgut.walls import mesh_closest_faces
 
     v = np.asarray(mesh_vertices, np.float64)
     pts = np.asarray(points, np.float64).reshape(-1, 3)
     if len(pts) == 0:
         return pts.copy()
-    mesh, dev = warp_mesh(v, faces, device)
-    face = wp.zeros(len(pts), dtype=wp.int32, device=dev)
-    bary = wp.zeros(len(pts), dtype=wp.vec3, device=dev)
-    wp.launch(gk.mesh_closest_point, dim=len(pts), inputs=[mesh.id, wp.array(pts.astype(np.float32), dtype=wp.vec3,
-              device=dev), float(np.ptp(v, 0).max())], outputs=[face, bary], device=dev)
-    closest = np.einsum("ij,ijk->ik", bary.numpy().astype(np.float64), v[np.asarray(faces)[face.numpy()]])
+    face, bary = mesh_closest_faces(v, faces, pts, device)
+    closest = np.einsum("ij,ijk->ik", bary, v[np.asarray(faces)[face]])
     u = pts - closest
     ln = np.linalg.norm(u, axis=1)
     out = closest + depth * u / np.maximum(ln, 1e-300)[:, None]
