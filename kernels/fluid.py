@@ -6,7 +6,7 @@ Arrays are flat struct-of-arrays in SI units, inputs first, outputs last.
 
 import warp as wp
 
-from warpgut.kernels.smoothing import cubic_spline_dwdr, cubic_spline_grad, cubic_spline_w, cubic_spline_w2d, min_image
+from warpgut.kernels.smoothing import cubic_spline_w2d, min_image, sph_dwdr, sph_grad, sph_w
 
 wp.set_module_options({"enable_backward": False})
 
@@ -49,6 +49,8 @@ class SPHParams:
     """Initial particle spacing dx [m]."""
     delta: float
     """Coefficient of the density diffusion term (Molteni & Colagrossi 2009, Fourtakas et al. 2019) [-]; 0 = off."""
+    kernel: int
+    """Smoothing kernel: smoothing.KERNEL_CUBIC (0) or KERNEL_WENDLAND_C2 (1)."""
 
 
 @wp.func
@@ -122,7 +124,7 @@ def adami2012_wall_pressure(
         r_wf = min_image(xw - x[f], params.period)
         r = wp.length(r_wf)
         if r < support and f < params.n_fluid:
-            wgt = cubic_spline_w(r, h)
+            wgt = sph_w(r, h, params.kernel)
             sw += wgt
             sp += wgt * (pressure[f] + rho[f] * wp.dot(params.gravity, r_wf))
             if r < rmin:
@@ -202,7 +204,7 @@ def wcsph_rates(
     support2 = support * support
     gn = params.grad_norm
     eta2 = params.eta2
-    w_dx = cubic_spline_w(params.spacing, h)
+    w_dx = sph_w(params.spacing, h, params.kernel)
     drho = float(0.0)
     acc = params.gravity
 
@@ -212,7 +214,7 @@ def wcsph_rates(
         r2 = wp.dot(r_ab, r_ab)
         if r2 < support2 and r2 > 1.0e-24:
             r = wp.sqrt(r2)
-            f = cubic_spline_dwdr(r, h) / r  # grad W = f r_ab
+            f = sph_dwdr(r, h, params.kernel) / r  # grad W = f r_ab
             v_ab = vi - v[j]
             vr = wp.dot(v_ab, r_ab)
             mj = mass[j]
@@ -225,7 +227,7 @@ def wcsph_rates(
                 sj = j - params.n_fluid
                 sig_j = sigma_rho2[sj]
                 acc -= (gn * mj * (pi - (sig_j[0, 0] + sig_j[1, 1] + sig_j[2, 2]) / 3.0)) * grad
-                fw = cubic_spline_w(r, h) / w_dx
+                fw = sph_w(r, h, params.kernel) / w_dx
                 fw2 = fw * fw
                 acc += (mj * fw2 * fw2) * (art_stress[sj] * grad)
                 acc += (mj * params.xi / (rhoi * rhoj) * 2.0 * mui * vr * inv_r2) * grad
@@ -245,7 +247,7 @@ def wcsph_rates(
         n = wall_n[w]
         d = wp.dot(r_aw, n)
         if r < support and r > 1.0e-12:
-            grad = cubic_spline_grad(r_aw, r, h)
+            grad = sph_grad(r_aw, r, h, params.kernel)
             # Morris et al. (1997): extrapolate the velocity difference across the wall surface for no slip
             depth = wall_depth[w]
             d_a = d - depth

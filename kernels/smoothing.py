@@ -1,10 +1,13 @@
-"""Cubic spline smoothing kernel (Monaghan 1992), support radius 2h, in 3D and on a 2D surface."""
+"""Smoothing kernels, support radius 2h: the cubic spline (Monaghan 1992; in 3D and on a 2D surface) and the
+Wendland C2 kernel (Wendland 1995; Dehnen & Aly 2012), chosen per model by SPHParams.kernel."""
 
 import warp as wp
 
 wp.set_module_options({"enable_backward": False})
 
 PI = wp.constant(3.14159265358979)
+KERNEL_CUBIC = wp.constant(0)
+KERNEL_WENDLAND_C2 = wp.constant(1)
 
 
 @wp.func
@@ -37,6 +40,50 @@ def cubic_spline_dwdr(r: float, h: float) -> float:
 def cubic_spline_grad(r_ab: wp.vec3, r: float, h: float) -> wp.vec3:
     """Gradient with respect to x_a of W(|x_a - x_b|, h) [1/m^4]; r_ab = x_a - x_b, r = |r_ab| > 0."""
     return r_ab * (cubic_spline_dwdr(r, h) / r)
+
+
+@wp.func
+def wendland_c2_w(r: float, h: float) -> float:
+    """Kernel value W(r, h) [1/m^3] of the 3D Wendland C2 kernel, support 2h: 21 / (16 pi h^3) (1 - q/2)^4 (2q + 1)
+    (Dehnen & Aly 2012: no pairing instability at any neighbour count)."""
+    q = r / h
+    if q < 2.0:
+        t = 1.0 - 0.5 * q
+        t2 = t * t
+        return 21.0 / (16.0 * PI * h * h * h) * t2 * t2 * (2.0 * q + 1.0)
+    return 0.0
+
+
+@wp.func
+def wendland_c2_dwdr(r: float, h: float) -> float:
+    """Radial derivative dW/dr [1/m^4] of the 3D Wendland C2 kernel: -5 q 21 / (16 pi h^4) (1 - q/2)^3."""
+    q = r / h
+    if q < 2.0:
+        t = 1.0 - 0.5 * q
+        return -5.0 * q * 21.0 / (16.0 * PI * h * h * h * h) * t * t * t
+    return 0.0
+
+
+@wp.func
+def sph_w(r: float, h: float, kernel: int) -> float:
+    """W(r, h) [1/m^3] of the model's kernel (KERNEL_CUBIC or KERNEL_WENDLAND_C2)."""
+    if kernel == KERNEL_WENDLAND_C2:
+        return wendland_c2_w(r, h)
+    return cubic_spline_w(r, h)
+
+
+@wp.func
+def sph_dwdr(r: float, h: float, kernel: int) -> float:
+    """dW/dr [1/m^4] of the model's kernel."""
+    if kernel == KERNEL_WENDLAND_C2:
+        return wendland_c2_dwdr(r, h)
+    return cubic_spline_dwdr(r, h)
+
+
+@wp.func
+def sph_grad(r_ab: wp.vec3, r: float, h: float, kernel: int) -> wp.vec3:
+    """Gradient with respect to x_a of the model's W(|x_a - x_b|, h) [1/m^4]; r_ab = x_a - x_b, r = |r_ab| > 0."""
+    return r_ab * (sph_dwdr(r, h, kernel) / r)
 
 
 @wp.func

@@ -10,7 +10,7 @@ s = i - n_fluid of the solid arrays. Arrays are flat struct-of-arrays in SI unit
 import warp as wp
 
 from warpgut.kernels.fluid import SPHParams
-from warpgut.kernels.smoothing import cubic_spline_dwdr, cubic_spline_w, min_image
+from warpgut.kernels.smoothing import min_image, sph_dwdr, sph_w
 
 wp.set_module_options({"enable_backward": False})
 
@@ -155,7 +155,7 @@ def bonet_lok1999_correction(
             r2 = wp.dot(r_ab, r_ab)
             if r2 < support2 and r2 > 1.0e-24:
                 r = wp.sqrt(r2)
-                grad = r_ab * (cubic_spline_dwdr(r, h) / r)
+                grad = r_ab * (sph_dwdr(r, h, params.kernel) / r)
                 M -= (mass[j] / rho[j]) * wp.outer(r_ab, grad)
     C = plain
     if wp.determinant(M) > 0.01:
@@ -228,7 +228,7 @@ def solid_rates(
     h = params.h
     support2 = 4.0 * h * h
     gn = params.grad_norm
-    w_dx = cubic_spline_w(sp.spacing, h)
+    w_dx = sph_w(sp.spacing, h, params.kernel)
     drho = float(0.0)
     acc = params.gravity
     L = wp.mat33(0.0)
@@ -240,7 +240,7 @@ def solid_rates(
         r2 = wp.dot(r_ab, r_ab)
         if r2 < support2 and r2 > 1.0e-24:
             r = wp.sqrt(r2)
-            grad = r_ab * (cubic_spline_dwdr(r, h) / r)
+            grad = r_ab * (sph_dwdr(r, h, params.kernel) / r)
             v_ab = vi - v[j]
             mj = mass[j]
             if j < sp.n_fluid:
@@ -248,7 +248,7 @@ def solid_rates(
                 pf = p_over_rho2[j]
                 drho += gn * mj * wp.dot(v_ab, grad)
                 acc -= (gn * mj * (ps_i + pf)) * grad
-                fwf = cubic_spline_w(r, h) / w_dx
+                fwf = sph_w(r, h, params.kernel) / w_dx
                 fwf2 = fwf * fwf
                 acc += (mj * fwf2 * fwf2) * (R_i * grad)
                 visc = params.xi / (rhoi * rho[j]) * 2.0 * mat_mu[material[j]] * wp.dot(v_ab, r_ab) / (r2 + params.eta2)
@@ -266,7 +266,7 @@ def solid_rates(
                     rho_ab = 0.5 * (rhoi + rho[j])
                     pi_ab = (-alpha * c_ab * mu_ab + beta * mu_ab * mu_ab) / rho_ab
                     acc -= mj * pi_ab * grad
-                fw = cubic_spline_w(r, h) / w_dx
+                fw = sph_w(r, h, params.kernel) / w_dx
                 fw2 = fw * fw
                 acc += (mj * fw2 * fw2) * ((R_i + art_stress[sj]) * grad)
 

@@ -298,3 +298,21 @@ def test_wall_particle_layers_move_with_their_surface_point(mot):
     # the surface layer rigged on its own agrees with the vertex rig where the samples are mesh vertices
     solo = geom.rig(samples.points[:n])
     assert np.allclose(mot.node_displacement(11.0, solo), d[:n], atol=1e-12)
+
+
+def test_min_gap_bounds_every_ring_and_leaves_wider_rings_alone(mot):
+    # a min_gap of 3 mm: no ring narrower than 3 mm across (the closed sphincter, the TAC's 0.90), the rest unchanged
+    gap = 3.0 * MM
+    narrow = mot.with_min_gap(gap)
+    t = np.arange(0.0, 20.0, 0.05)
+    r, rn = mot.ring_radii(t), narrow.ring_radii(t)
+    assert r.min() < 0.25 * gap  # the table alone closes rings below the gap (the sphincter at 0 s)
+    assert rn.min() >= 0.5 * gap * (1.0 - 1e-12)
+    wide = r >= 0.5 * gap
+    np.testing.assert_array_equal(rn[wide], r[wide])
+    np.testing.assert_allclose(rn[~wide], 0.5 * gap, rtol=1e-12)
+    # the nodes blend bounded rings; min_gap 0 is the table's own motion
+    assert narrow.node_contraction(11.0).max() <= narrow.max_contraction.max()
+    assert narrow.with_min_gap(0.0).ring_radii(t).min() == r.min()
+    with pytest.raises(InputError, match="min_gap"):
+        mot.with_min_gap(-1.0e-3)

@@ -14,3 +14,16 @@ def test_observed_order_of_synthetic_series():
     assert orders["a"]["order"] == pytest.approx(2.0, abs=1e-9)
     assert orders["a"]["pairwise"] == pytest.approx([2.0, 2.0], abs=1e-9)
     assert orders["b"]["order"] == pytest.approx(1.0, abs=1e-9) and orders["b"]["dx"] == [0.3, 0.1]
+
+
+def test_every_preset_point_is_a_valid_flag_set_of_its_case():
+    # each resolution and switch of both presets resolves against its case's parameters (names, types, choices)
+    from warpgut.validate import CASES
+
+    sa = load_tool("speed_accuracy")
+    for preset in sa.PRESETS.values():
+        for case, (_, base, res_grid, variants) in preset.items():
+            (key, values), = res_grid.items()
+            for extra in [{key: v} for v in values] + variants:
+                p = CASES[case].resolve({**base, key: values[0], **extra})
+                assert all(p[k] == v for k, v in extra.items())

@@ -8,7 +8,7 @@ import warp as wp
 
 import warpgut as wg
 from warpgut.builder import _lattice, gradient_normalisation
-from warpgut.kernels import neighbors
+from warpgut.kernels import neighbors, smoothing
 
 
 def test_cubic_spline_lattice_sum_is_normalised():
@@ -19,6 +19,35 @@ def test_cubic_spline_lattice_sum_is_normalised():
         w = np.where(q < 1, 1 - 1.5 * q**2 + 0.75 * q**3, 0.25 * (2 - q) ** 3) / (math.pi * ratio**3)
         w0 = 1.0 / (math.pi * ratio**3)
         assert abs(w.sum() + w0 - 1.0) < 3e-3
+
+
+@wp.kernel
+def _eval_kernel(r: wp.array(dtype=float), h: float, kernel: int, w: wp.array(dtype=float),
+                 dwdr: wp.array(dtype=float)):
+    i = wp.tid()
+    w[i] = smoothing.sph_w(r[i], h, kernel)
+    dwdr[i] = smoothing.sph_dwdr(r[i], h, kernel)
+
+
+@pytest.mark.parametrize("kernel", wg.KERNELS)
+def test_each_kernel_integrates_to_one_and_its_derivative_is_its_slope(device, kernel):
+    # the device's W(r) integrates to 1 over its support 2h, vanishes beyond it, and dW/dr is the slope of W;
+    # the builder's lattice dW/dr (which sets xi and grad_norm) is the device's
+    h = 1.3e-3
+    r = np.linspace(0.0, 2.2 * h, 22001)
+    w, dwdr = (wp.zeros(len(r), dtype=float, device=device) for _ in range(2))
+    wp.launch(_eval_kernel, dim=len(r), inputs=[wp.array(r, dtype=float, device=device), h,
+                                                wg.KERNELS.index(kernel)], outputs=[w, dwdr], device=device)
+    w, dwdr = w.numpy().astype(np.float64), dwdr.numpy().astype(np.float64)
+    f = 4.0 * np.pi * r**2 * w
+    assert abs(np.sum(0.5 * (f[1:] + f[:-1]) * np.diff(r)) - 1.0) < 1e-4
+    assert np.all(w[r >= 2.0 * h * (1 + 1e-6)] == 0.0)
+    slope = np.gradient(w[::20], r[::20])  # coarse enough that float32 W's rounding stays below the check
+    assert np.abs(slope - dwdr[::20])[1:-1].max() < 2e-3 * np.abs(dwdr).max()
+    _, rl, dl = _lattice(1.3, kernel)
+    np.testing.assert_allclose(np.interp(rl * 1e-3, r, dwdr) * 1e-12, dl, rtol=2e-3, atol=1e-4 * abs(dl).max())
+    with pytest.raises(wg.InputError, match="kernel"):
+        wg.ModelBuilder(1e-3, kernel="gaussian")
 
 
 def test_cleary_xi_tends_to_the_continuum_value():

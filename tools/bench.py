@@ -63,7 +63,7 @@ def main(argv=None):
     device = wp.get_device(args.device) if args.device else wp.get_preferred_device()
     t_build = time.perf_counter()
     if args.scene:
-        from warpgut.stomach.meal import build_meal, settle_meal
+        from warpgut.stomach.meal import build_meal, open_to_min_gap, settle_meal
         from warpgut.stomach.scene import read_scene
 
         scene = read_scene(args.scene)
@@ -76,6 +76,7 @@ def main(argv=None):
     settle_s = advance_steps = 0
     if args.scene:  # as `warpgut run` starts: the liquid settled into the wall at t = 0, then the wall moving
         settle_s = settle_meal(sim, args.dx, scene.gravity, info)
+        open_to_min_gap(sim, info)
         while sim.time < args.advance:
             sim.step()
             advance_steps += 1

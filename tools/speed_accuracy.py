@@ -10,11 +10,11 @@ Each point is one `warpgut validate` run (same JSON contract) timed end to end (
 analysis; the first run of a case also pays Warp's kernel compilation, so every case starts with an untimed
 warm-up run at its coarsest setting). The switches: the resolution dx (the main series), the CFL factor on
 the eq-4 step, reuse of the Verlet neighbour lists (off = rebuilt every step), the smoothing length h / dx
-(the kernel's support, i.e. the neighbour count), for the plate the Bonet-Lok gradient correction, and for the
-peristaltic tube the liquid's fill and the wall's sampling (material rings with and without the areas that follow
-the surface's stretch). The
-kernels are float32 only, so there is no precision switch. A run that goes unstable is recorded with its
-message and drawn as a cross at its wall time.
+(the kernel's support, i.e. the neighbour count), the kernel (cubic spline or Wendland C2), for the plate the
+Bonet-Lok gradient correction, and for the peristaltic tube the liquid's fill and the wall's sampling
+(material rings with and without the areas that follow the surface's stretch). The kernels are float32 only,
+so there is no precision switch. A run that goes unstable is recorded with its message and drawn as a cross at
+its wall time.
 """
 
 from __future__ import annotations
@@ -29,13 +29,15 @@ import time
 CASES = {
     "poiseuille": ("centreline", {"gap": 2.0e-3, "viscosity": 4.0e-3, "force": 5.0e-4, "times": "0.045",
                                   "steady_decay_times": 0},
-                   [{"cfl": 0.5}, {"neighbor_reuse": 0}, {"smoothing_ratio": 1.2}, {"smoothing_ratio": 1.5}]),
+                   [{"cfl": 0.5}, {"neighbor_reuse": 0}, {"smoothing_ratio": 1.2}, {"smoothing_ratio": 1.5},
+                    {"kernel": "wendland_c2"}]),
     "hydrostatic": ("pressure", {"depth": 0.02, "steps": 1500, "settle_time": 0.1},
-                    [{"cfl": 0.5}, {"neighbor_reuse": 0}, {"smoothing_ratio": 1.5}]),
+                    [{"cfl": 0.5}, {"neighbor_reuse": 0}, {"smoothing_ratio": 1.5}, {"kernel": "wendland_c2"}]),
     "plate": ("period", {"length": 0.2, "thickness": 0.02, "periods": 1.2},
-              [{"cfl": 0.5}, {"gradient_correction": 0}]),
+              [{"cfl": 0.5}, {"gradient_correction": 0}, {"kernel": "wendland_c2"}]),
     "peristalsis": ("theta", {"occlusion": 0.4, "periods": 1.2},
-                    [{"cfl": 0.5}, {"neighbor_reuse": 0}, {"fill": "lattice"}, {"wall_sampling": "material"},
+                    [{"cfl": 0.5}, {"neighbor_reuse": 0}, {"kernel": "wendland_c2"}, {"fill": "lattice"},
+                     {"wall_sampling": "material"},
                      {"wall_sampling": "material", "wall_stretch": 0}]),
     "bounce": ("restitution", {"restitution": 0.6}, [{"cfl": 0.5}]),
 }
@@ -84,7 +86,10 @@ def _point(case: str, key: str, flags: dict, series: str) -> dict:
     return out
 
 
-def run(preset: dict, device: str, cases: list[str], budget_s: float, out: str) -> list[dict]:
+def run(preset: dict, device: str, cases: list[str], budget_s: float, out: str, series_only=()) -> list[dict]:
+    import warp as wp
+
+    name = wp.get_device(device).name  # in every partial JSON, so that a run cut short still names its card
     points: list[dict] = []
     start = time.perf_counter()
     for case in cases:
@@ -98,6 +103,8 @@ def run(preset: dict, device: str, cases: list[str], budget_s: float, out: str) 
         runs = [("dx", {res_key: v}) for v in res_values]
         mid = res_values[(len(res_values) - 1) // 2]  # the switches at the coarser middle resolution
         runs += [(",".join(f"{k}={v}" for k, v in var.items()), {res_key: mid, **var}) for var in variants]
+        if series_only:
+            runs = [r for r in runs if r[0] in series_only]
         for series, extra in runs:
             if time.perf_counter() - start > budget_s:
                 print(f"{case} {series}: skipped (budget spent)", flush=True)
@@ -110,7 +117,7 @@ def run(preset: dict, device: str, cases: list[str], budget_s: float, out: str) 
                   flush=True)
             if out:
                 with open(out, "w") as f:
-                    json.dump({"device": device, "points": points}, f, indent=1)
+                    json.dump({"device": device, "device_name": name, "points": points}, f, indent=1)
     return points
 
 
@@ -192,6 +199,8 @@ def main(argv=None) -> int:
     ap.add_argument("--device", default="cpu")
     ap.add_argument("--preset", choices=sorted(PRESETS), default="cpu")
     ap.add_argument("--cases", default="", help="comma-separated subset of the preset's cases")
+    ap.add_argument("--series", default="", help="comma-separated subset of the series to run (dx, cfl=0.5, "
+                    "kernel=wendland_c2, ...), e.g. to add a switch to an earlier run's JSON (--plot merges)")
     ap.add_argument("--budget", type=float, default=math.inf, help="skip remaining points after this many seconds")
     ap.add_argument("--out", default="", help="JSON of every point (written after each point)")
     ap.add_argument("--chart", default="", help="PNG chart (needs matplotlib)")
@@ -217,7 +226,8 @@ def main(argv=None) -> int:
     wp.init()
     preset = PRESETS[args.preset]
     cases = [c for c in args.cases.split(",") if c] or list(preset)
-    points = run(preset, args.device, cases, args.budget, args.out)
+    series = tuple(x for x in args.series.split(",") if x)
+    points = run(preset, args.device, cases, args.budget, args.out, series)
     data = {"device": args.device, "device_name": wp.get_device(args.device).name, "preset": args.preset,
             "points": points, "orders": observed_orders(points)}
     _print_orders(data["orders"])

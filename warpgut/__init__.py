@@ -8,7 +8,7 @@ __version__ = "0.1.0"
 from warpgut.builder import ModelBuilder, cleary_xi
 from warpgut.errors import InputError, InstabilityError
 from warpgut.materials import ContactParams, FluidMaterial, SolidMaterial
-from warpgut.model import Model
+from warpgut.model import KERNELS, Model
 from warpgut.simulation import Simulation
 from warpgut.solver import SolverWCSPH
 from warpgut.state import State
@@ -21,6 +21,7 @@ __all__ = [
     "FluidMaterial",
     "InputError",
     "InstabilityError",
+    "KERNELS",
     "LinearMotion",
     "RingMotion",
     "SampledMeshMotion",

@@ -10,7 +10,7 @@ import warp as wp
 
 from warpgut.errors import InputError
 from warpgut.materials import ContactParams, FluidMaterial, SolidMaterial
-from warpgut.model import Model
+from warpgut.model import KERNELS, Model
 from warpgut.walls import (RingMotion, SampledMeshMotion, StaticMotion, WallMotion, WallSamples, load_mesh, sample_mesh,
                            surface_normals_areas)
 
@@ -22,13 +22,13 @@ and "penalty" (the paper's §2.1.6: the penalty alone keeps the fluid off the wa
 
 
 @lru_cache(maxsize=32)
-def cleary_xi(smoothing_ratio: float) -> float:
-    """Normalisation constant xi of Cleary's viscous term (eq 2) for the cubic spline at h = ratio * dx.
+def cleary_xi(smoothing_ratio: float, kernel: str = "cubic") -> float:
+    """Normalisation constant xi of Cleary's viscous term (eq 2) for the kernel at h = ratio * dx.
 
     xi makes the lattice sum of the term equal the Laplacian of a shear field u = (y^2, 0, 0) on a
     cubic lattice; its continuum limit is d + 2 = 5 (at h = 1.2 dx the lattice gives about 5.85).
     """
-    p, r, dwdr = _lattice(smoothing_ratio)
+    p, r, dwdr = _lattice(smoothing_ratio, kernel)
     r_ab = -p  # particle a at the origin, b at p
     v_ab_x = -(p[:, 1] ** 2)
     s = np.sum((v_ab_x * r_ab[:, 0]) / r**2 * r_ab[:, 0] * dwdr / r)
@@ -36,14 +36,23 @@ def cleary_xi(smoothing_ratio: float) -> float:
     return float(1.0 / s)
 
 
-def cleary_time_step(h: float, wave_speed: float, mu: float = 0.0, rho: float = 1.0, smoothing_ratio: float = 1.3) -> float:
+def cleary_time_step(h: float, wave_speed: float, mu: float = 0.0, rho: float = 1.0, smoothing_ratio: float = 1.3,
+                     kernel: str = "cubic") -> float:
     """The eq-4 step of one material at rest density, 0.5 h / (c + 2 xi mu / (h rho)) [s] (the host twin of the
     kernel fluid.cleary_time_step, for the step a scene will take before it is built)."""
-    return 0.5 * h / (wave_speed + 2.0 * cleary_xi(smoothing_ratio) * mu / (h * rho))
+    return 0.5 * h / (wave_speed + 2.0 * cleary_xi(smoothing_ratio, kernel) * mu / (h * rho))
 
 
-def _lattice(smoothing_ratio: float):
-    """Offsets (in units of dx) of the cubic-lattice neighbours inside the support, with r and dW/dr (h = ratio)."""
+def kernel_id(kernel: str) -> int:
+    """The kernels/smoothing.py id of a kernel name; InputError for an unknown one."""
+    if kernel not in KERNELS:
+        raise InputError(f"kernel must be one of {KERNELS}, got {kernel!r}")
+    return KERNELS.index(kernel)
+
+
+def _lattice(smoothing_ratio: float, kernel: str = "cubic"):
+    """Offsets (in units of dx) of the cubic-lattice neighbours inside the support, with r and dW/dr (h = ratio;
+    the twins of kernels/smoothing.py cubic_spline_dwdr and wendland_c2_dwdr at dx = 1)."""
     h = float(smoothing_ratio)
     n = int(math.ceil(2.0 * h)) + 1
     g = np.arange(-n, n + 1, dtype=np.float64)
@@ -52,16 +61,19 @@ def _lattice(smoothing_ratio: float):
     keep = (r > 0) & (r < 2.0 * h)
     p, r = p[keep], r[keep]
     q = r / h
-    dwdr = np.where(q < 1, -3 * q + 2.25 * q * q, -0.75 * (2 - q) ** 2) / (math.pi * h**4)
+    if kernel_id(kernel) == 1:
+        dwdr = -5.0 * q * 21.0 / (16.0 * math.pi * h**4) * (1.0 - 0.5 * q) ** 3
+    else:
+        dwdr = np.where(q < 1, -3 * q + 2.25 * q * q, -0.75 * (2 - q) ** 2) / (math.pi * h**4)
     return p, r, dwdr
 
 
 @lru_cache(maxsize=32)
-def gradient_normalisation(smoothing_ratio: float) -> float:
+def gradient_normalisation(smoothing_ratio: float, kernel: str = "cubic") -> float:
     """1 / kappa, where kappa = -sum_b V_b z_ab dW/dz_a on a cubic lattice: the factor that makes the SPH
     gradient of a linear field exact on the initial lattice (kappa = 0.982 at h = 1.2 dx, 1 in the continuum).
     Design: applied to the pressure and continuity sums, as xi normalises the viscous sum."""
-    p, r, dwdr = _lattice(smoothing_ratio)
+    p, r, dwdr = _lattice(smoothing_ratio, kernel)
     kappa = float(np.sum(p[:, 2] * (-p[:, 2]) * dwdr / r))
     return 1.0 / kappa
 
@@ -116,6 +128,8 @@ class ModelBuilder:
         wall_stretch: a deforming wall's particles carry their rest area and volume times the local stretch of
             the surface (Model.wall_stretch); False keeps the rest values (the material rings of a contraction
             then overstate the wall where they bunch).
+        kernel: "cubic" (the cubic spline, Monaghan 1992, as the paper) or "wendland_c2" (Wendland 1995: no
+            pairing of the stirred liquid at ~74 neighbours, Dehnen & Aly 2012; docs/model.md).
     """
 
     def __init__(
@@ -131,8 +145,10 @@ class ModelBuilder:
         density_diffusion: float = 0.1,
         wall_pressure: str = "adami",
         wall_stretch: bool = True,
+        kernel: str = "cubic",
     ):
         dx = float(dx)
+        kernel_id(kernel)
         if not math.isfinite(dx) or dx <= 0.0:
             raise InputError(f"dx must be a positive length in metres, got {dx!r}")
         if not 1.0 <= float(smoothing_ratio) <= 2.0:
@@ -148,6 +164,7 @@ class ModelBuilder:
             raise InputError(f"wall exponents must satisfy p1 > p2 > 0, got {wall_exponents!r}")
         self.dx = dx
         self.smoothing_ratio = float(smoothing_ratio)
+        self.kernel = kernel
         self.gravity = _vec3("gravity", gravity)
         self.reference_speed = None if reference_speed is None else float(reference_speed)
         self.mach = float(mach)
@@ -460,8 +477,9 @@ class ModelBuilder:
 
         m = Model(device)
         m.dx, m.h = self.dx, h
-        m.xi = cleary_xi(self.smoothing_ratio)
-        m.grad_norm = gradient_normalisation(self.smoothing_ratio)
+        m.kernel = self.kernel
+        m.xi = cleary_xi(self.smoothing_ratio, self.kernel)
+        m.grad_norm = gradient_normalisation(self.smoothing_ratio, self.kernel)
         m.eta2 = 0.01 * h * h
         m.gravity = tuple(self.gravity.tolist())
         m.mach, m.reference_speed, m.sound_speed = self.mach, (self.reference_speed or 0.0), c

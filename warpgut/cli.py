@@ -48,6 +48,7 @@ def _run(args) -> int:
     res = run_meal(args.scene, out=args.out, device=args.device, dx=args.dx, end_time=args.end_time,
                    output_interval=args.output_interval, resume=args.resume, fluid_stride=args.fluid_stride,
                    snapshot_every=args.snapshot_every, surface=not args.no_surface, progress=not args.json,
+                   min_gap=args.min_gap, kernel=args.kernel,
                    log=(lambda *a: print(*a, file=sys.stderr)) if args.json else print)
     if args.json:
         print(json.dumps(res))
@@ -100,6 +101,8 @@ def _plot(args) -> int:
 def main(argv: list[str] | None = None) -> int:
     import warp as wp
 
+    from warpgut.model import KERNELS
+
     wp.config.log_level = wp.LOG_WARNING
     parser = argparse.ArgumentParser(prog="warpgut", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -113,6 +116,9 @@ def main(argv: list[str] | None = None) -> int:
     rp.add_argument("--end-time", type=float, default=None, help="simulated time [s] (default: the scene's)")
     rp.add_argument("--output-interval", type=float, default=None, help="time between outputs [s]")
     rp.add_argument("--resume", action="store_true", help="continue from the checkpoint in the output folder")
+    rp.add_argument("--min-gap", type=float, default=None,
+                    help="narrowest the wall closes [m], a diameter (default: one spacing dx; 0: fully)")
+    rp.add_argument("--kernel", default="cubic", choices=KERNELS, help="smoothing kernel (default: cubic)")
     rp.add_argument("--fluid-stride", type=int, default=4, help="every n-th fluid particle in the USD (0: none)")
     rp.add_argument("--snapshot-every", type=int, default=1, help="outputs between HDF5 particle snapshots")
     rp.add_argument("--no-surface", action="store_true", help="skip the bead surface areas (marching cubes)")

@@ -7,6 +7,9 @@ import warp as wp
 
 from warpgut.state import State
 
+KERNELS = ("cubic", "wendland_c2")
+"""Smoothing kernels (kernels/smoothing.py), in the order of their ids KERNEL_CUBIC, KERNEL_WENDLAND_C2."""
+
 
 class Model:
     """Static description of a particle system: particles' masses and materials, material tables,
@@ -22,6 +25,8 @@ class Model:
         """Initial particle spacing [m]."""
         self.h: float = 0.0
         """Smoothing length [m]."""
+        self.kernel: str = "cubic"
+        """Smoothing kernel, one of KERNELS."""
         self.xi: float = 0.0
         """Normalisation constant of Cleary's viscous term (eq 2) for this h / dx [-]."""
         self.grad_norm: float = 1.0

@@ -153,13 +153,23 @@ class RingMotion(WallMotion):
             raise InputError(f"table_step must be >= 0, got {table_step!r}")
         if rig is not None and rig is not motility.rig:
             # the same wave pattern, bounded over this rig's points
-            motility = type(motility)(motility.geometry, motility.table, rig=rig)
+            motility = type(motility)(motility.geometry, motility.table, rig=rig, min_gap=motility.min_gap)
         self.motility = motility
         self.rig = motility.rig
         self.rate_dt = float(rate_dt)
         self.table_step = float(table_step)
         self._table = None  # (first row index, c rows, rate rows, serial)
+        self._serial = -1
         self._max_speed: float | None = None
+
+    def set_motility(self, motility) -> None:
+        """Move the wall by another AntralMotility of the same geometry and rig from now on (e.g. one with a
+        min_gap: stomach.meal.open_to_min_gap); the next ring_table is refilled under a new serial."""
+        if motility.geometry is not self.motility.geometry or motility.rig is not self.rig:
+            raise InputError("set_motility needs a motility of the same geometry and rig")
+        self.motility = motility
+        self._table = None
+        self._max_speed = None
 
     @property
     def ring_count(self) -> int:
@@ -183,8 +193,8 @@ class RingMotion(WallMotion):
         kg = math.floor(g)
         if self._table is None or not (self._table[0] <= kg <= self._table[0] + rows - 2):
             base = kg - 4  # a few rows behind, for a stage time that steps back (a restart)
-            serial = 0 if self._table is None else self._table[3] + 1
-            self._table = (base, *self._exact_states(h * (base + np.arange(rows))), serial)
+            self._serial += 1
+            self._table = (base, *self._exact_states(h * (base + np.arange(rows))), self._serial)
         base, c, rate, serial = self._table
         return kg - base, g - kg, c, rate, serial
 

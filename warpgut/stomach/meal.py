@@ -43,6 +43,8 @@ class MealInfo:
     """Centre of the sphincter [m]."""
     pylorus_tangent: np.ndarray
     """Unit centreline tangent at the sphincter, pointing into the duodenum."""
+    min_gap: float = 0.0
+    """The narrowest the run's wall closes [m] (AntralMotility.min_gap; open_to_min_gap)."""
 
 
 def lattice(mesh_vertices, faces, dx: float, *, below: float | None = None, origin_z: float | None = None,
@@ -70,6 +72,12 @@ DUODENUM_OVERFILL = 1.02
 survives the settle; equalize_duodenum then sets its pressure. With 1.005 the settled duodenum (dx 3 mm) still
 drained its pressure within 0.3 s (density 1006.8 -> 1001.7 kg/m^3, its top liquid sinking 0.3 dx); with 1.02 it
 holds 1002.2 at 2.5 s (docs/stomach.md §3)."""
+
+MIN_GAP = 1.0
+"""The narrowest a meal scene's wall closes, in spacings dx (AntralMotility.min_gap): the closed sphincter and the
+TAC's near-occlusion leave a neck one particle wide, dx/2 from each wall, as the liquid's first layer lies
+everywhere else. Closed to less, the neck squeezed its liquid between the walls' penalty until it shot out (dx 3 mm,
+D 2.6 mm at 7.67 s; docs/stomach.md §3)."""
 
 DUODENUM_MAX_COMPRESSION = 1.05
 """Bound on that start compression (at dx 4 mm the duodenum, ~3 spacings across, would need ~1.4)."""
@@ -111,7 +119,8 @@ def lattice_inside(mesh_vertices, faces, dx: float, *, margin: float, **kw) -> n
     return pts[d <= -margin]
 
 
-def build_meal(scene: MealScene, *, dx: float | None = None, device=None):
+def build_meal(scene: MealScene, *, dx: float | None = None, device=None, min_gap: float | None = None,
+               kernel: str = "cubic"):
     """The Model of a meal scene and its MealInfo. The scene is checked first (check_scene); the fluid fills the
     lumen of the wall at t = 0 (the default wave train is already under way) up to the fill level, at least 0.9 dx
     from every wall particle (near the penalty's reach r0 = dx, where it is idle; they lie dx/2 behind the mesh surface, so
@@ -122,7 +131,10 @@ def build_meal(scene: MealScene, *, dx: float | None = None, device=None):
     points within its sphere (one lattice for both, so no gap or overlap where they meet), compressed by the
     liquid's hydrostatic pressure. The liquid still has to close its lattice gap of up to dx at the wall:
     settle_meal does that before t = 0. A scene without beads builds a liquid-only model (no solid kernels, the fluid's time
-    step)."""
+    step). min_gap: the narrowest the run's wall closes [m] (default MIN_GAP dx; 0 closes it as the motility table
+    says), kept in the MealInfo: the model is built, filled and settled with the wall as the table has it (the
+    sphincter closed at t = 0, so that the duodenum's pressure is held until equalize_duodenum sets it), and
+    open_to_min_gap then widens it for the run. kernel: the smoothing kernel (ModelBuilder)."""
     import warp as wp
 
     import warpgut as wg
@@ -137,7 +149,7 @@ def build_meal(scene: MealScene, *, dx: float | None = None, device=None):
     # the wall's areas keep their rest values (wall_stretch=False): with the stretch the closed sphincter's neck,
     # one or two spacings long at coarse dx, lets liquid in during the settle and shoots it through (docs/stomach.md)
     b = wg.ModelBuilder(dx, gravity=scene.gravity, reference_speed=reference_speed(scene.gravity, depth),
-                        wall_stretch=False)
+                        wall_stretch=False, kernel=kernel)
     fluid = b.add_fluid_material(scene.fluid)
     if scene.wall_samples is not None:
         wall_group = b.add_wall_sampled_mesh(geom.mesh, *scene.wall_samples)
@@ -201,7 +213,7 @@ def build_meal(scene: MealScene, *, dx: float | None = None, device=None):
     b.set_bounds(v.min(0) - pad, v.max(0) + pad)
     model = b.finalize(dev)
     info = MealInfo(scene, geom, mot, [x.name for x in scene.beads], bodies, [x.diameter for x in scene.beads], n_fluid,
-                    wall_group, p_pt, p_t)
+                    wall_group, p_pt, p_t, float(MIN_GAP * dx if min_gap is None else min_gap))
     return model, info
 
 
@@ -224,6 +236,21 @@ def settle_meal(sim, dx: float, gravity, info: MealInfo | None = None) -> float:
     if info is not None:
         equalize_duodenum(sim, info, dx, gravity)
     return t
+
+
+def open_to_min_gap(sim, info: MealInfo) -> None:
+    """Start the run's wall: the motility from now on closes no ring below info.min_gap (AntralMotility.min_gap),
+    in the model's ring motion and in info.motility (the output mesh and the leak check), and the wall is put at
+    the current time. Call after settle_meal (or a resume): at t = 0 it opens the closed sphincter's neck to
+    min_gap, away from the settled liquid, whose pressure equalize_duodenum has already balanced across it. Does
+    nothing for min_gap 0 or a wall not moved by the motility (time-sampled points are used as authored)."""
+    mo = sim.model.wall_ring_motion
+    if info.min_gap <= 0.0 or mo is None or not hasattr(info.motility, "with_min_gap"):
+        return
+    if mo.motility.min_gap != info.min_gap:
+        mo.set_motility(mo.motility.with_min_gap(info.min_gap))
+        info.motility = info.motility.with_min_gap(info.min_gap)
+    sim.solver.update_walls(sim.time, *sim.solver.wall_arrays(sim.state))
 
 
 def equalize_duodenum(sim, info: MealInfo, dx: float, gravity) -> float:

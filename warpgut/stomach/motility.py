@@ -342,9 +342,16 @@ class AntralMotility:
 
     geometry: warpgut.stomach.AntrumGeometry; table: MotilityTable (default pattern if None); rig: the rigged
     wall points to move (default: the mesh vertices; use geometry.rig(points) for sampled wall particles).
+    min_gap: the narrowest a ring closes [m], as a diameter (0: as the table says, down to the centreline). A
+    particle model resolves no passage narrower than its spacing: build_meal sets one spacing, so that the closed
+    sphincter and the TAC's near-occlusion (0.90) leave a neck one particle wide instead of squeezing the liquid
+    in it between the walls (docs/stomach.md §3).
     """
 
-    def __init__(self, geometry, table: MotilityTable | None = None, *, rig=None):
+    def __init__(self, geometry, table: MotilityTable | None = None, *, rig=None, min_gap: float = 0.0):
+        if not (math.isfinite(float(min_gap)) and float(min_gap) >= 0.0):
+            raise InputError(f"min_gap must be a finite diameter >= 0 [m], got {min_gap!r}")
+        self.min_gap = float(min_gap)
         self.geometry = geometry
         self.table = table if table is not None else MotilityTable()
         if not isinstance(self.table, MotilityTable):
@@ -353,6 +360,7 @@ class AntralMotility:
         self.ring_distance = geometry.ring_distance
         self.ring_rest_radius = geometry.ring_rest_radius
         self.sphincter_ring = geometry.sphincter_ring
+        self.max_contraction = np.clip(1.0 - 0.5 * self.min_gap / self.ring_rest_radius, 0.0, 1.0)
         if self.table.birth_distance < float(np.max(self.ring_distance)) - 1e-9:
             raise InputError(
                 f"motility table {self.table.name!r} starts waves at {self.table.birth_distance:.4g} m from the "
@@ -370,12 +378,17 @@ class AntralMotility:
 
     def ring_contraction(self, t):
         """Radial contraction fraction [-] of each ring at times t [s], shape [..., R]: the ACWs, and at the
-        sphincter ring the larger of the ACW and the sphincter's closure 1 - D / (2 r_rest)."""
+        sphincter ring the larger of the ACW and the sphincter's closure 1 - D / (2 r_rest); no ring narrower than
+        min_gap."""
         c = acw_contraction(self.table, self.ring_distance, t)
         r0 = self.ring_rest_radius[self.sphincter_ring]
         cs = np.clip(1.0 - self.sphincter_diameter(t) / (2.0 * r0), 0.0, 1.0)
         c[..., self.sphincter_ring] = np.maximum(c[..., self.sphincter_ring], cs)
-        return c
+        return np.minimum(c, self.max_contraction)
+
+    def with_min_gap(self, min_gap: float):
+        """The same motility (geometry, table, rig) with another min_gap [m]."""
+        return type(self)(self.geometry, self.table, rig=self.rig, min_gap=min_gap)
 
     def ring_radii(self, t):
         """Radius of each ring [m] at times t [s], shape [..., R]."""

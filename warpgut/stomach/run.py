@@ -85,7 +85,7 @@ def _state_arrays(state) -> dict:
 def run_meal(scene=None, *, out: str = "out", device=None, dx: float | None = None, end_time: float | None = None,
              output_interval: float | None = None, resume: bool = False, fluid_stride: int = 4,
              snapshot_every: int = 1, surface: bool = True, settle: bool = True, progress: bool = True,
-             log=print) -> dict:
+             min_gap: float | None = None, kernel: str = "cubic", log=print) -> dict:
     """Run a meal scene (a path to a USD stage, a MealScene, or None: the elastic-plastic baseline ep_ys100 on the
     best device, with CPU_PRESET on a CPU) and write <out>/<name>.usd and <out>/<name>.h5; returns a summary.
 
@@ -96,7 +96,8 @@ def run_meal(scene=None, *, out: str = "out", device=None, dx: float | None = No
     ``fluid_stride``-th fluid particle; 0 = no fluid), and the checkpoint. resume=True continues from the
     checkpoint in <out>/<name>.h5 (same scene and dx), truncating what was written after it; the neighbour lists
     are rebuilt at every checkpoint so that a resumed run repeats an uninterrupted one. settle: damp the start
-    before t = 0 (meal.settle_meal; False starts from the lattice as built).
+    before t = 0 (meal.settle_meal; False starts from the lattice as built). min_gap: the narrowest the wall
+    closes [m] (default meal.MIN_GAP spacings; build_meal). kernel: the smoothing kernel (ModelBuilder).
     """
     import warp as wp
 
@@ -104,7 +105,7 @@ def run_meal(scene=None, *, out: str = "out", device=None, dx: float | None = No
     from warpgut import analysis
     from warpgut.output import RunHDF5, RunUSD, read_checkpoint
     from warpgut.stomach.author import paper_scene
-    from warpgut.stomach.meal import build_meal, settle_meal
+    from warpgut.stomach.meal import build_meal, open_to_min_gap, settle_meal
     from warpgut.stomach.scene import MealScene, read_scene, with_overrides
 
     dev = wp.get_device(device) if device else wp.get_preferred_device()
@@ -128,7 +129,7 @@ def run_meal(scene=None, *, out: str = "out", device=None, dx: float | None = No
     if resume:
         ckpt = read_checkpoint(h5_path)
     t_build = _time.perf_counter()
-    model, info = build_meal(scene, dx=dx, device=dev)
+    model, info = build_meal(scene, dx=dx, device=dev, min_gap=min_gap, kernel=kernel)
     sim = wg.Simulation(model)
     nf, ns = model.fluid_count, model.solid_count
     body_solid = model.particle_body_np[nf:]
@@ -136,16 +137,20 @@ def run_meal(scene=None, *, out: str = "out", device=None, dx: float | None = No
     d0 = {b: d for b, d in zip(info.bead_bodies, info.bead_diameters)}
     solid_volume = model.particle_mass.numpy()[nf:] / model.particle_rho0[nf:]
     leak = _LeakMeter(model, info)
+    gap = info.min_gap
     attrs = {"scene_name": scene.name, "version": wg.__version__, "dx": dx, "device": str(dev),
              "output_interval": interval, "end_time": float(scene.end_time), "particles": model.particle_count,
+             "min_gap": gap, "kernel": kernel,
              "fluid_particles": nf, "solid_particles": ns, "wall_particles": model.wall_count, "scene_usda": scene_text,
              "scene": json.dumps({"name": scene.name, "fill_level": scene.fill_level, "beads": [
                  {"name": b.name, "center": list(b.center), "diameter": b.diameter, "material": b.material}
                  for b in scene.beads], "motility": scene.motility_table().to_dict()})}
     if ckpt is not None:
         t0, step0, arrays, extra, _ = ckpt
-        if extra.get("particles") != model.particle_count or abs(extra.get("dx", 0.0) - dx) > 1e-12 * dx:
-            raise InputError(f"{h5_path}: its checkpoint is of another scene or dx ({extra}); resume needs the same")
+        if (extra.get("particles") != model.particle_count or abs(extra.get("dx", 0.0) - dx) > 1e-12 * dx
+                or abs(extra.get("min_gap", gap) - gap) > 1e-12 * dx or extra.get("kernel", "cubic") != kernel):
+            raise InputError(f"{h5_path}: its checkpoint is of another scene, dx, min_gap or kernel ({extra}); resume "
+                             f"needs the same")
         if "particle_mass" in arrays:  # the masses as the run's start left them (equalize_duodenum)
             model.particle_mass.assign(arrays.pop("particle_mass"))
         sim.restore(arrays, t0, step0, extra["dt"])
@@ -172,6 +177,7 @@ def run_meal(scene=None, *, out: str = "out", device=None, dx: float | None = No
         h5.write_bead_info(names, info.bead_diameters, mats)
         usd = RunUSD(usd_path, time_codes_per_second=1.0 / interval, wall_faces=info.geometry.mesh.faces,
                      bead_names=names, fluid=fluid_stride > 0)
+    open_to_min_gap(sim, info)  # the run's wall: no ring closed below min_gap (built and settled without it)
     masses = model.particle_mass.numpy().copy()  # fixed from t = 0 (after the settle's equalize_duodenum)
     fluid_mass = float(masses[:nf].astype(np.float64).sum())
     log(f"warpgut {wg.__version__}: {scene.name} on {dev}: {nf} fluid + {ns} solid + {model.wall_count} wall particles, "
@@ -222,7 +228,8 @@ def run_meal(scene=None, *, out: str = "out", device=None, dx: float | None = No
         # checkpoint: fresh neighbour lists here, in this run and in any run resumed from here
         sim.solver.update_neighbors(sim.state, force=True)
         h5.write_checkpoint(t, sim.steps, {**_state_arrays(sim.state), "particle_mass": masses},
-                            {"dt": sim.dt, "frame": frame, "prev": prev, "particles": model.particle_count, "dx": dx})
+                            {"dt": sim.dt, "frame": frame, "prev": prev, "particles": model.particle_count, "dx": dx,
+                             "min_gap": gap, "kernel": kernel})
         if leaks:
             raise InstabilityError(f"{leaks} fluid particles went through the wall by t = {t:.4g} s (farthest "
                                    f"{worst * 1e3:.2f} mm outside); outputs kept in {out}", t, sim.steps)

@@ -91,6 +91,13 @@ def neighbor_reuse_param() -> Param:
                  "step (0)", choices=(0, 1))
 
 
+def kernel_param() -> Param:
+    """The smoothing kernel switch (ModelBuilder kernel): the cubic spline or Wendland C2."""
+    from warpgut.model import KERNELS
+
+    return Param("kernel", "cubic", "smoothing kernel: " + " or ".join(KERNELS), positive=False, choices=KERNELS)
+
+
 def sim_options(params: dict) -> dict:
     """Simulation keyword arguments from a case's numerical flags (cfl, neighbor_reuse)."""
     return {"cfl": params["cfl"], "neighbor_reuse": bool(params.get("neighbor_reuse", 1))}
@@ -101,6 +108,7 @@ def common_params(dx: float, device_default: str | None = None) -> list[Param]:
     return [
         Param("dx", dx, "initial particle spacing", "m"),
         Param("smoothing_ratio", 1.3, "h / dx"),
+        kernel_param(),
         Param("cfl", 1.0, "factor on the eq-4 time step"),
         neighbor_reuse_param(),
         Param("device", device_default or "", "Warp device (cpu, cuda:0; empty = best present)", positive=False),

@@ -34,7 +34,7 @@ def run(p: dict) -> dict:
     n = 9  # lateral periodic cells of the column: 9 dx holds three hash cells
     width = n * dx
     builder = wg.ModelBuilder(
-        dx, smoothing_ratio=p["smoothing_ratio"], gravity=(0.0, 0.0, -g), reference_speed=math.sqrt(2 * g * depth),
+        dx, smoothing_ratio=p["smoothing_ratio"], kernel=p["kernel"], gravity=(0.0, 0.0, -g), reference_speed=math.sqrt(2 * g * depth),
         wall_pressure=p["wall_pressure"], density_diffusion=p["density_diffusion"],
     )
     mat = builder.add_fluid_material(wg.FluidMaterial(rho0, p["viscosity"], name="water"))

@@ -21,7 +21,7 @@ import math
 
 import numpy as np
 
-from warpgut.validate.base import Param, device_of, neighbor_reuse_param, register, sim_options
+from warpgut.validate.base import Param, device_of, kernel_param, neighbor_reuse_param, register, sim_options
 
 PARAMS = [
     Param("radius", 5.0e-3, "mean tube radius a", "m"),
@@ -33,6 +33,7 @@ PARAMS = [
     Param("periods", 1.5, "simulated time in wave periods (the mean is over the last whole one; >= 1.2)"),
     Param("dx", 1.25e-3, "initial particle spacing (a / dx particles across the mean radius)", "m"),
     Param("smoothing_ratio", 1.3, "h / dx"),
+    kernel_param(),
     Param("wall_layers", 3, "wall particle layers"),
     Param("fill", "rings", "how the liquid starts: rings that follow the tube (meeting the wall at dx/2 all round) "
           "or a cubic lattice cut at r <= h - dx/2 (a staircase)", choices=("rings", "lattice")),
@@ -151,7 +152,7 @@ def build(p: dict):
                             f"than 1.5 dx; refine --dx")
     # the liquid's sound speed: 10 x the fastest flow, ~ c (1 + phi)^2 / (1 - phi)^2 at the throat (mass balance)
     u_max = abs(c) * max(2.0, (1.0 + phi) ** 2 / (1.0 - phi) ** 2)
-    builder = wg.ModelBuilder(dx, smoothing_ratio=p["smoothing_ratio"], gravity=(0.0, 0.0, 0.0), reference_speed=u_max,
+    builder = wg.ModelBuilder(dx, smoothing_ratio=p["smoothing_ratio"], kernel=p["kernel"], gravity=(0.0, 0.0, 0.0), reference_speed=u_max,
                               wall_stretch=bool(p["wall_stretch"]))
     mat = builder.add_fluid_material(wg.FluidMaterial(p["density"], p["viscosity"], name="liquid"))
     r_max = a * (1.0 + phi)

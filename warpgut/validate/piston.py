@@ -32,7 +32,7 @@ def run(p: dict) -> dict:
     width = n * dx
     layers = p["wall_layers"]
     ref = max(speed, math.sqrt(2 * g * depth))
-    builder = wg.ModelBuilder(dx, smoothing_ratio=p["smoothing_ratio"], gravity=(0, 0, -g), reference_speed=ref,
+    builder = wg.ModelBuilder(dx, smoothing_ratio=p["smoothing_ratio"], kernel=p["kernel"], gravity=(0, 0, -g), reference_speed=ref,
                               wall_pressure=p["wall_pressure"])
     mat = builder.add_fluid_material(wg.FluidMaterial(p["density"], p["viscosity"], name="liquid"))
     builder.add_fluid_block((0.5 * dx, 0, 0.5 * dx), (length - 0.5 * dx, width, 0.5 * dx + depth), mat, hydrostatic=True)

@@ -79,7 +79,7 @@ import math
 import numpy as np
 import warp as wp
 
-from warpgut.validate.base import Param, device_of, neighbor_reuse_param, register, sim_options
+from warpgut.validate.base import Param, device_of, kernel_param, neighbor_reuse_param, register, sim_options
 
 KL = 1.875104069
 """First root of cos(kL) cosh(kL) = -1 (REFERENCE §5 rounds it to 1.875)."""
@@ -105,6 +105,7 @@ PARAMS = [
     Param("clamp_layers", 4, "particle layers of the clamp block (>= 2h / dx = 2.6)"),
     Param("dx", 0.005, "initial particle spacing (H / dx particles through the thickness)", "m"),
     Param("smoothing_ratio", 1.3, "h / dx"),
+    kernel_param(),
     Param("cfl", 1.0, "factor on the eq-4 time step"),
     neighbor_reuse_param(),
     Param("sample_every", 5, "steps between samples of the tip displacement"),
@@ -378,7 +379,7 @@ def build(p: dict):
     amplitude = V0 * T_ref / (2.0 * math.pi)
 
     W = 9 * dx  # periodic width: 3 hash cells of 2.3 h at h = 1.3 dx
-    builder = wg.ModelBuilder(dx, smoothing_ratio=p["smoothing_ratio"], gravity=(0.0, 0.0, 0.0))
+    builder = wg.ModelBuilder(dx, smoothing_ratio=p["smoothing_ratio"], kernel=p["kernel"], gravity=(0.0, 0.0, 0.0))
     mat = builder.add_solid_material(wg.SolidMaterial(
         density=rho, bulk_modulus=K, poisson_ratio=nu, kind="elastic", tensile_correction=p["tensile_correction"],
         gradient_correction=bool(p["gradient_correction"]), av_alpha=p["av_alpha"], av_beta=p["av_beta"], name="plate"))

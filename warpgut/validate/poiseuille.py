@@ -50,7 +50,7 @@ def run(p: dict) -> dict:
     vmax = force * gap**2 / (8 * nu)
     n = 9
     width = n * dx
-    builder = wg.ModelBuilder(dx, smoothing_ratio=p["smoothing_ratio"], gravity=(force, 0.0, 0.0),
+    builder = wg.ModelBuilder(dx, smoothing_ratio=p["smoothing_ratio"], kernel=p["kernel"], gravity=(force, 0.0, 0.0),
                               reference_speed=vmax, wall_pressure=p["wall_pressure"])
     mat = builder.add_fluid_material(wg.FluidMaterial(rho0, p["viscosity"], name="fluid"))
     builder.add_fluid_block((0, 0, 0), (width, gap, width), mat)

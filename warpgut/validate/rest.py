@@ -22,7 +22,7 @@ import math
 
 import numpy as np
 
-from warpgut.validate.base import Param, device_of, neighbor_reuse_param, register, sim_options
+from warpgut.validate.base import Param, device_of, kernel_param, neighbor_reuse_param, register, sim_options
 
 PARAMS = [
     Param("kind", "plastic", "bead material", choices=("elastic", "plastic", "brittle")),
@@ -51,6 +51,7 @@ PARAMS = [
     Param("plastic_tolerance", 1e-3, "largest allowed particle plastic strain"),
     Param("dx", 1.0e-3, "initial particle spacing (1.5 mm is too coarse: the plastic bead yields, see docs)", "m"),
     Param("smoothing_ratio", 1.3, "h / dx"),
+    kernel_param(),
     Param("cfl", 1.0, "factor on the eq-4 time step"),
     neighbor_reuse_param(),
     Param("samples", 20, "centroid samples over the run"),
@@ -75,7 +76,7 @@ def build(p: dict):
                             f"(--depth {depth:.4g} m) with dx to spare")
     if width < d + 4 * dx:
         raise wg.InputError(f"rest: --width {width:.4g} m must exceed the bead diameter by 4 dx")
-    builder = wg.ModelBuilder(dx, smoothing_ratio=p["smoothing_ratio"], gravity=(0.0, 0.0, -g),
+    builder = wg.ModelBuilder(dx, smoothing_ratio=p["smoothing_ratio"], kernel=p["kernel"], gravity=(0.0, 0.0, -g),
                               reference_speed=p["reference_speed"] or math.sqrt(2.0 * g * depth))
     fluid = builder.add_fluid_material(wg.FluidMaterial(p["density"], p["viscosity"], name="liquid"))
     kind = p["kind"]
