@@ -343,9 +343,9 @@ class AntralMotility:
     geometry: warpgut.stomach.AntrumGeometry; table: MotilityTable (default pattern if None); rig: the rigged
     wall points to move (default: the mesh vertices; use geometry.rig(points) for sampled wall particles).
     min_gap: the narrowest a ring closes [m], as a diameter (0: as the table says, down to the centreline). A
-    particle model resolves no passage narrower than its spacing: build_meal sets one spacing, so that the closed
-    sphincter and the TAC's near-occlusion (0.90) leave a neck one particle wide instead of squeezing the liquid
-    in it between the walls (docs/stomach.md §3).
+    particle model resolves no passage narrower than its spacing: a meal run uses one spacing from t = 0
+    (build_meal, meal.open_to_min_gap), so that the closed sphincter and the TAC's near-occlusion (0.90) leave a
+    neck one particle wide instead of squeezing the liquid in it between the walls (docs/stomach.md §3).
     """
 
     def __init__(self, geometry, table: MotilityTable | None = None, *, rig=None, min_gap: float = 0.0):
