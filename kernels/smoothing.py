@@ -37,12 +37,6 @@ def cubic_spline_dwdr(r: float, h: float) -> float:
 
 
 @wp.func
-def cubic_spline_grad(r_ab: wp.vec3, r: float, h: float) -> wp.vec3:
-    """Gradient with respect to x_a of W(|x_a - x_b|, h) [1/m^4]; r_ab = x_a - x_b, r = |r_ab| > 0."""
-    return r_ab * (cubic_spline_dwdr(r, h) / r)
-
-
-@wp.func
 def wendland_c2_w(r: float, h: float) -> float:
     """Kernel value W(r, h) [1/m^3] of the 3D Wendland C2 kernel, support 2h: 21 / (16 pi h^3) (1 - q/2)^4 (2q + 1)
     (Dehnen & Aly 2012: no pairing instability at any neighbour count)."""
