@@ -44,3 +44,11 @@ def test_cli_reports_bad_parameter_without_computing():
                          capture_output=True, text=True, timeout=120)
     assert out.returncode == 2
     assert "viscosity" in out.stderr and "positive" in out.stderr
+
+
+@pytest.mark.parametrize("flags, message", [(["--min-gap", "-0.001"], "min_gap"), (["--kernel", "gaussian"], "kernel")])
+def test_run_refuses_a_bad_gap_or_kernel_before_computing(tmp_path, flags, message):
+    out = subprocess.run([sys.executable, "-m", "warpgut", "run", "--device", "cpu", "--out", str(tmp_path), *flags],
+                         capture_output=True, text=True, timeout=300)
+    assert out.returncode != 0 and message in out.stderr
+    assert not list(tmp_path.iterdir())  # nothing written

@@ -8,6 +8,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from warpgut.errors import InputError
 from warpgut.stomach.scene import MealScene, check_scene
 
 FLOW_SPEED = 0.1
@@ -139,6 +140,8 @@ def build_meal(scene: MealScene, *, dx: float | None = None, device=None, min_ga
 
     import warpgut as wg
     dx = float(dx if dx is not None else scene.dx)
+    if min_gap is not None and not (math.isfinite(float(min_gap)) and float(min_gap) >= 0.0):
+        raise InputError(f"min_gap must be a finite diameter >= 0 [m], got {min_gap!r}")
     dev = wp.get_device(device) if device is not None else wp.get_preferred_device()
     check_scene(scene, dx=dx, device=dev)
     geom = scene.geometry()
