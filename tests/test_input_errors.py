@@ -49,6 +49,6 @@ def test_cli_reports_bad_parameter_without_computing():
 @pytest.mark.parametrize("flags, message", [(["--min-gap", "-0.001"], "min_gap"), (["--kernel", "gaussian"], "kernel")])
 def test_run_refuses_a_bad_gap_or_kernel_before_computing(tmp_path, flags, message):
     out = subprocess.run([sys.executable, "-m", "warpgut", "run", "--device", "cpu", "--out", str(tmp_path), *flags],
-                         capture_output=True, text=True, timeout=300)
+                         capture_output=True, text=True, timeout=300, check=False)
     assert out.returncode != 0 and message in out.stderr
     assert not list(tmp_path.iterdir())  # nothing written
