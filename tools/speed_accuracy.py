@@ -96,15 +96,17 @@ def run(preset: dict, device: str, cases: list[str], budget_s: float, out: str, 
         key, base, res_grid, variants = preset[case]
         (res_key, res_values), = res_grid.items()
         base = {**base, "device": device}
-        if time.perf_counter() - start > budget_s:
-            print(f"{case}: skipped (budget {budget_s:.0f} s spent)", flush=True)
-            continue
-        _point(case, key, {**base, res_key: res_values[0]}, "warm-up")  # compile the case's kernels, untimed
         runs = [("dx", {res_key: v}) for v in res_values]
         mid = res_values[(len(res_values) - 1) // 2]  # the switches at the coarser middle resolution
         runs += [(",".join(f"{k}={v}" for k, v in var.items()), {res_key: mid, **var}) for var in variants]
         if series_only:
             runs = [r for r in runs if r[0] in series_only]
+        if not runs:
+            continue
+        if time.perf_counter() - start > budget_s:
+            print(f"{case}: skipped (budget {budget_s:.0f} s spent)", flush=True)
+            continue
+        _point(case, key, {**base, res_key: res_values[0]}, "warm-up")  # compile the case's kernels, untimed
         for series, extra in runs:
             if time.perf_counter() - start > budget_s:
                 print(f"{case} {series}: skipped (budget spent)", flush=True)
@@ -199,8 +201,9 @@ def main(argv=None) -> int:
     ap.add_argument("--device", default="cpu")
     ap.add_argument("--preset", choices=sorted(PRESETS), default="cpu")
     ap.add_argument("--cases", default="", help="comma-separated subset of the preset's cases")
-    ap.add_argument("--series", default="", help="comma-separated subset of the series to run (dx, cfl=0.5, "
-                    "kernel=wendland_c2, ...), e.g. to add a switch to an earlier run's JSON (--plot merges)")
+    ap.add_argument("--series", action="append", default=[],
+                    help="only this series (dx, cfl=0.5, kernel=wendland_c2, wall_sampling=material,wall_stretch=0, "
+                         "...; repeat for more), e.g. to add a switch to an earlier run's JSON (--plot merges)")
     ap.add_argument("--budget", type=float, default=math.inf, help="skip remaining points after this many seconds")
     ap.add_argument("--out", default="", help="JSON of every point (written after each point)")
     ap.add_argument("--chart", default="", help="PNG chart (needs matplotlib)")
@@ -226,8 +229,7 @@ def main(argv=None) -> int:
     wp.init()
     preset = PRESETS[args.preset]
     cases = [c for c in args.cases.split(",") if c] or list(preset)
-    series = tuple(x for x in args.series.split(",") if x)
-    points = run(preset, args.device, cases, args.budget, args.out, series)
+    points = run(preset, args.device, cases, args.budget, args.out, tuple(args.series))
     data = {"device": args.device, "device_name": wp.get_device(args.device).name, "preset": args.preset,
             "points": points, "orders": observed_orders(points)}
     _print_orders(data["orders"])

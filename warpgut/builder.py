@@ -10,7 +10,7 @@ import warp as wp
 
 from warpgut.errors import InputError
 from warpgut.materials import ContactParams, FluidMaterial, SolidMaterial
-from warpgut.model import KERNELS, Model
+from warpgut.model import Model, kernel_id
 from warpgut.walls import (RingMotion, SampledMeshMotion, StaticMotion, WallMotion, WallSamples, load_mesh, sample_mesh,
                            surface_normals_areas)
 
@@ -43,13 +43,6 @@ def cleary_time_step(h: float, wave_speed: float, mu: float = 0.0, rho: float = 
     return 0.5 * h / (wave_speed + 2.0 * cleary_xi(smoothing_ratio, kernel) * mu / (h * rho))
 
 
-def kernel_id(kernel: str) -> int:
-    """The kernels/smoothing.py id of a kernel name; InputError for an unknown one."""
-    if kernel not in KERNELS:
-        raise InputError(f"kernel must be one of {KERNELS}, got {kernel!r}")
-    return KERNELS.index(kernel)
-
-
 def _lattice(smoothing_ratio: float, kernel: str = "cubic"):
     """Offsets (in units of dx) of the cubic-lattice neighbours inside the support, with r and dW/dr (h = ratio;
     the twins of kernels/smoothing.py cubic_spline_dwdr and wendland_c2_dwdr at dx = 1)."""
@@ -61,7 +54,7 @@ def _lattice(smoothing_ratio: float, kernel: str = "cubic"):
     keep = (r > 0) & (r < 2.0 * h)
     p, r = p[keep], r[keep]
     q = r / h
-    if kernel_id(kernel) == 1:
+    if kernel_id(kernel) == kernel_id("wendland_c2"):
         dwdr = -5.0 * q * 21.0 / (16.0 * math.pi * h**4) * (1.0 - 0.5 * q) ** 3
     else:
         dwdr = np.where(q < 1, -3 * q + 2.25 * q * q, -0.75 * (2 - q) ** 2) / (math.pi * h**4)

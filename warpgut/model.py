@@ -11,6 +11,15 @@ KERNELS = ("cubic", "wendland_c2")
 """Smoothing kernels (kernels/smoothing.py), in the order of their ids KERNEL_CUBIC, KERNEL_WENDLAND_C2."""
 
 
+def kernel_id(kernel: str) -> int:
+    """The kernels/smoothing.py id of a kernel name; InputError for an unknown one."""
+    from warpgut.errors import InputError
+
+    if kernel not in KERNELS:
+        raise InputError(f"kernel must be one of {KERNELS}, got {kernel!r}")
+    return KERNELS.index(kernel)
+
+
 class Model:
     """Static description of a particle system: particles' masses and materials, material tables,
     wall particles at rest with their motion groups, and numerical parameters.

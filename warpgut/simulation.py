@@ -72,7 +72,8 @@ class Simulation:
         m = self.model
         rho = self.state.particle_rho.numpy()
         ratio = rho / m.material_rho0.numpy()[m.particle_material.numpy()]
-        i = int(np.argmax(np.abs(ratio - 1.0)))
+        off = np.abs(ratio - 1.0)
+        i = int(np.argmax(off))
         x = self.state.particle_x.numpy()[i]
         if i < m.fluid_count:
             what = f"fluid particle {i}"
@@ -80,7 +81,7 @@ class Simulation:
             body = m.particle_body_np[i] if m.particle_body_np is not None else -1
             what = f"solid particle {i} (body {int(body)})"
         return (f"worst: {what} at ({x[0]:.4g}, {x[1]:.4g}, {x[2]:.4g}) m, rho / rho0 = {ratio[i]:.3f}, "
-                f"{int(np.count_nonzero(np.abs(ratio - 1.0) > self.density_tolerance))} particles beyond the limit")
+                f"{int(np.count_nonzero(off > self.density_tolerance))} particles beyond the limit")
 
     def check(self) -> dict:
         """Raise InstabilityError, naming what failed, if the current state is unhealthy."""

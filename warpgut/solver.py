@@ -9,7 +9,7 @@ import numpy as np
 import warp as wp
 
 from warpgut.kernels import contact, fluid, integrate, neighbors, solid, walls
-from warpgut.model import KERNELS, Model
+from warpgut.model import Model, kernel_id
 from warpgut.state import State
 
 
@@ -119,7 +119,7 @@ class SolverWCSPH:
         p.wall_adami = int(model.wall_adami)
         p.n_fluid = int(model.fluid_count)
         p.spacing = float(model.dx)
-        p.kernel = KERNELS.index(model.kernel)
+        p.kernel = kernel_id(model.kernel)
         self.params = p
 
         # solids: scratch arrays and parameters, only when the model has solid particles

@@ -8,7 +8,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from warpgut.errors import InputError
+from warpgut.stomach.motility import check_min_gap
 from warpgut.stomach.scene import MealScene, check_scene
 
 FLOW_SPEED = 0.1
@@ -140,8 +140,7 @@ def build_meal(scene: MealScene, *, dx: float | None = None, device=None, min_ga
 
     import warpgut as wg
     dx = float(dx if dx is not None else scene.dx)
-    if min_gap is not None and not (math.isfinite(float(min_gap)) and float(min_gap) >= 0.0):
-        raise InputError(f"min_gap must be a finite diameter >= 0 [m], got {min_gap!r}")
+    gap = check_min_gap(MIN_GAP * dx if min_gap is None else min_gap)  # before any compute
     dev = wp.get_device(device) if device is not None else wp.get_preferred_device()
     check_scene(scene, dx=dx, device=dev)
     geom = scene.geometry()
@@ -216,7 +215,7 @@ def build_meal(scene: MealScene, *, dx: float | None = None, device=None, min_ga
     b.set_bounds(v.min(0) - pad, v.max(0) + pad)
     model = b.finalize(dev)
     info = MealInfo(scene, geom, mot, [x.name for x in scene.beads], bodies, [x.diameter for x in scene.beads], n_fluid,
-                    wall_group, p_pt, p_t, float(MIN_GAP * dx if min_gap is None else min_gap))
+                    wall_group, p_pt, p_t, gap)
     return model, info
 
 

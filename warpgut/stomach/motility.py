@@ -337,6 +337,13 @@ def sphincter_diameter(table: MotilityTable, t):
 # the motility of a rigged geometry
 
 
+def check_min_gap(min_gap) -> float:
+    """min_gap [m] as a float; InputError unless it is a finite diameter >= 0."""
+    if not (math.isfinite(float(min_gap)) and float(min_gap) >= 0.0):
+        raise InputError(f"min_gap must be a finite diameter >= 0 [m], got {min_gap!r}")
+    return float(min_gap)
+
+
 class AntralMotility:
     """A MotilityTable applied to the rings and rigged nodes of an AntrumGeometry (paper §2.2.2-2.2.3).
 
@@ -349,9 +356,7 @@ class AntralMotility:
     """
 
     def __init__(self, geometry, table: MotilityTable | None = None, *, rig=None, min_gap: float = 0.0):
-        if not (math.isfinite(float(min_gap)) and float(min_gap) >= 0.0):
-            raise InputError(f"min_gap must be a finite diameter >= 0 [m], got {min_gap!r}")
-        self.min_gap = float(min_gap)
+        self.min_gap = check_min_gap(min_gap)
         self.geometry = geometry
         self.table = table if table is not None else MotilityTable()
         if not isinstance(self.table, MotilityTable):
