@@ -1,5 +1,6 @@
-"""Smoothing kernels, support radius 2h: the cubic spline (Monaghan 1992; in 3D and on a 2D surface) and the
-Wendland C2 kernel (Wendland 1995; Dehnen & Aly 2012), chosen per model by SPHParams.kernel."""
+"""Smoothing kernels, support radius 2h: the cubic spline (Monaghan 1992; in 3D and on a 2D surface), the cubic
+spline with the gradient of Thomas & Couchman (1992), and the Wendland C2 kernel (Wendland 1995; Dehnen & Aly
+2012), chosen per model by SPHParams.kernel."""
 
 import warp as wp
 
@@ -8,6 +9,7 @@ wp.set_module_options({"enable_backward": False})
 PI = wp.constant(3.14159265358979)
 KERNEL_CUBIC = wp.constant(0)
 KERNEL_WENDLAND_C2 = wp.constant(1)
+KERNEL_CUBIC_TC = wp.constant(2)
 
 
 @wp.func
@@ -37,6 +39,17 @@ def cubic_spline_dwdr(r: float, h: float) -> float:
 
 
 @wp.func
+def thomas_couchman1992_dwdr(r: float, h: float) -> float:
+    """dW/dr [1/m^4] of the 3D cubic spline with the gradient of Thomas & Couchman (1992): held at its extreme
+    -1 / (pi h^4) for q < 2/3, so that two particles closer than 2h/3 still repel at full strength (the plain
+    spline's gradient vanishes at r = 0, which lets disordered particles under pressure pair up)."""
+    q = r / h
+    if q < 2.0 / 3.0:
+        return -1.0 / (PI * h * h * h * h)
+    return cubic_spline_dwdr(r, h)
+
+
+@wp.func
 def wendland_c2_w(r: float, h: float) -> float:
     """Kernel value W(r, h) [1/m^3] of the 3D Wendland C2 kernel, support 2h: 21 / (16 pi h^3) (1 - q/2)^4 (2q + 1)
     (Dehnen & Aly 2012: no pairing instability at any neighbour count)."""
@@ -60,7 +73,8 @@ def wendland_c2_dwdr(r: float, h: float) -> float:
 
 @wp.func
 def sph_w(r: float, h: float, kernel: int) -> float:
-    """W(r, h) [1/m^3] of the model's kernel (KERNEL_CUBIC or KERNEL_WENDLAND_C2)."""
+    """W(r, h) [1/m^3] of the model's kernel (KERNEL_CUBIC, KERNEL_WENDLAND_C2 or KERNEL_CUBIC_TC, whose value is
+    the cubic spline's)."""
     if kernel == KERNEL_WENDLAND_C2:
         return wendland_c2_w(r, h)
     return cubic_spline_w(r, h)
@@ -71,6 +85,8 @@ def sph_dwdr(r: float, h: float, kernel: int) -> float:
     """dW/dr [1/m^4] of the model's kernel."""
     if kernel == KERNEL_WENDLAND_C2:
         return wendland_c2_dwdr(r, h)
+    if kernel == KERNEL_CUBIC_TC:
+        return thomas_couchman1992_dwdr(r, h)
     return cubic_spline_dwdr(r, h)
 
 

@@ -149,21 +149,23 @@ def test_resumed_run_repeats_the_uninterrupted_one(tiny_runs):
         assert len(a["snapshots"]) == len(b["snapshots"]) == 4
 
 
-def test_the_run_keeps_its_min_gap_and_resume_refuses_another(tiny_runs, eb_scene):
+def test_the_run_keeps_its_min_gap_and_kernel_and_resume_refuses_others(tiny_runs, eb_scene):
     import os
 
     import h5py
 
     from warpgut.errors import InputError
-    from warpgut.stomach.meal import MIN_GAP
+    from warpgut.stomach.meal import KERNEL, MIN_GAP
     from warpgut.stomach.run import run_meal
 
     full, _ = tiny_runs
     with h5py.File(full["outputs"]["hdf5"], "r") as f:
         assert f.attrs["min_gap"] == pytest.approx(MIN_GAP * DX, rel=1e-12)
-    with pytest.raises(InputError, match="min_gap"):
-        run_meal(eb_scene, out=os.path.dirname(full["outputs"]["hdf5"]), end_time=0.008, resume=True, min_gap=0.0,
-                 device="cpu", settle=False, progress=False, log=lambda *a: None)
+        assert f.attrs["kernel"] == KERNEL == "cubic_tc"
+    for other in ({"min_gap": 0.0}, {"kernel": "cubic"}):
+        with pytest.raises(InputError, match="min_gap or kernel"):
+            run_meal(eb_scene, out=os.path.dirname(full["outputs"]["hdf5"]), end_time=0.008, resume=True,
+                     device="cpu", settle=False, progress=False, log=lambda *a: None, **other)
 
 
 def test_time_sampled_stomach_points_drive_the_wall(tmp_path, eb_scene):

@@ -43,11 +43,47 @@ def test_each_kernel_integrates_to_one_and_its_derivative_is_its_slope(device, k
     assert abs(np.sum(0.5 * (f[1:] + f[:-1]) * np.diff(r)) - 1.0) < 1e-4
     assert np.all(w[r >= 2.0 * h * (1 + 1e-6)] == 0.0)
     slope = np.gradient(w[::20], r[::20])  # coarse enough that float32 W's rounding stays below the check
-    assert np.abs(slope - dwdr[::20])[1:-1].max() < 2e-3 * np.abs(dwdr).max()
+    exact = r[::20] >= (2.0 / 3.0 + 1e-3) * h if kernel == "cubic_tc" else np.ones(len(slope), bool)
+    assert np.abs(slope - dwdr[::20])[exact][1:-1].max() < 2e-3 * np.abs(dwdr).max()
+    if kernel == "cubic_tc":  # Thomas & Couchman (1992): inside 2h/3 the gradient stays at the spline's extreme
+        np.testing.assert_allclose(dwdr[r < 2.0 / 3.0 * h], -1.0 / (np.pi * h**4), rtol=1e-5)
     _, rl, dl = _lattice(1.3, kernel)
     np.testing.assert_allclose(np.interp(rl * 1e-3, r, dwdr) * 1e-12, dl, rtol=2e-3, atol=1e-4 * abs(dl).max())
     with pytest.raises(wg.InputError, match="kernel"):
         wg.ModelBuilder(1e-3, kernel="gaussian")
+
+
+def _jittered_column_pairs(device, kernel: str) -> int:
+    """Pairs closer than dx/2 in a 4 cm water column whose lattice was jittered by 0.15 dx, after 0.1 s of damped
+    settling and 0.2 s of free motion under gravity (dx 2 mm, 1 620 particles, laterally periodic)."""
+    dx, depth, n = 2.0e-3, 0.04, 9
+    nz = round(depth / dx)
+    b = wg.ModelBuilder(dx, kernel=kernel, reference_speed=math.sqrt(9.81 * depth))
+    mat = b.add_fluid_material(wg.FluidMaterial(1000.0, 0.2, name="water"))
+    b.add_fluid_block((0, 0, 0.5 * dx), (n * dx, n * dx, 0.5 * dx + nz * dx), mat, hydrostatic=True)
+    b.add_wall(wg.sample_plane((0, 0, 0), (1, 0, 0), (0, 1, 0), n, n, dx, (0, 0, 1), layers=3, depth0=0.5 * dx))
+    b.set_periodic((0, 0, 0), (n * dx, n * dx, 0), axes=(0, 1))
+    m = b.finalize(device)
+    sim = wg.Simulation(m)
+    x = sim.state.particle_x.numpy().copy()
+    x[: m.fluid_count] += np.random.default_rng(0).normal(0.0, 0.15 * dx, (m.fluid_count, 3))
+    sim.state.particle_x.assign(x)
+    sim.solver.update_neighbors(sim.state, force=True)
+    sim.settle(0.1, relaxation_time=4.0 * depth / m.sound_speed)
+    sim.run(end_time=0.2)
+    x = sim.state.particle_x.numpy()[: m.fluid_count].copy()
+    d = x[:, None, :] - x[None, :, :]
+    d[..., :2] -= n * dx * np.round(d[..., :2] / (n * dx))
+    r = np.linalg.norm(d, axis=-1)
+    return int(np.count_nonzero(r[np.triu_indices(len(x), 1)] < 0.5 * dx))
+
+
+def test_thomas_couchman_gradient_keeps_a_disordered_liquid_from_pairing(device):
+    # the plain cubic spline's gradient vanishes at r = 0: a disordered liquid under pressure pairs up (tens of
+    # pairs within dx/2 here, 58 % of the stomach's liquid at dx 3 mm); held at its extreme inside 2h/3 it does not
+    cubic, tc = (_jittered_column_pairs(device, k) for k in ("cubic", "cubic_tc"))
+    assert tc <= 2
+    assert cubic >= 10
 
 
 def test_cleary_xi_tends_to_the_continuum_value():

@@ -6,7 +6,8 @@
 #   tools/gpu_campaign.sh status          # progress lines of every job
 #   tools/gpu_campaign.sh collect DIR     # pack now (logs, JSON, compacted HDF5, USD) into DIR
 #
-# Jobs: the 12 s stomach runs of issue 4 (liquid only at dx 1.2 mm, with the cubic and the Wendland C2 kernel;
+# Jobs: the 12 s stomach runs of issue 4 (liquid only at dx 1.2 mm, with the default kernel (the cubic with the
+# Thomas-Couchman gradient), the plain cubic and the Wendland C2;
 # the EP and EB baselines at dx 1.5 mm), the peristalsis occlusion sweep of issue 5 at a / dx = 10 and 13, and issue 3's long plates. Runs write under $RUNS
 # (default /root/runs); a stomach run stopped by the deadline keeps its outputs up to the last output interval
 # (warpgut run flushes as it goes), and the packed HDF5 keeps its checkpoint, so it can go on elsewhere.
@@ -27,7 +28,7 @@ job() {  # job NAME SECONDS CMD...: one background job in its own session, logge
 collect() {  # into DEST: one compacted HDF5 and one USD per stomach run, and results.tar.gz (logs, JSON)
   local dest=$1
   mkdir -p "$dest" "$RUNS/pack"
-  for d in liquid liquid_w ep eb; do
+  for d in liquid liquid_w liquid_c ep eb; do
     for h in "$RUNS/$d"/*.h5; do
       [ -e "$h" ] && python3 "$repo/tools/compact_run.py" --keep-checkpoint "$h" "$dest/$d.h5" >>"$RUNS/collect.log" 2>&1
     done
@@ -50,6 +51,7 @@ start)
   stomach="python3 -m warpgut run --device $DEV --end-time 12 --snapshot-every 4 --fluid-stride 16 --json"
   job liquid "$secs" $stomach scenes/liquid_only.usda --out liquid --dx 0.0012
   job liquid_w "$secs" $stomach scenes/liquid_only.usda --out liquid_w --dx 0.0012 --kernel wendland_c2
+  job liquid_c "$secs" $stomach scenes/liquid_only.usda --out liquid_c --dx 0.0012 --kernel cubic
   job ep "$secs" $stomach scenes/ep_ys100.usda --out ep --dx 0.0015
   job eb "$secs" $stomach scenes/eb_ts0025.usda --out eb --dx 0.0015
   # peristalsis (issue 5): the finer points of the convergence, all three occlusions at a / dx = 13, phi 0.2 also at 10

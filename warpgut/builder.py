@@ -45,7 +45,7 @@ def cleary_time_step(h: float, wave_speed: float, mu: float = 0.0, rho: float = 
 
 def _lattice(smoothing_ratio: float, kernel: str = "cubic"):
     """Offsets (in units of dx) of the cubic-lattice neighbours inside the support, with r and dW/dr (h = ratio;
-    the twins of kernels/smoothing.py cubic_spline_dwdr and wendland_c2_dwdr at dx = 1)."""
+    the twins of kernels/smoothing.py cubic_spline_dwdr, wendland_c2_dwdr and thomas_couchman1992_dwdr at dx = 1)."""
     h = float(smoothing_ratio)
     n = int(math.ceil(2.0 * h)) + 1
     g = np.arange(-n, n + 1, dtype=np.float64)
@@ -58,6 +58,8 @@ def _lattice(smoothing_ratio: float, kernel: str = "cubic"):
         dwdr = -5.0 * q * 21.0 / (16.0 * math.pi * h**4) * (1.0 - 0.5 * q) ** 3
     else:
         dwdr = np.where(q < 1, -3 * q + 2.25 * q * q, -0.75 * (2 - q) ** 2) / (math.pi * h**4)
+        if kernel_id(kernel) == kernel_id("cubic_tc"):
+            dwdr = np.where(q < 2.0 / 3.0, -1.0 / (math.pi * h**4), dwdr)
     return p, r, dwdr
 
 
@@ -121,8 +123,9 @@ class ModelBuilder:
         wall_stretch: a deforming wall's particles carry their rest area and volume times the local stretch of
             the surface (Model.wall_stretch); False keeps the rest values (the material rings of a contraction
             then overstate the wall where they bunch).
-        kernel: "cubic" (the cubic spline, Monaghan 1992, as the paper) or "wendland_c2" (Wendland 1995: no
-            pairing of the stirred liquid at ~74 neighbours, Dehnen & Aly 2012; docs/model.md).
+        kernel: "cubic" (the cubic spline, Monaghan 1992, as the paper), "cubic_tc" (its value with the gradient
+            of Thomas & Couchman 1992, flat inside 2h/3: no pairing of a disordered liquid) or "wendland_c2"
+            (Wendland 1995: no pairing at ~74 neighbours, Dehnen & Aly 2012; docs/model.md).
     """
 
     def __init__(

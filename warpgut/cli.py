@@ -118,7 +118,8 @@ def main(argv: list[str] | None = None) -> int:
     rp.add_argument("--resume", action="store_true", help="continue from the checkpoint in the output folder")
     rp.add_argument("--min-gap", type=float, default=None,
                     help="narrowest the wall closes [m], a diameter (default: one spacing dx; 0: fully)")
-    rp.add_argument("--kernel", default="cubic", choices=KERNELS, help="smoothing kernel (default: cubic)")
+    rp.add_argument("--kernel", default=None, choices=KERNELS,
+                    help="smoothing kernel (default: cubic_tc, the cubic spline with the Thomas-Couchman gradient)")
     rp.add_argument("--fluid-stride", type=int, default=4, help="every n-th fluid particle in the USD (0: none)")
     rp.add_argument("--snapshot-every", type=int, default=1, help="outputs between HDF5 particle snapshots")
     rp.add_argument("--no-surface", action="store_true", help="skip the bead surface areas (marching cubes)")

@@ -7,8 +7,9 @@ import warp as wp
 
 from warpgut.state import State
 
-KERNELS = ("cubic", "wendland_c2")
-"""Smoothing kernels (kernels/smoothing.py), in the order of their ids KERNEL_CUBIC, KERNEL_WENDLAND_C2."""
+KERNELS = ("cubic", "wendland_c2", "cubic_tc")
+"""Smoothing kernels (kernels/smoothing.py), in the order of their ids KERNEL_CUBIC, KERNEL_WENDLAND_C2,
+KERNEL_CUBIC_TC (the cubic spline with the Thomas & Couchman 1992 gradient)."""
 
 
 def kernel_id(kernel: str) -> int:

@@ -74,6 +74,12 @@ survives the settle; equalize_duodenum then sets its pressure. With 1.005 the se
 drained its pressure within 0.3 s (density 1006.8 -> 1001.7 kg/m^3, its top liquid sinking 0.3 dx); with 1.02 it
 holds 1002.2 at 2.5 s (docs/stomach.md §3)."""
 
+KERNEL = "cubic_tc"
+"""The smoothing kernel of meal runs (ModelBuilder): the cubic spline with the Thomas & Couchman (1992) gradient. The
+plain spline's pairing instability paired 58 % of the stirred liquid in the stomach (dx 3 mm: 1 347 pairs within
+dx/2 of 4 609 particles at 2 s), this one 0-6 over the first 3.9 s, at the same cost and, where no pair comes
+within 2h/3, with the same results to the last digit (docs/model.md)."""
+
 MIN_GAP = 1.0
 """The narrowest a meal scene's wall closes, in spacings dx (AntralMotility.min_gap): the closed sphincter and the
 TAC's near-occlusion leave a neck one particle wide, dx/2 from each wall, as the liquid's first layer lies
@@ -121,7 +127,7 @@ def lattice_inside(mesh_vertices, faces, dx: float, *, margin: float, **kw) -> n
 
 
 def build_meal(scene: MealScene, *, dx: float | None = None, device=None, min_gap: float | None = None,
-               kernel: str = "cubic"):
+               kernel: str = KERNEL):
     """The Model of a meal scene and its MealInfo. The scene is checked first (check_scene); the fluid fills the
     lumen of the wall at t = 0 (the default wave train is already under way) up to the fill level, at least 0.9 dx
     from every wall particle (near the penalty's reach r0 = dx, where it is idle; they lie dx/2 behind the mesh surface, so
@@ -135,7 +141,7 @@ def build_meal(scene: MealScene, *, dx: float | None = None, device=None, min_ga
     step). min_gap: the narrowest the run's wall closes [m] (default MIN_GAP dx; 0 closes it as the motility table
     says), kept in the MealInfo: the model is built, filled and settled with the wall as the table has it (the
     sphincter closed at t = 0, so that the duodenum's pressure is held until equalize_duodenum sets it), and
-    open_to_min_gap then widens it for the run. kernel: the smoothing kernel (ModelBuilder)."""
+    open_to_min_gap then widens it for the run. kernel: the smoothing kernel (ModelBuilder; default KERNEL)."""
     import warp as wp
 
     import warpgut as wg

@@ -85,7 +85,7 @@ def _state_arrays(state) -> dict:
 def run_meal(scene=None, *, out: str = "out", device=None, dx: float | None = None, end_time: float | None = None,
              output_interval: float | None = None, resume: bool = False, fluid_stride: int = 4,
              snapshot_every: int = 1, surface: bool = True, settle: bool = True, progress: bool = True,
-             min_gap: float | None = None, kernel: str = "cubic", log=print) -> dict:
+             min_gap: float | None = None, kernel: str | None = None, log=print) -> dict:
     """Run a meal scene (a path to a USD stage, a MealScene, or None: the elastic-plastic baseline ep_ys100 on the
     best device, with CPU_PRESET on a CPU) and write <out>/<name>.usd and <out>/<name>.h5; returns a summary.
 
@@ -97,7 +97,8 @@ def run_meal(scene=None, *, out: str = "out", device=None, dx: float | None = No
     checkpoint in <out>/<name>.h5 (same scene and dx), truncating what was written after it; the neighbour lists
     are rebuilt at every checkpoint so that a resumed run repeats an uninterrupted one. settle: damp the start
     before t = 0 (meal.settle_meal; False starts from the lattice as built). min_gap: the narrowest the wall
-    closes [m] (default meal.MIN_GAP spacings; build_meal). kernel: the smoothing kernel (ModelBuilder).
+    closes [m] (default meal.MIN_GAP spacings; build_meal). kernel: the smoothing kernel (ModelBuilder; default
+    meal.KERNEL).
     """
     import warp as wp
 
@@ -105,10 +106,11 @@ def run_meal(scene=None, *, out: str = "out", device=None, dx: float | None = No
     from warpgut import analysis
     from warpgut.output import RunHDF5, RunUSD, read_checkpoint
     from warpgut.stomach.author import paper_scene
-    from warpgut.stomach.meal import build_meal, open_to_min_gap, settle_meal
+    from warpgut.stomach.meal import KERNEL, build_meal, open_to_min_gap, settle_meal
     from warpgut.stomach.scene import MealScene, read_scene, with_overrides
 
     dev = wp.get_device(device) if device else wp.get_preferred_device()
+    kernel = KERNEL if kernel is None else kernel
     scene_text = None
     if scene is not None and not isinstance(scene, MealScene) and os.fspath(scene).endswith(".usda"):
         with open(os.fspath(scene)) as f:
