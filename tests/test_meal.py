@@ -162,6 +162,8 @@ def test_the_run_keeps_its_min_gap_and_kernel_and_resume_refuses_others(tiny_run
     with h5py.File(full["outputs"]["hdf5"], "r") as f:
         assert f.attrs["min_gap"] == pytest.approx(MIN_GAP * DX, rel=1e-12)
         assert f.attrs["kernel"] == KERNEL == "cubic_tc"
+        # the sphincter, closed by the table over the run's first 6 ms, is reported as the wall holds it: min_gap open
+        np.testing.assert_allclose(f["metrics/flow/sphincter_diameter"][:], MIN_GAP * DX, rtol=1e-6)
     for other in ({"min_gap": 0.0}, {"kernel": "cubic"}):
         with pytest.raises(InputError, match="min_gap or kernel"):
             run_meal(eb_scene, out=os.path.dirname(full["outputs"]["hdf5"]), end_time=0.008, resume=True,

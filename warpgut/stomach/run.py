@@ -42,7 +42,8 @@ def _flow_metrics(model, info, x, v, dx, prev):
         "flow/sphincter_peak_speed": float(vt[throat][np.argmax(np.abs(vt[throat]))]) if np.any(throat) else 0.0,
         "flow/peak_retrograde_speed": float(max(0.0, -vt[terminal].min())) if np.any(terminal) else 0.0,
         "flow/peak_forward_speed": float(max(0.0, vt[terminal].max())) if np.any(terminal) else 0.0,
-        "flow/sphincter_diameter": (float(info.motility.sphincter_diameter(prev["t"]))
+        # the table's opening, held at min_gap or wider as the run's wall is (AntralMotility.min_gap)
+        "flow/sphincter_diameter": (max(float(info.motility.sphincter_diameter(prev["t"])), info.min_gap)
                                     if hasattr(info.motility, "sphincter_diameter") else math.nan),
     }
     out["flow/transpyloric_flux"] = (duo - prev["duo"]) / (prev["t"] - prev["t_prev"]) if prev["t"] > prev["t_prev"] else 0.0
