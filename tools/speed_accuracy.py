@@ -25,20 +25,20 @@ import math
 import sys
 import time
 
+KERNEL_SWITCHES = [{"kernel": "wendland_c2"}, {"kernel": "cubic_tc"}]
+"""The kernels other than the cubic (warpgut.KERNELS), a switch of every fluid case and the plate."""
 # case -> (primary error key, base flags, the switch variants run at the middle resolution)
 CASES = {
     "poiseuille": ("centreline", {"gap": 2.0e-3, "viscosity": 4.0e-3, "force": 5.0e-4, "times": "0.045",
                                   "steady_decay_times": 0},
                    [{"cfl": 0.5}, {"neighbor_reuse": 0}, {"smoothing_ratio": 1.2}, {"smoothing_ratio": 1.5},
-                    {"kernel": "wendland_c2"}, {"kernel": "cubic_tc"}]),
+                    *KERNEL_SWITCHES]),
     "hydrostatic": ("pressure", {"depth": 0.02, "steps": 1500, "settle_time": 0.1},
-                    [{"cfl": 0.5}, {"neighbor_reuse": 0}, {"smoothing_ratio": 1.5}, {"kernel": "wendland_c2"},
-                     {"kernel": "cubic_tc"}]),
+                    [{"cfl": 0.5}, {"neighbor_reuse": 0}, {"smoothing_ratio": 1.5}, *KERNEL_SWITCHES]),
     "plate": ("period", {"length": 0.2, "thickness": 0.02, "periods": 1.2},
-              [{"cfl": 0.5}, {"gradient_correction": 0}, {"kernel": "wendland_c2"}, {"kernel": "cubic_tc"}]),
+              [{"cfl": 0.5}, {"gradient_correction": 0}, *KERNEL_SWITCHES]),
     "peristalsis": ("theta", {"occlusion": 0.4, "periods": 1.2},
-                    [{"cfl": 0.5}, {"neighbor_reuse": 0}, {"kernel": "wendland_c2"}, {"kernel": "cubic_tc"},
-                     {"fill": "lattice"},
+                    [{"cfl": 0.5}, {"neighbor_reuse": 0}, *KERNEL_SWITCHES, {"fill": "lattice"},
                      {"wall_sampling": "material"},
                      {"wall_sampling": "material", "wall_stretch": 0}]),
     "bounce": ("restitution", {"restitution": 0.6}, [{"cfl": 0.5}]),

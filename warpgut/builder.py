@@ -54,11 +54,12 @@ def _lattice(smoothing_ratio: float, kernel: str = "cubic"):
     keep = (r > 0) & (r < 2.0 * h)
     p, r = p[keep], r[keep]
     q = r / h
-    if kernel_id(kernel) == kernel_id("wendland_c2"):
+    kernel_id(kernel)  # an unknown name is an InputError
+    if kernel == "wendland_c2":
         dwdr = -5.0 * q * 21.0 / (16.0 * math.pi * h**4) * (1.0 - 0.5 * q) ** 3
     else:
         dwdr = np.where(q < 1, -3 * q + 2.25 * q * q, -0.75 * (2 - q) ** 2) / (math.pi * h**4)
-        if kernel_id(kernel) == kernel_id("cubic_tc"):
+        if kernel == "cubic_tc":
             dwdr = np.where(q < 2.0 / 3.0, -1.0 / (math.pi * h**4), dwdr)
     return p, r, dwdr
 
