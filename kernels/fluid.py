@@ -50,7 +50,10 @@ class SPHParams:
     delta: float
     """Coefficient of the density diffusion term (Molteni & Colagrossi 2009, Fourtakas et al. 2019) [-]; 0 = off."""
     kernel: int
-    """Smoothing kernel: smoothing.KERNEL_CUBIC (0) or KERNEL_WENDLAND_C2 (1)."""
+    """Smoothing kernel: smoothing.KERNEL_CUBIC (0), KERNEL_WENDLAND_C2 (1) or KERNEL_CUBIC_TC (2)."""
+    wall_crowding: int
+    """1: each wall node's penalty is divided by the summed surface weight of the nodes with like normals, where
+    that exceeds one (wall_penalty_weight), so a wall counts once however its nodes crowd; 0: the plain sum."""
 
 
 @wp.func
@@ -140,6 +143,42 @@ def adami2012_wall_pressure(
     c = mat_c[m]
     wall_p_out[w] = p
     wall_rho_out[w] = rho0 * wp.pow(1.0 + 7.0 * p / (c * c * rho0), 1.0 / 7.0)
+
+
+LIKE_NORMAL_COS = wp.constant(0.5)
+"""Wall nodes whose normals lie within 60 degrees count as one wall in the crowding sum of the penalty."""
+
+
+@wp.func
+def wall_penalty_weight(r_aw: wp.vec3, n: wp.vec3, area: float, params: SPHParams) -> float:
+    """Surface weight A_w W2D(s) [-] of a wall node in the penalty of a fluid particle at r_aw [m] from it (paper
+    §2.1.6), zero outside the penalty's reach: the normal distance d within r0 and the distance to the node's patch
+    (a disc of radius dx/2 in its tangent plane) below r0, so a curved wall's distant nodes, whose tangent planes
+    pass near the particle, do not count as near."""
+    if area <= 0.0:
+        return 0.0
+    r0 = params.wall_r0
+    d = wp.dot(r_aw, n)
+    if d >= r0 or d <= -r0:
+        return 0.0
+    s = wp.length(r_aw - d * n)
+    ell = 0.5 * params.spacing
+    sl = wp.max(s - ell, 0.0)
+    dd = wp.sqrt(d * d + sl * sl)
+    if s < 2.0 * params.h and dd < r0 and (d > 0.0 or s < ell):
+        return area * cubic_spline_w2d(s, params.h)
+    return 0.0
+
+
+@wp.func
+def lennard_jones_wall(d: float, s: float, params: SPHParams) -> float:
+    """Lennard-Jones-style penalty D ((r0/dd)^p1 - (r0/dd)^p2) / dd [m/s^2 per unit weight] (paper §2.1.6) at the
+    distance dd to a wall node's patch (normal distance d [m], tangential s [m]; floored at r0 / 20)."""
+    r0 = params.wall_r0
+    sl = wp.max(s - 0.5 * params.spacing, 0.0)
+    dd = wp.max(wp.sqrt(d * d + sl * sl), 0.05 * r0)
+    q = r0 / dd
+    return params.wall_strength * (wp.pow(q, params.wall_p1) - wp.pow(q, params.wall_p2)) / dd
 
 
 @wp.kernel
@@ -239,7 +278,6 @@ def wcsph_rates(
             visc = cleary_viscous_coefficient(params.xi, mui, mat_mu[material[j]], rhoi, rhoj) * vr * inv_r2
             acc -= (mj * (gn * (pi + p_over_rho2[j]) - visc) * f) * r_ab
 
-    r0 = params.wall_r0
     for k in range(wall_nbr_count[i]):
         w = wall_nbr[k, i]
         r_aw = min_image(xi_ - wall_x[w], params.period)
@@ -262,20 +300,19 @@ def wcsph_rates(
                 mw = rw * vol
                 drho += params.grad_norm * mw * wp.dot(vi - wall_v[w], grad)
                 acc -= params.grad_norm * mw * (pi + wall_p[w] / (rw * rw)) * grad
-        area = wall_area[w]
-        if area > 0.0:
-            if d < r0 and d > -r0:
-                s = wp.length(r_aw - d * n)
-                # distance to the node's patch (a disc of radius dx/2 in its tangent plane): a curved wall's
-                # distant nodes, whose tangent planes pass near the particle, do not count as near
-                ell = 0.5 * params.spacing
-                sl = wp.max(s - ell, 0.0)
-                dd = wp.sqrt(d * d + sl * sl)
-                if s < support and dd < r0 and (d > 0.0 or s < ell):
-                    dd = wp.max(dd, 0.05 * r0)
-                    q = r0 / dd
-                    f = params.wall_strength * (wp.pow(q, params.wall_p1) - wp.pow(q, params.wall_p2)) / dd
-                    acc += (area * cubic_spline_w2d(s, h) * f) * n
+        a_w = wall_penalty_weight(r_aw, n, wall_area[w], params)
+        if a_w > 0.0:
+            if params.wall_crowding != 0:
+                # the surface weight of the nodes that face the same way: more than one where the nodes crowd
+                # (a contracted ring keeps its rest areas on a shorter circumference)
+                like = float(0.0)
+                for k2 in range(wall_nbr_count[i]):
+                    w2 = wall_nbr[k2, i]
+                    n2 = wall_n[w2]
+                    if wp.dot(n2, n) > LIKE_NORMAL_COS:
+                        like += wall_penalty_weight(min_image(xi_ - wall_x[w2], params.period), n2, wall_area[w2], params)
+                a_w = a_w / wp.max(like, 1.0)
+            acc += (a_w * lennard_jones_wall(d, wp.length(r_aw - d * n), params)) * n
 
     drho_out[i] = drho
     acc_out[i] = acc

@@ -124,6 +124,9 @@ class ModelBuilder:
         wall_stretch: a deforming wall's particles carry their rest area and volume times the local stretch of
             the surface (Model.wall_stretch); False keeps the rest values (the material rings of a contraction
             then overstate the wall where they bunch).
+        wall_crowding: the penalty of each wall node is divided by the summed surface weight of the nodes with
+            like normals (within 60 degrees) where that exceeds one, so a wall pushes as one wall however its
+            nodes crowd (a contracted ring on its rest areas); False sums the nodes as they stand (the paper).
         kernel: "cubic" (the cubic spline, Monaghan 1992, as the paper), "cubic_tc" (its value with the gradient
             of Thomas & Couchman 1992, flat inside 2h/3: no pairing of a disordered liquid) or "wendland_c2"
             (Wendland 1995: no pairing at ~74 neighbours, Dehnen & Aly 2012; docs/model.md).
@@ -142,6 +145,7 @@ class ModelBuilder:
         density_diffusion: float = 0.1,
         wall_pressure: str = "adami",
         wall_stretch: bool = True,
+        wall_crowding: bool = True,
         kernel: str = "cubic",
     ):
         dx = float(dx)
@@ -174,6 +178,7 @@ class ModelBuilder:
             raise InputError(f"wall_pressure must be one of {WALL_PRESSURE_MODELS}, got {wall_pressure!r}")
         self.wall_pressure = wall_pressure
         self.wall_stretch = bool(wall_stretch)
+        self.wall_crowding = bool(wall_crowding)
 
         self.materials: list = []
         self._x: list[np.ndarray] = []
@@ -582,6 +587,7 @@ class ModelBuilder:
         m.density_diffusion = self.density_diffusion
         m.wall_adami = self.wall_pressure == "adami"
         m.wall_stretch = self.wall_stretch
+        m.wall_crowding = self.wall_crowding
 
         m.period = tuple(self._period.tolist())
         m.period_lo = tuple(self._period_lo.tolist())

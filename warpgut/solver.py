@@ -117,6 +117,7 @@ class SolverWCSPH:
         p.delta = model.density_diffusion
         p.beta_floor = 0.5 * model.dx
         p.wall_adami = int(model.wall_adami)
+        p.wall_crowding = int(model.wall_crowding)
         p.n_fluid = int(model.fluid_count)
         p.spacing = float(model.dx)
         p.kernel = kernel_id(model.kernel)
