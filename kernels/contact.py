@@ -17,7 +17,7 @@ history intact.
 
 import warp as wp
 
-from warpgut.kernels.fluid import SPHParams
+from warpgut.kernels.fluid import SPHParams, like_normal_surface_weight
 from warpgut.kernels.smoothing import cubic_spline_w2d, min_image
 from warpgut.kernels.solid import SolidParams
 
@@ -64,7 +64,8 @@ def count_contacts(
     """Number of particle contacts of each body with other bodies and walls (zero it before launch) [-].
 
     A contact with another body's particle counts 1; a wall contact counts its surface weight
-    sum_w A_w W2D(s) (about 1 for a particle touching a flat wall)."""
+    sum_w A_w W2D(s) (about 1 for a particle touching a flat wall; with params.wall_crowding each node's weight
+    divided by like_normal_surface_weight)."""
     s = wp.tid()
     i = sp.n_fluid + s
     bi = body[i]
@@ -81,7 +82,11 @@ def count_contacts(
     for k in range(wall_nbr_count[i]):
         w = wall_nbr[k, i]
         r_aw = min_image(xi_ - wall_x[w], params.period)
-        cnt += wall_contact_overlap(r_aw, wall_n[w], wall_depth[w], wall_area[w], dc, params.h)[1]
+        wgt = wall_contact_overlap(r_aw, wall_n[w], wall_depth[w], wall_area[w], dc, params.h)[1]
+        if wgt > 0.0 and params.wall_crowding != 0:
+            wgt = wgt / like_normal_surface_weight(xi_, i, wall_n[w], wall_nbr_count, wall_nbr, wall_x, wall_n,
+                                                   wall_area, params)
+        cnt += wgt
     if cnt > 0.0:
         wp.atomic_add(body_contacts_out, bi, cnt)
 
@@ -161,8 +166,9 @@ def linear_spring_dashpot_contact(
 
     Particles of different bodies touch when closer than dx (particles as spheres of diameter dx); a particle
     touches a wall when its distance to the wall surface is below dx/2, weighted over the surface by
-    A_w W2D(s) like the fluid penalty. Normal: F_n = k_n delta - c_n v_n. Tangential: the spring k_t with
-    dashpot c_t, capped at mu max(F_n, 0) (cundall_strack1979_tangential). The dashpots are
+    A_w W2D(s) like the fluid penalty (with params.wall_crowding each node's weight divided by
+    like_normal_surface_weight, so crowded nodes of one wall count once). Normal: F_n = k_n delta - c_n v_n.
+    Tangential: the spring k_t with dashpot c_t, capped at mu max(F_n, 0) (cundall_strack1979_tangential). The dashpots are
     c = 2 zeta sqrt(k m*) with the body masses shared over their contacts, m_a* = M_a / N_a,
     m* = m_a* m_b* / (m_a* + m_b*) (m* = m_a* for a wall), so that a body touching with N particles rebounds
     with the set restitution and its stick oscillation has the set tangential damping ratio; c / m is capped at
@@ -242,6 +248,9 @@ def linear_spring_dashpot_contact(
                                   params.h)
         wgt = ov[1]
         if wgt > 0.0:
+            if params.wall_crowding != 0:
+                wgt = wgt / like_normal_surface_weight(xi_, i, n, wall_nbr_count, wall_nbr, wall_x, wall_n,
+                                                       wall_area, params)
             fn_w = k_n * ov[0] - c_w * wp.dot(vi - wall_v[w], n)
             f_wall += (wgt * fn_w) * n
             fn_sum += wgt * fn_w

@@ -52,8 +52,8 @@ class SPHParams:
     kernel: int
     """Smoothing kernel: smoothing.KERNEL_CUBIC (0), KERNEL_WENDLAND_C2 (1) or KERNEL_CUBIC_TC (2)."""
     wall_crowding: int
-    """1: each wall node's penalty is divided by the summed surface weight of the nodes with like normals, where
-    that exceeds one (wall_penalty_weight), so a wall counts once however its nodes crowd; 0: the plain sum."""
+    """1: each wall node's penalty is divided by the surface weight of the nodes with like normals where that
+    exceeds one (like_normal_surface_weight), so a wall counts once however its nodes crowd; 0: the plain sum."""
 
 
 @wp.func
@@ -181,6 +181,36 @@ def lennard_jones_wall(d: float, s: float, params: SPHParams) -> float:
     return params.wall_strength * (wp.pow(q, params.wall_p1) - wp.pow(q, params.wall_p2)) / dd
 
 
+@wp.func
+def like_normal_surface_weight(
+    xi_: wp.vec3,
+    i: int,
+    n: wp.vec3,
+    wall_nbr_count: wp.array(dtype=wp.int32),
+    wall_nbr: wp.array2d(dtype=wp.int32),
+    wall_x: wp.array(dtype=wp.vec3),
+    wall_n: wp.array(dtype=wp.vec3),
+    wall_area: wp.array(dtype=float),
+    params: SPHParams,
+) -> float:
+    """max(1, sum_w A_w W2D(s_w)) [-] over the wall nodes near particle i at xi_ [m] (tangential distance s_w and
+    normal distance below 2h) whose normals lie within 60 degrees of n: the surface weight of one wall, about 1
+    where its nodes keep their rest spacing (the 2D kernel integrates to one), more where a contraction bunches
+    nodes that carry their rest areas. Dividing a node's penalty by it counts the wall once (SPHParams.wall_crowding)."""
+    like = float(0.0)
+    support = 2.0 * params.h
+    for k in range(wall_nbr_count[i]):
+        w = wall_nbr[k, i]
+        n2 = wall_n[w]
+        area = wall_area[w]
+        if area > 0.0 and wp.dot(n2, n) > LIKE_NORMAL_COS:
+            r_aw = min_image(xi_ - wall_x[w], params.period)
+            d = wp.dot(r_aw, n2)
+            if d < support and d > -support:
+                like += area * cubic_spline_w2d(wp.length(r_aw - d * n2), params.h)
+    return wp.max(like, 1.0)
+
+
 @wp.kernel
 def wcsph_rates(
     nbr_count: wp.array(dtype=wp.int32),
@@ -217,7 +247,8 @@ def wcsph_rates(
     -tr(sigma_b) / 3 against the fluid's, Gray's artificial stress of the solid, and Cleary's term with the
     fluid's viscosity (no density diffusion). Fluid-wall pairs (§2.1.6): a Lennard-Jones-style
     penalty along the wall node's normal, weighted over the wall surface by a 2D kernel times the node's
-    area, and the viscous term against the wall velocity (no slip), the wall node taking the fluid
+    area (with params.wall_crowding divided by the weight of the nodes with like normals where that exceeds one),
+    and the viscous term against the wall velocity (no slip), the wall node taking the fluid
     particle's density and viscosity. With params.wall_adami = 1 the wall particles also enter the
     continuity and pressure sums as particles of volume V_w, pressure P_w and density rho_w from
     adami2012_wall_pressure, which completes the kernel support next to a wall; with 0 (the paper) the
@@ -305,13 +336,8 @@ def wcsph_rates(
             if params.wall_crowding != 0:
                 # the surface weight of the nodes that face the same way: more than one where the nodes crowd
                 # (a contracted ring keeps its rest areas on a shorter circumference)
-                like = float(0.0)
-                for k2 in range(wall_nbr_count[i]):
-                    w2 = wall_nbr[k2, i]
-                    n2 = wall_n[w2]
-                    if wp.dot(n2, n) > LIKE_NORMAL_COS:
-                        like += wall_penalty_weight(min_image(xi_ - wall_x[w2], params.period), n2, wall_area[w2], params)
-                a_w = a_w / wp.max(like, 1.0)
+                a_w = a_w / like_normal_surface_weight(xi_, i, n, wall_nbr_count, wall_nbr, wall_x, wall_n, wall_area,
+                                                       params)
             acc += (a_w * lennard_jones_wall(d, wp.length(r_aw - d * n), params)) * n
 
     drho_out[i] = drho
