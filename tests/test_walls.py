@@ -28,3 +28,29 @@ def test_piston_at_tac_jet_speed_lets_no_particle_through(device):
     assert res["passed"], res["measured"]
     assert res["measured"]["particles_crossed"] == {"behind_piston": 0, "below_bottom": 0, "beyond_end": 0}
     assert res["measured"]["peak_liquid_speed_m_s"] >= 0.07  # the liquid was pushed at least at the piston speed
+
+
+def _penalty_push(device, planes: int, crowding: bool) -> float:
+    """Normal acceleration [m/s^2] of one still liquid particle 0.6 dx above a plane wall sampled ``planes`` times
+    over (each copy's nodes on the same lattice, with the same areas: a wall whose nodes crowd), penalty walls."""
+    dx = 1.0e-3
+    b = wg.ModelBuilder(dx, gravity=(0.0, 0.0, 0.0), reference_speed=0.1, wall_pressure="penalty",
+                        wall_crowding=crowding)
+    fluid = b.add_fluid_material(wg.FluidMaterial(density=1000.0, viscosity=1.0e-3))
+    b.add_fluid_particles([[0.0, 0.0, 0.6 * dx]], fluid)
+    for _ in range(planes):
+        b.add_wall(wg.sample_plane((-6 * dx, -6 * dx, 0.0), (1, 0, 0), (0, 1, 0), 12, 12, dx, (0, 0, 1)))
+    sim = wg.Simulation(b.finalize(device))
+    sim.step()
+    return float(sim.state.particle_v.numpy()[0, 2]) / sim.dt
+
+
+def test_wall_crowding_counts_a_crowded_wall_once(device):
+    one, twice = _penalty_push(device, 1, True), _penalty_push(device, 2, True)
+    plain_one, plain_twice = _penalty_push(device, 1, False), _penalty_push(device, 2, False)
+    assert one > 0.0
+    # the plain sum pushes twice as hard off a wall whose nodes are doubled; the crowding divisor pushes as off one
+    # wall (to the few per cent by which a plane lattice's sum of A W2D departs from one)
+    assert plain_twice == pytest.approx(2.0 * plain_one, rel=2e-3)  # (the step moves the particle a little)
+    assert twice == pytest.approx(one, rel=0.05)
+    assert one == pytest.approx(plain_one, rel=0.05)
