@@ -168,8 +168,8 @@ def linear_spring_dashpot_contact(
     touches a wall when its distance to the wall surface is below dx/2, weighted over the surface by
     A_w W2D(s) like the fluid penalty (with params.wall_crowding each node's weight divided by
     like_normal_surface_weight, so crowded nodes of one wall count once). Normal: F_n = k_n delta - c_n v_n.
-    Tangential: the spring k_t with dashpot c_t, capped at mu max(F_n, 0) (cundall_strack1979_tangential). The dashpots are
-    c = 2 zeta sqrt(k m*) with the body masses shared over their contacts, m_a* = M_a / N_a,
+    Tangential: the spring k_t with dashpot c_t, capped at mu max(F_n, 0) (cundall_strack1979_tangential). The
+    dashpots are c = 2 zeta sqrt(k m*) with the body masses shared over their contacts, m_a* = M_a / N_a,
     m* = m_a* m_b* / (m_a* + m_b*) (m* = m_a* for a wall), so that a body touching with N particles rebounds
     with the set restitution and its stick oscillation has the set tangential damping ratio; c / m is capped at
     max_damping_rate with the lighter particle's mass m (explicit stability; the pair's two forces stay equal

@@ -196,7 +196,8 @@ def like_normal_surface_weight(
     """max(1, sum_w A_w W2D(s_w)) [-] over the wall nodes near particle i at xi_ [m] (tangential distance s_w and
     normal distance below 2h) whose normals lie within 60 degrees of n: the surface weight of one wall, about 1
     where its nodes keep their rest spacing (the 2D kernel integrates to one), more where a contraction bunches
-    nodes that carry their rest areas. Dividing a node's penalty by it counts the wall once (SPHParams.wall_crowding)."""
+    nodes that carry their rest areas. Dividing a node's penalty by it counts the wall once
+    (SPHParams.wall_crowding)."""
     like = float(0.0)
     support = 2.0 * params.h
     for k in range(wall_nbr_count[i]):

@@ -143,7 +143,8 @@ class Model:
         particles bunched by a contraction represent the surface they share; False keeps the rest values."""
         self.wall_crowding: bool = True
         """The penalty of each wall node is divided by the summed surface weight of the nodes with like normals
-        where that exceeds one (kernels/fluid.py wall_penalty_weight): a wall pushes once however its nodes crowd."""
+        where that exceeds one (kernels/fluid.py like_normal_surface_weight): a wall pushes once however its nodes
+        crowd."""
         self.wall_depth: wp.array | None = None
         """Distance of each wall particle behind the wall surface [m], shape [wall_count]."""
         self.wall_group: wp.array | None = None
