@@ -162,6 +162,7 @@ def test_the_run_keeps_its_min_gap_and_kernel_and_resume_refuses_others(tiny_run
     with h5py.File(full["outputs"]["hdf5"], "r") as f:
         assert f.attrs["min_gap"] == pytest.approx(MIN_GAP * DX, rel=1e-12)
         assert f.attrs["kernel"] == KERNEL == "cubic_tc"
+        assert bool(f.attrs["wall_crowding"])  # the penalty's crowding divisor (kernels/fluid.py), on for meals
         # the sphincter, closed by the table over the run's first 6 ms, is reported as the wall holds it: min_gap open
         np.testing.assert_allclose(f["metrics/flow/sphincter_diameter"][:], MIN_GAP * DX, rtol=1e-6)
     for other in ({"min_gap": 0.0}, {"kernel": "cubic"}):

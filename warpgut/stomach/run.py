@@ -143,7 +143,7 @@ def run_meal(scene=None, *, out: str = "out", device=None, dx: float | None = No
     gap = info.min_gap
     attrs = {"scene_name": scene.name, "version": wg.__version__, "dx": dx, "device": str(dev),
              "output_interval": interval, "end_time": float(scene.end_time), "particles": model.particle_count,
-             "min_gap": gap, "kernel": kernel,
+             "min_gap": gap, "kernel": kernel, "wall_crowding": bool(model.wall_crowding),
              "fluid_particles": nf, "solid_particles": ns, "wall_particles": model.wall_count, "scene_usda": scene_text,
              "scene": json.dumps({"name": scene.name, "fill_level": scene.fill_level, "beads": [
                  {"name": b.name, "center": list(b.center), "diameter": b.diameter, "material": b.material}
