@@ -150,11 +150,19 @@ LIKE_NORMAL_COS = wp.constant(0.5)
 
 
 @wp.func
+def wall_patch_distance(d: float, s: float, spacing: float) -> float:
+    """Distance [m] from a fluid particle to a wall node's patch, a disc of radius dx/2 in the node's tangent plane,
+    from the particle's normal distance d [m] and tangential distance s [m] to the node."""
+    sl = wp.max(s - 0.5 * spacing, 0.0)
+    return wp.sqrt(d * d + sl * sl)
+
+
+@wp.func
 def wall_penalty_weight(r_aw: wp.vec3, n: wp.vec3, area: float, params: SPHParams) -> float:
     """Surface weight A_w W2D(s) [-] of a wall node in the penalty of a fluid particle at r_aw [m] from it (paper
     §2.1.6), zero outside the penalty's reach: the normal distance d within r0 and the distance to the node's patch
-    (a disc of radius dx/2 in its tangent plane) below r0, so a curved wall's distant nodes, whose tangent planes
-    pass near the particle, do not count as near."""
+    (wall_patch_distance) below r0, so a curved wall's distant nodes, whose tangent planes pass near the particle,
+    do not count as near."""
     if area <= 0.0:
         return 0.0
     r0 = params.wall_r0
@@ -162,23 +170,20 @@ def wall_penalty_weight(r_aw: wp.vec3, n: wp.vec3, area: float, params: SPHParam
     if d >= r0 or d <= -r0:
         return 0.0
     s = wp.length(r_aw - d * n)
-    ell = 0.5 * params.spacing
-    sl = wp.max(s - ell, 0.0)
-    dd = wp.sqrt(d * d + sl * sl)
-    if s < 2.0 * params.h and dd < r0 and (d > 0.0 or s < ell):
+    dd = wall_patch_distance(d, s, params.spacing)
+    if s < 2.0 * params.h and dd < r0 and (d > 0.0 or s < 0.5 * params.spacing):
         return area * cubic_spline_w2d(s, params.h)
     return 0.0
 
 
 @wp.func
-def lennard_jones_wall(d: float, s: float, params: SPHParams) -> float:
+def lennard_jones_wall(dd: float, params: SPHParams) -> float:
     """Lennard-Jones-style penalty D ((r0/dd)^p1 - (r0/dd)^p2) / dd [m/s^2 per unit weight] (paper §2.1.6) at the
-    distance dd to a wall node's patch (normal distance d [m], tangential s [m]; floored at r0 / 20)."""
+    distance dd [m] to a wall node's patch (wall_patch_distance), floored at r0 / 20."""
     r0 = params.wall_r0
-    sl = wp.max(s - 0.5 * params.spacing, 0.0)
-    dd = wp.max(wp.sqrt(d * d + sl * sl), 0.05 * r0)
-    q = r0 / dd
-    return params.wall_strength * (wp.pow(q, params.wall_p1) - wp.pow(q, params.wall_p2)) / dd
+    dd_ = wp.max(dd, 0.05 * r0)
+    q = r0 / dd_
+    return params.wall_strength * (wp.pow(q, params.wall_p1) - wp.pow(q, params.wall_p2)) / dd_
 
 
 @wp.func
@@ -339,7 +344,8 @@ def wcsph_rates(
                 # (a contracted ring keeps its rest areas on a shorter circumference)
                 a_w = a_w / like_normal_surface_weight(xi_, i, n, wall_nbr_count, wall_nbr, wall_x, wall_n, wall_area,
                                                        params)
-            acc += (a_w * lennard_jones_wall(d, wp.length(r_aw - d * n), params)) * n
+            dd = wall_patch_distance(d, wp.length(r_aw - d * n), params.spacing)
+            acc += (a_w * lennard_jones_wall(dd, params)) * n
 
     drho_out[i] = drho
     acc_out[i] = acc

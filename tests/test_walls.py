@@ -50,7 +50,7 @@ def test_wall_crowding_counts_a_crowded_wall_once(device):
     plain_one, plain_twice = _penalty_push(device, 1, False), _penalty_push(device, 2, False)
     assert one > 0.0
     # the plain sum pushes twice as hard off a wall whose nodes are doubled; the crowding divisor pushes as off one
-    # wall (to the few per cent by which a plane lattice's sum of A W2D departs from one)
+    # wall, and leaves a wall at its rest spacing as it was (a plane lattice's sum of A W2D is within 1 % of one)
     assert plain_twice == pytest.approx(2.0 * plain_one, rel=2e-3)  # (the step moves the particle a little)
-    assert twice == pytest.approx(one, rel=0.05)
-    assert one == pytest.approx(plain_one, rel=0.05)
+    assert twice == pytest.approx(one, rel=0.01)
+    assert one == pytest.approx(plain_one, rel=0.01)
