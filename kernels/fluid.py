@@ -113,6 +113,8 @@ def adami2012_wall_pressure(
     P_w = (sum_f P_f W_wf + g . sum_f rho_f (x_w - x_f) W_wf) / sum_f W_wf over the fluid particles f
     near the wall particle, clamped at zero so that a wall never pulls on the fluid; the density follows
     from the Tait EOS (eq 3) of the nearest fluid particle's material. Wall acceleration is not included.
+    A dry node (no fluid particle within 2h) gets density 0: it mirrors no fluid, and solids meet it through
+    the contact only (kernels/solid.py solid_rates).
     """
     w = wp.tid()
     xw = wall_x[w]
@@ -133,12 +135,14 @@ def adami2012_wall_pressure(
             if r < rmin:
                 rmin = r
                 near = f
+    if near < 0:
+        wall_p_out[w] = 0.0
+        wall_rho_out[w] = 0.0
+        return
+    m = material[near]
     p = float(0.0)
-    m = int(0)
-    if near >= 0:
-        m = material[near]
-        if sw > 0.0:
-            p = wp.max(sp / sw, 0.0)
+    if sw > 0.0:
+        p = wp.max(sp / sw, 0.0)
     rho0 = mat_rho0[m]
     c = mat_c[m]
     wall_p_out[w] = p
@@ -332,8 +336,8 @@ def wcsph_rates(
             vol = wall_volume[w]
             visc = params.xi / rhoi * 2.0 * mui * wp.dot(v_aw, r_aw) / (r * r + params.eta2)
             acc += vol * visc * grad
-            if params.wall_adami != 0:
-                rw = wall_rho[w]
+            rw = wall_rho[w]
+            if params.wall_adami != 0 and rw > 0.0:
                 mw = rw * vol
                 drho += params.grad_norm * mw * wp.dot(vi - wall_v[w], grad)
                 acc -= params.grad_norm * mw * (pi + wall_p[w] / (rw * rw)) * grad

@@ -10,7 +10,7 @@ s = i - n_fluid of the solid arrays. Arrays are flat struct-of-arrays in SI unit
 import warp as wp
 
 from warpgut.kernels.fluid import SPHParams
-from warpgut.kernels.smoothing import min_image, sph_dwdr, sph_w
+from warpgut.kernels.smoothing import min_image, sph_dwdr, sph_grad, sph_w
 
 wp.set_module_options({"enable_backward": False})
 
@@ -189,6 +189,13 @@ def solid_rates(
     sigma_rho2: wp.array(dtype=wp.mat33),
     art_stress: wp.array(dtype=wp.mat33),
     corr: wp.array(dtype=wp.mat33),
+    wall_nbr_count: wp.array(dtype=wp.int32),
+    wall_nbr: wp.array2d(dtype=wp.int32),
+    wall_x: wp.array(dtype=wp.vec3),
+    wall_v: wp.array(dtype=wp.vec3),
+    wall_volume: wp.array(dtype=float),
+    wall_p: wp.array(dtype=float),
+    wall_rho: wp.array(dtype=float),
     params: SPHParams,
     sp: SolidParams,
     # outputs
@@ -211,6 +218,11 @@ def solid_rates(
     continuity (so that the pair's pressure work enters both internal energies); fluid particles do not
     enter the velocity gradient. Pairs with other bodies act
     through contact only (linear_spring_dashpot_contact).
+    Wet wall nodes (params.wall_adami = 1 and a density from adami2012_wall_pressure, i.e. liquid within 2h of
+    the node) enter the continuity and the isotropic pressure sums as the fluid's wall pairs do, with the
+    pressure and density the node mirrors from the liquid: a bead particle near a wetted wall then has the
+    whole kernel support the liquid beside it has (without it, its own pressure pushed it towards the wall).
+    Dry nodes act through the contact only.
     """
     s = wp.tid()
     i = sp.n_fluid + s
@@ -269,6 +281,19 @@ def solid_rates(
                 fw = sph_w(r, h, params.kernel) / w_dx
                 fw2 = fw * fw
                 acc += (mj * fw2 * fw2) * ((R_i + art_stress[sj]) * grad)
+
+    if params.wall_adami != 0:
+        for k in range(wall_nbr_count[i]):
+            w = wall_nbr[k, i]
+            rw = wall_rho[w]
+            if rw > 0.0:
+                r_aw = min_image(xi_ - wall_x[w], params.period)
+                r = wp.length(r_aw)
+                if r < 2.0 * h and r > 1.0e-12:
+                    grad = sph_grad(r_aw, r, h, params.kernel)
+                    mw = rw * wall_volume[w]
+                    drho += gn * mw * wp.dot(vi - wall_v[w], grad)
+                    acc -= gn * mw * (ps_i + wall_p[w] / (rw * rw)) * grad
 
     drho_out[i] = drho
     acc_out[i] = acc

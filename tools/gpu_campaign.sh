@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # The GPU runs of one session, started together on one GPU machine that holds them for a fixed time.
 #
-#   [JOBS='liquid peri'] tools/gpu_campaign.sh start SECONDS   # from the repo root: the jobs in the background (setsid), each
+#   [JOBS='liquid peri*'] tools/gpu_campaign.sh start SECONDS   # from the repo root: the jobs in the background (setsid), each
 #                                         # stopped after SECONDS; then the collector packs the results
 #   tools/gpu_campaign.sh status          # progress lines of every job
 #   tools/gpu_campaign.sh collect DIR     # pack now (logs, JSON, compacted HDF5, USD) into DIR
@@ -17,10 +17,11 @@ DEV=${DEV:-cuda:0}
 repo=$(pwd)
 
 job() {  # job NAME SECONDS CMD...: one background job in its own session, logged to $RUNS/NAME.log; only the
-         # jobs whose name starts with a word of $JOBS (default: all)
+         # jobs whose name matches a word of $JOBS, a glob (default: all; 'liquid' is the default-kernel run
+         # alone, 'liquid*' all three)
   local name=$1 secs=$2 w
   shift 2
-  for w in ${JOBS:-liquid ep eb peri plate}; do [[ $name == "$w"* ]] && break; w=""; done
+  for w in ${JOBS:-'liquid*' ep eb 'peri*' 'plate*'}; do [[ $name == $w ]] && break; w=""; done
   [ -n "$w" ] || return 0
   (cd "$RUNS" && PYTHONUNBUFFERED=1 setsid nohup timeout "$secs" "$@" >"$RUNS/$name.log" 2>&1 &)
 }

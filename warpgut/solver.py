@@ -50,7 +50,7 @@ class SolverWCSPH:
         self._wf_count = wp.zeros(nw, dtype=wp.int32, device=dev)
         self._wf_nbr = wp.zeros((self._wf_capacity, nw), dtype=wp.int32, device=dev)
         self._wall_p = wp.zeros(nw, dtype=float, device=dev)
-        self._wall_rho = wp.full(nw, float(model.materials[0].density), dtype=float, device=dev)
+        self._wall_rho = wp.zeros(nw, dtype=float, device=dev)  # 0: dry (no fluid mirrored), until the Adami pass
         self._max_count = wp.zeros(1, dtype=wp.int32, device=dev)
         self._x_built = wp.zeros(n, dtype=wp.vec3, device=dev)
         self._wall_x_built = wp.zeros(nw, dtype=wp.vec3, device=dev)
@@ -389,7 +389,8 @@ class SolverWCSPH:
                 inputs=[
                     self._nbr_count, self._nbr, x, v, rho, self._p_over_rho2, m.particle_mass, m.particle_material,
                     m.particle_body, m.material_c, m.material_mu, m.material_G, m.material_av_alpha,
-                    m.material_av_beta, S, self._sigma_rho2, self._art, self._corr, self.params, sp,
+                    m.material_av_beta, S, self._sigma_rho2, self._art, self._corr, self._wall_nbr_count,
+                    self._wall_nbr, wall_x, wall_v, wall_volume, self._wall_p, self._wall_rho, self.params, sp,
                 ],
                 outputs=[self._drho, self._acc, self._dS],
                 device=m.device,

@@ -49,7 +49,7 @@ PARAMS = [
     Param("drift_tolerance", 0.25, "allowed drift beyond Stokes settling, in dx"),
     Param("damage_tolerance", 0.01, "largest allowed particle damage"),
     Param("plastic_tolerance", 1e-3, "largest allowed particle plastic strain"),
-    Param("dx", 1.0e-3, "initial particle spacing (1.5 mm is too coarse: the plastic bead yields, see docs)", "m"),
+    Param("dx", 1.0e-3, "initial particle spacing (1.5 mm also holds: 8.5 particles across the bead, see docs)", "m"),
     Param("smoothing_ratio", 1.3, "h / dx"),
     kernel_param(),
     Param("cfl", 1.0, "factor on the eq-4 time step"),
