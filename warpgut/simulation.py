@@ -149,15 +149,22 @@ class Simulation:
     def settle(self, duration: float, *, relaxation_time: float | None = None) -> None:
         """Let the particles come to rest for ``duration`` [s] of simulated time, damping velocities by
         exp(-dt / relaxation_time) each step (default: a quarter of duration). Time is reset to 0 after,
-        so the physical run starts from the settled state."""
+        so the physical run starts from the settled state. Solids stay elastic meanwhile
+        (SolverWCSPH.material_failure): the start-up transient of a lattice-filled liquid (in the stomach at dx 3
+        mm, liquid speeds to 1 m/s in the first steps, pressure swings of +-400 Pa at the beads) is not a load of
+        the meal, and it fully damaged five particles of a brittle bead within 0.003 s."""
         from warpgut.kernels import integrate
 
         tau = relaxation_time or duration / 4.0
         start = self.time
-        while self.time < start + duration:
-            self.step()
-            wp.launch(integrate.damp_velocity, dim=self.model.particle_count,
-                      inputs=[math.exp(-self.dt / tau)], outputs=[self.state.particle_v], device=self.model.device)
+        self.solver.material_failure = False
+        try:
+            while self.time < start + duration:
+                self.step()
+                wp.launch(integrate.damp_velocity, dim=self.model.particle_count,
+                          inputs=[math.exp(-self.dt / tau)], outputs=[self.state.particle_v], device=self.model.device)
+        finally:
+            self.solver.material_failure = True
         self.state.time = 0.0
         self.steps = 0
 

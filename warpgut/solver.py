@@ -55,6 +55,9 @@ class SolverWCSPH:
         self._x_built = wp.zeros(n, dtype=wp.vec3, device=dev)
         self._wall_x_built = wp.zeros(nw, dtype=wp.vec3, device=dev)
         self._disp = wp.zeros(1, dtype=float, device=dev)
+        self.material_failure = True
+        """False holds the solids' damage (eq 17-19) and plastic flow (eq 12-16) where they are, so that the solids
+        stay elastic: Simulation.settle, whose start-up transient is numerical, not a load the meal feels."""
         self.lagged_check = wp.get_device(dev).is_cuda and os.environ.get("WARPGUT_SYNC_CHECK", "") != "1"
         """On a GPU the neighbour-list displacement check reads the previous step's figure (a pinned copy waited on
         through an event), so that the host never waits for the device inside a step; False (on the CPU, or with
@@ -422,6 +425,8 @@ class SolverWCSPH:
         m = self.model
         wp.launch(solid.stress_advance, dim=m.solid_count, inputs=[S_in, self._dS, step], outputs=[S_out],
                   device=m.device)
+        if not self.material_failure:
+            return
         wp.launch(solid.radial_return, dim=m.solid_count,
                   inputs=[m.particle_material, m.material_kind, m.material_G, m.material_hardening, m.fluid_count],
                   outputs=[S_out, yield_stress, plastic_strain], device=m.device)
@@ -475,6 +480,7 @@ class SolverWCSPH:
             self._solid_update(S_in, state_out.solid_stress, dt, state_out.solid_yield_stress,
                                state_out.solid_plastic_strain)
             wp.copy(state_out.solid_damage, state_in.solid_damage)
+        if ns and self.material_failure:
             wp.launch(
                 solid.benz_asphaug_damage,
                 dim=ns,
