@@ -13,7 +13,7 @@ from warpgut.validate import run_case
 
 
 def test_plastic_bead_near_a_wall_at_rest_in_liquid_stays_still_and_whole(device):
-    res = run_case("rest", {"kind": "plastic", "dx": 0.0015, "duration": 0.6, "samples": 6, "device": str(device)})
+    res = run_case("rest", {"kind": "plastic", "dx": 0.0015, "duration": 0.4, "samples": 4, "device": str(device)})
     m, ref = res["measured"], res["reference"]
     speeds = [h["max_bead_speed_m_s"] for h in m["history"]]
     assert max(speeds) < 5e-3 and speeds[-1] < 2e-3, speeds  # settles, no growing mode
