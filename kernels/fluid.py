@@ -149,6 +149,17 @@ def adami2012_wall_pressure(
     wall_rho_out[w] = rho0 * wp.pow(1.0 + 7.0 * p / (c * c * rho0), 1.0 / 7.0)
 
 
+@wp.func
+def adami2012_wall_pair(v_aw: wp.vec3, grad: wp.vec3, p_over_rho2_a: float, wall_p: float, wall_rho: float,
+                        volume: float, grad_norm: float):
+    """Continuity rate [kg/(m^3 s)] and acceleration [m/s^2] that a wall node gives particle a as a particle of
+    mass rho_w V_w and pressure P_w (Adami et al. 2012; adami2012_wall_pressure): v_aw = v_a - v_w [m/s],
+    grad = grad W_aw [1/m^4], p_over_rho2_a = P_a / rho_a^2 [m^5/(kg s^2)], wall_rho > 0 (a wet node)."""
+    mw = wall_rho * volume
+    return (grad_norm * mw * wp.dot(v_aw, grad),
+            -(grad_norm * mw * (p_over_rho2_a + wall_p / (wall_rho * wall_rho))) * grad)
+
+
 LIKE_NORMAL_COS = wp.constant(0.5)
 """Wall nodes whose normals lie within 60 degrees count as one wall in the crowding sum of the penalty."""
 
@@ -336,11 +347,11 @@ def wcsph_rates(
             vol = wall_volume[w]
             visc = params.xi / rhoi * 2.0 * mui * wp.dot(v_aw, r_aw) / (r * r + params.eta2)
             acc += vol * visc * grad
-            rw = wall_rho[w]
-            if params.wall_adami != 0 and rw > 0.0:
-                mw = rw * vol
-                drho += params.grad_norm * mw * wp.dot(vi - wall_v[w], grad)
-                acc -= params.grad_norm * mw * (pi + wall_p[w] / (rw * rw)) * grad
+            if params.wall_adami != 0 and wall_rho[w] > 0.0:
+                drho_w, acc_w = adami2012_wall_pair(vi - wall_v[w], grad, pi, wall_p[w], wall_rho[w], vol,
+                                                    params.grad_norm)
+                drho += drho_w
+                acc += acc_w
         a_w = wall_penalty_weight(r_aw, n, wall_area[w], params)
         if a_w > 0.0:
             if params.wall_crowding != 0:

@@ -9,7 +9,7 @@ s = i - n_fluid of the solid arrays. Arrays are flat struct-of-arrays in SI unit
 
 import warp as wp
 
-from warpgut.kernels.fluid import SPHParams
+from warpgut.kernels.fluid import SPHParams, adami2012_wall_pair
 from warpgut.kernels.smoothing import min_image, sph_dwdr, sph_grad, sph_w
 
 wp.set_module_options({"enable_backward": False})
@@ -285,15 +285,14 @@ def solid_rates(
     if params.wall_adami != 0:
         for k in range(wall_nbr_count[i]):
             w = wall_nbr[k, i]
-            rw = wall_rho[w]
-            if rw > 0.0:
+            if wall_rho[w] > 0.0:
                 r_aw = min_image(xi_ - wall_x[w], params.period)
                 r = wp.length(r_aw)
                 if r < 2.0 * h and r > 1.0e-12:
-                    grad = sph_grad(r_aw, r, h, params.kernel)
-                    mw = rw * wall_volume[w]
-                    drho += gn * mw * wp.dot(vi - wall_v[w], grad)
-                    acc -= gn * mw * (ps_i + wall_p[w] / (rw * rw)) * grad
+                    drho_w, acc_w = adami2012_wall_pair(vi - wall_v[w], sph_grad(r_aw, r, h, params.kernel), ps_i,
+                                                        wall_p[w], wall_rho[w], wall_volume[w], gn)
+                    drho += drho_w
+                    acc += acc_w
 
     drho_out[i] = drho
     acc_out[i] = acc
