@@ -15,6 +15,21 @@ def wrap_periodic(x: wp.vec3, lo: wp.vec3, period: wp.vec3) -> wp.vec3:
     return out
 
 
+@wp.func
+def kahan1965_compensated_sum(total: float, increment: float, residual: float) -> wp.vec2:
+    """(total + increment, the new residual): Kahan's (1965, Comm. ACM 8(1) 40) compensated summation, which feeds
+    back what the float32 sum rounded off (residual, in the units of total) so that a long run of increments far
+    below total's last digit adds up as in exact arithmetic.
+
+    Why the density needs it: a solid's density change per step is tiny next to rho itself. In the plate at
+    H / dx = 16 (dt 1.25e-5 s, strain rate ~0.02 /s at the outer fibre) it is rho eps' dt ~ 2.5e-4 kg/m^3, about four
+    float32 units of 1000 kg/m^3 at the peak and less than one nearer the mid-plane, so plain float32 sums rounded
+    most of the compression away and the plate came out up to 20 % slow (docs/validation.md, plate)."""
+    y = increment - residual
+    out = total + y
+    return wp.vec2(out, (out - total) - y)
+
+
 @wp.kernel
 def midpoint_predict(
     x: wp.array(dtype=wp.vec3),
@@ -42,6 +57,7 @@ def midpoint_correct(
     rho: wp.array(dtype=float),
     acc_half: wp.array(dtype=wp.vec3),
     drho_half: wp.array(dtype=float),
+    rho_residual: wp.array(dtype=float),
     dt: float,
     period_lo: wp.vec3,
     period: wp.vec3,
@@ -49,14 +65,18 @@ def midpoint_correct(
     x_out: wp.array(dtype=wp.vec3),
     v_out: wp.array(dtype=wp.vec3),
     rho_out: wp.array(dtype=float),
+    rho_residual_out: wp.array(dtype=float),
 ):
-    """Corrector: v(t+dt) = v + dt a(t+dt/2), x(t+dt) = x + dt (v + dt/2 a(t+dt/2)), rho likewise."""
+    """Corrector: v(t+dt) = v + dt a(t+dt/2), x(t+dt) = x + dt (v + dt/2 a(t+dt/2)), rho likewise, the density
+    summed with kahan1965_compensated_sum (rho_residual [kg/m^3]: what float32 rounded off so far)."""
     i = wp.tid()
     a = acc_half[i]
     v_mid = v[i] + 0.5 * dt * a
     x_out[i] = wrap_periodic(x[i] + dt * v_mid, period_lo, period)
     v_out[i] = v[i] + dt * a
-    rho_out[i] = rho[i] + dt * drho_half[i]
+    r = kahan1965_compensated_sum(rho[i], dt * drho_half[i], rho_residual[i])
+    rho_out[i] = r[0]
+    rho_residual_out[i] = r[1]
 
 
 @wp.kernel

@@ -18,6 +18,10 @@ from warpgut.validate import CASES, plate, run_case
 # the default geometry (REFERENCE §5: L = 0.2 m, H = 0.02 m) at H / dx = 4 (other lengths: the eigen-analysis
 # tests below, and docs/validation.md)
 GEOMETRIES = {"L0.20_H0.02": {"length": 0.2, "thickness": 0.02}}
+# a tip speed 1/33 of the default (amplitude 0.08 mm, 0.004 H): the density's change per step at the outer fibre is
+# about one float32 unit of rho, as in the GPU plates at H / dx 12-16, so the period pins the compensated density
+# sum too (plain float32 sums made this plate 1.8 % slower than its linearised period, and the GPU plates 15-20 %)
+TIP_SPEED = 0.0015
 XFAIL_5PC = pytest.mark.xfail(
     strict=True,
     reason="H / dx = 4 (the CPU test's resolution) leaves the plate 32 % slow; 5 % needs H / dx >= 12 with the "
@@ -26,7 +30,7 @@ XFAIL_5PC = pytest.mark.xfail(
 
 @pytest.fixture(scope="module", params=sorted(GEOMETRIES))
 def plate_run(request, device):
-    flags = {**GEOMETRIES[request.param], "device": str(device)}
+    flags = {**GEOMETRIES[request.param], "tip_speed": TIP_SPEED, "device": str(device)}
     return flags, run_case("plate", flags)
 
 
@@ -53,17 +57,18 @@ def test_plate_period_within_5_percent_of_thin_plate_theory(plate_run):
 
 def test_plate_period_is_the_sph_discretisation_period(plate_run):
     """The simulated period's distance from the thin-plate theory is the spatial discretisation's (linearised
-    SPH), to 1.5 %: the time stepping, the clamp, the amplitude and the fit add no error of their own."""
+    SPH), to 0.3 %: the time stepping, the clamp, the float32 sums and the fit add no error of their own."""
     flags, res = plate_run
     err_lin, p = _discretisation_error(flags)
     signed = res["error"]["period_signed"]
-    assert signed == pytest.approx(err_lin, abs=0.015)
+    assert signed == pytest.approx(err_lin, abs=0.003)
     dx_over_H = p["dx"] / p["thickness"]
     assert 0.0 < signed < 1.6 * dx_over_H  # too slow, by the first-order surface (and root) error at most
     assert res["measured"]["periods_fitted"] > 1.0 and res["measured"]["fit_rms_residual"] < 0.05
     assert res["measured"]["clamp_max_displacement_m"] < 1e-6 * p["thickness"]
-    # small amplitude: the tip moves ~0.1 H, its mean displacement stays near the axis
-    assert res["measured"]["tip_amplitude_m"] < 0.15 * p["thickness"]
+    # small amplitude: the tip moves ~0.004 H (V0 / omega), its mean displacement stays near the axis
+    assert res["measured"]["tip_amplitude_m"] == pytest.approx(res["reference"]["tip_amplitude_m"], rel=0.4)
+    assert res["measured"]["tip_amplitude_m"] < 0.01 * p["thickness"]
     assert abs(res["measured"]["tip_offset_m"]) < 0.05 * res["measured"]["tip_amplitude_m"]
 
 

@@ -170,3 +170,32 @@ def test_too_large_a_time_step_stops_with_a_clear_error(device):
     sim = _still_box(device, cfl=6.0)
     with pytest.raises(wg.InstabilityError, match="unstable"):
         sim.run(steps=400)
+
+
+def test_density_sum_is_compensated_over_many_steps(device):
+    """The corrector adds each step's density change with Kahan's compensated sum (kernels/integrate.py): from
+    rho = 1000 kg/m^3, 4000 steps of increments between 0.3 and 2.7 float32 units of rho (ulp 6.1e-5 kg/m^3,
+    the solid plate's range) end within one unit of the float64 sum, where plain float32 sums lose or gain up to
+    0.5 unit a step (asserted too: hundreds of units off)."""
+    from warpgut.kernels import integrate
+
+    n, steps, dt = 5, 4000, 1.0e-5
+    ulp = float(np.spacing(np.float32(1000.0)))
+    drho = np.array([0.3, 0.7, 1.2, 1.5, 2.7]) * ulp / dt  # [kg/(m^3 s)]
+    zeros3 = wp.zeros(n, dtype=wp.vec3, device=device)
+    rho = [wp.full(n, 1000.0, dtype=float, device=device), wp.zeros(n, dtype=float, device=device)]
+    res = [wp.zeros(n, dtype=float, device=device), wp.zeros(n, dtype=float, device=device)]
+    x_out, v_out = wp.zeros(n, dtype=wp.vec3, device=device), wp.zeros(n, dtype=wp.vec3, device=device)
+    rate = wp.array(drho, dtype=float, device=device)
+    for k in range(steps):
+        a, b = k % 2, (k + 1) % 2
+        wp.launch(integrate.midpoint_correct, dim=n,
+                  inputs=[zeros3, zeros3, rho[a], zeros3, rate, res[a], dt, wp.vec3(0.0), wp.vec3(0.0)],
+                  outputs=[x_out, v_out, rho[b], res[b]], device=device)
+    exact = 1000.0 + steps * (np.float32(dt) * drho.astype(np.float32)).astype(np.float64)
+    got = rho[steps % 2].numpy().astype(np.float64)
+    assert np.max(np.abs(got - exact)) <= ulp
+    plain = np.full(n, 1000.0, np.float32)
+    for _ in range(steps):
+        plain = plain + np.float32(dt) * drho.astype(np.float32)
+    assert np.min(np.abs(plain.astype(np.float64) - exact)) > 100 * ulp

@@ -8,7 +8,7 @@
 #
 # Jobs: the 12 s stomach runs of issue 4 (liquid only at dx 1.2 mm, with the default kernel (the cubic with the
 # Thomas-Couchman gradient), the plain cubic and the Wendland C2;
-# the EP and EB baselines at dx 1.5 mm), the peristalsis occlusion sweep of issue 5 at a / dx = 10 and 13, and issue 3's long plates. Runs write under $RUNS
+# the EP and EB baselines at dx 1.5 mm), the peristalsis occlusion sweep of issue 5 at a / dx = 10 and 13, and issue 3's plates at H / dx 12-16. Runs write under $RUNS
 # (default /root/runs); a stomach run stopped by the deadline keeps its outputs up to the last output interval
 # (warpgut run flushes as it goes), and the packed HDF5 keeps its checkpoint, so it can go on elsewhere.
 set -uo pipefail
@@ -61,16 +61,15 @@ start)
   for phi in 0.4 0.6; do
     job "peri_$phi" "$secs" $peri --set occlusion=$phi --grid dx=0.00038461538461538462 --out "$RUNS/peri_$phi.json"
   done
-  # plate (issue 3): the L = 0.3 m plate's long record at H / dx = 16, against L = 0.2 m, a smaller amplitude
-  # and the tensile correction on: which of them removes the drift of the zero crossings
-  plate="python3 $repo/tools/sweep.py plate --set device=$DEV --set periods=3 --set dx=0.00125"
-  job plate_L "$secs" $plate --grid length=0.3,0.2 --out "$RUNS/plate_L.json"
-  job plate_amp "$secs" $plate --set length=0.3 --set tip_speed=0.02 --out "$RUNS/plate_amp.json"
-  job plate_tc "$secs" $plate --set length=0.3 --set tensile_correction=0.3 --out "$RUNS/plate_tc.json"
-  job plate_L03 "$secs" $plate --set length=0.3 --out "$RUNS/plate_L03.json"
-  # the thinner plate (H = 10 mm, L / H = 20) at H / dx = 12, over the 1.5 periods of the default fit
-  job plate_H "$secs" python3 "$repo/tools/sweep.py" plate --set device="$DEV" --set periods=1.5 --set thickness=0.01 \
-    --set dx=0.00083333333333333333 --out "$RUNS/plate_H.json"
+  # plate (issue 3), with the density's compensated sum: the plates of session 13 that came out 15-20 % slow
+  # (L = 0.3 m at H / dx 16 over 3 periods, H = 10 mm at H / dx 12), H = 10 mm at 16, and L = 0.2 m at H / dx 12
+  # and 16, L = 0.15 m at 16 over the default 1.5 periods
+  plate="python3 $repo/tools/sweep.py plate --set device=$DEV"
+  job plate_L03 "$secs" $plate --set periods=3 --set dx=0.00125 --set length=0.3 --out "$RUNS/plate_L03.json"
+  job plate_L02 "$secs" $plate --grid dx=0.0016666666666666667,0.00125 --out "$RUNS/plate_L02.json"
+  job plate_L015 "$secs" $plate --set length=0.15 --set dx=0.00125 --out "$RUNS/plate_L015.json"
+  job plate_H12 "$secs" $plate --set thickness=0.01 --set dx=0.00083333333333333333 --out "$RUNS/plate_H12.json"
+  job plate_H16 "$secs" $plate --set thickness=0.01 --set dx=0.000625 --out "$RUNS/plate_H16.json"
   # the collector (unless NO_COLLECTOR=1: the caller packs): after the deadline, pack everything into /root/collect
   [ "${NO_COLLECTOR:-0}" = 1 ] || (PYTHONUNBUFFERED=1 setsid nohup bash -c "sleep $((secs + 20)); cd '$repo' && RUNS='$RUNS' tools/gpu_campaign.sh collect /root/collect" \
     >"$RUNS/collector.log" 2>&1 &)

@@ -225,6 +225,7 @@ class Model:
         s.particle_x = wp.array(self.particle_q0, dtype=wp.vec3, device=self.device)
         s.particle_v = wp.array(self.particle_v0, dtype=wp.vec3, device=self.device)
         s.particle_rho = wp.array(self.particle_rho0, dtype=float, device=self.device)
+        s.particle_rho_residual = wp.zeros(self.particle_count, dtype=float, device=self.device)
         s.particle_pressure = wp.zeros(self.particle_count, dtype=float, device=self.device)
         ns = self.solid_count
         s.solid_stress = wp.zeros(ns, dtype=wp.mat33, device=self.device)

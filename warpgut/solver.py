@@ -468,10 +468,11 @@ class SolverWCSPH:
             integrate.midpoint_correct,
             dim=m.particle_count,
             inputs=[
-                state_in.particle_x, state_in.particle_v, state_in.particle_rho, self._acc, self._drho, dt,
-                self.params.period_lo, self.params.period,
+                state_in.particle_x, state_in.particle_v, state_in.particle_rho, self._acc, self._drho,
+                state_in.particle_rho_residual, dt, self.params.period_lo, self.params.period,
             ],
-            outputs=[state_out.particle_x, state_out.particle_v, state_out.particle_rho],
+            outputs=[state_out.particle_x, state_out.particle_v, state_out.particle_rho,
+                     state_out.particle_rho_residual],
             device=m.device,
         )
         if ns:

@@ -18,6 +18,9 @@ class State:
         """Particle velocities [m/s], shape [particle_count, 3]."""
         self.particle_rho: wp.array | None = None
         """Particle densities [kg/m^3], shape [particle_count]."""
+        self.particle_rho_residual: wp.array | None = None
+        """What float32 rounded off the density's sum over the steps so far [kg/m^3] (below one unit in the last
+        place of particle_rho; kernels/integrate.py kahan1965_compensated_sum), shape [particle_count]."""
         self.particle_pressure: wp.array | None = None
         """Particle pressures [Pa] (eq 3, as evaluated at the step's start), shape [particle_count]."""
         self.solid_stress: wp.array | None = None

@@ -294,5 +294,6 @@ def equalize_duodenum(sim, info: MealInfo, dx: float, gravity) -> float:
     rho[ids] = rho_h[duo]
     mass[ids] *= scale
     sim.state.particle_rho.assign(rho.astype(np.float32))
+    sim.state.particle_rho_residual.zero_()
     m.particle_mass.assign(mass.astype(np.float32))
     return float(np.max(np.abs(scale - 1.0)))
