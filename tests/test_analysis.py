@@ -279,6 +279,38 @@ def test_elongation_of_ellipsoid(a_over_b):
     assert an.elongation(x, 2 * b, dx=dx) == pytest.approx(a / b, rel=dx / (2 * a) + 1e-9)
 
 
+def test_elongation_against_the_reference_positions_is_exact_for_rigid_and_affine_motion():
+    """A lattice ball 8 particles across (a 12.7 mm bead at dx 1.5 mm) reads 0.95-1.11 against its nominal
+    diameter, by direction (faceting); measured against its own initial positions along the same material
+    direction it reads 1 after any rotation and translation, and |F^T e| (the stretch) after an affine stretch."""
+    dx, d = 1.5 * MM, 12.7 * MM
+    g = np.arange(-6, 7) * dx
+    p = np.stack(np.meshgrid(g, g, g, indexing="ij"), axis=-1).reshape(-1, 3)
+    rng = np.random.default_rng(5)
+    nominal = []
+    for _ in range(12):  # balls cut from the lattice at random offsets (the beads of a scene), moved at random
+        q = p + rng.uniform(-0.5, 0.5, 3) * dx
+        ball = q[np.linalg.norm(q, axis=1) <= d / 2]
+        rot = random_rotation(rng)
+        x = ball @ rot.T + rng.normal(size=3) * 0.01
+        nominal.append(an.elongation(x, d, dx=dx))
+        assert an.elongation(x, d, dx=dx, reference=ball) == pytest.approx(1.0, abs=1e-9)
+        stretch = 1.4
+        U = np.diag([stretch, stretch ** -0.5, stretch ** -0.5])
+        F = rot @ U
+        y = ball @ F.T
+        _, e = an.principal_extent(y)
+        got = an.elongation(y, d, dx=None, reference=ball)
+        assert got == pytest.approx(np.linalg.norm(F.T @ e), rel=1e-9)  # |F^T e|, exactly
+        assert got == pytest.approx(stretch, rel=5e-3)  # e lies near the stretch axis
+    assert max(nominal) - min(nominal) > 0.03  # what the reference removes
+    # too few particles to span a volume: the nominal diameter
+    three = ball[:3]
+    assert an.elongation(three, d, reference=three) == pytest.approx(an.elongation(three, d))
+    with pytest.raises(ValueError, match="reference"):
+        an.elongation(ball, d, reference=ball[:-1])
+
+
 def test_centroid():
     x = np.array([[0.0, 0, 0], [1.0, 2.0, 3.0]])
     assert an.centroid(x) == pytest.approx([0.5, 1.0, 1.5])

@@ -162,21 +162,45 @@ def principal_extent(x, dx: float | None = None) -> tuple[float, np.ndarray]:
     return float(p.max() - p.min()) + pad, axis
 
 
-def elongation(x, initial_diameter: float, *, dx: float | None = None) -> float:
+def elongation(x, initial_diameter: float, *, dx: float | None = None, reference=None) -> float:
     """Elongation (dimensionless): principal extent of the particles over the initial bead diameter.
 
     ``elongation = principal_extent(x, dx) / initial_diameter``; 1 for an undeformed spherical bead
     when ``dx`` is given, the aspect ratio ``a / b`` for an ellipsoid of semi-axes ``a >= b = b`` whose
     initial diameter is ``2 b``.
 
+    With ``reference`` (the same particles' positions before the deformation), the initial diameter is
+    measured on the particles themselves: the extent along the principal axis ``e`` over the reference
+    extent along ``F^T e`` normalised (the reference direction whose projection the deformation carries onto
+    ``e``), F the least-squares (affine) deformation gradient from ``reference`` to ``x``. A lattice ball's extent depends on the
+    direction by several per cent (its faceting; 0.955-1.106 of the diameter at 8 particles across), and a
+    round bead's principal axis may point anywhere; measured against the same particles in the matching
+    direction, a rigidly moved bead reads 1 exactly, and an affinely deformed one ``|F^T e|`` (its stretch
+    when ``e`` is a principal direction of the stretch).
+    Falls back to ``initial_diameter`` when the reference spans no volume (fewer than 4 particles, or all
+    in a plane).
+
     Args:
         x: positions [m], shape ``[n, 3]``.
         initial_diameter: diameter of the bead before deformation [m].
         dx: particle spacing [m]; when given, one ``dx`` is added to the extent of the centres.
+        reference: optional positions [m] of the same particles before deformation, shape ``[n, 3]``.
     """
     d0 = _positive(initial_diameter, "initial_diameter")
-    extent, _ = principal_extent(x, dx)
-    return extent / d0
+    extent, axis = principal_extent(x, dx)
+    if reference is None:
+        return extent / d0
+    x, X = _positions(x), _positions(reference)
+    if X.shape != x.shape:
+        raise ValueError(f"reference has shape {X.shape}, the positions {x.shape}")
+    A, B = X - X.mean(axis=0), x - x.mean(axis=0)
+    if X.shape[0] < 4 or np.linalg.matrix_rank(A, tol=1e-9 * max(np.abs(A).max(), 1e-300)) < 3:
+        return extent / d0
+    Ft = np.linalg.lstsq(A, B, rcond=None)[0]  # B ~ A F^T
+    e0 = Ft @ axis  # F^T e: (F X) . e = X . F^T e
+    e0 /= np.linalg.norm(e0)
+    p = A @ e0
+    return extent / (float(p.max() - p.min()) + (0.0 if dx is None else dx))
 
 
 # --------------------------------------------------------------------------------------------------
@@ -570,6 +594,7 @@ def bead_metrics(
     initial_diameter=None,
     volume=None,
     mass=None,
+    reference=None,
     bond_distance: float = 1.5,
     damage_threshold: float = 1.0,
     min_particles: int = 1,
@@ -597,7 +622,8 @@ def bead_metrics(
       particles across, which the smoothed field cannot resolve) is given the area and volume of the
       sphere of its particle volume instead, and counted in ``sphere_fallback_fragments``.
     * ``elongation``: :func:`elongation` of all the body's particles (with ``dx``) over its
-      ``initial_diameter``; ``largest_fragment_elongation``: the same for its largest fragment.
+      ``initial_diameter``, or against their ``reference`` positions when given;
+      ``largest_fragment_elongation``: the same for its largest fragment.
     * ``centroid`` [m] of all the body's particles (weighted by ``mass`` if given).
     * ``average_damage``, ``peak_plastic_strain``: over all the body's particles.
 
@@ -609,6 +635,8 @@ def bead_metrics(
         plastic_strain: optional per-particle accumulated plastic strain.
         initial_diameter: initial bead diameter [m]: one float for all bodies or ``{body_id: diameter}``.
         mass: optional per-particle mass [kg] for the centroids.
+        reference: optional per-particle positions [m] before deformation (e.g. the model's initial
+            positions) for the elongation (see :func:`elongation`).
         surface: compute the surfaces (False skips the marching cubes, leaving the surface fields None).
         h, level, resolution, smoothing, device: as :func:`surface_area`.
         min_surface_fraction: see ``fragment_areas`` above.
@@ -622,6 +650,9 @@ def bead_metrics(
     eps = None if plastic_strain is None else _per_particle(plastic_strain, n, "plastic_strain")
     vol = None if volume is None else _per_particle(volume, n, "volume")
     mas = None if mass is None else _per_particle(mass, n, "mass")
+    ref = None if reference is None else _positions(reference)
+    if ref is not None and ref.shape != x.shape:
+        raise ValueError(f"reference has shape {ref.shape}, the positions {x.shape}")
     frags = precomputed_fragments if precomputed_fragments is not None else fragments(
         x,
         body,
@@ -660,9 +691,12 @@ def bead_metrics(
         if sel.size:
             entry["centroid"] = [float(v) for v in centroid(x[sel], None if mas is None else mas[sel])]
             if d0 is not None:
-                entry["elongation"] = float(elongation(x[sel], d0, dx=dx))
+                entry["elongation"] = float(elongation(x[sel], d0, dx=dx,
+                                                       reference=None if ref is None else ref[sel]))
                 if fl:
-                    entry["largest_fragment_elongation"] = float(elongation(x[fl[0].indices], d0, dx=dx))
+                    idx = fl[0].indices
+                    entry["largest_fragment_elongation"] = float(
+                        elongation(x[idx], d0, dx=dx, reference=None if ref is None else ref[idx]))
         if surface:
             areas, svols, fallback = [], [], 0
             for f in fl:

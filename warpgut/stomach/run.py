@@ -205,8 +205,8 @@ def run_meal(scene=None, *, out: str = "out", device=None, dx: float | None = No
             dmg, eps = st.solid_damage.numpy(), st.solid_plastic_strain.numpy()
             frags = analysis.fragments(xs, body_solid, dx, damage=dmg, volume=solid_volume)
             bm = analysis.bead_metrics(xs, body_solid, dx, damage=dmg, plastic_strain=eps, initial_diameter=d0,
-                                       volume=solid_volume, surface=surface, device=str(dev),
-                                       precomputed_fragments=frags)
+                                       volume=solid_volume, reference=model.particle_q0[nf:], surface=surface,
+                                       device=str(dev), precomputed_fragments=frags)
             for name, b in zip(names, info.bead_bodies):
                 e = bm[b]
                 key = f"beads/{name}/"
