@@ -62,10 +62,10 @@ start)
     job "peri_$phi" "$secs" $peri --set occlusion=$phi --grid dx=0.00038461538461538462 --out "$RUNS/peri_$phi.json"
   done
   # plate (issue 3), with the density's compensated sum: the plates of session 13 that came out 15-20 % slow
-  # (L = 0.3 m at H / dx 16 over 3 periods, H = 10 mm at H / dx 12), H = 10 mm at 16, and L = 0.2 m at H / dx 12
+  # (L = 0.3 m at H / dx 16, H = 10 mm at H / dx 12), H = 10 mm at 16, and L = 0.2 m at H / dx 12
   # and 16, L = 0.15 m at 16 over the default 1.5 periods
   plate="python3 $repo/tools/sweep.py plate --set device=$DEV"
-  job plate_L03 "$secs" $plate --set periods=3 --set dx=0.00125 --set length=0.3 --out "$RUNS/plate_L03.json"
+  job plate_L03 "$secs" $plate --set dx=0.00125 --set length=0.3 --out "$RUNS/plate_L03.json"
   job plate_L02 "$secs" $plate --grid dx=0.0016666666666666667,0.00125 --out "$RUNS/plate_L02.json"
   job plate_L015 "$secs" $plate --set length=0.15 --set dx=0.00125 --out "$RUNS/plate_L015.json"
   job plate_H12 "$secs" $plate --set thickness=0.01 --set dx=0.00083333333333333333 --out "$RUNS/plate_H12.json"
