@@ -23,8 +23,9 @@ def kahan1965_compensated_sum(total: float, increment: float, residual: float) -
 
     Why the density needs it: a solid's density change per step is tiny next to rho itself. In the plate at
     H / dx = 16 (dt 1.25e-5 s, strain rate ~0.02 /s at the outer fibre) it is rho eps' dt ~ 2.5e-4 kg/m^3, about four
-    float32 units of 1000 kg/m^3 at the peak and less than one nearer the mid-plane, so plain float32 sums rounded
-    most of the compression away and the plate came out up to 20 % slow (docs/validation.md, plate)."""
+    float32 units of 1000 kg/m^3 at the peak and less than one nearer the mid-plane, and plain float32 sums round
+    much of the compression away: a CPU plate at H / dx = 8 given that per-step change (a smaller tip speed) came
+    out 13.7 % slower than theory instead of its linearised 9.15 % (docs/validation.md, plate)."""
     y = increment - residual
     out = total + y
     return wp.vec2(out, (out - total) - y)

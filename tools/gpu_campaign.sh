@@ -8,7 +8,8 @@
 #
 # Jobs: the 12 s stomach runs of issue 4 (liquid only at dx 1.2 mm, with the default kernel (the cubic with the
 # Thomas-Couchman gradient), the plain cubic and the Wendland C2;
-# the EP and EB baselines at dx 1.5 mm), the peristalsis occlusion sweep of issue 5 at a / dx = 10 and 13, and issue 3's plates at H / dx 12-16. Runs write under $RUNS
+# the EP and EB baselines at dx 1.5 mm), the peristalsis occlusion sweep of issue 5 at a / dx = 10 and 13, and
+# issue 3's plates at H / dx 12-16. Runs write under $RUNS
 # (default /root/runs); a stomach run stopped by the deadline keeps its outputs up to the last output interval
 # (warpgut run flushes as it goes), and the packed HDF5 keeps its checkpoint, so it can go on elsewhere.
 set -uo pipefail

@@ -172,13 +172,12 @@ def elongation(x, initial_diameter: float, *, dx: float | None = None, reference
     With ``reference`` (the same particles' positions before the deformation), the initial diameter is
     measured on the particles themselves: the extent along the principal axis ``e`` over the reference
     extent along ``F^T e`` normalised (the reference direction whose projection the deformation carries onto
-    ``e``), F the least-squares (affine) deformation gradient from ``reference`` to ``x``. A lattice ball's extent depends on the
-    direction by several per cent (its faceting; 0.955-1.106 of the diameter at 8 particles across), and a
-    round bead's principal axis may point anywhere; measured against the same particles in the matching
-    direction, a rigidly moved bead reads 1 exactly, and an affinely deformed one ``|F^T e|`` (its stretch
-    when ``e`` is a principal direction of the stretch).
-    Falls back to ``initial_diameter`` when the reference spans no volume (fewer than 4 particles, or all
-    in a plane).
+    ``e``), F the least-squares (affine) deformation gradient from ``reference`` to ``x``. A lattice ball's
+    extent depends on the direction by several per cent (its faceting; 0.955-1.106 of the diameter at 8
+    particles across), and a round bead's principal axis may point anywhere; measured against the same
+    particles in the matching direction, a rigidly moved bead reads 1 exactly, and an affinely deformed one
+    ``|F^T e|`` (its stretch when ``e`` is a principal direction of the stretch). Falls back to
+    ``initial_diameter`` when the reference spans no volume (fewer than 4 particles, or all in a plane).
 
     Args:
         x: positions [m], shape ``[n, 3]``.
