@@ -307,6 +307,9 @@ def test_elongation_against_the_reference_positions_is_exact_for_rigid_and_affin
     # too few particles to span a volume: the nominal diameter
     three = ball[:3]
     assert an.elongation(three, d, reference=three) == pytest.approx(an.elongation(three, d))
+    plane = ball[np.abs(ball[:, 2] - ball[0, 2]) < 1e-12]  # one lattice layer: a reference with no volume
+    assert len(plane) >= 4
+    assert an.elongation(plane, d, reference=plane) == pytest.approx(an.elongation(plane, d))
     with pytest.raises(ValueError, match="reference"):
         an.elongation(ball, d, reference=ball[:-1])
 

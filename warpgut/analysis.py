@@ -192,10 +192,12 @@ def elongation(x, initial_diameter: float, *, dx: float | None = None, reference
     x, X = _positions(x), _positions(reference)
     if X.shape != x.shape:
         raise ValueError(f"reference has shape {X.shape}, the positions {x.shape}")
-    A, B = X - X.mean(axis=0), x - x.mean(axis=0)
-    if X.shape[0] < 4 or np.linalg.matrix_rank(A, tol=1e-9 * max(np.abs(A).max(), 1e-300)) < 3:
+    if X.shape[0] < 4:
         return extent / d0
-    Ft = np.linalg.lstsq(A, B, rcond=None)[0]  # B ~ A F^T
+    A, B = X - X.mean(axis=0), x - x.mean(axis=0)
+    Ft, _, rank, _ = np.linalg.lstsq(A, B, rcond=1e-9)  # B ~ A F^T
+    if rank < 3:  # a planar (or linear) reference spans no volume
+        return extent / d0
     e0 = Ft @ axis  # F^T e: (F X) . e = X . F^T e
     e0 /= np.linalg.norm(e0)
     p = A @ e0
