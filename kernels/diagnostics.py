@@ -12,6 +12,8 @@ def particle_health(
     rho: wp.array(dtype=float),
     material: wp.array(dtype=wp.int32),
     mat_rho0: wp.array(dtype=float),
+    damage: wp.array(dtype=float),
+    n_fluid: int,
     lo: wp.vec3,
     hi: wp.vec3,
     # outputs
@@ -19,7 +21,10 @@ def particle_health(
     extrema_out: wp.array(dtype=float),
 ):
     """counts_out: [non-finite particles, particles outside [lo, hi]];
-    extrema_out: [max |rho / rho0 - 1| [-], max speed [m/s]] (atomic maxima; zero them before launch)."""
+    extrema_out: [max |rho / rho0 - 1| [-], max speed [m/s]] (atomic maxima; zero them before launch).
+
+    A fully damaged solid particle (damage[i - n_fluid] >= 1) carries no tension (Benz & Asphaug 1995), so
+    nothing holds its density up as it comes loose: only its compression (rho > rho0) counts."""
     i = wp.tid()
     p = x[i]
     u = v[i]
@@ -29,5 +34,9 @@ def particle_health(
         return
     if p[0] < lo[0] or p[1] < lo[1] or p[2] < lo[2] or p[0] > hi[0] or p[1] > hi[1] or p[2] > hi[2]:
         wp.atomic_add(counts_out, 1, 1)
-    wp.atomic_max(extrema_out, 0, wp.abs(r / mat_rho0[material[i]] - 1.0))
+    off = r / mat_rho0[material[i]] - 1.0
+    if i >= n_fluid and off < 0.0:
+        if damage[i - n_fluid] >= 1.0:
+            off = 0.0
+    wp.atomic_max(extrema_out, 0, wp.abs(off))
     wp.atomic_max(extrema_out, 1, wp.length(u))

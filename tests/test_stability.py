@@ -17,6 +17,7 @@ its threshold. The small cases of the tool, on the CPU device (~35 s on one core
 import math
 import re
 
+import numpy as np
 import pytest
 from _tools import load_tool
 
@@ -125,6 +126,35 @@ def test_too_high_a_mach_number_stops_on_the_density_error(device):
     assert r["max_density_error"] > 0.1
     kind, ratio, beyond = _worst(r["message"])
     assert kind == "fluid" and abs(ratio - 1.0) > 0.1 and beyond >= 1
+
+
+def test_a_fully_damaged_solid_particle_may_expand_but_not_compress(device):
+    # damage 1 takes a particle's tension away (Benz & Asphaug), so its density falls freely as it comes loose:
+    # the health check counts only its compression; an undamaged particle's expansion still stops the run
+    model, sim = st.breathing_bead(3.0e-3, device=device)
+    nf, ns = model.fluid_count, model.solid_count
+    rho0 = float(model.materials[0].density)
+
+    def health(damage: float, ratio: float) -> dict:
+        rho = np.full(model.particle_count, rho0, np.float32)
+        rho[nf + ns // 2] = ratio * rho0
+        sim.state.particle_rho.assign(rho)
+        d = np.zeros(ns, np.float32)
+        d[ns // 2] = damage
+        sim.state.solid_damage.assign(d)
+        return sim.health()
+
+    assert health(1.0, 0.7)["density_error"] == 0.0
+    assert health(1.0, 1.2)["density_error"] == pytest.approx(0.2, rel=1e-5)
+    assert health(0.99, 0.7)["density_error"] == pytest.approx(0.3, rel=1e-5)
+    health(1.0, 0.7)
+    sim.check()  # all particles at rho0 but the loose one
+    health(0.0, 0.85)
+    with pytest.raises(wg.InstabilityError, match=r"density departs 15\.0%") as err:
+        sim.check()
+    assert _worst(str(err.value))[:2] == ("solid", pytest.approx(0.85, rel=1e-5))
+    health(1.0, 0.85)
+    sim.check()
 
 
 def _worst(message: str) -> tuple[str, float, int]:

@@ -58,8 +58,8 @@ class Simulation:
         wp.launch(
             diagnostics.particle_health,
             dim=m.particle_count,
-            inputs=[s.particle_x, s.particle_v, s.particle_rho, m.particle_material, m.material_rho0,
-                    wp.vec3(*m.bounds_lo), wp.vec3(*m.bounds_hi)],
+            inputs=[s.particle_x, s.particle_v, s.particle_rho, m.particle_material, m.material_rho0, s.solid_damage,
+                    m.fluid_count, wp.vec3(*m.bounds_lo), wp.vec3(*m.bounds_hi)],
             outputs=[self._counts, self._extrema],
             device=m.device,
         )
@@ -73,6 +73,10 @@ class Simulation:
         rho = self.state.particle_rho.numpy()
         ratio = rho / m.material_rho0.numpy()[m.particle_material.numpy()]
         off = np.abs(ratio - 1.0)
+        if m.solid_count:  # as particle_health: a fully damaged solid particle's expansion is not counted
+            loose = np.zeros(len(off), bool)
+            loose[m.fluid_count:m.fluid_count + m.solid_count] = self.state.solid_damage.numpy() >= 1.0
+            off[loose & (ratio < 1.0)] = 0.0
         i = int(np.argmax(off))
         x = self.state.particle_x.numpy()[i]
         if i < m.fluid_count:
