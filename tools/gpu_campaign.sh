@@ -67,7 +67,8 @@ start)
   # and 16, L = 0.15 m at 16 over the default 1.5 periods
   plate="python3 $repo/tools/sweep.py plate --set device=$DEV"
   job plate_L03 "$secs" $plate --set dx=0.00125 --set length=0.3 --out "$RUNS/plate_L03.json"
-  job plate_L02 "$secs" $plate --grid dx=0.0016666666666666667,0.00125 --out "$RUNS/plate_L02.json"
+  job plate_L02_12 "$secs" $plate --set dx=0.0016666666666666667 --out "$RUNS/plate_L02_12.json"
+  job plate_L02_16 "$secs" $plate --set dx=0.00125 --out "$RUNS/plate_L02_16.json"
   job plate_L015 "$secs" $plate --set length=0.15 --set dx=0.00125 --out "$RUNS/plate_L015.json"
   job plate_H12 "$secs" $plate --set thickness=0.01 --set dx=0.00083333333333333333 --out "$RUNS/plate_H12.json"
   job plate_H16 "$secs" $plate --set thickness=0.01 --set dx=0.000625 --out "$RUNS/plate_H16.json"
