@@ -73,7 +73,8 @@ def test_corrected_stress_forces_conserve_momentum(device):
 
 
 @pytest.mark.parametrize("geometry", [{"length": 0.2, "thickness": 0.02}, {"length": 0.3, "thickness": 0.02},
-                                      {"length": 0.2, "thickness": 0.01}])
+                                      {"length": 0.2, "thickness": 0.01}, {"length": 0.15, "thickness": 0.02},
+                                      {"length": 0.2, "thickness": 0.025}])
 def test_corrected_plate_period_within_5_percent_at_16_layers(geometry):
     """The linearised SPH plate with the correction (the equations the simulation follows: see
     test_solid_plate.py) is within 5 % of thin-plate theory at H / dx = 16 and roughly halves the plain
