@@ -4,7 +4,8 @@
 #   [JOBS='liquid peri*'] tools/gpu_campaign.sh start SECONDS   # from the repo root: the jobs in the background (setsid), each
 #                                         # stopped after SECONDS; then the collector packs the results
 #   tools/gpu_campaign.sh status          # progress lines of every job
-#   tools/gpu_campaign.sh collect DIR     # pack now (logs, JSON, compacted HDF5, USD) into DIR
+#   [KEEP=] tools/gpu_campaign.sh collect DIR  # pack now (logs, JSON, compacted HDF5, USD) into DIR; KEEP= (empty)
+#                                         # drops the checkpoints (finished runs)
 #
 # Jobs: the 12 s stomach runs of issue 4 (liquid only at dx 1.2 mm, with the default kernel (the cubic with the
 # Thomas-Couchman gradient), the plain cubic and the Wendland C2;
@@ -27,20 +28,28 @@ job() {  # job NAME SECONDS CMD...: one background job in its own session, logge
   (cd "$RUNS" && PYTHONUNBUFFERED=1 setsid nohup timeout "$secs" "$@" >"$RUNS/$name.log" 2>&1 &)
 }
 
-collect() {  # into DEST: one compacted HDF5 and one USD per stomach run, and results.tar.gz (logs, JSON)
-  local dest=$1
-  mkdir -p "$dest" "$RUNS/pack"
+collect() {  # into DEST, within what a device call brings back (8 files of at most 16 MiB): one compacted HDF5
+             # per stomach run (split into 15 MiB parts where bigger: cat them back), results.tar.gz (logs, JSON),
+             # then the gzipped USD files while room is left
+  local dest=$1 f
+  mkdir -p "$dest" "$RUNS/pack" "$RUNS/usd"
   for d in liquid liquid_w liquid_c ep eb; do
     for h in "$RUNS/$d"/*.h5; do
-      [ -e "$h" ] && python3 "$repo/tools/compact_run.py" --keep-checkpoint "$h" "$dest/$d.h5" >>"$RUNS/collect.log" 2>&1
+      [ -e "$h" ] && python3 "$repo/tools/compact_run.py" ${KEEP---keep-checkpoint} "$h" "$dest/$d.h5" >>"$RUNS/collect.log" 2>&1
     done
     for u in "$RUNS/$d"/*.usd; do
-      [ -e "$u" ] && gzip -c "$u" >"$dest/$d.usd.gz"
+      [ -e "$u" ] && gzip -c "$u" >"$RUNS/usd/$d.usd.gz"
     done
   done
   cp "$RUNS"/*.log "$RUNS"/*.json "$RUNS/pack/" 2>/dev/null
   nvidia-smi --query-gpu=name,memory.used --format=csv >"$RUNS/pack/gpu.txt" 2>&1
   tar -C "$RUNS/pack" -czf "$dest/results.tar.gz" .
+  for f in "$dest"/*; do
+    if [ "$(stat -c%s "$f")" -gt 15728640 ]; then split -b 15M -d "$f" "$f.part" && rm "$f"; fi
+  done
+  for f in "$RUNS"/usd/*.usd.gz; do
+    [ -e "$f" ] && [ "$(ls "$dest" | wc -l)" -lt 8 ] && [ "$(stat -c%s "$f")" -le 15728640 ] && cp "$f" "$dest/"
+  done
   ls -l "$dest"
   touch "$dest.done"
 }
