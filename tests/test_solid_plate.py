@@ -25,7 +25,7 @@ TIP_SPEED = 0.0015
 XFAIL_5PC = pytest.mark.xfail(
     strict=True,
     reason="H / dx = 4 (the CPU test's resolution) leaves the plate 32 % slow; 5 % needs H / dx >= 12 with the "
-           "gradient correction (the GPU runs in docs/validation.md)")
+           "gradient correction (the GPU and CPU runs in docs/validation.md)")
 
 
 @pytest.fixture(scope="module", params=sorted(GEOMETRIES))
