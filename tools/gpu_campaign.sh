@@ -12,7 +12,8 @@
 # the EP and EB baselines at dx 1.5 mm), the peristalsis occlusion sweep of issue 5 at a / dx = 10 and 13, and
 # issue 3's plates at H / dx 12-16. Runs write under $RUNS
 # (default /root/runs); a stomach run stopped by the deadline keeps its outputs up to the last output interval
-# (warpgut run flushes as it goes), and the packed HDF5 keeps its checkpoint, so it can go on elsewhere.
+# (warpgut run flushes as it goes), and the packed HDF5 keeps its checkpoint, so it can go on elsewhere: a stomach
+# job whose folder $RUNS/NAME already holds SCENE.h5 and SCENE.usd resumes from that checkpoint (--resume).
 set -uo pipefail
 RUNS=${RUNS:-/root/runs}
 DEV=${DEV:-cuda:0}
@@ -26,6 +27,14 @@ job() {  # job NAME SECONDS CMD...: one background job in its own session, logge
   for w in ${JOBS:-'liquid*' ep eb 'peri*' 'plate*'}; do [[ $name == $w ]] && break; w=""; done
   [ -n "$w" ] || return 0
   (cd "$RUNS" && PYTHONUNBUFFERED=1 setsid nohup timeout "$secs" "$@" >"$RUNS/$name.log" 2>&1 &)
+}
+
+resume() {  # --resume where the stomach run's folder under $RUNS already holds its HDF5 file and USD (a run packed by
+            # an earlier lease: cat its parts back, gunzip its USD, both into $RUNS/NAME/ under the scene's name)
+  local h
+  for h in "$RUNS/$1"/*.h5; do
+    [ -e "$h" ] && [ -e "${h%.h5}.usd" ] && echo --resume && return
+  done
 }
 
 collect() {  # into DEST, within what a device call brings back (8 files of at most 16 MiB): one compacted HDF5
@@ -60,11 +69,12 @@ start)
   mkdir -p "$RUNS"
   cp -r "$repo/scenes" "$RUNS/"
   stomach="python3 -m warpgut run --device $DEV --end-time 12 --snapshot-every 4 --fluid-stride 16 --json"
-  job liquid "$secs" $stomach scenes/liquid_only.usda --out liquid --dx 0.0012
-  job liquid_w "$secs" $stomach scenes/liquid_only.usda --out liquid_w --dx 0.0012 --kernel wendland_c2
-  job liquid_c "$secs" $stomach scenes/liquid_only.usda --out liquid_c --dx 0.0012 --kernel cubic
-  job ep "$secs" $stomach scenes/ep_ys100.usda --out ep --dx 0.0015
-  job eb "$secs" $stomach scenes/eb_ts0025.usda --out eb --dx 0.0015
+  job liquid "$secs" $stomach scenes/liquid_only.usda --out liquid --dx 0.0012 $(resume liquid)
+  job liquid_w "$secs" $stomach scenes/liquid_only.usda --out liquid_w --dx 0.0012 --kernel wendland_c2 \
+    $(resume liquid_w)
+  job liquid_c "$secs" $stomach scenes/liquid_only.usda --out liquid_c --dx 0.0012 --kernel cubic $(resume liquid_c)
+  job ep "$secs" $stomach scenes/ep_ys100.usda --out ep --dx 0.0015 $(resume ep)
+  job eb "$secs" $stomach scenes/eb_ts0025.usda --out eb --dx 0.0015 $(resume eb)
   # peristalsis (issue 5): the finer points of the convergence, all three occlusions at a / dx = 13, phi 0.2 also at 10
   peri="python3 $repo/tools/sweep.py peristalsis --set device=$DEV --set periods=1.2"
   job peri_0.2 "$secs" $peri --set occlusion=0.2 --grid dx=0.00038461538461538462,0.0005 --out "$RUNS/peri_0.2.json"
