@@ -108,10 +108,21 @@ def tiny_runs(tmp_path_factory, eb_scene):
 
     root = tmp_path_factory.mktemp("runs")
     kw = {"device": "cpu", "output_interval": 0.002, "settle": False, "progress": False, "log": lambda *a: None}
-    full = run_meal(eb_scene, out=str(root / "full"), end_time=0.006, **kw)
+    lines = []
+    full = run_meal(eb_scene, out=str(root / "full"), end_time=0.006, **{**kw, "log": lines.append})
+    full["log"] = lines
     run_meal(eb_scene, out=str(root / "cut"), end_time=0.002, **kw)
     resumed = run_meal(eb_scene, out=str(root / "cut"), end_time=0.006, resume=True, **kw)
     return full, resumed
+
+
+def test_a_run_without_the_bar_logs_a_line_an_output(tiny_runs):
+    full, _ = tiny_runs
+    rows = [ln for ln in full["log"] if ln.startswith("warpgut: t = ")]
+    assert len(rows) == 3  # the outputs after t = 0
+    steps = [int(ln.split("step ")[1].split(",")[0]) for ln in rows]
+    assert steps == sorted(steps) and steps[-1] == full["steps"]
+    assert float(rows[-1].split("t = ")[1].split(" s")[0]) == pytest.approx(full["end_time"], abs=5e-5)
 
 
 def test_run_outputs_open_with_time_samples_at_the_output_interval(tiny_runs):

@@ -96,7 +96,8 @@ def run_meal(scene=None, *, out: str = "out", device=None, dx: float | None = No
     a USD frame (wall, beads with damage / plastic strain / fragment primvars, centroid paths, every
     ``fluid_stride``-th fluid particle; 0 = no fluid), and the checkpoint. resume=True continues from the
     checkpoint in <out>/<name>.h5 (same scene and dx), truncating what was written after it; the neighbour lists
-    are rebuilt at every checkpoint so that a resumed run repeats an uninterrupted one. settle: damp the start
+    are rebuilt at every checkpoint so that a resumed run repeats an uninterrupted one. progress: a tqdm bar;
+    without it, a ``log`` line each output (simulated time, step, steps/s). settle: damp the start
     before t = 0 (meal.settle_meal; False starts from the lattice as built). min_gap: the narrowest the wall
     closes [m] (default meal.MIN_GAP spacings; build_meal). kernel: the smoothing kernel (ModelBuilder; default
     meal.KERNEL).
@@ -257,6 +258,11 @@ def run_meal(scene=None, *, out: str = "out", device=None, dx: float | None = No
                     bar.n = min(sim.time, bar.total)
                     bar.set_postfix_str(f"dt {sim.dt:.2g} s, {rate:.3g} particle-steps/s")
             last = output()
+            if bar is None:  # a line an output instead of the bar (logs of unattended runs show how far they got)
+                wall_now = max(_time.perf_counter() - wall0, 1e-9)
+                log(f"warpgut: t = {sim.time:.4f} s, step {sim.steps}, {(sim.steps - steps0) / wall_now:.4g} steps/s "
+                    f"({(sim.steps - steps0) * model.particle_count / wall_now:.3g} particle-steps/s), "
+                    f"{wall_now:.1f} s wall")
     finally:
         if bar is not None:
             bar.n = min(sim.time, bar.total)
