@@ -69,12 +69,16 @@ start)
   mkdir -p "$RUNS"
   cp -r "$repo/scenes" "$RUNS/"
   stomach="python3 -m warpgut run --device $DEV --end-time 12 --snapshot-every 4 --fluid-stride 16 --json"
-  job liquid "$secs" $stomach scenes/liquid_only.usda --out liquid --dx 0.0012 $(resume liquid)
-  job liquid_w "$secs" $stomach scenes/liquid_only.usda --out liquid_w --dx 0.0012 --kernel wendland_c2 \
-    $(resume liquid_w)
-  job liquid_c "$secs" $stomach scenes/liquid_only.usda --out liquid_c --dx 0.0012 --kernel cubic $(resume liquid_c)
-  job ep "$secs" $stomach scenes/ep_ys100.usda --out ep --dx 0.0015 $(resume ep)
-  job eb "$secs" $stomach scenes/eb_ts0025.usda --out eb --dx 0.0015 $(resume eb)
+  stomach_job() {  # stomach_job NAME SCENE ARGS...: warpgut run of scenes/SCENE.usda into $RUNS/NAME (resumed there)
+    local name=$1 scene=$2
+    shift 2
+    job "$name" "$secs" $stomach "scenes/$scene.usda" --out "$name" "$@" $(resume "$name")
+  }
+  stomach_job liquid liquid_only --dx 0.0012
+  stomach_job liquid_w liquid_only --dx 0.0012 --kernel wendland_c2
+  stomach_job liquid_c liquid_only --dx 0.0012 --kernel cubic
+  stomach_job ep ep_ys100 --dx 0.0015
+  stomach_job eb eb_ts0025 --dx 0.0015
   # peristalsis (issue 5): the finer points of the convergence, all three occlusions at a / dx = 13, phi 0.2 also at 10
   peri="python3 $repo/tools/sweep.py peristalsis --set device=$DEV --set periods=1.2"
   job peri_0.2 "$secs" $peri --set occlusion=0.2 --grid dx=0.00038461538461538462,0.0005 --out "$RUNS/peri_0.2.json"

@@ -246,6 +246,11 @@ def run_meal(scene=None, *, out: str = "out", device=None, dx: float | None = No
         bar = tqdm(total=float(scene.end_time), initial=sim.time, unit="s", bar_format=
                    "{l_bar}{bar}| {n:.3f}/{total:.3g} s [{elapsed}<{remaining}{postfix}]")
     wall0, steps0, last = _time.perf_counter(), sim.steps, {}
+
+    def rates():  # wall seconds so far, steps/s and particle-steps/s of this call
+        wall_now = max(_time.perf_counter() - wall0, 1e-9)
+        return wall_now, (sim.steps - steps0) / wall_now, (sim.steps - steps0) * model.particle_count / wall_now
+
     try:
         if ckpt is None:
             last = output()
@@ -254,15 +259,13 @@ def run_meal(scene=None, *, out: str = "out", device=None, dx: float | None = No
             while sim.time < t_next - 1e-9:
                 sim.step()
                 if bar is not None and sim.steps % 50 == 0:
-                    rate = (sim.steps - steps0) * model.particle_count / max(_time.perf_counter() - wall0, 1e-9)
                     bar.n = min(sim.time, bar.total)
-                    bar.set_postfix_str(f"dt {sim.dt:.2g} s, {rate:.3g} particle-steps/s")
+                    bar.set_postfix_str(f"dt {sim.dt:.2g} s, {rates()[2]:.3g} particle-steps/s")
             last = output()
             if bar is None:  # a line an output instead of the bar (logs of unattended runs show how far they got)
-                wall_now = max(_time.perf_counter() - wall0, 1e-9)
-                log(f"warpgut: t = {sim.time:.4f} s, step {sim.steps}, {(sim.steps - steps0) / wall_now:.4g} steps/s "
-                    f"({(sim.steps - steps0) * model.particle_count / wall_now:.3g} particle-steps/s), "
-                    f"{wall_now:.1f} s wall")
+                wall_now, steps_s, psteps_s = rates()
+                log(f"warpgut: t = {sim.time:.4f} s, step {sim.steps}, {steps_s:.4g} steps/s "
+                    f"({psteps_s:.3g} particle-steps/s), {wall_now:.1f} s wall")
     finally:
         if bar is not None:
             bar.n = min(sim.time, bar.total)
