@@ -17,8 +17,8 @@ history intact.
 
 import warp as wp
 
-from warpgut.kernels.fluid import SPHParams, like_normal_surface_weight
-from warpgut.kernels.smoothing import cubic_spline_w2d, min_image
+from warpgut.kernels.fluid import SPHParams, wall_contact_overlap
+from warpgut.kernels.smoothing import min_image
 from warpgut.kernels.solid import SolidParams
 
 wp.set_module_options({"enable_backward": False})
@@ -27,21 +27,6 @@ CONTACT_FREE = wp.constant(-1)
 """Partner code of an empty history slot."""
 CONTACT_WALL = wp.constant(-2)
 """Partner code of the wall slot (row 0) while the particle touches a wall."""
-
-
-@wp.func
-def wall_contact_overlap(r_aw: wp.vec3, n: wp.vec3, depth: float, area: float, dc: float, h: float) -> wp.vec2:
-    """(overlap delta [m], surface weight A_w W2D(s) [-]) of a solid particle with a wall node: the particle (a
-    sphere of diameter dc [m]) overlaps the wall surface, which lies ``depth`` [m] in front of the node along its
-    normal n, by delta = dc/2 - (r_aw . n - depth); the weight spreads the contact over the nodes within reach.
-    Both are 0 unless the node carries surface (area > 0) and delta > 0."""
-    out = wp.vec2(0.0, 0.0)
-    if area > 0.0:
-        dn = wp.dot(r_aw, n)
-        delta = 0.5 * dc - (dn - depth)
-        if delta > 0.0:
-            out = wp.vec2(delta, area * cubic_spline_w2d(wp.length(r_aw - dn * n), h))
-    return out
 
 
 @wp.kernel
@@ -56,6 +41,7 @@ def count_contacts(
     wall_n: wp.array(dtype=wp.vec3),
     wall_area: wp.array(dtype=float),
     wall_depth: wp.array(dtype=float),
+    wall_like: wp.array2d(dtype=float),
     params: SPHParams,
     sp: SolidParams,
     # outputs
@@ -65,7 +51,7 @@ def count_contacts(
 
     A contact with another body's particle counts 1; a wall contact counts its surface weight
     sum_w A_w W2D(s) (about 1 for a particle touching a flat wall; with params.wall_crowding each node's weight
-    divided by like_normal_surface_weight)."""
+    divided by its like-normal surface weight wall_like, from fluid.wall_crowding_weights)."""
     s = wp.tid()
     i = sp.n_fluid + s
     bi = body[i]
@@ -84,8 +70,7 @@ def count_contacts(
         r_aw = min_image(xi_ - wall_x[w], params.period)
         wgt = wall_contact_overlap(r_aw, wall_n[w], wall_depth[w], wall_area[w], dc, params.h)[1]
         if wgt > 0.0 and params.wall_crowding != 0:
-            wgt = wgt / like_normal_surface_weight(xi_, i, wall_n[w], wall_nbr_count, wall_nbr, wall_x, wall_n,
-                                                   wall_area, params)
+            wgt = wgt / wall_like[k, i]
         cnt += wgt
     if cnt > 0.0:
         wp.atomic_add(body_contacts_out, bi, cnt)
@@ -147,6 +132,7 @@ def linear_spring_dashpot_contact(
     wall_n: wp.array(dtype=wp.vec3),
     wall_area: wp.array(dtype=float),
     wall_depth: wp.array(dtype=float),
+    wall_like: wp.array2d(dtype=float),
     partner_in: wp.array2d(dtype=wp.int32),
     xi_in: wp.array2d(dtype=wp.vec3),
     params: SPHParams,
@@ -166,8 +152,8 @@ def linear_spring_dashpot_contact(
 
     Particles of different bodies touch when closer than dx (particles as spheres of diameter dx); a particle
     touches a wall when its distance to the wall surface is below dx/2, weighted over the surface by
-    A_w W2D(s) like the fluid penalty (with params.wall_crowding each node's weight divided by
-    like_normal_surface_weight, so crowded nodes of one wall count once). Normal: F_n = k_n delta - c_n v_n.
+    A_w W2D(s) like the fluid penalty (with params.wall_crowding each node's weight divided by its like-normal
+    surface weight wall_like, so crowded nodes of one wall count once). Normal: F_n = k_n delta - c_n v_n.
     Tangential: the spring k_t with dashpot c_t, capped at mu max(F_n, 0) (cundall_strack1979_tangential). The
     dashpots are c = 2 zeta sqrt(k m*) with the body masses shared over their contacts, m_a* = M_a / N_a,
     m* = m_a* m_b* / (m_a* + m_b*) (m* = m_a* for a wall), so that a body touching with N particles rebounds
@@ -249,8 +235,7 @@ def linear_spring_dashpot_contact(
         wgt = ov[1]
         if wgt > 0.0:
             if params.wall_crowding != 0:
-                wgt = wgt / like_normal_surface_weight(xi_, i, n, wall_nbr_count, wall_nbr, wall_x, wall_n,
-                                                       wall_area, params)
+                wgt = wgt / wall_like[k, i]
             fn_w = k_n * ov[0] - c_w * wp.dot(vi - wall_v[w], n)
             f_wall += (wgt * fn_w) * n
             fn_sum += wgt * fn_w

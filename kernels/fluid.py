@@ -192,6 +192,21 @@ def wall_penalty_weight(r_aw: wp.vec3, n: wp.vec3, area: float, params: SPHParam
 
 
 @wp.func
+def wall_contact_overlap(r_aw: wp.vec3, n: wp.vec3, depth: float, area: float, dc: float, h: float) -> wp.vec2:
+    """(overlap delta [m], surface weight A_w W2D(s) [-]) of a solid particle with a wall node: the particle (a
+    sphere of diameter dc [m]) overlaps the wall surface, which lies ``depth`` [m] in front of the node along its
+    normal n, by delta = dc/2 - (r_aw . n - depth); the weight spreads the contact over the nodes within reach.
+    Both are 0 unless the node carries surface (area > 0) and delta > 0."""
+    out = wp.vec2(0.0, 0.0)
+    if area > 0.0:
+        dn = wp.dot(r_aw, n)
+        delta = 0.5 * dc - (dn - depth)
+        if delta > 0.0:
+            out = wp.vec2(delta, area * cubic_spline_w2d(wp.length(r_aw - dn * n), h))
+    return out
+
+
+@wp.func
 def lennard_jones_wall(dd: float, params: SPHParams) -> float:
     """Lennard-Jones-style penalty D ((r0/dd)^p1 - (r0/dd)^p2) / dd [m/s^2 per unit weight] (paper §2.1.6) at the
     distance dd [m] to a wall node's patch (wall_patch_distance), floored at r0 / 20."""
@@ -233,6 +248,43 @@ def like_normal_surface_weight(
 
 
 @wp.kernel
+def wall_crowding_weights(
+    wall_nbr_count: wp.array(dtype=wp.int32),
+    wall_nbr: wp.array2d(dtype=wp.int32),
+    x: wp.array(dtype=wp.vec3),
+    wall_x: wp.array(dtype=wp.vec3),
+    wall_n: wp.array(dtype=wp.vec3),
+    wall_area: wp.array(dtype=float),
+    wall_depth: wp.array(dtype=float),
+    contact_spacing: float,
+    params: SPHParams,
+    # outputs
+    like_out: wp.array2d(dtype=float),
+):
+    """like_normal_surface_weight [-] of each wall neighbour k of each particle i, into like_out[k, i], where the node
+    is within reach of the particle (a fluid particle's penalty, wall_penalty_weight; a solid particle's contact of
+    diameter contact_spacing [m], wall_contact_overlap), 1 elsewhere. One thread a (k, i) pair, launched with
+    dim = wall_nbr.shape: the weight is a sum over the particle's wall neighbours, which wcsph_rates and the contact
+    kernels would otherwise repeat for each node within reach, serially within one particle's thread."""
+    k, i = wp.tid()
+    if k >= wall_nbr_count[i]:
+        return
+    w = wall_nbr[k, i]
+    xi_ = x[i]
+    n = wall_n[w]
+    r_aw = min_image(xi_ - wall_x[w], params.period)
+    reach = float(0.0)
+    if i < params.n_fluid:
+        reach = wall_penalty_weight(r_aw, n, wall_area[w], params)
+    else:
+        reach = wall_contact_overlap(r_aw, n, wall_depth[w], wall_area[w], contact_spacing, params.h)[1]
+    like = float(1.0)
+    if reach > 0.0:
+        like = like_normal_surface_weight(xi_, i, n, wall_nbr_count, wall_nbr, wall_x, wall_n, wall_area, params)
+    like_out[k, i] = like
+
+
+@wp.kernel
 def wcsph_rates(
     nbr_count: wp.array(dtype=wp.int32),
     nbr: wp.array2d(dtype=wp.int32),
@@ -255,6 +307,7 @@ def wcsph_rates(
     wall_depth: wp.array(dtype=float),
     wall_p: wp.array(dtype=float),
     wall_rho: wp.array(dtype=float),
+    wall_like: wp.array2d(dtype=float),
     sigma_rho2: wp.array(dtype=wp.mat33),
     art_stress: wp.array(dtype=wp.mat33),
     params: SPHParams,
@@ -268,7 +321,8 @@ def wcsph_rates(
     -tr(sigma_b) / 3 against the fluid's, Gray's artificial stress of the solid, and Cleary's term with the
     fluid's viscosity (no density diffusion). Fluid-wall pairs (§2.1.6): a Lennard-Jones-style
     penalty along the wall node's normal, weighted over the wall surface by a 2D kernel times the node's
-    area (with params.wall_crowding divided by the weight of the nodes with like normals where that exceeds one),
+    area (with params.wall_crowding divided by wall_like, the weight of the nodes with like normals where that
+    exceeds one, from wall_crowding_weights),
     and the viscous term against the wall velocity (no slip), the wall node taking the fluid
     particle's density and viscosity. With params.wall_adami = 1 the wall particles also enter the
     continuity and pressure sums as particles of volume V_w, pressure P_w and density rho_w from
@@ -357,8 +411,7 @@ def wcsph_rates(
             if params.wall_crowding != 0:
                 # the surface weight of the nodes that face the same way: more than one where the nodes crowd
                 # (a contracted ring keeps its rest areas on a shorter circumference)
-                a_w = a_w / like_normal_surface_weight(xi_, i, n, wall_nbr_count, wall_nbr, wall_x, wall_n, wall_area,
-                                                       params)
+                a_w = a_w / wall_like[k, i]
             dd = wall_patch_distance(d, wp.length(r_aw - d * n), params.spacing)
             acc += (a_w * lennard_jones_wall(dd, params)) * n
 

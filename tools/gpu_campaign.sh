@@ -42,7 +42,7 @@ collect() {  # into DEST, within what a device call brings back (8 files of at m
              # then the gzipped USD files while room is left
   local dest=$1 f
   mkdir -p "$dest" "$RUNS/pack" "$RUNS/usd"
-  for d in liquid liquid_w liquid_c ep eb; do
+  for d in liquid liquid_w liquid_c ep eb ep2 eb2; do
     for h in "$RUNS/$d"/*.h5; do
       [ -e "$h" ] && python3 "$repo/tools/compact_run.py" ${KEEP---keep-checkpoint} "$h" "$dest/$d.h5" >>"$RUNS/collect.log" 2>&1
     done
@@ -79,6 +79,9 @@ start)
   stomach_job liquid_c liquid_only --dx 0.0012 --kernel cubic
   stomach_job ep ep_ys100 --dx 0.0015
   stomach_job eb eb_ts0025 --dx 0.0015
+  # the EP and EB baselines at dx 2 mm, run on the CPU to 4.55 and 3.95 s (session 16): resumed from their checkpoints
+  stomach_job ep2 ep_ys100 --dx 0.002
+  stomach_job eb2 eb_ts0025 --dx 0.002
   # peristalsis (issue 5): the finer points of the convergence, all three occlusions at a / dx = 13, phi 0.2 also at 10
   peri="python3 $repo/tools/sweep.py peristalsis --set device=$DEV --set periods=1.2"
   job peri_0.2 "$secs" $peri --set occlusion=0.2 --grid dx=0.00038461538461538462,0.0005 --out "$RUNS/peri_0.2.json"

@@ -45,6 +45,7 @@ class SolverWCSPH:
         self._wall_nbr_count = wp.zeros(n, dtype=wp.int32, device=dev)
         self._nbr = wp.zeros((self._capacity, n), dtype=wp.int32, device=dev)
         self._wall_nbr = wp.zeros((self._wall_capacity, n), dtype=wp.int32, device=dev)
+        self._wall_like = wp.ones((self._wall_capacity, n), dtype=float, device=dev)  # wall_crowding_weights
         # wall -> fluid lists and the wall pressure of Adami et al. (2012)
         self._wf_capacity = 96
         self._wf_count = wp.zeros(nw, dtype=wp.int32, device=dev)
@@ -362,6 +363,17 @@ class SolverWCSPH:
                 outputs=[self._wall_p, self._wall_rho],
                 device=m.device,
             )
+        if m.wall_count and m.wall_crowding:
+            if self._wall_like.shape != self._wall_nbr.shape:
+                self._wall_like = wp.ones(self._wall_nbr.shape, dtype=float, device=m.device)
+            wp.launch(
+                fluid.wall_crowding_weights,
+                dim=self._wall_nbr.shape,
+                inputs=[self._wall_nbr_count, self._wall_nbr, x, wall_x, wall_n, wall_area, m.wall_depth,
+                        self.solid_params.spacing if ns else 0.0, self.params],
+                outputs=[self._wall_like],
+                device=m.device,
+            )
         if nf:
             wp.launch(
                 fluid.wcsph_rates,
@@ -370,7 +382,8 @@ class SolverWCSPH:
                     self._nbr_count, self._nbr, x, v, rho, self._p_over_rho2, m.particle_mass, m.particle_material,
                     m.material_rho0, m.material_c, m.material_mu,
                     self._wall_nbr_count, self._wall_nbr, wall_x, wall_v, wall_n, wall_area, wall_volume,
-                    m.wall_depth, self._wall_p, self._wall_rho, self._sigma_rho2, self._art, self.params,
+                    m.wall_depth, self._wall_p, self._wall_rho, self._wall_like, self._sigma_rho2, self._art,
+                    self.params,
                 ],
                 outputs=[self._drho, self._acc],
                 device=m.device,
@@ -404,7 +417,7 @@ class SolverWCSPH:
                 contact.count_contacts,
                 dim=ns,
                 inputs=[self._nbr_count, self._nbr, x, m.particle_body, *walls_in, wall_n, wall_area,
-                        m.wall_depth, self.params, sp],
+                        m.wall_depth, self._wall_like, self.params, sp],
                 outputs=[self._body_contacts],
                 device=m.device,
             )
@@ -414,7 +427,7 @@ class SolverWCSPH:
                 contact.linear_spring_dashpot_contact,
                 dim=ns,
                 inputs=[self._nbr_count, self._nbr, x, v, m.particle_mass, m.particle_body, m.body_mass,
-                        self._body_contacts, *walls_in, wall_v, wall_n, wall_area, m.wall_depth,
+                        self._body_contacts, *walls_in, wall_v, wall_n, wall_area, m.wall_depth, self._wall_like,
                         *contact_in, self.params, sp, self._k_t, self._zeta_t, float(tau)],
                 outputs=[self._acc, *contact_out, self._contact_overflow],
                 device=m.device,
