@@ -21,7 +21,8 @@ def particle_health(
     extrema_out: wp.array(dtype=float),
 ):
     """counts_out: [non-finite particles, particles outside [lo, hi]];
-    extrema_out: [max |rho / rho0 - 1| [-], max speed [m/s]] (atomic maxima; zero them before launch).
+    extrema_out: [max |rho / rho0 - 1| of the fluid [-], max speed [m/s], max |rho / rho0 - 1| of the solids [-]]
+    (atomic maxima; zero them before launch).
 
     A fully damaged solid particle (damage[i - n_fluid] >= 1) carries no tension (Benz & Asphaug 1995), so
     nothing holds its density up as it comes loose: only its compression (rho > rho0) counts."""
@@ -35,8 +36,10 @@ def particle_health(
     if p[0] < lo[0] or p[1] < lo[1] or p[2] < lo[2] or p[0] > hi[0] or p[1] > hi[1] or p[2] > hi[2]:
         wp.atomic_add(counts_out, 1, 1)
     off = r / mat_rho0[material[i]] - 1.0
-    if i >= n_fluid and off < 0.0:
-        if damage[i - n_fluid] >= 1.0:
+    if i >= n_fluid:
+        if off < 0.0 and damage[i - n_fluid] >= 1.0:
             off = 0.0
-    wp.atomic_max(extrema_out, 0, wp.abs(off))
+        wp.atomic_max(extrema_out, 2, wp.abs(off))
+    else:
+        wp.atomic_max(extrema_out, 0, wp.abs(off))
     wp.atomic_max(extrema_out, 1, wp.length(u))

@@ -160,7 +160,7 @@ def test_resumed_run_repeats_the_uninterrupted_one(tiny_runs):
         assert len(a["snapshots"]) == len(b["snapshots"]) == 4
 
 
-def test_the_run_keeps_its_min_gap_and_kernel_and_resume_refuses_others(tiny_runs, eb_scene):
+def test_the_run_keeps_its_min_gap_kernel_and_interval_and_resume_refuses_others(tiny_runs, eb_scene):
     import os
 
     import h5py
@@ -180,6 +180,10 @@ def test_the_run_keeps_its_min_gap_and_kernel_and_resume_refuses_others(tiny_run
         with pytest.raises(InputError, match="min_gap or kernel"):
             run_meal(eb_scene, out=os.path.dirname(full["outputs"]["hdf5"]), end_time=0.008, resume=True,
                      device="cpu", settle=False, progress=False, log=lambda *a: None, **other)
+    # its outputs go on every 2 ms, at the frames it numbered: another interval is refused before the build
+    with pytest.raises(InputError, match="every 0.002 s; resume it with that interval"):
+        run_meal(eb_scene, out=os.path.dirname(full["outputs"]["hdf5"]), end_time=0.008, resume=True,
+                 device="cpu", settle=False, progress=False, log=lambda *a: None, output_interval=0.001)
 
 
 def test_time_sampled_stomach_points_drive_the_wall(tmp_path, eb_scene):

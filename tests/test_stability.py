@@ -157,6 +157,47 @@ def test_a_fully_damaged_solid_particle_may_expand_but_not_compress(device):
     sim.check()
 
 
+def test_the_solids_density_tolerance_is_their_own(device):
+    # Simulation.solid_density_tolerance bounds the bead particles alone (meal runs: 0.25, for a plastic bead's
+    # parting pairs); the liquid keeps density_tolerance, and each phase's breach names a particle of that phase
+    dx = 3.0e-3
+    b = wg.ModelBuilder(dx, gravity=(0.0, 0.0, 0.0), reference_speed=0.1)
+    b.add_fluid_block((0.0, 0.0, 0.0), (0.03, 0.03, 0.03), b.add_fluid_material(wg.FluidMaterial()))
+    b.add_solid_sphere((0.1, 0.015, 0.015), 0.0127, b.add_solid_material(wg.SolidMaterial(**st.BEAD, kind="elastic")))
+    b.set_bounds((-0.1, -0.1, -0.1), (0.2, 0.1, 0.1))
+    model = b.finalize(device)
+    sim = wg.Simulation(model, solid_density_tolerance=0.25, check_interval=0)
+    nf, ns = model.fluid_count, model.solid_count
+    assert nf > 0 and ns > 0
+    rho0 = model.material_rho0.numpy()[model.particle_material.numpy()].astype(np.float32)
+    assert sim.solid_tolerance == 0.25 and sim.density_tolerance == 0.1
+
+    def check(fluid_ratio: float, solid_ratio: float) -> dict:
+        rho = rho0.copy()
+        rho[nf // 2] *= fluid_ratio
+        rho[nf + ns // 2] *= solid_ratio
+        sim.state.particle_rho.assign(rho)
+        return sim.health()
+
+    h = check(1.05, 0.8)
+    assert h["fluid_density_error"] == pytest.approx(0.05, rel=1e-4)
+    assert h["solid_density_error"] == pytest.approx(0.2, rel=1e-4)
+    assert h["density_error"] == pytest.approx(0.2, rel=1e-4)
+    sim.check()  # a solid particle 20 % off is within its 25 %
+    check(1.0, 0.7)
+    with pytest.raises(wg.InstabilityError, match=r"30\.0% from the reference in a solid \(limit 25%\)") as err:
+        sim.check()
+    assert _worst(str(err.value))[:2] == ("solid", pytest.approx(0.7, rel=1e-5))
+    check(1.15, 1.0)
+    with pytest.raises(wg.InstabilityError, match=r"15\.0% from the reference in the liquid \(limit 10%\)") as err:
+        sim.check()
+    assert _worst(str(err.value))[:2] == ("fluid", pytest.approx(1.15, rel=1e-5))
+    sim.solid_density_tolerance = None  # back to the liquid's bound
+    check(1.0, 0.8)
+    with pytest.raises(wg.InstabilityError, match=r"in a solid \(limit 10%\)"):
+        sim.check()
+
+
 def _worst(message: str) -> tuple[str, float, int]:
     """(kind, rho / rho0, particles beyond the limit) of the worst particle an InstabilityError names."""
     m = re.search(r"worst: (fluid|solid) particle \d+.*rho / rho0 = ([0-9.]+), (\d+) particles beyond", message)

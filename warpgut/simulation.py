@@ -24,13 +24,16 @@ class Simulation:
         cfl: factor on the eq-4 time step.
         check_interval: steps between health checks (non-finite values, particles outside the domain,
             density error above density_tolerance).
-        density_tolerance: largest |rho / rho0 - 1| accepted before the run is declared unstable.
+        density_tolerance: largest |rho / rho0 - 1| of a fluid particle accepted before the run is declared unstable.
+        solid_density_tolerance: the same for a solid particle (None: density_tolerance). A plastic bead's particles
+            that pair up and part again dip by more for a few milliseconds (docs/model.md, "Health checks").
         dt_interval: steps between re-evaluations of the eq-4 time step.
         neighbor_reuse: reuse the Verlet neighbour lists across steps (False: rebuild every step).
     """
 
     def __init__(self, model: Model, *, cfl: float = 1.0, check_interval: int = 50,
-                 density_tolerance: float = 0.1, dt_interval: int = 10, neighbor_reuse: bool = True):
+                 density_tolerance: float = 0.1, solid_density_tolerance: float | None = None, dt_interval: int = 10,
+                 neighbor_reuse: bool = True):
         self.model = model
         self.solver = SolverWCSPH(model, cfl=cfl, neighbor_reuse=neighbor_reuse)
         self.state = model.state()
@@ -38,19 +41,26 @@ class Simulation:
         self.solver.update_walls(0.0, *self.solver.wall_arrays(self.state))
         self.check_interval = int(check_interval)
         self.density_tolerance = float(density_tolerance)
+        self.solid_density_tolerance = None if solid_density_tolerance is None else float(solid_density_tolerance)
         self.dt_interval = int(dt_interval)
         self.steps = 0
         self.dt = self.solver.time_step(self.state)
         self._counts = wp.zeros(2, dtype=wp.int32, device=model.device)
-        self._extrema = wp.zeros(2, dtype=float, device=model.device)
+        self._extrema = wp.zeros(3, dtype=float, device=model.device)
         self._warned_overflow = False
 
     @property
     def time(self) -> float:
         return self.state.time
 
+    @property
+    def solid_tolerance(self) -> float:
+        """The solid particles' density tolerance in force (solid_density_tolerance, else density_tolerance)."""
+        return self.density_tolerance if self.solid_density_tolerance is None else self.solid_density_tolerance
+
     def health(self, state: State | None = None) -> dict:
-        """Health figures of a state: non-finite and escaped particle counts, max density error, max speed."""
+        """Health figures of a state: non-finite and escaped particle counts, max density error (all particles, the
+        fluid's, the solids'), max speed."""
         s = state or self.state
         m = self.model
         self._counts.zero_()
@@ -64,11 +74,13 @@ class Simulation:
             device=m.device,
         )
         c, e = self._counts.numpy(), self._extrema.numpy()
-        return {"nonfinite": int(c[0]), "escaped": int(c[1]), "density_error": float(e[0]), "max_speed": float(e[1]),
+        return {"nonfinite": int(c[0]), "escaped": int(c[1]), "density_error": float(max(e[0], e[2])),
+                "fluid_density_error": float(e[0]), "solid_density_error": float(e[2]), "max_speed": float(e[1]),
                 "contact_history_overflow": self.solver.contact_history_overflow}
 
-    def _worst_density(self) -> str:
-        """Where the density departs most from its material's reference (host side, on a failed check only)."""
+    def _worst_density(self, solid: bool) -> str:
+        """Where the density departs most from its material's reference among the fluid (or the solid) particles,
+        relative to that phase's tolerance (host side, on a failed check only)."""
         m = self.model
         rho = self.state.particle_rho.numpy()
         ratio = rho / m.material_rho0.numpy()[m.particle_material.numpy()]
@@ -77,6 +89,9 @@ class Simulation:
             loose = np.zeros(len(off), bool)
             loose[m.fluid_count:m.fluid_count + m.solid_count] = self.state.solid_damage.numpy() >= 1.0
             off[loose & (ratio < 1.0)] = 0.0
+        phase = np.arange(len(off)) >= m.fluid_count
+        off[phase != solid] = 0.0
+        tol = self.solid_tolerance if solid else self.density_tolerance
         i = int(np.argmax(off))
         x = self.state.particle_x.numpy()[i]
         if i < m.fluid_count:
@@ -85,7 +100,7 @@ class Simulation:
             body = m.particle_body_np[i] if m.particle_body_np is not None else -1
             what = f"solid particle {i} (body {int(body)})"
         return (f"worst: {what} at ({x[0]:.4g}, {x[1]:.4g}, {x[2]:.4g}) m, rho / rho0 = {ratio[i]:.3f}, "
-                f"{int(np.count_nonzero(off > self.density_tolerance))} particles beyond the limit")
+                f"{int(np.count_nonzero(off > tol))} particles beyond the limit")
 
     def check(self) -> dict:
         """Raise InstabilityError, naming what failed, if the current state is unhealthy."""
@@ -97,17 +112,18 @@ class Simulation:
             msg.append(f"{rep['escaped']} particles left the domain"
                        + (" (through a wall whose penalty is too soft or that is too thin, or thrown out by a blow-up)"
                           if self.model.wall_count else ""))
-        if rep["density_error"] > self.density_tolerance:
+        if rep["fluid_density_error"] > self.density_tolerance:
             msg.append(
-                f"density departs {100 * rep['density_error']:.1f}% from the reference "
-                f"(limit {100 * self.density_tolerance:.0f}%): "
-                + ("a liquid too compressible here (raise the reference speed) or a solid straining or breaking "
-                   "up (refine dx, lower the CFL factor, or raise Simulation.density_tolerance for large strains)"
-                   if self.model.solid_count else
-                   "the fluid is too compressible here; raise the reference speed (sound speed) or lower the CFL "
-                   "factor")
-            )
-            msg.append(self._worst_density())
+                f"density departs {100 * rep['fluid_density_error']:.1f}% from the reference in the liquid "
+                f"(limit {100 * self.density_tolerance:.0f}%): the fluid is too compressible here; raise the "
+                "reference speed (sound speed) or lower the CFL factor")
+            msg.append(self._worst_density(solid=False))
+        if rep["solid_density_error"] > self.solid_tolerance:
+            msg.append(
+                f"density departs {100 * rep['solid_density_error']:.1f}% from the reference in a solid "
+                f"(limit {100 * self.solid_tolerance:.0f}%): a solid straining or breaking up (refine dx, lower the "
+                "CFL factor, or raise Simulation.solid_density_tolerance for large strains)")
+            msg.append(self._worst_density(solid=True))
         if rep["contact_history_overflow"] and not self._warned_overflow:
             self._warned_overflow = True
             warnings.warn(

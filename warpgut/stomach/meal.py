@@ -86,6 +86,14 @@ TAC's near-occlusion leave a neck one particle wide, dx/2 from each wall, as the
 everywhere else. Closed to less, the neck squeezed its liquid between the walls' penalty until it shot out (dx 3 mm,
 D 2.6 mm at 7.67 s; docs/stomach.md §3)."""
 
+SOLID_DENSITY_TOLERANCE = 0.25
+"""The health check's largest |rho / rho0 - 1| for a bead particle in meal runs (Simulation.solid_density_tolerance;
+the liquid keeps 0.1). A plastic bead (yield stress 100 Pa) flows: two of its particles came within 0.1 dx, and when
+the pair turned tensile Gray's artificial stress, (W / W(dx))^4 = 23 times its weight at dx there, parted it at
+0.26 m/s, one particle's density dipping to 0.86 rho0 and back to 0.98 within 5 ms, the same at half the time step
+(EP baseline, dx 2 mm, 5.18 s). The 10 % bound stopped that run there; beyond 25 % a bead is breaking up or blowing
+up."""
+
 DUODENUM_MAX_COMPRESSION = 1.05
 """Bound on that start compression (at dx 4 mm the duodenum, ~3 spacings across, would need ~1.4)."""
 

@@ -106,9 +106,9 @@ def run_meal(scene=None, *, out: str = "out", device=None, dx: float | None = No
 
     import warpgut as wg
     from warpgut import analysis
-    from warpgut.output import RunHDF5, RunUSD, read_checkpoint
+    from warpgut.output import RunHDF5, RunUSD, open_h5, read_checkpoint
     from warpgut.stomach.author import paper_scene
-    from warpgut.stomach.meal import KERNEL, build_meal, open_to_min_gap, settle_meal
+    from warpgut.stomach.meal import KERNEL, SOLID_DENSITY_TOLERANCE, build_meal, open_to_min_gap, settle_meal
     from warpgut.stomach.scene import MealScene, read_scene, with_overrides
 
     dev = wp.get_device(device) if device else wp.get_preferred_device()
@@ -123,18 +123,26 @@ def run_meal(scene=None, *, out: str = "out", device=None, dx: float | None = No
             scene = with_overrides(scene, **CPU_PRESET)
     elif not isinstance(scene, MealScene):
         scene = read_scene(scene)
+    h5_path, usd_path = os.path.join(out, f"{scene.name}.h5"), os.path.join(out, f"{scene.name}.usd")
+    ckpt = None
+    if resume:
+        ckpt = read_checkpoint(h5_path)
+        # the output frames go on where they stopped (frame * interval): a resumed run keeps its run's interval
+        with open_h5(h5_path, "r") as f:
+            run_interval = float(f.attrs.get("output_interval", 0.0)) or None
+        if output_interval is None:
+            output_interval = run_interval
+        elif run_interval is not None and abs(float(output_interval) - run_interval) > 1e-9 * run_interval:
+            raise InputError(f"{h5_path}: this run writes an output every {run_interval:g} s; resume it with that "
+                             f"interval (leave --output-interval out) or start a new run in another folder")
     scene = with_overrides(scene, dx=dx, end_time=end_time, output_interval=output_interval)
     dx, interval = float(scene.dx), float(scene.output_interval)
     if int(snapshot_every) < 1 or int(fluid_stride) < 0:
         raise InputError("snapshot_every must be >= 1 and fluid_stride >= 0")
     os.makedirs(out, exist_ok=True)
-    h5_path, usd_path = os.path.join(out, f"{scene.name}.h5"), os.path.join(out, f"{scene.name}.usd")
-    ckpt = None
-    if resume:
-        ckpt = read_checkpoint(h5_path)
     t_build = _time.perf_counter()
     model, info = build_meal(scene, dx=dx, device=dev, min_gap=min_gap, kernel=kernel)
-    sim = wg.Simulation(model)
+    sim = wg.Simulation(model, solid_density_tolerance=SOLID_DENSITY_TOLERANCE)
     nf, ns = model.fluid_count, model.solid_count
     body_solid = model.particle_body_np[nf:]
     names = info.bead_names
