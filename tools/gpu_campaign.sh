@@ -79,7 +79,7 @@ start)
   stomach_job liquid_c liquid_only --dx 0.0012 --kernel cubic
   stomach_job ep ep_ys100 --dx 0.0015
   stomach_job eb eb_ts0025 --dx 0.0015
-  # the EP and EB baselines at dx 2 mm, run on the CPU to 4.55 and 3.95 s (session 16): resumed from their checkpoints
+  # the EP and EB baselines at dx 2 mm, begun on the CPU (sessions 16-17): resumed from their checkpoints under $RUNS
   stomach_job ep2 ep_ys100 --dx 0.002
   stomach_job eb2 eb_ts0025 --dx 0.002
   # peristalsis (issue 5): the finer points of the convergence, all three occlusions at a / dx = 13, phi 0.2 also at 10
