@@ -5,7 +5,8 @@
 Liquid: the mean axial speed through the sphincter section around 3 s (paper 10-20 mm/s), the peak retrograde
 and forward axial speeds in the terminal 30 mm during the TAC, 9-12 s (paper ~70 and ~25 mm/s), the leaks
 through the wall and the fluid mass. Beads: bead 1's elongation at 9.5, 9.75, 10 s and its peak, its fragments,
-area change and average damage at the end; all beads' total area."""
+area change, average damage and debris (fully damaged particles, in no fragment: the paper's one-particle fragments
+would be among them) at the end; all beads' total area."""
 
 import argparse
 import json
@@ -76,6 +77,9 @@ def summarize(path: str) -> dict:
             c = b1["centroid"][()]
             out["bead1_path_mm"] = {"start": (1e3 * c[0]).round(2).tolist(), "end": (1e3 * c[-1]).round(2).tolist()}
             out["fragments_end"] = {b: int(beads[b]["fragments"][-1]) for b in beads}
+            if "debris_particles" in b1:  # fully damaged particles, in no fragment (analysis.py): one-particle pieces
+                out["bead1_debris_particles_end"] = int(b1["debris_particles"][-1])
+                out["debris_particles_end"] = {b: int(beads[b]["debris_particles"][-1]) for b in beads}
     return out
 
 
