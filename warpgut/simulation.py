@@ -112,18 +112,17 @@ class Simulation:
             msg.append(f"{rep['escaped']} particles left the domain"
                        + (" (through a wall whose penalty is too soft or that is too thin, or thrown out by a blow-up)"
                           if self.model.wall_count else ""))
-        if rep["fluid_density_error"] > self.density_tolerance:
-            msg.append(
-                f"density departs {100 * rep['fluid_density_error']:.1f}% from the reference in the liquid "
-                f"(limit {100 * self.density_tolerance:.0f}%): the fluid is too compressible here; raise the "
-                "reference speed (sound speed) or lower the CFL factor")
-            msg.append(self._worst_density(solid=False))
-        if rep["solid_density_error"] > self.solid_tolerance:
-            msg.append(
-                f"density departs {100 * rep['solid_density_error']:.1f}% from the reference in a solid "
-                f"(limit {100 * self.solid_tolerance:.0f}%): a solid straining or breaking up (refine dx, lower the "
-                "CFL factor, or raise Simulation.solid_density_tolerance for large strains)")
-            msg.append(self._worst_density(solid=True))
+        for solid, where, advice in (
+                (False, "in the liquid", "the fluid is too compressible here; raise the reference speed (sound speed) "
+                 "or lower the CFL factor"),
+                (True, "in a solid", "a solid straining or breaking up (refine dx, lower the CFL factor, or raise "
+                 "Simulation.solid_density_tolerance for large strains)")):
+            err = rep["solid_density_error" if solid else "fluid_density_error"]
+            tol = self.solid_tolerance if solid else self.density_tolerance
+            if err > tol:
+                msg.append(f"density departs {100 * err:.1f}% from the reference {where} (limit {100 * tol:.0f}%): "
+                           + advice)
+                msg.append(self._worst_density(solid=solid))
         if rep["contact_history_overflow"] and not self._warned_overflow:
             self._warned_overflow = True
             warnings.warn(
