@@ -100,6 +100,15 @@ def test_author_places_random_beads_without_overlap(tmp_path):
     assert np.allclose([b.center for b in back.beads], c)
 
 
+@pytest.mark.parametrize("tol", [0.0, 1.0, -0.1])
+def test_run_refuses_a_liquid_density_tolerance_outside_0_1_before_building(tmp_path, eb_scene, tol):
+    from warpgut.stomach.run import run_meal
+
+    with pytest.raises(wg.InputError, match="density_tolerance must lie in"):
+        run_meal(eb_scene, out=str(tmp_path), device="cpu", density_tolerance=tol, progress=False)
+    assert not list(tmp_path.iterdir())  # refused before any output or build
+
+
 @pytest.fixture(scope="module")
 def tiny_runs(tmp_path_factory, eb_scene):
     """The EB baseline at dx = 3 mm without settling: 3 outputs 2 ms apart uninterrupted, and the same run

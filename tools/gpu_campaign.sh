@@ -3,6 +3,7 @@
 #
 #   [JOBS='liquid peri*'] tools/gpu_campaign.sh start SECONDS   # from the repo root: the jobs in the background (setsid), each
 #                                         # stopped after SECONDS; then the collector packs the results
+#                                         # (RUN_ARGS: more flags for every stomach run, e.g. --density-tolerance 0.2)
 #   tools/gpu_campaign.sh status          # progress lines of every job
 #   [KEEP=] tools/gpu_campaign.sh collect DIR  # pack now (logs, JSON, compacted HDF5, USD) into DIR; KEEP= (empty)
 #                                         # drops the checkpoints (finished runs)
@@ -68,7 +69,7 @@ start)
   secs=${2:?seconds}
   mkdir -p "$RUNS"
   cp -r "$repo/scenes" "$RUNS/"
-  stomach="python3 -m warpgut run --device $DEV --end-time 12 --snapshot-every 4 --fluid-stride 16 --json"
+  stomach="python3 -m warpgut run --device $DEV --end-time 12 --snapshot-every 4 --fluid-stride 16 --json ${RUN_ARGS:-}"
   stomach_job() {  # stomach_job NAME SCENE ARGS...: warpgut run of scenes/SCENE.usda into $RUNS/NAME (resumed there)
     local name=$1 scene=$2
     shift 2

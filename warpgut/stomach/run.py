@@ -86,7 +86,8 @@ def _state_arrays(state) -> dict:
 def run_meal(scene=None, *, out: str = "out", device=None, dx: float | None = None, end_time: float | None = None,
              output_interval: float | None = None, resume: bool = False, fluid_stride: int = 4,
              snapshot_every: int = 1, surface: bool = True, settle: bool = True, progress: bool = True,
-             min_gap: float | None = None, kernel: str | None = None, log=print) -> dict:
+             min_gap: float | None = None, kernel: str | None = None, density_tolerance: float = 0.1,
+             log=print) -> dict:
     """Run a meal scene (a path to a USD stage, a MealScene, or None: the elastic-plastic baseline ep_ys100 on the
     best device, with CPU_PRESET on a CPU) and write <out>/<name>.usd and <out>/<name>.h5; returns a summary.
 
@@ -100,7 +101,8 @@ def run_meal(scene=None, *, out: str = "out", device=None, dx: float | None = No
     without it, a ``log`` line each output (simulated time, step, steps/s). settle: damp the start
     before t = 0 (meal.settle_meal; False starts from the lattice as built). min_gap: the narrowest the wall
     closes [m] (default meal.MIN_GAP spacings; build_meal). kernel: the smoothing kernel (ModelBuilder; default
-    meal.KERNEL).
+    meal.KERNEL). density_tolerance: the largest |rho / rho0 - 1| of a liquid particle before the run stops as
+    unstable (Simulation.density_tolerance; the beads keep meal.SOLID_DENSITY_TOLERANCE).
     """
     import warp as wp
 
@@ -139,10 +141,12 @@ def run_meal(scene=None, *, out: str = "out", device=None, dx: float | None = No
     dx, interval = float(scene.dx), float(scene.output_interval)
     if int(snapshot_every) < 1 or int(fluid_stride) < 0:
         raise InputError("snapshot_every must be >= 1 and fluid_stride >= 0")
+    if not 0.0 < float(density_tolerance) < 1.0:
+        raise InputError(f"density_tolerance must lie in (0, 1), got {density_tolerance!r}")
     os.makedirs(out, exist_ok=True)
     t_build = _time.perf_counter()
     model, info = build_meal(scene, dx=dx, device=dev, min_gap=min_gap, kernel=kernel)
-    sim = wg.Simulation(model, solid_density_tolerance=SOLID_DENSITY_TOLERANCE)
+    sim = wg.Simulation(model, density_tolerance=density_tolerance, solid_density_tolerance=SOLID_DENSITY_TOLERANCE)
     nf, ns = model.fluid_count, model.solid_count
     body_solid = model.particle_body_np[nf:]
     names = info.bead_names
