@@ -6,13 +6,16 @@ Liquid: the mean axial speed through the sphincter section around 3 s (paper 10-
 and forward axial speeds in the terminal 30 mm during the TAC, 9-12 s (paper ~70 and ~25 mm/s), the leaks
 through the wall and the fluid mass. Beads: bead 1's elongation at 9.5, 9.75, 10 s and its peak, its fragments,
 area change, average damage and debris (fully damaged particles, in no fragment: the paper's one-particle fragments
-would be among them) at the end; all beads' total area."""
+would be among them) at the end; all beads' total area. From the particle snapshots: the elongation of bead 1's
+largest fragment (a particle or two that came loose stretch the elongation of the whole body), against the same
+particles in the first snapshot."""
 
 import argparse
 import json
 
 import numpy as np
 
+from warpgut import analysis
 from warpgut.output import open_h5
 
 PAPER = {
@@ -26,6 +29,37 @@ PAPER = {
 def _at(t, y, when):
     k = int(np.argmin(np.abs(t - when)))
     return float(y[k]), float(t[k])
+
+
+def largest_fragment_elongation(f, bead: str = "bead1") -> list:
+    """[(t [s], elongation [-])] of the bead's largest fragment (fragment label 0 in the snapshots) at every
+    snapshot, measured against the same particles in the first snapshot (analysis.elongation with reference);
+    the bead's body is the one whose particles lie nearest its scene centre at the first snapshot."""
+    snaps = f.get("snapshots")
+    if snaps is None or len(snaps) == 0 or "body" not in snaps[sorted(snaps)[0]]:
+        return []
+    scene = json.loads(f.attrs["scene"])
+    spec = next((b for b in scene.get("beads", []) if b["name"] == bead), None)
+    if spec is None:
+        return []
+    dx = float(f.attrs["dx"])
+    keys = sorted(snaps)
+    first = snaps[keys[0]]
+    nf = int(first.attrs["n_fluid"])
+    body, x0 = first["body"][()], first["x"][nf:]
+    ids = np.unique(body)
+    dist = [np.linalg.norm(x0[body == b].mean(axis=0) - np.asarray(spec["center"])) for b in ids]
+    sel = body == ids[int(np.argmin(dist))]
+    out = []
+    for k in keys:
+        g = snaps[k]
+        largest = sel & (g["fragment"][()] == 0)
+        if largest.sum() < 4:
+            continue
+        x = g["x"][int(g.attrs["n_fluid"]):]
+        out.append((float(g.attrs["time"]), analysis.elongation(x[largest], float(spec["diameter"]), dx=dx,
+                                                                reference=x0[largest])))
+    return out
 
 
 def summarize(path: str) -> dict:
@@ -68,6 +102,15 @@ def summarize(path: str) -> dict:
                     out[f"bead1_elongation_{when}"] = _at(t, el, when)[0]
             k = int(np.argmax(el))
             out["bead1_elongation_peak"] = [float(el[k]), float(t[k])]
+            lfe = largest_fragment_elongation(f)
+            if lfe:
+                ts, es = np.array([a for a, _ in lfe]), np.array([b for _, b in lfe])
+                for when in (9.5, 9.75, 10.0, 11.0):
+                    if ts[-1] >= when - 0.1:
+                        e, tw = _at(ts, es, when)
+                        out[f"bead1_largest_fragment_elongation_{when}"] = [e, tw]
+                k = int(np.argmax(es))
+                out["bead1_largest_fragment_elongation_peak"] = [float(es[k]), float(ts[k])]
             out["bead1_fragments_end"] = int(b1["fragments"][-1])
             out["bead1_fragments_max"] = int(np.max(b1["fragments"][()]))
             a = b1["surface_area"][()]

@@ -1,0 +1,53 @@
+"""tools/results_table.py: the elongation of a bead's largest fragment from the particle snapshots, against an
+affine stretch of known ratio, with a loose particle that stretches the whole body's extent."""
+
+import json
+
+import h5py
+import numpy as np
+from _tools import load_tool
+
+DX = 2.0e-3
+D = 12.7e-3
+
+
+def _ball(center):
+    k = int(np.ceil(0.5 * D / DX)) + 1
+    g = np.arange(-k, k + 1) * DX
+    p = np.stack(np.meshgrid(g, g, g, indexing="ij"), -1).reshape(-1, 3)
+    return np.asarray(center) + p[np.linalg.norm(p, axis=1) < 0.5 * D]
+
+
+def test_largest_fragment_elongation_reads_the_stretch_not_the_loose_particle(tmp_path):
+    table = load_tool("results_table")
+    c1, c2 = np.array([0.05, 0.0, -0.06]), np.array([0.0, 0.0, -0.03])
+    b1, b2 = _ball(c1), _ball(c2)
+    fluid = np.zeros((5, 3))
+    stretch = 1.3
+    F = np.diag([stretch, stretch**-0.5, stretch**-0.5])
+    b1_t = c1 + (b1 - c1) @ F.T
+    b1_t[0] = c1 + np.array([0.03, 0.0, 0.0])  # one particle far away: a second fragment
+    frag = np.zeros(len(b1) + len(b2), dtype=np.int32)
+    frag[0] = 1
+    body = np.r_[np.zeros(len(b1)), np.ones(len(b2))].astype(np.int32)
+    path = tmp_path / "run.h5"
+    scene = {"name": "t", "beads": [{"name": "bead1", "center": c1.tolist(), "diameter": D},
+                                    {"name": "bead2", "center": c2.tolist(), "diameter": D}]}
+    with h5py.File(path, "w") as f:
+        f.attrs["scene"] = json.dumps(scene)
+        f.attrs["dx"] = DX
+        for k, (t, xb) in enumerate([(0.0, b1), (1.0, b1_t)]):
+            g = f.create_group(f"snapshots/{k:06d}")
+            g.attrs["time"], g.attrs["n_fluid"] = t, len(fluid)
+            g["x"] = np.r_[fluid, xb, b2]
+            g["body"], g["fragment"] = body, (frag if k else np.zeros_like(frag))
+    with h5py.File(path, "r") as f:
+        got = table.largest_fragment_elongation(f)
+    assert [t for t, _ in got] == [0.0, 1.0]
+    assert abs(got[0][1] - 1.0) < 1e-9  # the reference itself
+    # an affine stretch of the centres' extent E0 along x, plus one spacing on both (analysis.elongation with dx);
+    # the ball without its loose particle is not quite isotropic, so its principal axis leans off x by a little
+    e0 = np.ptp(b1[1:, 0])
+    assert abs(got[1][1] / ((stretch * e0 + DX) / (e0 + DX)) - 1.0) < 1e-3, got
+    whole = np.ptp(b1_t[:, 0]) + DX
+    assert whole / D > stretch + 0.5  # what the loose particle does to the whole body's extent
