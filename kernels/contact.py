@@ -18,7 +18,7 @@ history intact.
 import warp as wp
 
 from warpgut.kernels.fluid import SPHParams, wall_contact_overlap
-from warpgut.kernels.smoothing import min_image
+from warpgut.kernels.smoothing import min_image, sph_dwdr
 from warpgut.kernels.solid import SolidParams
 
 wp.set_module_options({"enable_backward": False})
@@ -74,6 +74,56 @@ def count_contacts(
         cnt += wgt
     if cnt > 0.0:
         wp.atomic_add(body_contacts_out, bi, cnt)
+
+
+@wp.kernel
+def brackbill1992_colour_gradient(
+    nbr_count: wp.array(dtype=wp.int32),
+    nbr: wp.array2d(dtype=wp.int32),
+    x: wp.array(dtype=wp.vec3),
+    rho: wp.array(dtype=float),
+    mass: wp.array(dtype=float),
+    body: wp.array(dtype=wp.int32),
+    params: SPHParams,
+    sp: SolidParams,
+    # outputs
+    grad_out: wp.array(dtype=wp.vec3),
+):
+    """Outward colour gradient g_a = -sum_b V_b grad W_ab [1/m] of each solid particle over its own body
+    (Brackbill, Kothe & Zemach 1992; V_b = m_b / rho_b): about |g| ~ 1/(2h) along the outward normal on a body's
+    surface, near zero inside it and for a lone particle. The contact between bodies takes its direction from it
+    (linear_spring_dashpot_contact)."""
+    s = wp.tid()
+    i = sp.n_fluid + s
+    xi_ = x[i]
+    bi = body[i]
+    h = params.h
+    support2 = 4.0 * h * h
+    g = wp.vec3(0.0)
+    for k in range(nbr_count[i]):
+        j = nbr[k, i]
+        if j >= sp.n_fluid and body[j] == bi:
+            r_ab = min_image(xi_ - x[j], params.period)
+            r2 = wp.dot(r_ab, r_ab)
+            if r2 < support2 and r2 > 1.0e-24:
+                r = wp.sqrt(r2)
+                g -= (mass[j] / rho[j] * sph_dwdr(r, h, params.kernel) / r) * r_ab
+    grad_out[s] = g
+
+
+@wp.func
+def contact_normal(r_ab: wp.vec3, r: float, g_a: wp.vec3, g_b: wp.vec3, h: float) -> wp.vec3:
+    """Unit normal of the contact of particle a with particle b of another body, along which b pushes a: the
+    difference of the two bodies' outward colour gradients g_b - g_a (brackbill1992_colour_gradient), blended
+    with the pair direction r_ab / r at weight 0.1 / h, which alone decides between two particles with no
+    surface about them. Along the pair direction alone, a particle that met the other body between its
+    particles had its pushes cancel and could pass into it; along the surfaces' normal every overlapping pair
+    pushes it out."""
+    n = (g_b - g_a) + (0.1 / h) * (r_ab / r)
+    nl = wp.length(n)
+    if nl > 0.0:
+        return n / nl
+    return r_ab / r
 
 
 @wp.func
@@ -133,6 +183,7 @@ def linear_spring_dashpot_contact(
     wall_area: wp.array(dtype=float),
     wall_depth: wp.array(dtype=float),
     wall_like: wp.array2d(dtype=float),
+    colour_grad: wp.array(dtype=wp.vec3),
     partner_in: wp.array2d(dtype=wp.int32),
     xi_in: wp.array2d(dtype=wp.vec3),
     params: SPHParams,
@@ -150,7 +201,8 @@ def linear_spring_dashpot_contact(
     history advanced by tau [s] from (partner_in, xi_in) into (partner_out, xi_out) (see the module notes;
     the in and out arrays must be distinct).
 
-    Particles of different bodies touch when closer than dx (particles as spheres of diameter dx); a particle
+    Particles of different bodies touch when closer than dx (particles as spheres of diameter dx), with the
+    overlap dx - r along the normal of the two bodies' surfaces (contact_normal, from colour_grad); a particle
     touches a wall when its distance to the wall surface is below dx/2, weighted over the surface by
     A_w W2D(s) like the fluid penalty (with params.wall_crowding each node's weight divided by its like-normal
     surface weight wall_like, so crowded nodes of one wall count once). Normal: F_n = k_n delta - c_n v_n.
@@ -188,7 +240,7 @@ def linear_spring_dashpot_contact(
                 r2 = wp.dot(r_ab, r_ab)
                 if r2 < dc * dc and r2 > 1.0e-24:
                     r = wp.sqrt(r2)
-                    n = r_ab / r
+                    n = contact_normal(r_ab, r, colour_grad[s], colour_grad[j - sp.n_fluid], params.h)
                     mb = body_mass[bj] / wp.max(body_contacts[bj], 1.0)
                     m_eff = ma * mb / (ma + mb)
                     c_cap = sp.max_damping_rate * wp.min(mi, mass[j])

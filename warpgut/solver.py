@@ -140,6 +140,7 @@ class SolverWCSPH:
             self._yield_half = wp.zeros(ns, dtype=float, device=dev)
             self._eps_half = wp.zeros(ns, dtype=float, device=dev)
             self._body_contacts = wp.zeros(model.body_count, dtype=float, device=dev)
+            self._colour_grad = wp.zeros(ns, dtype=wp.vec3, device=dev)
             sp = solid.SolidParams()
             sp.n_fluid = int(model.fluid_count)
             sp.spacing = model.dx
@@ -421,6 +422,14 @@ class SolverWCSPH:
                 outputs=[self._body_contacts],
                 device=m.device,
             )
+            if m.body_count > 1:
+                wp.launch(
+                    contact.brackbill1992_colour_gradient,
+                    dim=ns,
+                    inputs=[self._nbr_count, self._nbr, x, rho, m.particle_mass, m.particle_body, self.params, sp],
+                    outputs=[self._colour_grad],
+                    device=m.device,
+                )
             if contact_in is None or contact_out is None:
                 raise ValueError("_rates: a model with solids needs the contact history in and out")
             wp.launch(
@@ -428,7 +437,7 @@ class SolverWCSPH:
                 dim=ns,
                 inputs=[self._nbr_count, self._nbr, x, v, m.particle_mass, m.particle_body, m.body_mass,
                         self._body_contacts, *walls_in, wall_v, wall_n, wall_area, m.wall_depth, self._wall_like,
-                        *contact_in, self.params, sp, self._k_t, self._zeta_t, float(tau)],
+                        self._colour_grad, *contact_in, self.params, sp, self._k_t, self._zeta_t, float(tau)],
                 outputs=[self._acc, *contact_out, self._contact_overflow],
                 device=m.device,
             )
