@@ -43,6 +43,7 @@ def _write_run(path, beads=True):
             mb["centroid"] = starts[name] + np.outer(t, [0.0, 0.0, 0.04])
             mb["surface_area"] = 1.1e-4 * (1.0 + 0.1 * t * (b + 1))
             mb["fragments"] = np.array([1, 1, 1 + b, 2 + b, 2 + b])
+            mb["debris_particles"] = np.array([0, 0, 0, 3, 5]) * b  # bead2 only
             mb["peak_plastic_strain"] = 0.2 * t
         for k, ts in enumerate(SNAP_TIMES):
             solid = [starts[n] + [0.0, 0.0, 0.04 * ts] + rng.uniform(-0.003, 0.003, (50, 3)) for n in names]
@@ -108,3 +109,16 @@ def test_input_errors(tmp_path):
         f.attrs["scene_name"] = "empty"
     with pytest.raises(InputError, match="no metrics"):
         plot_run(str(tmp_path))
+
+
+def test_fragment_panel_draws_the_debris_of_beads_that_have_some(tmp_path, monkeypatch):
+    import warpgut.plot as wplot
+
+    _write_run(tmp_path / "run.h5")
+    figs = {}
+    monkeypatch.setattr(wplot, "_save", lambda fig, path, paths: figs.setdefault(os.path.basename(path), fig))
+    plot_run(str(tmp_path), times=[0.5])
+    ax = figs["area_fragments.png"].axes[1]
+    dashed = {ln.get_label(): ln.get_ydata() for ln in ax.get_lines() if ln.get_linestyle() == "--"}
+    assert list(dashed) == ["bead2 debris particles"]  # bead1 has none
+    assert np.array_equal(dashed["bead2 debris particles"], [0, 0, 0, 3, 5])

@@ -158,12 +158,15 @@ def _plot_area_fragments(f, t, beads, colours, path, paths):
                 ax.plot(t, 100.0 * y / (y[0] if y[0] else 1.0), color=colours[name], label=name)
             else:
                 ax.step(t, y, where="post", color=colours[name], label=name)
+                debris = np.asarray(b.get("debris_particles", []), float)
+                if debris.size == t.size and np.any(debris > 0):  # fully damaged particles, in no fragment
+                    ax.step(t, debris, where="post", color=colours[name], ls="--", label=f"{name} debris particles")
         ax.set_xlabel("time (s)")
         if key == "surface_area":
             ax.set_ylabel("surface area / initial (%)")
             ax.set_title("Bead surface area")
         else:
-            ax.set_ylabel("fragments")
+            ax.set_ylabel("fragments (dashed: debris particles)")
             ax.set_title("Fragment count")
             ax.yaxis.get_major_locator().set_params(integer=True)
         ax.grid(alpha=0.3)
