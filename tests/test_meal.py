@@ -149,6 +149,11 @@ def test_run_outputs_open_with_time_samples_at_the_output_interval(tiny_runs):
         assert len(t) == 4 and np.allclose(np.diff(t), 0.002, atol=3e-4)  # outputs at the first step past each
         assert np.allclose(np.array(wall) / tps, t, atol=1e-9) and np.allclose(np.array(bead) / tps, t, atol=1e-9)
         assert f["metrics/beads/bead1/fragments"][()].tolist() == [1.0] * 4
+        # one fragment and no debris: the largest fragment's elongation is the whole bead's
+        b1 = f["metrics/beads/bead1"]
+        whole = b1["debris_particles"][()] == 0
+        assert whole[0] and np.allclose(b1["largest_fragment_elongation"][whole], b1["elongation"][whole], rtol=1e-12)
+        assert np.all(np.isfinite(b1["largest_fragment_elongation"][()]))
         assert np.all(f["metrics/flow/leaked_particles"][()] == 0)
         assert np.all(np.isfinite(f["metrics/beads/bead3/surface_area"][()]))
         snap = f["snapshots/000003"]

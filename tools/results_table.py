@@ -8,7 +8,7 @@ through the wall and the fluid mass. Beads: bead 1's elongation at 9.5, 9.75, 10
 area change, average damage and debris (fully damaged particles, in no fragment: the paper's one-particle fragments
 would be among them) at the end; all beads' total area. From the particle snapshots: the elongation of bead 1's
 largest fragment (a particle or two that came loose stretch the elongation of the whole body), against the same
-particles in the first snapshot."""
+particles in the first snapshot, where the run's metrics do not have it (runs before session 18)."""
 
 import argparse
 import json
@@ -102,7 +102,11 @@ def summarize(path: str) -> dict:
                     out[f"bead1_elongation_{when}"] = _at(t, el, when)[0]
             k = int(np.argmax(el))
             out["bead1_elongation_peak"] = [float(el[k]), float(t[k])]
-            lfe = largest_fragment_elongation(f)
+            lfe = b1["largest_fragment_elongation"][()] if "largest_fragment_elongation" in b1 else None
+            if lfe is not None and np.all(np.isfinite(lfe)):  # in the metrics since session 18
+                lfe = list(zip(t.tolist(), lfe.tolist()))
+            else:  # older runs: from the snapshots
+                lfe = largest_fragment_elongation(f)
             if lfe:
                 ts, es = np.array([a for a, _ in lfe]), np.array([b for _, b in lfe])
                 for when in (9.5, 9.75, 10.0, 11.0):

@@ -83,6 +83,11 @@ def _state_arrays(state) -> dict:
     return {k: v for k, v in state.numpy().items() if k != "time"}
 
 
+def _or_nan(value) -> float:
+    """A metric that analysis.bead_metrics may leave None (nothing to measure) as NaN."""
+    return math.nan if value is None else float(value)
+
+
 def run_meal(scene=None, *, out: str = "out", device=None, dx: float | None = None, end_time: float | None = None,
              output_interval: float | None = None, resume: bool = False, fluid_stride: int = 4,
              snapshot_every: int = 1, surface: bool = True, settle: bool = True, progress: bool = True,
@@ -228,7 +233,9 @@ def run_meal(scene=None, *, out: str = "out", device=None, dx: float | None = No
                                 key + "surface_area": e["surface_area"] if surface else math.nan,
                                 key + "average_damage": e["average_damage"],
                                 key + "peak_plastic_strain": e["peak_plastic_strain"],
-                                key + "debris_particles": e["debris_particles"]})
+                                key + "debris_particles": e["debris_particles"],
+                                # the largest fragment's: a loose particle or two stretch the whole body's elongation
+                                key + "largest_fragment_elongation": _or_nan(e["largest_fragment_elongation"])})
                 sel = body_solid == b
                 beads_usd[name] = {"points": xs[sel], "damage": dmg[sel], "plastic_strain": eps[sel],
                                    "fragment": frags.labels[sel].astype(np.int32), "centroid": np.asarray(e["centroid"])}
