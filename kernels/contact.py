@@ -90,7 +90,7 @@ def brackbill1992_colour_gradient(
     grad_out: wp.array(dtype=wp.vec3),
 ):
     """Outward colour gradient g_a = -sum_b V_b grad W_ab [1/m] of each solid particle over its own body
-    (Brackbill, Kothe & Zemach 1992; V_b = m_b / rho_b): about |g| ~ 1/(2h) along the outward normal on a body's
+    (Brackbill, Kothe & Zemach 1992; V_b = m_b / rho_b): up to |g| ~ 0.7 / h along the outward normal on a body's
     surface, near zero inside it and for a lone particle. The contact between bodies takes its direction from it
     (linear_spring_dashpot_contact)."""
     s = wp.tid()
