@@ -109,6 +109,15 @@ def test_run_refuses_a_liquid_density_tolerance_outside_0_1_before_building(tmp_
     assert not list(tmp_path.iterdir())  # refused before any output or build
 
 
+def test_a_meal_run_stopped_by_the_liquids_bound_says_how_to_go_on(tmp_path, eb_scene):
+    from warpgut.stomach.run import run_meal
+
+    with pytest.raises(wg.InstabilityError, match="--resume --density-tolerance") as e:
+        run_meal(eb_scene, out=str(tmp_path), device="cpu", end_time=0.002, output_interval=0.002, settle=False,
+                 progress=False, log=lambda *a: None, density_tolerance=1e-9)
+    assert e.value.report["fluid_density_error"] > 1e-9 and "in the liquid" in str(e.value)
+
+
 @pytest.fixture(scope="module")
 def tiny_runs(tmp_path_factory, eb_scene):
     """The EB baseline at dx = 3 mm without settling: 3 outputs 2 ms apart uninterrupted, and the same run

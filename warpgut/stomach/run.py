@@ -285,6 +285,17 @@ def run_meal(scene=None, *, out: str = "out", device=None, dx: float | None = No
                 wall_now, steps_s, psteps_s = rates()
                 log(f"warpgut: t = {sim.time:.4f} s, step {sim.steps}, {steps_s:.4g} steps/s "
                     f"({psteps_s:.3g} particle-steps/s), {wall_now:.1f} s wall")
+    except InstabilityError as e:
+        rep = e.report or {}
+        if rep.get("fluid_density_error", 0.0) > sim.density_tolerance:
+            # in the stomach the liquid's bound trips where liquid is trapped between walls that close to the
+            # narrowest passage (the TAC's neck beside the closed sphincter, docs/results.md session 18)
+            raise InstabilityError(
+                f"{e}. In a meal run this is most often liquid trapped where the wall closes to its narrowest passage "
+                f"(a TAC neck beside the closed sphincter): the outputs up to the last one are kept in {out}; go on "
+                f"from its checkpoint with --resume --density-tolerance 0.2 (the excursion is then in the snapshots), "
+                f"or refine --dx", e.time, e.step, e.report) from e
+        raise
     finally:
         if bar is not None:
             bar.n = min(sim.time, bar.total)
