@@ -18,7 +18,7 @@ history intact.
 import warp as wp
 
 from warpgut.kernels.fluid import SPHParams, wall_contact_overlap
-from warpgut.kernels.smoothing import min_image, sph_dwdr
+from warpgut.kernels.smoothing import min_image, sph_grad
 from warpgut.kernels.solid import SolidParams
 
 wp.set_module_options({"enable_backward": False})
@@ -107,7 +107,7 @@ def brackbill1992_colour_gradient(
             r2 = wp.dot(r_ab, r_ab)
             if r2 < support2 and r2 > 1.0e-24:
                 r = wp.sqrt(r2)
-                g -= (mass[j] / rho[j] * sph_dwdr(r, h, params.kernel) / r) * r_ab
+                g -= (mass[j] / rho[j]) * sph_grad(r_ab, r, h, params.kernel)
     grad_out[s] = g
 
 

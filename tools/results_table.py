@@ -36,14 +36,14 @@ def largest_fragment_elongation(f, bead: str = "bead1") -> list:
     snapshot, measured against the same particles in the first snapshot (analysis.elongation with reference);
     the bead's body is the one whose particles lie nearest its scene centre at the first snapshot."""
     snaps = f.get("snapshots")
-    if snaps is None or len(snaps) == 0 or "body" not in snaps[sorted(snaps)[0]]:
+    keys = sorted(snaps) if snaps is not None else []
+    if not keys or "body" not in snaps[keys[0]]:
         return []
     scene = json.loads(f.attrs["scene"])
     spec = next((b for b in scene.get("beads", []) if b["name"] == bead), None)
     if spec is None:
         return []
     dx = float(f.attrs["dx"])
-    keys = sorted(snaps)
     first = snaps[keys[0]]
     nf = int(first.attrs["n_fluid"])
     body, x0 = first["body"][()], first["x"][nf:]
@@ -102,13 +102,13 @@ def summarize(path: str) -> dict:
                     out[f"bead1_elongation_{when}"] = _at(t, el, when)[0]
             k = int(np.argmax(el))
             out["bead1_elongation_peak"] = [float(el[k]), float(t[k])]
-            lfe = b1["largest_fragment_elongation"][()] if "largest_fragment_elongation" in b1 else None
-            if lfe is not None and np.all(np.isfinite(lfe)):  # in the metrics since session 18
-                lfe = list(zip(t.tolist(), lfe.tolist()))
+            es = b1["largest_fragment_elongation"][()] if "largest_fragment_elongation" in b1 else None
+            if es is not None and np.all(np.isfinite(es)):  # in the metrics since session 18
+                ts = t
             else:  # older runs: from the snapshots
-                lfe = largest_fragment_elongation(f)
-            if lfe:
-                ts, es = np.array([a for a, _ in lfe]), np.array([b for _, b in lfe])
+                pairs = largest_fragment_elongation(f)
+                ts, es = np.array([a for a, _ in pairs]), np.array([b for _, b in pairs])
+            if ts.size:
                 for when in (9.5, 9.75, 10.0, 11.0):
                     if ts[-1] >= when - 0.1:
                         e, tw = _at(ts, es, when)
