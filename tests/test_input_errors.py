@@ -46,7 +46,9 @@ def test_cli_reports_bad_parameter_without_computing():
     assert "viscosity" in out.stderr and "positive" in out.stderr
 
 
-@pytest.mark.parametrize("flags, message", [(["--min-gap", "-0.001"], "min_gap"), (["--kernel", "gaussian"], "kernel")])
+@pytest.mark.parametrize("flags, message", [(["--min-gap", "-0.001"], "min_gap"), (["--neck-gap", "nan"], "neck_gap"),
+                                           (["--solid-density-tolerance", "1.5"], "solid_density_tolerance"),
+                                           (["--kernel", "gaussian"], "kernel")])
 def test_run_refuses_a_bad_gap_or_kernel_before_computing(tmp_path, flags, message):
     out = subprocess.run([sys.executable, "-m", "warpgut", "run", "--device", "cpu", "--out", str(tmp_path), *flags],
                          capture_output=True, text=True, timeout=300, check=False)

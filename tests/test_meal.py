@@ -4,6 +4,7 @@ interval, and whose resumed continuation repeats the uninterrupted run."""
 
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -101,11 +102,12 @@ def test_author_places_random_beads_without_overlap(tmp_path):
 
 
 @pytest.mark.parametrize("tol", [0.0, 1.0, -0.1])
-def test_run_refuses_a_liquid_density_tolerance_outside_0_1_before_building(tmp_path, eb_scene, tol):
+@pytest.mark.parametrize("phase", ["density_tolerance", "solid_density_tolerance"])
+def test_run_refuses_a_density_tolerance_outside_0_1_before_building(tmp_path, eb_scene, tol, phase):
     from warpgut.stomach.run import run_meal
 
-    with pytest.raises(wg.InputError, match="density_tolerance must lie in"):
-        run_meal(eb_scene, out=str(tmp_path), device="cpu", density_tolerance=tol, progress=False)
+    with pytest.raises(wg.InputError, match=f"^{phase} must lie in"):
+        run_meal(eb_scene, out=str(tmp_path), device="cpu", progress=False, **{phase: tol})
     assert not list(tmp_path.iterdir())  # refused before any output or build
 
 
@@ -116,6 +118,17 @@ def test_a_meal_run_stopped_by_the_liquids_bound_says_how_to_go_on(tmp_path, eb_
         run_meal(eb_scene, out=str(tmp_path), device="cpu", end_time=0.002, output_interval=0.002, settle=False,
                  progress=False, log=lambda *a: None, density_tolerance=1e-9)
     assert e.value.report["fluid_density_error"] > 1e-9 and "in the liquid" in str(e.value)
+
+
+def test_a_meal_run_stopped_by_the_beads_bound_says_how_to_go_on(tmp_path, eb_scene):
+    from warpgut.stomach.run import run_meal
+
+    with pytest.raises(wg.InstabilityError, match="--resume --solid-density-tolerance") as e:
+        run_meal(eb_scene, out=str(tmp_path), device="cpu", end_time=0.002, output_interval=0.002, settle=False,
+                 progress=False, log=lambda *a: None, solid_density_tolerance=1e-9)
+    rep = e.value.report
+    assert rep["solid_density_error"] > 1e-9 and rep["fluid_density_error"] <= 0.1 and "in a solid" in str(e.value)
+    assert (tmp_path / "eb_ts0025.h5").exists()  # the outputs so far are kept
 
 
 @pytest.fixture(scope="module")
@@ -207,6 +220,67 @@ def test_the_run_keeps_its_min_gap_kernel_and_interval_and_resume_refuses_others
     with pytest.raises(InputError, match="every 0.002 s; resume it with that interval"):
         run_meal(eb_scene, out=os.path.dirname(full["outputs"]["hdf5"]), end_time=0.008, resume=True,
                  device="cpu", settle=False, progress=False, log=lambda *a: None, output_interval=0.001)
+
+
+def test_a_resume_may_widen_the_neck_only_where_the_wall_does_not_move(tiny_runs, eb_scene, tmp_path):
+    import shutil
+
+    import h5py
+
+    from warpgut.errors import InputError
+    from warpgut.stomach.meal import MIN_GAP
+    from warpgut.stomach.run import run_meal
+
+    full, _ = tiny_runs
+    src = Path(full["outputs"]["hdf5"]).parent
+    kw = {"device": "cpu", "settle": False, "progress": False, "log": lambda *a: None, "resume": True}
+    with h5py.File(full["outputs"]["hdf5"], "r") as f:
+        t0 = float(f["checkpoint"].attrs["time"])
+        assert f.attrs["neck_gap"] == f.attrs["min_gap"] == pytest.approx(MIN_GAP * DX, rel=1e-12)
+    mot = eb_scene.wall_driver()
+    antral = np.delete(2.0 * mot.ring_radii(t0), mot.sphincter_ring)
+    squeezed = np.delete(mot.ring_contraction(t0), mot.sphincter_ring)
+    assert squeezed.max() > 0.3  # an ACW under way at the checkpoint
+    # wider than the most contracted ring at the checkpoint: the wall would jump there, refused before any step
+    shutil.copytree(src, tmp_path / "wide")
+    with pytest.raises(InputError, match="would move the wall at the resume"):
+        run_meal(eb_scene, out=str(tmp_path / "wide"), end_time=0.008, neck_gap=1.01 * antral[squeezed.argmax()],
+                 **kw)
+    # narrower than every antral ring then: the run goes on with it, and the file says from when
+    shutil.copytree(src, tmp_path / "ok")
+    neck = 0.5 * (MIN_GAP * DX + antral.min())
+    assert neck > MIN_GAP * DX
+    res = run_meal(eb_scene, out=str(tmp_path / "ok"), end_time=0.008, neck_gap=neck, **kw)
+    with h5py.File(res["outputs"]["hdf5"], "r") as f:
+        assert f.attrs["neck_gap"] == pytest.approx(neck, rel=1e-12)
+        assert json.loads(f.attrs["neck_gap_from"]) == [[0.0, pytest.approx(MIN_GAP * DX)], [t0, pytest.approx(neck)]]
+        assert f["metrics/time"][-1] >= 0.008 - 1e-4 and json.loads(f["checkpoint"].attrs["extra"])["neck_gap"] == neck
+
+
+def test_a_resume_without_its_usd_writes_a_new_one_from_the_checkpoint(tiny_runs, eb_scene, tmp_path):
+    import shutil
+
+    import h5py
+    from pxr import Usd, UsdGeom
+
+    from warpgut.stomach.run import run_meal
+
+    full, _ = tiny_runs
+    shutil.copytree(Path(full["outputs"]["hdf5"]).parent, tmp_path / "h5only")
+    (tmp_path / "h5only" / "eb_ts0025.usd").unlink()
+    lines = []
+    res = run_meal(eb_scene, out=str(tmp_path / "h5only"), end_time=0.010, resume=True, device="cpu", settle=False,
+                   progress=False, log=lines.append)
+    assert any("a new one from t = " in ln for ln in lines)
+    with h5py.File(res["outputs"]["hdf5"], "r") as f:
+        t = f["metrics/time"][()]
+        t0 = t[3]  # the checkpoint of the 6 ms run, its fourth output
+        assert len(t) == 6 and t[-1] >= 0.010 - 1e-4
+    stage = Usd.Stage.Open(res["outputs"]["usd"])
+    tps = stage.GetTimeCodesPerSecond()
+    wall = np.array(UsdGeom.Mesh(stage.GetPrimAtPath("/Run/Stomach")).GetPointsAttr().GetTimeSamples()) / tps
+    np.testing.assert_allclose(wall, t[4:], atol=1e-9)  # the frames after the checkpoint
+    assert wall[0] > t0
 
 
 def test_time_sampled_stomach_points_drive_the_wall(tmp_path, eb_scene):

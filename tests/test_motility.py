@@ -316,3 +316,25 @@ def test_min_gap_bounds_every_ring_and_leaves_wider_rings_alone(mot):
     assert narrow.with_min_gap(0.0).ring_radii(t).min() == r.min()
     with pytest.raises(InputError, match="min_gap"):
         mot.with_min_gap(-1.0e-3)
+
+
+def test_neck_gap_bounds_the_antral_rings_and_min_gap_the_sphincter(mot):
+    # neck_gap 5 mm, min_gap 1 mm: the TAC's neck (0.90 of ~28 mm at 27 mm before the pylorus, ~3 mm across at
+    # 11 s) held at 5 mm, the closed sphincter at 1 mm; rings wider than their bound move as the table says
+    gap, neck = 1.0 * MM, 5.0 * MM
+    both = mot.with_min_gap(gap, neck)
+    t = np.arange(0.0, 20.0, 0.05)
+    r, rb = mot.ring_radii(t), both.ring_radii(t)
+    k = mot.sphincter_ring
+    antral = np.ones(r.shape[-1], dtype=bool)
+    antral[k] = False
+    bound = np.where(antral, 0.5 * neck, 0.5 * gap)
+    assert r[:, antral].min() < 0.5 * 0.7 * neck and r[:, k].min() < 0.5 * gap  # the table closes both below
+    np.testing.assert_allclose(rb.min(axis=0)[r.min(axis=0) < bound], bound[r.min(axis=0) < bound], rtol=1e-12)
+    wide = r >= bound
+    np.testing.assert_array_equal(rb[wide], r[wide])
+    # None keeps min_gap for every ring, as before
+    np.testing.assert_array_equal(mot.with_min_gap(gap).ring_radii(t), mot.with_min_gap(gap, gap).ring_radii(t))
+    assert mot.with_min_gap(gap).neck_gap == gap
+    with pytest.raises(InputError, match="neck_gap"):
+        mot.with_min_gap(gap, -1.0e-3)

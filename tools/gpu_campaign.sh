@@ -30,11 +30,12 @@ job() {  # job NAME SECONDS CMD...: one background job in its own session, logge
   (cd "$RUNS" && PYTHONUNBUFFERED=1 setsid nohup timeout "$secs" "$@" >"$RUNS/$name.log" 2>&1 &)
 }
 
-resume() {  # --resume where the stomach run's folder under $RUNS already holds its HDF5 file and USD (a run packed by
-            # an earlier lease: cat its parts back, gunzip its USD, both into $RUNS/NAME/ under the scene's name)
+resume() {  # --resume where the stomach run's folder under $RUNS already holds its HDF5 file (a run packed by an
+            # earlier lease: cat its parts back into $RUNS/NAME/ under the scene's name, and its gunzipped USD if it
+            # came back too; without it the resumed run writes a new USD from its checkpoint)
   local h
   for h in "$RUNS/$1"/*.h5; do
-    [ -e "$h" ] && [ -e "${h%.h5}.usd" ] && echo --resume && return
+    [ -e "$h" ] && echo --resume && return
   done
 }
 
@@ -78,8 +79,11 @@ start)
   stomach_job liquid liquid_only --dx 0.0012
   stomach_job liquid_w liquid_only --dx 0.0012 --kernel wendland_c2
   stomach_job liquid_c liquid_only --dx 0.0012 --kernel cubic
-  stomach_job ep ep_ys100 --dx 0.0015
-  stomach_job eb eb_ts0025 --dx 0.0015
+  # the EP and EB baselines at dx 1.5 mm, the TAC's neck held at 3 dx (4.5 mm; the table's closes to 2.8 mm at
+  # 10.9 s, and at one spacing the liquid between it and the closed sphincter was shut in and compressed by 28-70 %,
+  # docs/results.md session 19); the EB beads' density bound at 0.35 (bead 1 squeezed in the TAC reached 1.26 rho0)
+  stomach_job ep ep_ys100 --dx 0.0015 --neck-gap 0.0045
+  stomach_job eb eb_ts0025 --dx 0.0015 --neck-gap 0.0045 --solid-density-tolerance 0.35
   # the EP and EB baselines at dx 2 mm, begun on the CPU (sessions 16-17): resumed from their checkpoints under $RUNS
   stomach_job ep2 ep_ys100 --dx 0.002
   stomach_job eb2 eb_ts0025 --dx 0.002

@@ -48,7 +48,8 @@ def _run(args) -> int:
     res = run_meal(args.scene, out=args.out, device=args.device, dx=args.dx, end_time=args.end_time,
                    output_interval=args.output_interval, resume=args.resume, fluid_stride=args.fluid_stride,
                    snapshot_every=args.snapshot_every, surface=not args.no_surface, progress=not args.json,
-                   min_gap=args.min_gap, kernel=args.kernel, density_tolerance=args.density_tolerance,
+                   min_gap=args.min_gap, neck_gap=args.neck_gap, kernel=args.kernel, density_tolerance=args.density_tolerance,
+                   solid_density_tolerance=args.solid_density_tolerance,
                    log=(lambda *a: print(*a, file=sys.stderr)) if args.json else print)
     if args.json:
         print(json.dumps(res))
@@ -118,8 +119,13 @@ def main(argv: list[str] | None = None) -> int:
     rp.add_argument("--resume", action="store_true", help="continue from the checkpoint in the output folder")
     rp.add_argument("--min-gap", type=float, default=None,
                     help="narrowest the wall closes [m], a diameter (default: one spacing dx; 0: fully)")
+    rp.add_argument("--neck-gap", type=float, default=None,
+                    help="narrowest every ring but the sphincter's closes [m] (the TAC's neck; default: --min-gap); "
+                         "--resume may change it where the wall is then wider than the old and new gap")
     rp.add_argument("--density-tolerance", type=float, default=0.1,
                     help="largest |rho/rho0 - 1| of a liquid particle before the run stops as unstable (default 0.1)")
+    rp.add_argument("--solid-density-tolerance", type=float, default=None,
+                    help="the same for a bead particle (default 0.25, meal.SOLID_DENSITY_TOLERANCE)")
     rp.add_argument("--kernel", default=None, choices=KERNELS,
                     help="smoothing kernel (default: cubic_tc, the cubic spline with the Thomas-Couchman gradient)")
     rp.add_argument("--fluid-stride", type=int, default=4, help="every n-th fluid particle in the USD (0: none)")

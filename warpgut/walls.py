@@ -153,7 +153,8 @@ class RingMotion(WallMotion):
             raise InputError(f"table_step must be >= 0, got {table_step!r}")
         if rig is not None and rig is not motility.rig:
             # the same wave pattern, bounded over this rig's points
-            motility = type(motility)(motility.geometry, motility.table, rig=rig, min_gap=motility.min_gap)
+            motility = type(motility)(motility.geometry, motility.table, rig=rig, min_gap=motility.min_gap,
+                                      neck_gap=motility.neck_gap)
         self.motility = motility
         self.rig = motility.rig
         self.rate_dt = float(rate_dt)

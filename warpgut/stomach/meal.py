@@ -46,6 +46,8 @@ class MealInfo:
     """Unit centreline tangent at the sphincter, pointing into the duodenum."""
     min_gap: float = 0.0
     """The narrowest the run's wall closes [m] (AntralMotility.min_gap; open_to_min_gap)."""
+    neck_gap: float = 0.0
+    """The narrowest the run's antral rings close [m] (AntralMotility.neck_gap; open_to_min_gap)."""
 
 
 def lattice(mesh_vertices, faces, dx: float, *, below: float | None = None, origin_z: float | None = None,
@@ -135,7 +137,7 @@ def lattice_inside(mesh_vertices, faces, dx: float, *, margin: float, **kw) -> n
 
 
 def build_meal(scene: MealScene, *, dx: float | None = None, device=None, min_gap: float | None = None,
-               kernel: str = KERNEL):
+               neck_gap: float | None = None, kernel: str = KERNEL):
     """The Model of a meal scene and its MealInfo. The scene is checked first (check_scene); the fluid fills the
     lumen of the wall at t = 0 (the default wave train is already under way) up to the fill level, at least 0.9 dx
     from every wall particle (near the penalty's reach r0 = dx, where it is idle; they lie dx/2 behind the mesh surface, so
@@ -149,12 +151,14 @@ def build_meal(scene: MealScene, *, dx: float | None = None, device=None, min_ga
     step). min_gap: the narrowest the run's wall closes [m] (default MIN_GAP dx; 0 closes it as the motility table
     says), kept in the MealInfo: the model is built, filled and settled with the wall as the table has it (the
     sphincter closed at t = 0, so that the duodenum's pressure is held until equalize_duodenum sets it), and
-    open_to_min_gap then widens it for the run. kernel: the smoothing kernel (ModelBuilder; default KERNEL)."""
+    open_to_min_gap then widens it for the run. neck_gap: the same for every ring but the sphincter's (the TAC's
+    neck; default min_gap). kernel: the smoothing kernel (ModelBuilder; default KERNEL)."""
     import warp as wp
 
     import warpgut as wg
     dx = float(dx if dx is not None else scene.dx)
     gap = check_min_gap(MIN_GAP * dx if min_gap is None else min_gap)  # before any compute
+    neck = gap if neck_gap is None else check_min_gap(neck_gap, "neck_gap")
     dev = wp.get_device(device) if device is not None else wp.get_preferred_device()
     check_scene(scene, dx=dx, device=dev)
     geom = scene.geometry()
@@ -229,7 +233,7 @@ def build_meal(scene: MealScene, *, dx: float | None = None, device=None, min_ga
     b.set_bounds(v.min(0) - pad, v.max(0) + pad)
     model = b.finalize(dev)
     info = MealInfo(scene, geom, mot, [x.name for x in scene.beads], bodies, [x.diameter for x in scene.beads], n_fluid,
-                    wall_group, p_pt, p_t, gap)
+                    wall_group, p_pt, p_t, gap, neck)
     return model, info
 
 
@@ -255,17 +259,18 @@ def settle_meal(sim, dx: float, gravity, info: MealInfo | None = None) -> float:
 
 
 def open_to_min_gap(sim, info: MealInfo) -> None:
-    """Start the run's wall: the motility from now on closes no ring below info.min_gap (AntralMotility.min_gap),
-    in the model's ring motion and in info.motility (the output mesh and the leak check), and the wall is put at
-    the current time. Call after settle_meal (or a resume): at t = 0 it opens the closed sphincter's neck to
-    min_gap, away from the settled liquid, whose pressure equalize_duodenum has already balanced across it. Does
-    nothing for min_gap 0 or a wall not moved by the motility (time-sampled points are used as authored)."""
+    """Start the run's wall: the motility from now on closes no ring below info.min_gap and no antral ring below
+    info.neck_gap (AntralMotility.min_gap, neck_gap), in the model's ring motion and in info.motility (the output
+    mesh and the leak check), and the wall is put at the current time. Call after settle_meal (or a resume): at
+    t = 0 it opens the closed sphincter's neck to min_gap, away from the settled liquid, whose pressure
+    equalize_duodenum has already balanced across it. Does nothing for gaps of 0 or a wall not moved by the
+    motility (time-sampled points are used as authored)."""
     mo = sim.model.wall_ring_motion
-    if info.min_gap <= 0.0 or mo is None or not hasattr(info.motility, "with_min_gap"):
+    if max(info.min_gap, info.neck_gap) <= 0.0 or mo is None or not hasattr(info.motility, "with_min_gap"):
         return
-    if mo.motility.min_gap != info.min_gap:
-        mo.set_motility(mo.motility.with_min_gap(info.min_gap))
-        info.motility = info.motility.with_min_gap(info.min_gap)
+    if (mo.motility.min_gap, mo.motility.neck_gap) != (info.min_gap, info.neck_gap):
+        mo.set_motility(mo.motility.with_min_gap(info.min_gap, info.neck_gap))
+        info.motility = info.motility.with_min_gap(info.min_gap, info.neck_gap)
     sim.solver.update_walls(sim.time, *sim.solver.wall_arrays(sim.state))
 
 

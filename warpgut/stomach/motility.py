@@ -337,10 +337,10 @@ def sphincter_diameter(table: MotilityTable, t):
 # the motility of a rigged geometry
 
 
-def check_min_gap(min_gap) -> float:
-    """min_gap [m] as a float; InputError unless it is a finite diameter >= 0."""
+def check_min_gap(min_gap, name: str = "min_gap") -> float:
+    """min_gap [m] as a float; InputError (naming it as name) unless it is a finite diameter >= 0."""
     if not (math.isfinite(float(min_gap)) and float(min_gap) >= 0.0):
-        raise InputError(f"min_gap must be a finite diameter >= 0 [m], got {min_gap!r}")
+        raise InputError(f"{name} must be a finite diameter >= 0 [m], got {min_gap!r}")
     return float(min_gap)
 
 
@@ -353,10 +353,16 @@ class AntralMotility:
     particle model resolves no passage narrower than its spacing: a meal run uses one spacing from t = 0
     (build_meal, meal.open_to_min_gap), so that the closed sphincter and the TAC's near-occlusion (0.90) leave a
     neck one particle wide instead of squeezing the liquid in it between the walls (docs/stomach.md §3).
+    neck_gap: the same for every ring but the sphincter's [m] (None: min_gap), so that the TAC's neck can stay
+    wide enough to pass the liquid it squeezes back (at dx 1.5 mm a neck one or two spacings wide shut the liquid
+    between it and the closed sphincter in, which the TAC then compressed by 28 %; docs/results.md session 19)
+    while the closed sphincter keeps min_gap.
     """
 
-    def __init__(self, geometry, table: MotilityTable | None = None, *, rig=None, min_gap: float = 0.0):
+    def __init__(self, geometry, table: MotilityTable | None = None, *, rig=None, min_gap: float = 0.0,
+                 neck_gap: float | None = None):
         self.min_gap = check_min_gap(min_gap)
+        self.neck_gap = self.min_gap if neck_gap is None else check_min_gap(neck_gap, "neck_gap")
         self.geometry = geometry
         self.table = table if table is not None else MotilityTable()
         if not isinstance(self.table, MotilityTable):
@@ -365,7 +371,9 @@ class AntralMotility:
         self.ring_distance = geometry.ring_distance
         self.ring_rest_radius = geometry.ring_rest_radius
         self.sphincter_ring = geometry.sphincter_ring
-        self.max_contraction = np.clip(1.0 - 0.5 * self.min_gap / self.ring_rest_radius, 0.0, 1.0)
+        gap = np.full(len(self.ring_rest_radius), self.neck_gap)
+        gap[self.sphincter_ring] = self.min_gap
+        self.max_contraction = np.clip(1.0 - 0.5 * gap / self.ring_rest_radius, 0.0, 1.0)
         if self.table.birth_distance < float(np.max(self.ring_distance)) - 1e-9:
             raise InputError(
                 f"motility table {self.table.name!r} starts waves at {self.table.birth_distance:.4g} m from the "
@@ -384,16 +392,16 @@ class AntralMotility:
     def ring_contraction(self, t):
         """Radial contraction fraction [-] of each ring at times t [s], shape [..., R]: the ACWs, and at the
         sphincter ring the larger of the ACW and the sphincter's closure 1 - D / (2 r_rest); no ring narrower than
-        min_gap."""
+        neck_gap, the sphincter's no narrower than min_gap."""
         c = acw_contraction(self.table, self.ring_distance, t)
         r0 = self.ring_rest_radius[self.sphincter_ring]
         cs = np.clip(1.0 - self.sphincter_diameter(t) / (2.0 * r0), 0.0, 1.0)
         c[..., self.sphincter_ring] = np.maximum(c[..., self.sphincter_ring], cs)
         return np.minimum(c, self.max_contraction)
 
-    def with_min_gap(self, min_gap: float):
-        """The same motility (geometry, table, rig) with another min_gap [m]."""
-        return type(self)(self.geometry, self.table, rig=self.rig, min_gap=min_gap)
+    def with_min_gap(self, min_gap: float, neck_gap: float | None = None):
+        """The same motility (geometry, table, rig) with another min_gap and neck_gap [m] (None: min_gap)."""
+        return type(self)(self.geometry, self.table, rig=self.rig, min_gap=min_gap, neck_gap=neck_gap)
 
     def ring_radii(self, t):
         """Radius of each ring [m] at times t [s], shape [..., R]."""

@@ -88,11 +88,28 @@ def _or_nan(value) -> float:
     return math.nan if value is None else float(value)
 
 
+def _check_neck_change(info, t0: float, old: float, new: float, dx: float, h5_path: str) -> None:
+    """InputError unless a resume at t0 [s] from neck_gap old to new [m] leaves every ring where it is (no ring
+    then narrower than either gap): a wall that jumps at the resume would push or open the liquid at once."""
+    mot = info.motility
+    if not hasattr(mot, "with_min_gap"):
+        raise InputError(f"{h5_path}: neck_gap applies to a wall moved by the motility table; this scene's is not")
+    r_old = mot.with_min_gap(info.min_gap, old).ring_radii(t0)
+    r_new = mot.with_min_gap(info.min_gap, new).ring_radii(t0)
+    k = int(np.argmax(np.abs(r_new - r_old)))
+    if abs(r_new[k] - r_old[k]) > 1e-3 * dx:
+        raise InputError(
+            f"{h5_path}: a neck_gap of {new * 1e3:.3g} mm instead of the run's {old * 1e3:.3g} mm would move the wall "
+            f"at the resume (t = {t0:.4g} s): the ring {mot.ring_distance[k] * 1e3:.1f} mm before the pylorus is "
+            f"{2 * r_old[k] * 1e3:.3g} mm across and would be {2 * r_new[k] * 1e3:.3g}; resume with the run's "
+            f"neck_gap, or change it from a checkpoint where every ring is wider than both")
+
+
 def run_meal(scene=None, *, out: str = "out", device=None, dx: float | None = None, end_time: float | None = None,
              output_interval: float | None = None, resume: bool = False, fluid_stride: int = 4,
              snapshot_every: int = 1, surface: bool = True, settle: bool = True, progress: bool = True,
-             min_gap: float | None = None, kernel: str | None = None, density_tolerance: float = 0.1,
-             log=print) -> dict:
+             min_gap: float | None = None, neck_gap: float | None = None, kernel: str | None = None,
+             density_tolerance: float = 0.1, solid_density_tolerance: float | None = None, log=print) -> dict:
     """Run a meal scene (a path to a USD stage, a MealScene, or None: the elastic-plastic baseline ep_ys100 on the
     best device, with CPU_PRESET on a CPU) and write <out>/<name>.usd and <out>/<name>.h5; returns a summary.
 
@@ -105,9 +122,12 @@ def run_meal(scene=None, *, out: str = "out", device=None, dx: float | None = No
     are rebuilt at every checkpoint so that a resumed run repeats an uninterrupted one. progress: a tqdm bar;
     without it, a ``log`` line each output (simulated time, step, steps/s). settle: damp the start
     before t = 0 (meal.settle_meal; False starts from the lattice as built). min_gap: the narrowest the wall
-    closes [m] (default meal.MIN_GAP spacings; build_meal). kernel: the smoothing kernel (ModelBuilder; default
+    closes [m] (default meal.MIN_GAP spacings; build_meal); neck_gap: the same for every ring but the sphincter's
+    (the TAC's neck; default min_gap), the one setting of the wall a resume may change, where no ring is then
+    narrower than the old or the new neck_gap (the wall does not move at the resume). kernel: the smoothing kernel (ModelBuilder; default
     meal.KERNEL). density_tolerance: the largest |rho / rho0 - 1| of a liquid particle before the run stops as
-    unstable (Simulation.density_tolerance; the beads keep meal.SOLID_DENSITY_TOLERANCE).
+    unstable (Simulation.density_tolerance); solid_density_tolerance: the same for a bead particle (default
+    meal.SOLID_DENSITY_TOLERANCE).
     """
     import warp as wp
 
@@ -137,6 +157,7 @@ def run_meal(scene=None, *, out: str = "out", device=None, dx: float | None = No
         # the output frames go on where they stopped (frame * interval): a resumed run keeps its run's interval
         with open_h5(h5_path, "r") as f:
             run_interval = float(f.attrs.get("output_interval", 0.0)) or None
+            neck_history = json.loads(f.attrs.get("neck_gap_from", "[]"))
         if output_interval is None:
             output_interval = run_interval
         elif run_interval is not None and abs(float(output_interval) - run_interval) > 1e-9 * run_interval:
@@ -146,22 +167,24 @@ def run_meal(scene=None, *, out: str = "out", device=None, dx: float | None = No
     dx, interval = float(scene.dx), float(scene.output_interval)
     if int(snapshot_every) < 1 or int(fluid_stride) < 0:
         raise InputError("snapshot_every must be >= 1 and fluid_stride >= 0")
-    if not 0.0 < float(density_tolerance) < 1.0:
-        raise InputError(f"density_tolerance must lie in (0, 1), got {density_tolerance!r}")
+    solid_density_tolerance = SOLID_DENSITY_TOLERANCE if solid_density_tolerance is None else solid_density_tolerance
+    for name, tol in (("density_tolerance", density_tolerance), ("solid_density_tolerance", solid_density_tolerance)):
+        if not 0.0 < float(tol) < 1.0:
+            raise InputError(f"{name} must lie in (0, 1), got {tol!r}")
     os.makedirs(out, exist_ok=True)
     t_build = _time.perf_counter()
-    model, info = build_meal(scene, dx=dx, device=dev, min_gap=min_gap, kernel=kernel)
-    sim = wg.Simulation(model, density_tolerance=density_tolerance, solid_density_tolerance=SOLID_DENSITY_TOLERANCE)
+    model, info = build_meal(scene, dx=dx, device=dev, min_gap=min_gap, neck_gap=neck_gap, kernel=kernel)
+    sim = wg.Simulation(model, density_tolerance=density_tolerance, solid_density_tolerance=float(solid_density_tolerance))
     nf, ns = model.fluid_count, model.solid_count
     body_solid = model.particle_body_np[nf:]
     names = info.bead_names
     d0 = {b: d for b, d in zip(info.bead_bodies, info.bead_diameters)}
     solid_volume = model.particle_mass.numpy()[nf:] / model.particle_rho0[nf:]
     leak = _LeakMeter(model, info)
-    gap = info.min_gap
+    gap, neck = info.min_gap, info.neck_gap
     attrs = {"scene_name": scene.name, "version": wg.__version__, "dx": dx, "device": str(dev),
              "output_interval": interval, "end_time": float(scene.end_time), "particles": model.particle_count,
-             "min_gap": gap, "kernel": kernel, "wall_crowding": bool(model.wall_crowding),
+             "min_gap": gap, "neck_gap": neck, "kernel": kernel, "wall_crowding": bool(model.wall_crowding),
              "fluid_particles": nf, "solid_particles": ns, "wall_particles": model.wall_count, "scene_usda": scene_text,
              "scene": json.dumps({"name": scene.name, "fill_level": scene.fill_level, "beads": [
                  {"name": b.name, "center": list(b.center), "diameter": b.diameter, "material": b.material}
@@ -174,13 +197,23 @@ def run_meal(scene=None, *, out: str = "out", device=None, dx: float | None = No
                              f"needs the same")
         if "particle_mass" in arrays:  # the masses as the run's start left them (equalize_duodenum)
             model.particle_mass.assign(arrays.pop("particle_mass"))
+        old_neck = extra.get("neck_gap", gap)
+        if abs(old_neck - neck) > 1e-12 * dx:
+            _check_neck_change(info, t0, old_neck, neck, dx, h5_path)
+            neck_history = (neck_history or [[0.0, old_neck]]) + [[t0, neck]]
         sim.restore(arrays, t0, step0, extra["dt"])
         frame = int(extra["frame"])
         prev = extra["prev"]
-        h5 = RunHDF5(h5_path, attrs, mode="a")
+        h5 = RunHDF5(h5_path, {**attrs, "neck_gap_from": json.dumps(neck_history) if neck_history else None},
+                     mode="a")
         h5.truncate_to(t0)
-        usd = RunUSD.reopen(usd_path)
-        usd.truncate_after(t0)
+        if os.path.isfile(usd_path):
+            usd = RunUSD.reopen(usd_path)
+            usd.truncate_after(t0)
+        else:  # the HDF5 alone (e.g. brought back from a GPU machine): the playback from here on
+            usd = RunUSD(usd_path, time_codes_per_second=1.0 / interval, wall_faces=info.geometry.mesh.faces,
+                         bead_names=names, fluid=fluid_stride > 0)
+            log(f"warpgut: no {usd_path}: a new one from t = {t0:.4g} s (the HDF5 keeps the run from t = 0)")
         log(f"warpgut: resuming {scene.name} at t = {t0:.4g} s (step {step0})")
     else:
         frame = 0
@@ -252,7 +285,7 @@ def run_meal(scene=None, *, out: str = "out", device=None, dx: float | None = No
         sim.solver.update_neighbors(sim.state, force=True)
         h5.write_checkpoint(t, sim.steps, {**_state_arrays(sim.state), "particle_mass": masses},
                             {"dt": sim.dt, "frame": frame, "prev": prev, "particles": model.particle_count, "dx": dx,
-                             "min_gap": gap, "kernel": kernel})
+                             "min_gap": gap, "neck_gap": neck, "kernel": kernel})
         if leaks:
             raise InstabilityError(f"{leaks} fluid particles went through the wall by t = {t:.4g} s (farthest "
                                    f"{worst * 1e3:.2f} mm outside); outputs kept in {out}", t, sim.steps)
@@ -295,6 +328,12 @@ def run_meal(scene=None, *, out: str = "out", device=None, dx: float | None = No
                 f"(a TAC neck beside the closed sphincter): the outputs up to the last one are kept in {out}; go on "
                 f"from its checkpoint with --resume --density-tolerance 0.2 (the excursion is then in the snapshots), "
                 f"or refine --dx", e.time, e.step, e.report) from e
+        if rep.get("solid_density_error", 0.0) > sim.solid_tolerance:
+            # a bead squeezed in the TAC's neck (the EB baseline at dx 1.5 mm: one particle at 1.26 rho0, 9.49 s)
+            raise InstabilityError(
+                f"{e}. In a meal run this is most often a bead squeezed where the wall closes on it: the outputs up "
+                f"to the last one are kept in {out}; go on from its checkpoint with --resume "
+                f"--solid-density-tolerance 0.35, or refine --dx", e.time, e.step, e.report) from e
         raise
     finally:
         if bar is not None:
