@@ -48,8 +48,8 @@ def _run(args) -> int:
     res = run_meal(args.scene, out=args.out, device=args.device, dx=args.dx, end_time=args.end_time,
                    output_interval=args.output_interval, resume=args.resume, fluid_stride=args.fluid_stride,
                    snapshot_every=args.snapshot_every, surface=not args.no_surface, progress=not args.json,
-                   min_gap=args.min_gap, neck_gap=args.neck_gap, kernel=args.kernel, density_tolerance=args.density_tolerance,
-                   solid_density_tolerance=args.solid_density_tolerance,
+                   min_gap=args.min_gap, neck_gap=args.neck_gap, kernel=args.kernel,
+                   density_tolerance=args.density_tolerance, solid_density_tolerance=args.solid_density_tolerance,
                    log=(lambda *a: print(*a, file=sys.stderr)) if args.json else print)
     if args.json:
         print(json.dumps(res))

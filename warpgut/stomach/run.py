@@ -124,10 +124,10 @@ def run_meal(scene=None, *, out: str = "out", device=None, dx: float | None = No
     before t = 0 (meal.settle_meal; False starts from the lattice as built). min_gap: the narrowest the wall
     closes [m] (default meal.MIN_GAP spacings; build_meal); neck_gap: the same for every ring but the sphincter's
     (the TAC's neck; default min_gap), the one setting of the wall a resume may change, where no ring is then
-    narrower than the old or the new neck_gap (the wall does not move at the resume). kernel: the smoothing kernel (ModelBuilder; default
-    meal.KERNEL). density_tolerance: the largest |rho / rho0 - 1| of a liquid particle before the run stops as
-    unstable (Simulation.density_tolerance); solid_density_tolerance: the same for a bead particle (default
-    meal.SOLID_DENSITY_TOLERANCE).
+    narrower than the old or the new neck_gap (the wall does not move at the resume). kernel: the smoothing
+    kernel (ModelBuilder; default meal.KERNEL). density_tolerance: the largest |rho / rho0 - 1| of a liquid
+    particle before the run stops as unstable (Simulation.density_tolerance); solid_density_tolerance: the same for
+    a bead particle (default meal.SOLID_DENSITY_TOLERANCE).
     """
     import warp as wp
 
@@ -174,7 +174,8 @@ def run_meal(scene=None, *, out: str = "out", device=None, dx: float | None = No
     os.makedirs(out, exist_ok=True)
     t_build = _time.perf_counter()
     model, info = build_meal(scene, dx=dx, device=dev, min_gap=min_gap, neck_gap=neck_gap, kernel=kernel)
-    sim = wg.Simulation(model, density_tolerance=density_tolerance, solid_density_tolerance=float(solid_density_tolerance))
+    sim = wg.Simulation(model, density_tolerance=density_tolerance,
+                        solid_density_tolerance=float(solid_density_tolerance))
     nf, ns = model.fluid_count, model.solid_count
     body_solid = model.particle_body_np[nf:]
     names = info.bead_names
