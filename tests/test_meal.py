@@ -156,7 +156,7 @@ def test_a_run_without_the_bar_logs_a_line_an_output(tiny_runs):
     assert float(rows[-1].split("t = ")[1].split(" s")[0]) == pytest.approx(full["end_time"], abs=5e-5)
 
 
-def test_run_outputs_open_with_time_samples_at_the_output_interval(tiny_runs):
+def test_run_outputs_open_with_time_samples_at_the_output_interval(tiny_runs, eb_scene):
     import h5py
     from pxr import Usd, UsdGeom
 
@@ -177,6 +177,15 @@ def test_run_outputs_open_with_time_samples_at_the_output_interval(tiny_runs):
         assert whole[0] and np.allclose(b1["largest_fragment_elongation"][whole], b1["elongation"][whole], rtol=1e-12)
         assert np.all(np.isfinite(b1["largest_fragment_elongation"][()]))
         assert np.all(f["metrics/flow/leaked_particles"][()] == 0)
+        # how near the health check's density bounds the run came: the largest rho / rho0 of the liquid and of each
+        # bead at each output, those of the snapshot's particles
+        last, nf = f["snapshots/000003"], full["fluid"]
+        rho, body = last["rho"][()], last["body"][()]
+        assert f["metrics/flow/peak_density_ratio"][3] == pytest.approx(rho[:nf].max() / eb_scene.fluid.density)
+        for k, bead in enumerate(eb_scene.beads):
+            ref = eb_scene.materials[bead.material].density
+            got = f[f"metrics/beads/{bead.name}/peak_density_ratio"][3]
+            assert got == pytest.approx(rho[nf:][body == k].max() / ref) and 0.9 < got < 1.1
         assert np.all(np.isfinite(f["metrics/beads/bead3/surface_area"][()]))
         snap = f["snapshots/000003"]
         assert snap["x"].shape == (full["particles"], 3) and snap["damage"].shape == (full["solid"],)
@@ -281,6 +290,34 @@ def test_a_resume_without_its_usd_writes_a_new_one_from_the_checkpoint(tiny_runs
     wall = np.array(UsdGeom.Mesh(stage.GetPrimAtPath("/Run/Stomach")).GetPointsAttr().GetTimeSamples()) / tps
     np.testing.assert_allclose(wall, t[4:], atol=1e-9)  # the frames after the checkpoint
     assert wall[0] > t0
+
+
+def test_a_run_carried_as_its_resume_only_file_goes_on_as_the_whole_one(tiny_runs, eb_scene, tmp_path):
+    # tools/compact_run.py --resume-only: no snapshots, no USD, a checkpoint without the wall's arrays; resumed, it
+    # repeats the resume of the whole file bit for bit (the wall put where its motion has it at that time)
+    import shutil
+
+    import h5py
+    from _tools import load_tool
+
+    from warpgut.stomach.run import run_meal
+
+    full, _ = tiny_runs
+    src = Path(full["outputs"]["hdf5"])
+    shutil.copytree(src.parent, tmp_path / "whole")
+    load_tool("compact_run").main([str(src), str(tmp_path / "slim" / src.name), "--resume-only"])
+    with h5py.File(tmp_path / "slim" / src.name, "r") as f:
+        assert len(f["snapshots"]) == 0 and not any(k.startswith("wall_") for k in f["checkpoint"])
+        assert "particle_x" in f["checkpoint"] and len(f["metrics/time"]) == 4
+    kw = {"end_time": 0.008, "resume": True, "device": "cpu", "settle": False, "progress": False,
+          "log": lambda *a: None}
+    a = run_meal(eb_scene, out=str(tmp_path / "whole"), **kw)
+    b = run_meal(eb_scene, out=str(tmp_path / "slim"), **kw)
+    with h5py.File(a["outputs"]["hdf5"], "r") as fa, h5py.File(b["outputs"]["hdf5"], "r") as fb:
+        assert fa["checkpoint"].attrs["step"] == fb["checkpoint"].attrs["step"] > full["steps"]
+        for k in fa["checkpoint"]:
+            assert np.array_equal(fa["checkpoint"][k][()], fb["checkpoint"][k][()]), k
+        assert np.array_equal(fa["metrics/time"][()], fb["metrics/time"][()])
 
 
 def test_time_sampled_stomach_points_drive_the_wall(tmp_path, eb_scene):

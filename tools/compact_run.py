@@ -1,8 +1,12 @@
 """Copy a run's HDF5 file without the bulk: every group but the snapshots and the checkpoint as they are, and in
 each snapshot the solid particles and only the fluid particles within a slab around the bend plane through the
-pylorus (what `warpgut plot` draws). For bringing runs back from a remote GPU.
+pylorus (what `warpgut plot` draws). For bringing runs back from a remote GPU. --resume-only instead writes the
+least that `warpgut run --resume` goes on from (to carry a run to a GPU): the metrics, geometry and beads, the
+checkpoint without the wall's arrays (a resume puts the wall where its motion has it at the checkpoint's time, the
+same arrays), and no snapshots (the resumed run's start at 0 again).
 
     python tools/compact_run.py runs/ep/ep_ys100.h5 small/ep_ys100.h5 [--slab 2] [--keep-checkpoint]
+    python tools/compact_run.py runs/eb/eb_ts0025.h5 carry/eb/eb_ts0025.h5 --resume-only
 """
 
 import argparse
@@ -38,6 +42,26 @@ def compact(src: str, dst: str, slab: float = 2.0, keep_checkpoint: bool = False
                 h.create_dataset(k, data=d[keep] if len(d) == len(x) else d, compression="gzip")
 
 
+def resume_only(src: str, dst: str) -> None:
+    """dst: what a resume of src needs and no more (see the module's docstring)."""
+    os.makedirs(os.path.dirname(os.path.abspath(dst)), exist_ok=True)
+    with open_h5(src) as a, h5py.File(dst, "w") as b:
+        if "checkpoint" not in a:
+            raise SystemExit(f"{src}: no checkpoint to resume from")
+        for k, v in a.attrs.items():
+            b.attrs[k] = v
+        for name in a:
+            if name not in ("snapshots", "checkpoint"):
+                a.copy(name, b)
+        b.create_group("snapshots")
+        c = b.create_group("checkpoint")
+        for k, v in a["checkpoint"].attrs.items():
+            c.attrs[k] = v
+        for k in a["checkpoint"]:
+            if not k.startswith("wall_"):
+                a.copy(f"checkpoint/{k}", c)
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("src")
@@ -45,8 +69,13 @@ def main(argv=None):
     ap.add_argument("--slab", type=float, default=2.0, help="fluid kept within this many dx of the pylorus's y")
     ap.add_argument("--keep-checkpoint", action="store_true",
                     help="keep the checkpoint (the whole state, full precision) so that the run can go on elsewhere")
+    ap.add_argument("--resume-only", action="store_true",
+                    help="only what a resume needs: metrics, geometry, beads and the checkpoint less the wall arrays")
     args = ap.parse_args(argv)
-    compact(args.src, args.dst, args.slab, args.keep_checkpoint)
+    if args.resume_only:
+        resume_only(args.src, args.dst)
+    else:
+        compact(args.src, args.dst, args.slab, args.keep_checkpoint)
     print(f"{args.dst}: {os.path.getsize(args.dst) / 1e6:.1f} MB (from {os.path.getsize(args.src) / 1e6:.1f} MB)")
 
 

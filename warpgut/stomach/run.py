@@ -181,6 +181,7 @@ def run_meal(scene=None, *, out: str = "out", device=None, dx: float | None = No
     names = info.bead_names
     d0 = {b: d for b, d in zip(info.bead_bodies, info.bead_diameters)}
     solid_volume = model.particle_mass.numpy()[nf:] / model.particle_rho0[nf:]
+    rho0 = model.material_rho0.numpy()[model.particle_material.numpy()]  # each particle's reference density
     leak = _LeakMeter(model, info)
     gap, neck = info.min_gap, info.neck_gap
     attrs = {"scene_name": scene.name, "version": wg.__version__, "dx": dx, "device": str(dev),
@@ -252,6 +253,8 @@ def run_meal(scene=None, *, out: str = "out", device=None, dx: float | None = No
         metrics.update({"flow/fluid_mass": fluid_mass, "flow/leaked_particles": leaks, "flow/max_outside_m": worst})
         beads_usd = {}
         snap = {"x": x, "v": v, "rho": st.particle_rho.numpy()}
+        ratio = snap["rho"] / rho0  # how far the health check's density bound is (the trapped liquid, a squeezed bead)
+        metrics["flow/peak_density_ratio"] = float(ratio[:nf].max()) if nf else math.nan
         if ns:
             xs = x[nf:]
             dmg, eps = st.solid_damage.numpy(), st.solid_plastic_strain.numpy()
@@ -268,6 +271,7 @@ def run_meal(scene=None, *, out: str = "out", device=None, dx: float | None = No
                                 key + "average_damage": e["average_damage"],
                                 key + "peak_plastic_strain": e["peak_plastic_strain"],
                                 key + "debris_particles": e["debris_particles"],
+                                key + "peak_density_ratio": float(ratio[nf:][body_solid == b].max()),
                                 # the largest fragment's: a loose particle or two stretch the whole body's elongation
                                 key + "largest_fragment_elongation": _or_nan(e["largest_fragment_elongation"])})
                 sel = body_solid == b
