@@ -338,7 +338,7 @@ def run_meal(scene=None, *, out: str = "out", device=None, dx: float | None = No
             raise InstabilityError(
                 f"{e}. In a meal run this is most often a bead squeezed where the wall closes on it: the outputs up "
                 f"to the last one are kept in {out}; go on from its checkpoint with --resume "
-                f"--solid-density-tolerance 0.35, or refine --dx", e.time, e.step, e.report) from e
+                f"--solid-density-tolerance 0.5, or refine --dx", e.time, e.step, e.report) from e
         raise
     finally:
         if bar is not None:
