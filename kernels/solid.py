@@ -381,3 +381,41 @@ def stress_advance(S: wp.array(dtype=wp.mat33), dS: wp.array(dtype=wp.mat33), st
     """Deviatoric stress advanced by ``step`` [s] with the rate dS [Pa/s] (predictor: dt/2, corrector: dt) [Pa]."""
     s = wp.tid()
     S_out[s] = S[s] + step * dS[s]
+
+
+@wp.kernel
+def colagrossi2003_shepard_density(
+    nbr_count: wp.array(dtype=wp.int32),
+    nbr: wp.array2d(dtype=wp.int32),
+    x: wp.array(dtype=wp.vec3),
+    rho: wp.array(dtype=float),
+    mass: wp.array(dtype=float),
+    body: wp.array(dtype=wp.int32),
+    params: SPHParams,
+    sp: SolidParams,
+    # outputs
+    rho_out: wp.array(dtype=float),
+):
+    """A solid particle's density [kg/m^3] re-initialised from its own body's (Colagrossi & Landrini 2003, J. Comput.
+    Phys. 191, 448: the Shepard-normalised sum) rho_a = sum_b m_b W_ab / sum_b (m_b / rho_b) W_ab, b over the
+    particle's body and itself: a uniform body keeps its density, and one particle's density that the continuity
+    equation kept from a squeeze it has left comes back to its neighbours' (normalised, so that a surface particle
+    is not read as stretched). rho_out is indexed by solid particle."""
+    s = wp.tid()
+    i = sp.n_fluid + s
+    h = params.h
+    w0 = sph_w(0.0, h, params.kernel)
+    num = mass[i] * w0
+    den = mass[i] / rho[i] * w0
+    xi_ = x[i]
+    bi = body[i]
+    for k in range(nbr_count[i]):
+        j = nbr[k, i]
+        if j >= sp.n_fluid and body[j] == bi:
+            r = wp.length(min_image(xi_ - x[j], params.period))
+            if r < 2.0 * h:
+                w = sph_w(r, h, params.kernel)
+                num += mass[j] * w
+                den += mass[j] / rho[j] * w
+    rho_out[s] = num / den
+
