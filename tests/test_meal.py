@@ -219,7 +219,6 @@ def test_the_run_keeps_its_min_gap_kernel_and_interval_and_resume_refuses_others
         assert f.attrs["min_gap"] == pytest.approx(MIN_GAP * DX, rel=1e-12)
         assert f.attrs["kernel"] == KERNEL == "cubic_tc"
         assert bool(f.attrs["wall_crowding"])  # the penalty's crowding divisor (kernels/fluid.py), on for meals
-        assert f.attrs["solid_density_filter"] == 0  # the beads' density as the continuity equation has it (the paper)
         # the sphincter, closed by the table over the run's first 6 ms, is reported as the wall holds it: min_gap open
         np.testing.assert_allclose(f["metrics/flow/sphincter_diameter"][:], MIN_GAP * DX, rtol=1e-6)
     for other in ({"min_gap": 0.0}, {"kernel": "cubic"}):

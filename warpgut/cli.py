@@ -50,7 +50,6 @@ def _run(args) -> int:
                    snapshot_every=args.snapshot_every, surface=not args.no_surface, progress=not args.json,
                    min_gap=args.min_gap, neck_gap=args.neck_gap, kernel=args.kernel,
                    density_tolerance=args.density_tolerance, solid_density_tolerance=args.solid_density_tolerance,
-                   solid_density_filter=args.solid_density_filter,
                    log=(lambda *a: print(*a, file=sys.stderr)) if args.json else print)
     if args.json:
         print(json.dumps(res))
@@ -127,9 +126,6 @@ def main(argv: list[str] | None = None) -> int:
                     help="largest |rho/rho0 - 1| of a liquid particle before the run stops as unstable (default 0.1)")
     rp.add_argument("--solid-density-tolerance", type=float, default=None,
                     help="the same for a bead particle (default 0.25, meal.SOLID_DENSITY_TOLERANCE)")
-    rp.add_argument("--solid-density-filter", type=int, default=0,
-                    help="steps between re-initialisations of the beads' density from their own (Colagrossi & "
-                         "Landrini 2003; default 0: never, as the paper)")
     rp.add_argument("--kernel", default=None, choices=KERNELS,
                     help="smoothing kernel (default: cubic_tc, the cubic spline with the Thomas-Couchman gradient)")
     rp.add_argument("--fluid-stride", type=int, default=4, help="every n-th fluid particle in the USD (0: none)")

@@ -9,7 +9,7 @@ from collections.abc import Callable
 import numpy as np
 import warp as wp
 
-from warpgut.errors import InputError, InstabilityError
+from warpgut.errors import InstabilityError
 from warpgut.kernels import diagnostics
 from warpgut.model import Model
 from warpgut.solver import SolverWCSPH
@@ -29,19 +29,12 @@ class Simulation:
             that pair up and part again dip by more for a few milliseconds (docs/model.md, "Health checks").
         dt_interval: steps between re-evaluations of the eq-4 time step.
         neighbor_reuse: reuse the Verlet neighbour lists across steps (False: rebuild every step).
-        solid_density_filter: steps between re-initialisations of the solids' density from their bodies'
-            (SolverWCSPH.reinitialise_solid_density; 0: never, the paper's method). Off by default: from the EB
-            baseline's 9.45 s checkpoint at dx 1.5 mm, every 20 steps kept bead 1's largest rho / rho0 at 1.08
-            where without it one particle's rose to 1.27-1.36 (docs/results.md, session 19).
     """
 
     def __init__(self, model: Model, *, cfl: float = 1.0, check_interval: int = 50,
                  density_tolerance: float = 0.1, solid_density_tolerance: float | None = None, dt_interval: int = 10,
-                 neighbor_reuse: bool = True, solid_density_filter: int = 0):
+                 neighbor_reuse: bool = True):
         self.model = model
-        if int(solid_density_filter) < 0:
-            raise InputError(f"solid_density_filter must be >= 0 steps, got {solid_density_filter!r}")
-        self.solid_density_filter = int(solid_density_filter)
         self.solver = SolverWCSPH(model, cfl=cfl, neighbor_reuse=neighbor_reuse)
         self.state = model.state()
         self._next = model.state()
@@ -155,8 +148,6 @@ class Simulation:
         self.solver.step(self.state, self._next, self.dt)
         self.state, self._next = self._next, self.state
         self.steps += 1
-        if self.solid_density_filter and self.steps % self.solid_density_filter == 0:
-            self.solver.reinitialise_solid_density(self.state)
         if self.check_interval and self.steps % self.check_interval == 0:
             self.check()
 

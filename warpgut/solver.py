@@ -57,7 +57,6 @@ class SolverWCSPH:
         self._wall_x_built = wp.zeros(nw, dtype=wp.vec3, device=dev)
         self._disp = wp.zeros(1, dtype=float, device=dev)
         self.material_failure = True
-        self._rho_filtered = None  # reinitialise_solid_density's output, allocated on first use
         """False holds the solids' damage (eq 17-19) and plastic flow (eq 12-16) where they are, so that the solids
         stay elastic: Simulation.settle, whose start-up transient is numerical, not a load the meal feels."""
         self.lagged_check = wp.get_device(dev).is_cuda and os.environ.get("WARPGUT_SYNC_CHECK", "") != "1"
@@ -517,23 +516,6 @@ class SolverWCSPH:
         wp.copy(state_out.particle_pressure, state_in.particle_pressure)
         self.update_walls(t + dt, *self.wall_arrays(state_out))
         state_out.time = t + dt
-
-    def reinitialise_solid_density(self, state: State) -> None:
-        """The solid particles' densities of state re-initialised from their bodies'
-        (solid.colagrossi2003_shepard_density, over the current neighbour lists), their compensated-sum residuals
-        cleared; the liquid's are left as they are."""
-        m = self.model
-        if not m.solid_count:
-            return
-        nf, ns = m.fluid_count, m.solid_count
-        if self._rho_filtered is None:
-            self._rho_filtered = wp.zeros(ns, dtype=float, device=m.device)
-        wp.launch(solid.colagrossi2003_shepard_density, dim=ns,
-                  inputs=[self._nbr_count, self._nbr, state.particle_x, state.particle_rho, m.particle_mass,
-                          m.particle_body, self.params, self.solid_params],
-                  outputs=[self._rho_filtered], device=m.device)
-        wp.copy(state.particle_rho, self._rho_filtered, dest_offset=nf, count=ns)
-        state.particle_rho_residual[nf:].zero_()
 
     @staticmethod
     def wall_arrays(state: State) -> tuple:

@@ -109,8 +109,7 @@ def run_meal(scene=None, *, out: str = "out", device=None, dx: float | None = No
              output_interval: float | None = None, resume: bool = False, fluid_stride: int = 4,
              snapshot_every: int = 1, surface: bool = True, settle: bool = True, progress: bool = True,
              min_gap: float | None = None, neck_gap: float | None = None, kernel: str | None = None,
-             density_tolerance: float = 0.1, solid_density_tolerance: float | None = None,
-             solid_density_filter: int = 0, log=print) -> dict:
+             density_tolerance: float = 0.1, solid_density_tolerance: float | None = None, log=print) -> dict:
     """Run a meal scene (a path to a USD stage, a MealScene, or None: the elastic-plastic baseline ep_ys100 on the
     best device, with CPU_PRESET on a CPU) and write <out>/<name>.usd and <out>/<name>.h5; returns a summary.
 
@@ -128,8 +127,7 @@ def run_meal(scene=None, *, out: str = "out", device=None, dx: float | None = No
     narrower than the old or the new neck_gap (the wall does not move at the resume). kernel: the smoothing
     kernel (ModelBuilder; default meal.KERNEL). density_tolerance: the largest |rho / rho0 - 1| of a liquid
     particle before the run stops as unstable (Simulation.density_tolerance); solid_density_tolerance: the same for
-    a bead particle (default meal.SOLID_DENSITY_TOLERANCE). solid_density_filter: steps between re-initialisations
-    of the beads' density from their own (Simulation.solid_density_filter; 0, the default: never, as the paper).
+    a bead particle (default meal.SOLID_DENSITY_TOLERANCE).
     """
     import warp as wp
 
@@ -173,14 +171,11 @@ def run_meal(scene=None, *, out: str = "out", device=None, dx: float | None = No
     for name, tol in (("density_tolerance", density_tolerance), ("solid_density_tolerance", solid_density_tolerance)):
         if not 0.0 < float(tol) < 1.0:
             raise InputError(f"{name} must lie in (0, 1), got {tol!r}")
-    if int(solid_density_filter) != solid_density_filter or solid_density_filter < 0:
-        raise InputError(f"solid_density_filter must be a whole number of steps >= 0, got {solid_density_filter!r}")
     os.makedirs(out, exist_ok=True)
     t_build = _time.perf_counter()
     model, info = build_meal(scene, dx=dx, device=dev, min_gap=min_gap, neck_gap=neck_gap, kernel=kernel)
     sim = wg.Simulation(model, density_tolerance=density_tolerance,
-                        solid_density_tolerance=float(solid_density_tolerance),
-                        solid_density_filter=int(solid_density_filter))
+                        solid_density_tolerance=float(solid_density_tolerance))
     nf, ns = model.fluid_count, model.solid_count
     body_solid = model.particle_body_np[nf:]
     names = info.bead_names
@@ -192,7 +187,6 @@ def run_meal(scene=None, *, out: str = "out", device=None, dx: float | None = No
     attrs = {"scene_name": scene.name, "version": wg.__version__, "dx": dx, "device": str(dev),
              "output_interval": interval, "end_time": float(scene.end_time), "particles": model.particle_count,
              "min_gap": gap, "neck_gap": neck, "kernel": kernel, "wall_crowding": bool(model.wall_crowding),
-             "solid_density_filter": int(solid_density_filter),
              "fluid_particles": nf, "solid_particles": ns, "wall_particles": model.wall_count, "scene_usda": scene_text,
              "scene": json.dumps({"name": scene.name, "fill_level": scene.fill_level, "beads": [
                  {"name": b.name, "center": list(b.center), "diameter": b.diameter, "material": b.material}
