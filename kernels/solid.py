@@ -10,7 +10,7 @@ s = i - n_fluid of the solid arrays. Arrays are flat struct-of-arrays in SI unit
 import warp as wp
 
 from warpgut.kernels.fluid import SPHParams, adami2012_wall_pair
-from warpgut.kernels.smoothing import min_image, sph_dwdr, sph_grad, sph_w
+from warpgut.kernels.smoothing import min_image, sph_grad, sph_w
 
 wp.set_module_options({"enable_backward": False})
 
@@ -155,7 +155,7 @@ def bonet_lok1999_correction(
             r2 = wp.dot(r_ab, r_ab)
             if r2 < support2 and r2 > 1.0e-24:
                 r = wp.sqrt(r2)
-                grad = r_ab * (sph_dwdr(r, h, params.kernel) / r)
+                grad = sph_grad(r_ab, r, h, params.kernel)
                 M -= (mass[j] / rho[j]) * wp.outer(r_ab, grad)
     C = plain
     if wp.determinant(M) > 0.01:
@@ -252,7 +252,7 @@ def solid_rates(
         r2 = wp.dot(r_ab, r_ab)
         if r2 < support2 and r2 > 1.0e-24:
             r = wp.sqrt(r2)
-            grad = r_ab * (sph_dwdr(r, h, params.kernel) / r)
+            grad = sph_grad(r_ab, r, h, params.kernel)
             v_ab = vi - v[j]
             mj = mass[j]
             if j < sp.n_fluid:

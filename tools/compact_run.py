@@ -18,14 +18,21 @@ import numpy as np
 from warpgut.output import open_h5
 
 
+def _copy_all_but_bulk(a, b) -> None:
+    """The file's attributes and every group but the snapshots and the checkpoint, as they are."""
+    for k, v in a.attrs.items():
+        b.attrs[k] = v
+    for name in a:
+        if name not in ("snapshots", "checkpoint"):
+            a.copy(name, b)
+
+
 def compact(src: str, dst: str, slab: float = 2.0, keep_checkpoint: bool = False) -> None:
     os.makedirs(os.path.dirname(os.path.abspath(dst)), exist_ok=True)
     with open_h5(src) as a, h5py.File(dst, "w") as b:
-        for k, v in a.attrs.items():
-            b.attrs[k] = v
-        for name in a:
-            if name not in ("snapshots", "checkpoint") or (name == "checkpoint" and keep_checkpoint):
-                a.copy(name, b)
+        _copy_all_but_bulk(a, b)
+        if keep_checkpoint and "checkpoint" in a:
+            a.copy("checkpoint", b)
         dx = float(a.attrs["dx"])
         y0 = float(a["geometry"].attrs["pylorus_point"][1]) if "geometry" in a else 0.0
         out = b.create_group("snapshots")
@@ -48,11 +55,7 @@ def resume_only(src: str, dst: str) -> None:
     with open_h5(src) as a, h5py.File(dst, "w") as b:
         if "checkpoint" not in a:
             raise SystemExit(f"{src}: no checkpoint to resume from")
-        for k, v in a.attrs.items():
-            b.attrs[k] = v
-        for name in a:
-            if name not in ("snapshots", "checkpoint"):
-                a.copy(name, b)
+        _copy_all_but_bulk(a, b)
         b.create_group("snapshots")
         c = b.create_group("checkpoint")
         for k, v in a["checkpoint"].attrs.items():
