@@ -48,7 +48,7 @@ def test_cli_reports_bad_parameter_without_computing():
 
 @pytest.mark.parametrize("flags, message", [(["--min-gap", "-0.001"], "min_gap"), (["--neck-gap", "nan"], "neck_gap"),
                                            (["--solid-density-tolerance", "1.5"], "solid_density_tolerance"),
-                                           (["--kernel", "gaussian"], "kernel"), (["--widen-neck"], "needs resume")])
+                                           (["--kernel", "gaussian"], "kernel")])
 def test_run_refuses_a_bad_gap_or_kernel_before_computing(tmp_path, flags, message):
     out = subprocess.run([sys.executable, "-m", "warpgut", "run", "--device", "cpu", "--out", str(tmp_path), *flags],
                          capture_output=True, text=True, timeout=300, check=False)

@@ -162,8 +162,6 @@ def run_meal(scene=None, *, out: str = "out", device=None, dx: float | None = No
         scene = read_scene(scene)
     h5_path, usd_path = os.path.join(out, f"{scene.name}.h5"), os.path.join(out, f"{scene.name}.usd")
     ckpt = None
-    if widen_neck and not resume:
-        raise InputError("widen_neck opens the TAC's neck at a resume's checkpoint: it needs resume")
     if resume:
         ckpt = read_checkpoint(h5_path)
         # the output frames go on where they stopped (frame * interval): a resumed run keeps its run's interval
