@@ -231,7 +231,7 @@ def test_the_run_keeps_its_min_gap_kernel_and_interval_and_resume_refuses_others
                  device="cpu", settle=False, progress=False, log=lambda *a: None, output_interval=0.001)
 
 
-def test_a_resume_may_change_the_neck_where_the_wall_stays_or_widen_it_when_asked(tiny_runs, eb_scene, tmp_path):
+def test_a_resume_may_widen_the_neck_only_where_the_wall_does_not_move(tiny_runs, eb_scene, tmp_path):
     import shutil
 
     import h5py
@@ -255,14 +255,6 @@ def test_a_resume_may_change_the_neck_where_the_wall_stays_or_widen_it_when_aske
     with pytest.raises(InputError, match="would move the wall at the resume"):
         run_meal(eb_scene, out=str(tmp_path / "wide"), end_time=0.008, neck_gap=1.01 * antral[squeezed.argmax()],
                  **kw)
-    # unless asked to widen: the narrower rings then open to the new gap at the checkpoint, and the file says so
-    wide = 1.01 * antral[squeezed.argmax()]
-    res = run_meal(eb_scene, out=str(tmp_path / "wide"), end_time=0.008, neck_gap=wide, widen_neck=True, **kw)
-    with h5py.File(res["outputs"]["hdf5"], "r") as f:
-        (t_step, step), = json.loads(f.attrs["neck_steps"])
-        assert t_step == pytest.approx(t0)
-        assert step == pytest.approx(wide - antral[squeezed.argmax()], rel=1e-4)  # the most contracted ring's
-        assert f["metrics/time"][-1] >= 0.008 - 1e-4 and f["metrics/flow/leaked_particles"][-1] == 0
     # narrower than every antral ring then: the run goes on with it, and the file says from when
     shutil.copytree(src, tmp_path / "ok")
     neck = 0.5 * (MIN_GAP * DX + antral.min())

@@ -85,9 +85,6 @@ start)
   # reached 1.26 rho0 at 9.49 s and 1.36 at 9.54 s)
   stomach_job ep ep_ys100 --dx 0.0015 --neck-gap 0.0045
   stomach_job eb eb_ts0025 --dx 0.0015 --neck-gap 0.0045 --solid-density-tolerance 0.5
-  # the EP baseline resumed from its 10.95 s checkpoint of session 19 (run with a one-spacing neck, the pocket shut
-  # in at 1.28 rho0) with the neck opened to 4.5 mm there (the wall steps out by up to 1.4 mm across at once)
-  stomach_job epw ep_ys100 --dx 0.0015 --neck-gap 0.0045 --widen-neck --density-tolerance 0.35
   # the EP and EB baselines at dx 2 mm, begun on the CPU (sessions 16-17): resumed from their checkpoints under $RUNS
   stomach_job ep2 ep_ys100 --dx 0.002
   stomach_job eb2 eb_ts0025 --dx 0.002

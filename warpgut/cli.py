@@ -50,7 +50,6 @@ def _run(args) -> int:
                    snapshot_every=args.snapshot_every, surface=not args.no_surface, progress=not args.json,
                    min_gap=args.min_gap, neck_gap=args.neck_gap, kernel=args.kernel,
                    density_tolerance=args.density_tolerance, solid_density_tolerance=args.solid_density_tolerance,
-                   widen_neck=args.widen_neck,
                    log=(lambda *a: print(*a, file=sys.stderr)) if args.json else print)
     if args.json:
         print(json.dumps(res))
@@ -123,9 +122,6 @@ def main(argv: list[str] | None = None) -> int:
     rp.add_argument("--neck-gap", type=float, default=None,
                     help="narrowest every ring but the sphincter's closes [m] (the TAC's neck; default: --min-gap); "
                          "--resume may change it where the wall is then wider than the old and new gap")
-    rp.add_argument("--widen-neck", action="store_true",
-                    help="with --resume and a wider --neck-gap: open the rings narrower than it at the checkpoint "
-                         "(the wall steps outward once; recorded in the HDF5 attribute neck_steps)")
     rp.add_argument("--density-tolerance", type=float, default=0.1,
                     help="largest |rho/rho0 - 1| of a liquid particle before the run stops as unstable (default 0.1)")
     rp.add_argument("--solid-density-tolerance", type=float, default=None,

@@ -88,36 +88,28 @@ def _or_nan(value) -> float:
     return math.nan if value is None else float(value)
 
 
-def _check_neck_change(info, t0: float, old: float, new: float, dx: float, h5_path: str,
-                       widen: bool = False) -> float:
+def _check_neck_change(info, t0: float, old: float, new: float, dx: float, h5_path: str) -> None:
     """InputError unless a resume at t0 [s] from neck_gap old to new [m] leaves every ring where it is (no ring
-    then narrower than either gap): a wall that jumps at the resume would push or open the liquid at once. widen:
-    a wider new gap may open the rings narrower than it at t0 (the wall steps outward once, away from the liquid).
-    Returns the largest step of a ring's diameter at the resume [m] (0 where the wall stays)."""
+    then narrower than either gap): a wall that jumps at the resume would push or open the liquid at once."""
     mot = info.motility
     if not hasattr(mot, "with_min_gap"):
         raise InputError(f"{h5_path}: neck_gap applies to a wall moved by the motility table; this scene's is not")
     r_old = mot.with_min_gap(info.min_gap, old).ring_radii(t0)
     r_new = mot.with_min_gap(info.min_gap, new).ring_radii(t0)
     k = int(np.argmax(np.abs(r_new - r_old)))
-    step = float(2.0 * (r_new[k] - r_old[k]))
-    if abs(step) <= 2e-3 * dx:
-        return 0.0
-    if widen and new > old:
-        return step
-    raise InputError(
-        f"{h5_path}: a neck_gap of {new * 1e3:.3g} mm instead of the run's {old * 1e3:.3g} mm would move the wall "
-        f"at the resume (t = {t0:.4g} s): the ring {mot.ring_distance[k] * 1e3:.1f} mm before the pylorus is "
-        f"{2 * r_old[k] * 1e3:.3g} mm across and would be {2 * r_new[k] * 1e3:.3g}; resume with the run's "
-        f"neck_gap, change it from a checkpoint where every ring is wider than both, or (a wider gap) widen_neck")
+    if abs(r_new[k] - r_old[k]) > 1e-3 * dx:
+        raise InputError(
+            f"{h5_path}: a neck_gap of {new * 1e3:.3g} mm instead of the run's {old * 1e3:.3g} mm would move the wall "
+            f"at the resume (t = {t0:.4g} s): the ring {mot.ring_distance[k] * 1e3:.1f} mm before the pylorus is "
+            f"{2 * r_old[k] * 1e3:.3g} mm across and would be {2 * r_new[k] * 1e3:.3g}; resume with the run's "
+            f"neck_gap, or change it from a checkpoint where every ring is wider than both")
 
 
 def run_meal(scene=None, *, out: str = "out", device=None, dx: float | None = None, end_time: float | None = None,
              output_interval: float | None = None, resume: bool = False, fluid_stride: int = 4,
              snapshot_every: int = 1, surface: bool = True, settle: bool = True, progress: bool = True,
              min_gap: float | None = None, neck_gap: float | None = None, kernel: str | None = None,
-             density_tolerance: float = 0.1, solid_density_tolerance: float | None = None, widen_neck: bool = False,
-             log=print) -> dict:
+             density_tolerance: float = 0.1, solid_density_tolerance: float | None = None, log=print) -> dict:
     """Run a meal scene (a path to a USD stage, a MealScene, or None: the elastic-plastic baseline ep_ys100 on the
     best device, with CPU_PRESET on a CPU) and write <out>/<name>.usd and <out>/<name>.h5; returns a summary.
 
@@ -132,9 +124,7 @@ def run_meal(scene=None, *, out: str = "out", device=None, dx: float | None = No
     before t = 0 (meal.settle_meal; False starts from the lattice as built). min_gap: the narrowest the wall
     closes [m] (default meal.MIN_GAP spacings; build_meal); neck_gap: the same for every ring but the sphincter's
     (the TAC's neck; default min_gap), the one setting of the wall a resume may change, where no ring is then
-    narrower than the old or the new neck_gap (the wall does not move at the resume), or, with widen_neck, a wider
-    one that opens the narrower rings at the resume (the wall steps outward once; the HDF5 attribute neck_steps
-    lists [time, largest diameter step] of each). kernel: the smoothing
+    narrower than the old or the new neck_gap (the wall does not move at the resume). kernel: the smoothing
     kernel (ModelBuilder; default meal.KERNEL). density_tolerance: the largest |rho / rho0 - 1| of a liquid
     particle before the run stops as unstable (Simulation.density_tolerance); solid_density_tolerance: the same for
     a bead particle (default meal.SOLID_DENSITY_TOLERANCE).
@@ -168,7 +158,6 @@ def run_meal(scene=None, *, out: str = "out", device=None, dx: float | None = No
         with open_h5(h5_path, "r") as f:
             run_interval = float(f.attrs.get("output_interval", 0.0)) or None
             neck_history = json.loads(f.attrs.get("neck_gap_from", "[]"))
-            neck_steps = json.loads(f.attrs.get("neck_steps", "[]"))
         if output_interval is None:
             output_interval = run_interval
         elif run_interval is not None and abs(float(output_interval) - run_interval) > 1e-9 * run_interval:
@@ -212,17 +201,13 @@ def run_meal(scene=None, *, out: str = "out", device=None, dx: float | None = No
             model.particle_mass.assign(arrays.pop("particle_mass"))
         old_neck = extra.get("neck_gap", gap)
         if abs(old_neck - neck) > 1e-12 * dx:
-            step = _check_neck_change(info, t0, old_neck, neck, dx, h5_path, widen=widen_neck)
+            _check_neck_change(info, t0, old_neck, neck, dx, h5_path)
             neck_history = (neck_history or [[0.0, old_neck]]) + [[t0, neck]]
-            if step:
-                neck_steps.append([t0, step])
-                log(f"  the neck widens to {neck * 1e3:.3g} mm at t = {t0:.4g} s: a ring steps out by "
-                    f"{step * 1e3:.3g} mm across")
         sim.restore(arrays, t0, step0, extra["dt"])
         frame = int(extra["frame"])
         prev = extra["prev"]
-        h5 = RunHDF5(h5_path, {**attrs, "neck_gap_from": json.dumps(neck_history) if neck_history else None,
-                               "neck_steps": json.dumps(neck_steps) if neck_steps else None}, mode="a")
+        h5 = RunHDF5(h5_path, {**attrs, "neck_gap_from": json.dumps(neck_history) if neck_history else None},
+                     mode="a")
         h5.truncate_to(t0)
         if os.path.isfile(usd_path):
             usd = RunUSD.reopen(usd_path)
