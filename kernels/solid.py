@@ -219,10 +219,12 @@ def solid_rates(
     enter the velocity gradient. Pairs with other bodies act
     through contact only (linear_spring_dashpot_contact).
     Wet wall nodes (params.wall_adami = 1 and a density from adami2012_wall_pressure, i.e. liquid within 2h of
-    the node) enter the continuity and the isotropic pressure sums as the fluid's wall pairs do, with the
-    pressure and density the node mirrors from the liquid: a bead particle near a wetted wall then has the
-    whole kernel support the liquid beside it has (without it, its own pressure pushed it towards the wall).
-    Dry nodes act through the contact only.
+    the node) enter the isotropic pressure sum as the fluid's wall pairs do, with the pressure and density the
+    node mirrors from the liquid: a bead particle near a wetted wall then has the whole kernel support the liquid
+    beside it has (without it, its own pressure pushed it towards the wall). They do not enter its continuity:
+    where wet and dry nodes mix, a bead sliding along the wall gained density from them at a steady distance
+    (the EB baseline's bead 1 in the TAC, to 1.51 rho0; docs/results.md, session 20). Dry nodes act through the
+    contact only.
     """
     s = wp.tid()
     i = sp.n_fluid + s
@@ -289,9 +291,9 @@ def solid_rates(
                 r_aw = min_image(xi_ - wall_x[w], params.period)
                 r = wp.length(r_aw)
                 if r < 2.0 * h and r > 1.0e-12:
+                    # the pressure only: the node's continuity term is not the bead's (see above)
                     drho_w, acc_w = adami2012_wall_pair(vi - wall_v[w], sph_grad(r_aw, r, h, params.kernel), ps_i,
                                                         wall_p[w], wall_rho[w], wall_volume[w], gn)
-                    drho += drho_w
                     acc += acc_w
 
     drho_out[i] = drho

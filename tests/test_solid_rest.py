@@ -24,3 +24,49 @@ def test_plastic_bead_near_a_wall_at_rest_in_liquid_stays_still_and_whole(device
     assert abs(m["sink_m"]) <= ref["max_sink_m"]
     assert m["lateral_drift_m"] <= ref["max_lateral_drift_m"]
     assert res["passed"]
+
+
+def test_a_bead_sliding_along_a_half_wetted_wall_keeps_its_density_and_feels_the_walls_pressure():
+    # The EB baseline at dx 1.5 mm (docs/results.md, session 20): bead 1's particles sliding along the TAC's wall,
+    # where wet and dry nodes mix, gained 3-13 rho0/s from the wet nodes' continuity term at a steady distance from
+    # the wall, to 1.51 rho0. The wall enters a bead particle's momentum (its pressure), not its continuity: the
+    # whole column translating along a wall wetted on one half only keeps every bead particle's density rate at 0.
+    import numpy as np
+    import warp as wp
+
+    from warpgut.kernels import solid
+    from warpgut.validate import CASES
+    from warpgut.validate.rest import build
+
+    p = CASES["rest"].resolve({"dx": 0.0015, "depth": 0.012, "width": 0.018, "height": 0.006, "diameter": 0.0072,
+                                "device": "cpu"})
+    model, sim, info = build(p)
+    sim.step()  # neighbour lists, stresses, wall pressures and corrections of the start
+    so, st, m = sim.solver, sim.state, model
+    v = np.zeros((m.particle_count, 3), np.float32)
+    v[:, 0] = 0.05  # liquid and bead along x at 50 mm/s, the wall at rest: no relative motion inside the column
+    st.particle_v.assign(v)
+    walls = so.wall_arrays(st)
+    wet = so._wall_rho.numpy()
+    assert (wet > 0).sum() >= m.wall_count // 3  # the liquid wets the wall's top layer at least
+    half = np.where(walls[0].numpy()[:, 0] < info["centre"][0], wet, 0.0).astype(np.float32)
+
+    def rates(wall_rho):
+        wp.launch(solid.solid_rates, dim=m.solid_count,
+                  inputs=[so._nbr_count, so._nbr, st.particle_x, st.particle_v, st.particle_rho, so._p_over_rho2,
+                          m.particle_mass, m.particle_material, m.particle_body, m.material_c, m.material_mu,
+                          m.material_G, m.material_av_alpha, m.material_av_beta, st.solid_stress, so._sigma_rho2,
+                          so._art, so._corr, so._wall_nbr_count, so._wall_nbr, walls[0], walls[1], walls[4],
+                          so._wall_p, wall_rho, so.params, so.solid_params],
+                  outputs=[so._drho, so._acc, so._dS], device=m.device)
+        nf = m.fluid_count
+        return so._drho.numpy()[nf:].copy(), so._acc.numpy()[nf:].copy()
+
+    drho_half, acc_half = rates(wp.array(half, device=m.device))
+    _, acc_dry = rates(wp.zeros_like(so._wall_rho))
+    assert np.abs(drho_half).max() == 0.0
+    near = (st.particle_x.numpy()[m.fluid_count:, 2] < 2.5 * p["dx"]) & \
+        (st.particle_x.numpy()[m.fluid_count:, 0] < info["centre"][0])
+    assert near.any()
+    push = acc_half[near, 2] - acc_dry[near, 2]
+    assert (push > 0.0).all()  # the wet nodes' pressure holds the lowest particles off the wall
