@@ -34,7 +34,6 @@ def test_a_bead_sliding_along_a_half_wetted_wall_keeps_its_density_and_feels_the
     import numpy as np
     import warp as wp
 
-    from warpgut.kernels import solid
     from warpgut.validate import CASES
     from warpgut.validate.rest import build
 
@@ -52,21 +51,16 @@ def test_a_bead_sliding_along_a_half_wetted_wall_keeps_its_density_and_feels_the
     half = np.where(walls[0].numpy()[:, 0] < info["centre"][0], wet, 0.0).astype(np.float32)
 
     def rates(wall_rho):
-        wp.launch(solid.solid_rates, dim=m.solid_count,
-                  inputs=[so._nbr_count, so._nbr, st.particle_x, st.particle_v, st.particle_rho, so._p_over_rho2,
-                          m.particle_mass, m.particle_material, m.particle_body, m.material_c, m.material_mu,
-                          m.material_G, m.material_av_alpha, m.material_av_beta, st.solid_stress, so._sigma_rho2,
-                          so._art, so._corr, so._wall_nbr_count, so._wall_nbr, walls[0], walls[1], walls[4],
-                          so._wall_p, wall_rho, so.params, so.solid_params],
-                  outputs=[so._drho, so._acc, so._dS], device=m.device)
+        so._solid_rates(st.particle_x, st.particle_v, st.particle_rho, st.solid_stress, walls[0], walls[1], walls[4],
+                        wall_rho)
         nf = m.fluid_count
         return so._drho.numpy()[nf:].copy(), so._acc.numpy()[nf:].copy()
 
     drho_half, acc_half = rates(wp.array(half, device=m.device))
     _, acc_dry = rates(wp.zeros_like(so._wall_rho))
     assert np.abs(drho_half).max() == 0.0
-    near = (st.particle_x.numpy()[m.fluid_count:, 2] < 2.5 * p["dx"]) & \
-        (st.particle_x.numpy()[m.fluid_count:, 0] < info["centre"][0])
+    xs = st.particle_x.numpy()[m.fluid_count:]
+    near = (xs[:, 2] < 2.5 * p["dx"]) & (xs[:, 0] < info["centre"][0])
     assert near.any()
     push = acc_half[near, 2] - acc_dry[near, 2]
     assert (push > 0.0).all()  # the wet nodes' pressure holds the lowest particles off the wall

@@ -83,7 +83,8 @@ start)
   # 10.9 s, and at one spacing the liquid between it and the closed sphincter was shut in and compressed by 28-70 %,
   # docs/results.md session 19; opened at a checkpoint instead, the shut-in liquid's release blew up, session 20);
   # the EB beads' density bound at 0.5 (bead 1's particles against the TAC's wall reached 1.26-1.51 rho0 over
-  # 9.49-9.63 s while the wet wall entered their continuity; without it 1.15 at 9.5 s, CPU, session 20). Both from t = 0
+  # 9.49-9.63 s while the wet wall entered their continuity; without it 1.15 at 9.5 s, CPU, session 20). Both
+  # from t = 0
   stomach_job ep ep_ys100 --dx 0.0015 --neck-gap 0.0045
   stomach_job eb eb_ts0025 --dx 0.0015 --neck-gap 0.0045 --solid-density-tolerance 0.5
   # the EP and EB baselines at dx 2 mm, begun on the CPU (sessions 16-17): resumed from their checkpoints under $RUNS

@@ -331,6 +331,24 @@ class SolverWCSPH:
         self.rebuilds += 1
         return True
 
+    def _solid_rates(self, x, v, rho, S, wall_x, wall_v, wall_volume, wall_rho) -> None:
+        """solid.solid_rates into self._drho, self._acc, self._dS (the solid rows), with the stresses, corrections
+        and wall pressures of this stage already in place (_rates); wall_rho: the wall nodes' mirrored density,
+        0 where dry."""
+        m = self.model
+        wp.launch(
+            solid.solid_rates,
+            dim=m.solid_count,
+            inputs=[
+                self._nbr_count, self._nbr, x, v, rho, self._p_over_rho2, m.particle_mass, m.particle_material,
+                m.particle_body, m.material_c, m.material_mu, m.material_G, m.material_av_alpha,
+                m.material_av_beta, S, self._sigma_rho2, self._art, self._corr, self._wall_nbr_count,
+                self._wall_nbr, wall_x, wall_v, wall_volume, self._wall_p, wall_rho, self.params, self.solid_params,
+            ],
+            outputs=[self._drho, self._acc, self._dS],
+            device=m.device,
+        )
+
     def _rates(self, x, v, rho, pressure, walls_now, S=None, damage=None, *, contact_in=None, contact_out=None,
                tau=0.0):
         """Rates at (x, v, rho, walls) into self._acc, self._drho (and self._dS); walls_now: the wall particles'
@@ -400,18 +418,7 @@ class SolverWCSPH:
                     outputs=[self._corr],
                     device=m.device,
                 )
-            wp.launch(
-                solid.solid_rates,
-                dim=ns,
-                inputs=[
-                    self._nbr_count, self._nbr, x, v, rho, self._p_over_rho2, m.particle_mass, m.particle_material,
-                    m.particle_body, m.material_c, m.material_mu, m.material_G, m.material_av_alpha,
-                    m.material_av_beta, S, self._sigma_rho2, self._art, self._corr, self._wall_nbr_count,
-                    self._wall_nbr, wall_x, wall_v, wall_volume, self._wall_p, self._wall_rho, self.params, sp,
-                ],
-                outputs=[self._drho, self._acc, self._dS],
-                device=m.device,
-            )
+            self._solid_rates(x, v, rho, S, wall_x, wall_v, wall_volume, self._wall_rho)
             self._body_contacts.zero_()
             walls_in = [self._wall_nbr_count, self._wall_nbr, wall_x]
             wp.launch(
