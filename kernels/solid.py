@@ -223,8 +223,11 @@ def solid_rates(
     node mirrors from the liquid: a bead particle near a wetted wall then has the whole kernel support the liquid
     beside it has (without it, its own pressure pushed it towards the wall). They do not enter its continuity:
     where wet and dry nodes mix, a bead sliding along the wall gained density from them at a steady distance
-    (the EB baseline's bead 1 in the TAC, to 1.51 rho0; docs/results.md, session 20). Dry nodes act through the
-    contact only.
+    (the EB baseline's bead 1 in the TAC, to 1.51 rho0; docs/results.md, session 20). And they push only: a
+    particle in tension (P_a < 0) would be drawn into the wall by the pair's (P_a / rho_a^2 + P_w / rho_w^2), with
+    no continuity term to raise its pressure as it closed in (the EP baseline's bead 1 in the TAC, a surface particle
+    pulled 1.4 -> 0.14 dx to the wall in 5 ms while its density fell 0.92 -> 0.43 rho0; session 21). Dry nodes act
+    through the contact only.
     """
     s = wp.tid()
     i = sp.n_fluid + s
@@ -291,10 +294,11 @@ def solid_rates(
                 r_aw = min_image(xi_ - wall_x[w], params.period)
                 r = wp.length(r_aw)
                 if r < 2.0 * h and r > 1.0e-12:
-                    # the pressure only: the node's continuity term is not the bead's (see above)
+                    # the pressure only, and a push only (see above)
                     drho_w, acc_w = adami2012_wall_pair(vi - wall_v[w], sph_grad(r_aw, r, h, params.kernel), ps_i,
                                                         wall_p[w], wall_rho[w], wall_volume[w], gn)
-                    acc += acc_w
+                    if wp.dot(acc_w, r_aw) > 0.0:
+                        acc += acc_w
 
     drho_out[i] = drho
     acc_out[i] = acc

@@ -26,12 +26,9 @@ def test_plastic_bead_near_a_wall_at_rest_in_liquid_stays_still_and_whole(device
     assert res["passed"]
 
 
-def test_a_bead_sliding_along_a_half_wetted_wall_keeps_its_density_and_feels_the_walls_pressure():
-    # The EB baseline at dx 1.5 mm (docs/results.md, session 20): bead 1's particles sliding along the TAC's wall,
-    # where wet and dry nodes mix, gained 3-13 rho0/s from the wet nodes' continuity term at a steady distance from
-    # the wall, to 1.51 rho0. The wall enters a bead particle's momentum (its pressure), not its continuity: the
-    # whole column translating along a wall wetted on one half only keeps every bead particle's density rate at 0.
-    import numpy as np
+def _rest_column_rates():
+    """The rest column at dx 1.5 mm after one step, and rates(wall_rho) -> (drho, acc) of its bead particles from
+    one solid_rates launch with the wall nodes' mirrored densities wall_rho (0: dry)."""
     import warp as wp
 
     from warpgut.validate import CASES
@@ -42,25 +39,64 @@ def test_a_bead_sliding_along_a_half_wetted_wall_keeps_its_density_and_feels_the
     model, sim, info = build(p)
     sim.step()  # neighbour lists, stresses, wall pressures and corrections of the start
     so, st, m = sim.solver, sim.state, model
-    v = np.zeros((m.particle_count, 3), np.float32)
-    v[:, 0] = 0.05  # liquid and bead along x at 50 mm/s, the wall at rest: no relative motion inside the column
-    st.particle_v.assign(v)
     walls = so.wall_arrays(st)
-    wet = so._wall_rho.numpy()
-    assert (wet > 0).sum() >= m.wall_count // 3  # the liquid wets the wall's top layer at least
-    half = np.where(walls[0].numpy()[:, 0] < info["centre"][0], wet, 0.0).astype(np.float32)
 
     def rates(wall_rho):
         so._solid_rates(st.particle_x, st.particle_v, st.particle_rho, st.solid_stress, walls[0], walls[1], walls[4],
-                        wall_rho)
+                        wp.array(wall_rho, dtype=float, device=m.device))
         nf = m.fluid_count
         return so._drho.numpy()[nf:].copy(), so._acc.numpy()[nf:].copy()
 
-    drho_half, acc_half = rates(wp.array(half, device=m.device))
-    _, acc_dry = rates(wp.zeros_like(so._wall_rho))
+    return p, sim, info, walls, rates
+
+
+def test_a_bead_sliding_along_a_half_wetted_wall_keeps_its_density_and_feels_the_walls_pressure():
+    # The EB baseline at dx 1.5 mm (docs/results.md, session 20): bead 1's particles sliding along the TAC's wall,
+    # where wet and dry nodes mix, gained 3-13 rho0/s from the wet nodes' continuity term at a steady distance from
+    # the wall, to 1.51 rho0. The wall enters a bead particle's momentum (its pressure), not its continuity: the
+    # whole column translating along a wall wetted on one half only keeps every bead particle's density rate at 0.
+    import numpy as np
+
+    p, sim, info, walls, rates = _rest_column_rates()
+    m, st = sim.model, sim.state
+    v = np.zeros((m.particle_count, 3), np.float32)
+    v[:, 0] = 0.05  # liquid and bead along x at 50 mm/s, the wall at rest: no relative motion inside the column
+    st.particle_v.assign(v)
+    wet = sim.solver._wall_rho.numpy()
+    assert (wet > 0).sum() >= m.wall_count // 3  # the liquid wets the wall's top layer at least
+    half = np.where(walls[0].numpy()[:, 0] < info["centre"][0], wet, 0.0).astype(np.float32)
+
+    drho_half, acc_half = rates(half)
+    _, acc_dry = rates(np.zeros_like(wet))
     assert np.abs(drho_half).max() == 0.0
     xs = st.particle_x.numpy()[m.fluid_count:]
     near = (xs[:, 2] < 2.5 * p["dx"]) & (xs[:, 0] < info["centre"][0])
     assert near.any()
     push = acc_half[near, 2] - acc_dry[near, 2]
     assert (push > 0.0).all()  # the wet nodes' pressure holds the lowest particles off the wall
+
+
+def test_a_wet_wall_never_draws_a_bead_in_tension_towards_it():
+    # The EP baseline at dx 1.5 mm (docs/results.md, session 21): a surface particle of bead 1 stretched in the
+    # TAC (0.92 rho0) was drawn into the wall, 1.4 -> 0.14 dx in 5 ms, its density falling to 0.43 rho0, by the wet
+    # nodes' (P_a / rho_a^2 + P_w / rho_w^2) with P_a < 0. Every bead particle under an isotropic tension of a tenth
+    # of the bulk modulus (2.1 kPa): the wet wall's share of each one's acceleration is not towards the wall (it was down to -58.7 m/s^2, before the wall pushed only), and under the
+    # same compression it still pushes every near particle away.
+    import numpy as np
+
+    p, sim, info, walls, rates = _rest_column_rates()
+    so, m, st = sim.solver, sim.model, sim.state
+    wet = so._wall_rho.numpy()
+    xs = st.particle_x.numpy()[m.fluid_count:]
+    rho = st.particle_rho.numpy()[m.fluid_count:]
+    near = xs[:, 2] < 2.5 * p["dx"]
+    assert near.sum() >= 4
+    shares = {}
+    for sign in (1.0, -1.0):  # tension, compression
+        stress = sign * 0.1 * p["bulk_modulus"]  # the rest case's bead: K = 21 kPa (Table 1)
+        so._sigma_rho2.assign(np.einsum("s,ij->sij", stress / rho**2, np.eye(3)).astype(np.float32))
+        _, acc_wet = rates(wet)
+        _, acc_dry = rates(np.zeros_like(wet))
+        shares[sign] = acc_wet[:, 2] - acc_dry[:, 2]  # the wall lies below, its normal +z
+    assert shares[1.0].min() >= 0.0, shares[1.0].min()
+    assert (shares[-1.0][near] > 0.0).all()
