@@ -80,8 +80,9 @@ def test_a_wet_wall_never_draws_a_bead_in_tension_towards_it():
     # The EP baseline at dx 1.5 mm (docs/results.md, session 21): a surface particle of bead 1 stretched in the
     # TAC (0.92 rho0) was drawn into the wall, 1.4 -> 0.14 dx in 5 ms, its density falling to 0.43 rho0, by the wet
     # nodes' (P_a / rho_a^2 + P_w / rho_w^2) with P_a < 0. Every bead particle under an isotropic tension of a tenth
-    # of the bulk modulus (2.1 kPa): the wet wall's share of each one's acceleration is not towards the wall (it was down to -58.7 m/s^2, before the wall pushed only), and under the
-    # same compression it still pushes every near particle away.
+    # of the bulk modulus (2.1 kPa): the wet wall's share of each one's acceleration is not towards the wall (it was
+    # down to -58.7 m/s^2 before the wall pushed only), and under the same compression it still pushes every near
+    # particle away.
     import numpy as np
 
     p, sim, info, walls, rates = _rest_column_rates()
