@@ -214,9 +214,9 @@ def solid_rates(
     velocity gradient uses the same C_a), as in Bonet & Lok (1999).
     Pairs with a fluid particle: the isotropic part of the solid's stress against the fluid's pressure,
     -(P_a / rho_a^2 + P_b / rho_b^2) grad W with P_a = -tr(sigma_a) / 3 (the deviatoric stress stays in the
-    body, whose velocity gradient alone drives it, so its work is the body's elastic energy), Cleary's viscous term with the fluid's viscosity (no slip on the bead), and
-    continuity (so that the pair's pressure work enters both internal energies); fluid particles do not
-    enter the velocity gradient. Pairs with other bodies act
+    body, whose velocity gradient alone drives it, so its work is the body's elastic energy), Cleary's viscous
+    term with the fluid's viscosity (no slip on the bead), and continuity (so that the pair's pressure work enters
+    both internal energies); fluid particles do not enter the velocity gradient. Pairs with other bodies act
     through contact only (linear_spring_dashpot_contact).
     Wet wall nodes (params.wall_adami = 1 and a density from adami2012_wall_pressure, i.e. liquid within 2h of
     the node) enter the isotropic pressure sum as the fluid's wall pairs do, with the pressure and density the

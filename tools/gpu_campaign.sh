@@ -3,8 +3,10 @@
 #
 #   [JOBS='liquid peri*'] tools/gpu_campaign.sh start SECONDS   # from the repo root: the jobs in the background (setsid), each
 #                                         # stopped after SECONDS; then the collector packs the results
-#                                         # (RUN_ARGS: more flags for every stomach run, e.g. --density-tolerance 0.2)
+#                                         # (RUN_ARGS: more flags for every stomach run, e.g. --density-tolerance 0.2;
+#                                         # THEN='ep': those jobs once the first have ended, e.g. JOBS=eb THEN=ep)
 #   tools/gpu_campaign.sh status          # progress lines of every job
+#   tools/gpu_campaign.sh wait SECONDS    # until no job is left or SECONDS have passed, then status
 #   [KEEP=] tools/gpu_campaign.sh collect DIR  # pack now (logs, JSON, compacted HDF5, USD) into DIR; KEEP= (empty)
 #                                         # drops the checkpoints (finished runs)
 #
@@ -65,6 +67,14 @@ collect() {  # into DEST, within what a device call brings back (8 files of at m
   touch "$dest.done"
 }
 
+status() {  # the last progress line of every job's log, and the card's load
+  local f
+  for f in "$RUNS"/*.log; do
+    echo "== $(basename "$f"): $(tr '\r' '\n' <"$f" | grep -v '^\s*$' | tail -1 | cut -c1-220)"
+  done
+  nvidia-smi --query-gpu=name,utilization.gpu,memory.used --format=csv,noheader
+}
+
 case "${1:-}" in
 start)
   secs=${2:?seconds}
@@ -84,7 +94,8 @@ start)
   # docs/results.md session 19; opened at a checkpoint instead, the shut-in liquid's release blew up, session 20);
   # the EB beads' density bound at 0.5 (bead 1's particles against the TAC's wall reached 1.26-1.51 rho0 over
   # 9.49-9.63 s while the wet wall entered their continuity; without it 1.15 at 9.5 s, CPU, session 20). Both
-  # from t = 0
+  # from t = 0 (session 21: EB reached 12 s, EP stopped at 9.47 s where the wet wall drew a stretched bead
+  # particle in; fixed, so both again; EB alone ~215 steps/s, EP alone ~239 steps/s on an H200)
   stomach_job ep ep_ys100 --dx 0.0015 --neck-gap 0.0045
   stomach_job eb eb_ts0025 --dx 0.0015 --neck-gap 0.0045 --solid-density-tolerance 0.5
   # the EP and EB baselines at dx 2 mm, begun on the CPU (sessions 16-17): resumed from their checkpoints under $RUNS
@@ -106,22 +117,32 @@ start)
   job plate_L015 "$secs" $plate --set length=0.15 --set dx=0.00125 --out "$RUNS/plate_L015.json"
   job plate_H12 "$secs" $plate --set thickness=0.01 --set dx=0.00083333333333333333 --out "$RUNS/plate_H12.json"
   job plate_H16 "$secs" $plate --set thickness=0.01 --set dx=0.000625 --out "$RUNS/plate_H16.json"
+  if [ -n "${THEN:-}" ]; then  # the next jobs when these have ended (their own deadline: SECONDS again)
+    (setsid nohup bash -c ": then-waiter; sleep 30; while pgrep -f '[w]arpgut run|[s]weep.py' >/dev/null; do sleep 3; done; cd '$repo' &&
+      JOBS='$THEN' THEN= RUN_ARGS='${RUN_ARGS:-}' RUNS='$RUNS' NO_COLLECTOR=1 tools/gpu_campaign.sh start $secs" \
+      >"$RUNS/then.log" 2>&1 &)
+  fi
   # the collector (unless NO_COLLECTOR=1: the caller packs): after the deadline, pack everything into /root/collect
   [ "${NO_COLLECTOR:-0}" = 1 ] || (PYTHONUNBUFFERED=1 setsid nohup bash -c "sleep $((secs + 20)); cd '$repo' && RUNS='$RUNS' tools/gpu_campaign.sh collect /root/collect" \
     >"$RUNS/collector.log" 2>&1 &)
   echo "started; deadline in $secs s"
   ;;
 status)
-  for f in "$RUNS"/*.log; do
-    echo "== $(basename "$f"): $(tr '\r' '\n' <"$f" | grep -v '^\s*$' | tail -1 | cut -c1-220)"
+  status
+  ;;
+wait)
+  end=$(( $(date +%s) + ${2:?seconds} ))
+  sleep 5
+  while [ "$(date +%s)" -lt "$end" ] && pgrep -f '[w]arpgut run|[s]weep.py|[t]hen-waiter' >/dev/null; do
+    sleep 10
   done
-  nvidia-smi --query-gpu=name,utilization.gpu,memory.used --format=csv,noheader
+  status
   ;;
 collect)
   collect "${2:?dir}"
   ;;
 *)
-  echo "usage: $0 start SECONDS | status | collect DIR" >&2
+  echo "usage: $0 start SECONDS | status | wait SECONDS | collect DIR" >&2
   exit 2
   ;;
 esac
