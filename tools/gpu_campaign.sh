@@ -118,7 +118,8 @@ start)
   job plate_H12 "$secs" $plate --set thickness=0.01 --set dx=0.00083333333333333333 --out "$RUNS/plate_H12.json"
   job plate_H16 "$secs" $plate --set thickness=0.01 --set dx=0.000625 --out "$RUNS/plate_H16.json"
   if [ -n "${THEN:-}" ]; then  # the next jobs when these have ended (their own deadline: SECONDS again)
-    (setsid nohup bash -c ": then-waiter; sleep 30; while pgrep -f '[w]arpgut run|[s]weep.py' >/dev/null; do sleep 3; done; cd '$repo' &&
+    (setsid nohup bash -c ": then-waiter; sleep 30
+      while pgrep -f '[w]arpgut run|[s]weep.py' >/dev/null; do sleep 3; done; cd '$repo' &&
       JOBS='$THEN' THEN= RUN_ARGS='${RUN_ARGS:-}' RUNS='$RUNS' NO_COLLECTOR=1 tools/gpu_campaign.sh start $secs" \
       >"$RUNS/then.log" 2>&1 &)
   fi
