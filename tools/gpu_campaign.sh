@@ -4,7 +4,8 @@
 #   [JOBS='liquid peri*'] tools/gpu_campaign.sh start SECONDS   # from the repo root: the jobs in the background (setsid), each
 #                                         # stopped after SECONDS; then the collector packs the results
 #                                         # (RUN_ARGS: more flags for every stomach run, e.g. --density-tolerance 0.2;
-#                                         # THEN='ep': those jobs once the first have ended, e.g. JOBS=eb THEN=ep)
+#                                         # THEN='ep': those jobs once the first have ended, e.g. JOBS=eb THEN=ep;
+#                                         # the collector packs at the first deadline, so pack with collect)
 #   tools/gpu_campaign.sh status          # progress lines of every job
 #   tools/gpu_campaign.sh wait SECONDS    # until no job is left or SECONDS have passed, then status
 #   [KEEP=] tools/gpu_campaign.sh collect DIR  # pack now (logs, JSON, compacted HDF5, USD) into DIR; KEEP= (empty)
@@ -21,6 +22,7 @@ set -uo pipefail
 RUNS=${RUNS:-/root/runs}
 DEV=${DEV:-cuda:0}
 repo=$(pwd)
+busy='[w]arpgut run|[s]weep.py'  # pgrep -f pattern of a running job (the brackets keep it from matching itself)
 
 job() {  # job NAME SECONDS CMD...: one background job in its own session, logged to $RUNS/NAME.log; only the
          # jobs whose name matches a word of $JOBS, a glob (default: all; 'liquid' is the default-kernel run
@@ -119,7 +121,7 @@ start)
   job plate_H16 "$secs" $plate --set thickness=0.01 --set dx=0.000625 --out "$RUNS/plate_H16.json"
   if [ -n "${THEN:-}" ]; then  # the next jobs when these have ended (their own deadline: SECONDS again)
     (setsid nohup bash -c ": then-waiter; sleep 30
-      while pgrep -f '[w]arpgut run|[s]weep.py' >/dev/null; do sleep 3; done; cd '$repo' &&
+      while pgrep -f '$busy' >/dev/null; do sleep 3; done; cd '$repo' &&
       JOBS='$THEN' THEN= RUN_ARGS='${RUN_ARGS:-}' RUNS='$RUNS' NO_COLLECTOR=1 tools/gpu_campaign.sh start $secs" \
       >"$RUNS/then.log" 2>&1 &)
   fi
@@ -134,7 +136,7 @@ status)
 wait)
   end=$(( $(date +%s) + ${2:?seconds} ))
   sleep 5
-  while [ "$(date +%s)" -lt "$end" ] && pgrep -f '[w]arpgut run|[s]weep.py|[t]hen-waiter' >/dev/null; do
+  while [ "$(date +%s)" -lt "$end" ] && pgrep -f "$busy|[t]hen-waiter" >/dev/null; do
     sleep 10
   done
   status
