@@ -96,8 +96,8 @@ start)
   # docs/results.md session 19; opened at a checkpoint instead, the shut-in liquid's release blew up, session 20);
   # the EB beads' density bound at 0.5 (bead 1's particles against the TAC's wall reached 1.26-1.51 rho0 over
   # 9.49-9.63 s while the wet wall entered their continuity; without it 1.15 at 9.5 s, CPU, session 20). Both
-  # from t = 0 (session 21: EB reached 12 s, EP stopped at 9.47 s where the wet wall drew a stretched bead
-  # particle in; fixed, so both again; EB alone ~215 steps/s, EP alone ~239 steps/s on an H200)
+  # from t = 0 (session 22, with the fix of session 21: both reached 12 s, EP alone 217 steps/s, EB alone 213 on
+  # an H200)
   stomach_job ep ep_ys100 --dx 0.0015 --neck-gap 0.0045
   stomach_job eb eb_ts0025 --dx 0.0015 --neck-gap 0.0045 --solid-density-tolerance 0.5
   # the EP and EB baselines at dx 2 mm, begun on the CPU (sessions 16-17): resumed from their checkpoints under $RUNS
