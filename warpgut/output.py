@@ -1,5 +1,11 @@
 """Output of a run: HDF5 metrics, snapshots and checkpoints, and time-sampled USD for playback, flushed as they go
-(h5py and pxr imported inside the functions only)."""
+(h5py and pxr imported inside the functions only).
+
+A failed write (disk full, permissions) leaves both files as they were after the last complete output: the HDF5's
+checkpoint is written beside the previous one and takes its name only when complete, a metrics row counts once its
+time is written, and :meth:`RunHDF5.truncate_to` drops a partial row, snapshot or checkpoint, falling back to
+:func:`repair_run_file` where the file's own structure was damaged; the USD's incremental save is undone if it
+fails (:meth:`RunUSD.add_frame`). Write failures are raised as :class:`~warpgut.errors.OutputError`."""
 
 from __future__ import annotations
 
@@ -8,7 +14,7 @@ import os
 
 import numpy as np
 
-from warpgut.errors import InputError
+from warpgut.errors import InputError, OutputError
 
 
 def _attr(v):
@@ -48,15 +54,112 @@ def read_checkpoint(path: str):
     Raises :class:`InputError` naming the file if it is missing, unreadable or holds no complete checkpoint.
     """
     with open_h5(path, "r") as f:
-        g = f.get("checkpoint")
-        if g is None:  # a crash between deleting the old checkpoint and renaming the new one leaves it here
-            g = f.get("checkpoint_tmp")
-            g = g if g is not None and g.attrs.get("complete", False) else None
-        if g is None:
-            raise InputError(f"{path}: no checkpoint in this file")
-        arrays = {k: d[()] for k, d in g.items()}
-        a = g.attrs
-        return float(a["time"]), int(a["step"]), arrays, json.loads(a["extra"]), int(a["frames"])
+        last_error = None
+        # "checkpoint" first; a crash between deleting the old checkpoint and renaming the new one leaves only a
+        # complete "checkpoint_tmp"
+        for name in ("checkpoint", "checkpoint_tmp"):
+            g = f.get(name)
+            if g is None or (name == "checkpoint_tmp" and not g.attrs.get("complete", False)):
+                continue
+            try:
+                arrays = {k: d[()] for k, d in g.items()}
+                a = g.attrs
+                return float(a["time"]), int(a["step"]), arrays, json.loads(a["extra"]), int(a["frames"])
+            except (KeyError, OSError, RuntimeError, ValueError) as e:  # a damaged group: try the other
+                last_error = e
+        if last_error is not None:
+            raise InputError(f"{path}: its checkpoint cannot be read ({last_error}); the run cannot be resumed from "
+                             f"this file")
+        raise InputError(f"{path}: no checkpoint in this file (the run stopped before its first output was complete); "
+                         f"start the run again with --overwrite")
+
+
+def recover_truncated(path: str) -> bool:
+    """Makes an HDF5 file that a failed write left shorter than its own end-of-file address openable again: extends
+    it with zeros to that address (the bytes that never reached the disk belong to the output being written when the
+    write failed, which a resume drops). Returns True if the file was extended; a file that opens, or fails to open
+    for another reason, is left as it is."""
+    import re
+
+    import h5py
+
+    try:
+        h5py.File(path, "r", locking=False).close()
+        return False
+    except OSError as e:
+        m = re.search(r"truncated file: eof = (\d+).*stored_eof = (\d+)", str(e))
+        if not m or int(m.group(2)) <= int(m.group(1)) or int(m.group(1)) != os.path.getsize(path):
+            return False
+        with open(path, "r+b") as f:
+            f.truncate(int(m.group(2)))
+        return True
+
+
+def repair_run_file(path: str, frames: int | None = None) -> str:
+    """Rewrites a run's HDF5 whose structure a failed write or a kill damaged, keeping what a resume needs and every
+    output up to its checkpoint: the attributes, ``geometry``, ``beads``, the metrics rows up to the checkpoint's time,
+    the snapshots before its frame count (``frames``, default the checkpoint's; an unreadable one is left out) and
+    the checkpoint, copied into ``<path>.repair`` and then moved over ``path``. Returns ``path``; InputError (the file
+    left as it was) if the checkpoint itself cannot be read, OutputError if the copy cannot be written."""
+    import h5py
+    import numpy as np
+
+    t0, _, _, _, ck_frames = read_checkpoint(path)
+    frames = ck_frames if frames is None else int(frames)
+    tmp = path + ".repair"
+    try:
+        with h5py.File(path, "r", locking=False) as src, h5py.File(tmp, "w") as dst:
+            for k, v in src.attrs.items():
+                dst.attrs[k] = v
+            for name in src:
+                if name not in ("metrics", "snapshots", "checkpoint", "checkpoint_tmp"):
+                    try:
+                        src.copy(src[name], dst, name=name)
+                    except (KeyError, OSError, RuntimeError, ValueError):
+                        pass  # geometry and beads are written again by nothing; plots then skip them
+            g = src.get("checkpoint")
+            ok = g is not None and "time" in g.attrs and float(g.attrs["time"]) == t0
+            src.copy(g if ok else src["checkpoint_tmp"], dst, name="checkpoint")
+            m = dst.create_group("metrics")
+            if "metrics" in src and "time" in src["metrics"]:
+                t = src["metrics/time"][()]
+                later = np.nonzero(t > t0)[0]
+                n = int(later[0]) if later.size else t.shape[0]
+                series = {}
+                src["metrics"].visititems(lambda k, o: series.setdefault(k, o) if isinstance(o, h5py.Dataset) else None)
+                for k, d in series.items():
+                    data = np.full((n,) + d.shape[1:], np.nan)
+                    k_rows = min(n, d.shape[0])
+                    data[:k_rows] = d[:k_rows]
+                    m.create_dataset(k, data=data, maxshape=(None,) + d.shape[1:], chunks=(1024,) + d.shape[1:],
+                                     dtype="f8", fillvalue=np.nan)
+            s = dst.create_group("snapshots")
+            for i in range(frames):
+                name = f"{i:06d}"
+                if "snapshots" in src and name in src["snapshots"]:
+                    try:
+                        src.copy(src["snapshots"][name], s, name=name)
+                    except (KeyError, OSError, RuntimeError, ValueError):
+                        if name in s:
+                            del s[name]
+    except InputError:
+        raise
+    except (KeyError, RuntimeError, ValueError) as e:
+        _remove_quietly(tmp)
+        raise InputError(f"{path}: damaged beyond repair ({e}); the run cannot be resumed from this file") from e
+    except OSError as e:
+        _remove_quietly(tmp)
+        raise OutputError(f"{path}: repairing it failed while writing {tmp} ({e}); free some space and resume again",
+                          tmp) from e
+    os.replace(tmp, path)
+    return path
+
+
+def _remove_quietly(path: str) -> None:
+    try:
+        os.remove(path)
+    except OSError:
+        pass
 
 
 class RunHDF5:
@@ -77,7 +180,12 @@ class RunHDF5:
         if mode == "w":
             os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
         self.path = path
-        self.file = open_h5(path, mode)
+        try:
+            self.file = open_h5(path, mode)
+        except InputError:
+            raise
+        except OSError as e:
+            raise OutputError(f"{path}: cannot be written ({e})", path) from e
         for k, v in (attrs or {}).items():
             if v is not None:
                 self.file.attrs[k] = _attr(v)
@@ -182,28 +290,48 @@ class RunHDF5:
         f.move("checkpoint_tmp", "checkpoint")
         f.flush()
 
-    def truncate_to(self, time: float) -> None:
-        """Drops metric rows and snapshots later than ``time`` [s] (those written after the checkpoint resumed)."""
+    def truncate_to(self, time: float, frames: int | None = None) -> None:
+        """Drops what was written after the checkpoint a resume goes on from: metric rows later than ``time`` [s],
+        snapshots from frame ``frames`` on (default: those later than ``time``, or without a time: a partial one) and
+        an incomplete ``checkpoint_tmp``; a complete ``checkpoint_tmp`` without a ``checkpoint`` (a crash between the
+        two steps of :meth:`write_checkpoint`) takes the checkpoint's name. Raises what h5py raises where the file's
+        structure is damaged (see :func:`repair_run_file`)."""
+        f = self.file
+        if "checkpoint" not in f and "checkpoint_tmp" in f and f["checkpoint_tmp"].attrs.get("complete", False):
+            f.move("checkpoint_tmp", "checkpoint")
+        if "checkpoint_tmp" in f:
+            del f["checkpoint_tmp"]
         t = self._time[()]
         later = np.nonzero(t > time)[0]
         n = int(later[0]) if later.size else t.shape[0]
         for d in (self._time, *self._series.values()):
-            d.resize(n, axis=0)
+            if d.shape[0] != n:
+                d.resize(n, axis=0)
         self.rows = n
-        for name in [k for k, g in self.snapshots.items() if g.attrs["time"] > time]:
+        drop = [k for k, g in self.snapshots.items()
+                if (int(k) >= frames if frames is not None and k.isdigit() else
+                    "time" not in g.attrs or g.attrs["time"] > time)]
+        for name in drop:
             del self.snapshots[name]
-        self.frames = max((int(k) + 1 for k in self.snapshots), default=0)
+        self.frames = max((int(k) + 1 for k in self.snapshots if k.isdigit()), default=0)
         self.file.flush()
 
-    def close(self) -> None:
+    def close(self, *, quiet: bool = False) -> None:
+        """Closes the file (OutputError if its last flush fails); ``quiet`` (after a failed write) swallows the errors
+        of closing it instead: the write's error is the one reported, and what reached the disk before it stays."""
         if self.file:
-            self.file.close()
+            f, self.file = self.file, None
+            try:
+                f.close()
+            except (OSError, RuntimeError) as e:
+                if not quiet:
+                    raise OutputError(f"{self.path}: closing it failed ({e})", self.path) from e
 
     def __enter__(self):
         return self
 
     def __exit__(self, *exc):
-        self.close()
+        self.close(quiet=exc[0] is not None)
 
 
 class RunUSD:
@@ -212,17 +340,22 @@ class RunUSD:
     curve) and ``/Run/Fluid`` (points). A frame at ``time`` [s] gets time code ``time * time_codes_per_second``
     (rounded to 1e-6); only changing attributes are sampled, and the stage is saved after each frame.
 
-    ``RunUSD.reopen(path)`` opens an existing file to continue it (resume; see :meth:`truncate_after`).
+    ``RunUSD.reopen(path)`` opens an existing file to continue it (resume; see :meth:`truncate_after`). A save that
+    fails (disk full) is undone on the file, which then holds the frames before it, and raises OutputError; the
+    stage is not saved again.
     """
 
     def __init__(self, path: str, *, time_codes_per_second: float, wall_faces: np.ndarray, bead_names: list[str],
                  fluid: bool = True, up_axis: str = "Z", meters_per_unit: float = 1.0):
         from pxr import Sdf, Usd, UsdGeom, Vt
 
-        os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
-        if os.path.exists(path):
-            os.remove(path)
-        stage = Usd.Stage.CreateNew(path)
+        try:
+            os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+            if os.path.exists(path):
+                os.remove(path)
+            stage = Usd.Stage.CreateNew(path)
+        except (OSError, RuntimeError) as e:
+            raise OutputError(f"{path}: cannot be created ({_first_line(e)})", path) from e
         UsdGeom.SetStageUpAxis(stage, UsdGeom.Tokens.z if up_axis.upper() == "Z" else UsdGeom.Tokens.y)
         UsdGeom.SetStageMetersPerUnit(stage, meters_per_unit)
         stage.SetTimeCodesPerSecond(time_codes_per_second)
@@ -252,7 +385,8 @@ class RunUSD:
             c.CreateCurveVertexCountsAttr()
         if fluid:
             UsdGeom.Points.Define(stage, "/Run/Fluid").CreatePointsAttr()
-        stage.Save()
+        self.path, self.stage = path, stage
+        self._save()
         self._bind(path, stage)
 
     @classmethod
@@ -262,11 +396,19 @@ class RunUSD:
 
         if not os.path.isfile(path):
             raise InputError(f"{path}: no such USD file")
-        stage = Usd.Stage.Open(path)
-        if stage is None or not stage.GetPrimAtPath("/Run/Stomach"):
-            raise InputError(f"{path}: not a warpgut run USD (no /Run/Stomach)")
+        damaged = (f"{path}: damaged or not a warpgut run USD ({{}}); move it away and resume again: the resume "
+                   f"then writes a new one from the checkpoint (the HDF5 keeps the run from t = 0)")
+        try:
+            stage = Usd.Stage.Open(path)
+        except RuntimeError as e:  # pxr's Tf.ErrorException: not a USD file, truncated, damaged
+            raise InputError(damaged.format(_first_line(e))) from None
+        if stage is None or not stage.GetPrimAtPath("/Run/Stomach") or not stage.GetPrimAtPath("/Run/Beads"):
+            raise InputError(damaged.format("no /Run/Stomach or /Run/Beads"))
         self = cls.__new__(cls)
-        self._bind(path, stage)
+        try:
+            self._bind(path, stage)
+        except RuntimeError as e:
+            raise InputError(damaged.format(_first_line(e))) from None
         return self
 
     def _bind(self, path: str, stage) -> None:
@@ -330,7 +472,7 @@ class RunUSD:
             self.stage.SetStartTimeCode(tc.GetValue())
         self.stage.SetEndTimeCode(max(self.stage.GetEndTimeCode(), tc.GetValue()))
         self.frames += 1
-        self.stage.Save()
+        self._save()
 
     def truncate_after(self, time: float) -> None:
         """Removes every time sample later than ``time`` [s] (frames written after the checkpoint resumed)."""
@@ -345,12 +487,88 @@ class RunUSD:
                         end = max(end, t)
         self.stage.SetEndTimeCode(end)
         self._load_history()
-        self.stage.Save()
+        self._save()
 
-    def close(self) -> None:
-        if self.stage is not None:
-            self.stage.Save()
+    def _save(self) -> None:
+        """Saves the stage; if that fails, puts the file back as the last save left it (the crate format saves in
+        place: it overwrites its table of contents and the sections after its value data, which are kept here
+        first) and raises OutputError. The stage is not saved again after a failure."""
+        if self.stage is None:
+            return
+        backup = _crate_tail(self.path)
+        try:
+            error = None if self.stage.GetRootLayer().Save() else "the layer was not saved"
+        except RuntimeError as e:  # pxr's Tf.ErrorException (disk full, permissions)
+            error = _first_line(e)
+        if error is not None:
             self.stage = None
+            restored = _restore_crate_tail(self.path, backup)
+            raise OutputError(f"{self.path}: saving a frame failed ({error})"
+                              + ("; the file keeps the frames before it" if restored else ""), self.path) from None
+
+    def close(self, *, save: bool = True) -> None:
+        """Saves (unless ``save`` is False: after a failed write elsewhere) and lets go of the stage; nothing is
+        saved after a failed save."""
+        if self.stage is not None:
+            if save:
+                self._save()
+            self.stage = None
+
+
+def _first_line(e: BaseException) -> str:
+    """The first non-empty line of an error's message (pxr's messages run over several lines)."""
+    for line in str(e).splitlines():
+        line = line.strip()
+        if line:
+            return line
+    return type(e).__name__
+
+
+def _crate_tail(path: str):
+    """What a save of a USD crate file overwrites in place: (file size, the 88-byte header, the offset of its first
+    structural section, the bytes from there to the end); None for a file that is not crate or cannot be read."""
+    try:
+        size = os.path.getsize(path)
+        with open(path, "rb") as f:
+            head = f.read(88)
+            if len(head) < 88 or head[:8] != b"PXR-USDC":
+                return None
+            toc = int.from_bytes(head[16:24], "little")
+            if not 88 <= toc < size:
+                return None
+            f.seek(toc)
+            n = int.from_bytes(f.read(8), "little")
+            if not 0 < n < 64:
+                return None
+            records = f.read(32 * n)
+            starts = [int.from_bytes(records[32 * k + 16:32 * k + 24], "little") for k in range(n)]
+            start = min(min(starts), toc)
+            if not 88 <= start <= toc:
+                return None
+            f.seek(start)
+            return size, head, start, f.read()
+    except OSError:
+        return None
+
+
+def _restore_crate_tail(path: str, backup) -> bool:
+    """Writes a _crate_tail backup back over the file (the same bytes where they were, the size it had): no space is
+    needed beyond what the file held. Returns True if the file was restored."""
+    if backup is None:
+        return False
+    size, head, start, tail = backup
+    try:
+        with open(path, "r+b") as f:
+            f.truncate(size)
+            f.seek(start)
+            f.write(tail)
+            f.seek(0)
+            f.write(head)
+            f.flush()
+            os.fsync(f.fileno())
+        return True
+    except OSError:
+        return False
 
 
 def _set_points(geom, pts: np.ndarray, tc) -> None:
