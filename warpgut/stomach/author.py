@@ -121,7 +121,8 @@ def author_scene(name: str, *, beads: int = 6, diameter: float = BEAD_DIAMETER, 
                  **settings) -> MealScene:
     """A new meal configuration, checked (check_scene).
 
-    beads, diameter [m]: how many beads and their diameter; material: SolidMaterial fields (kind, yield_stress,
+    Every argument is checked (InputError naming it): no value is replaced by a default.
+    beads, diameter [m]: how many beads (>= 0) and their diameter; material: SolidMaterial fields (kind, yield_stress,
     threshold_strain ...; Table 1 moduli unless given); placement: "paper" (PAPER_BEADS, beads <= 6), "random"
     (random_beads with seed) or "explicit" (positions: list of centres [m]); fluid_volume [m^3] or fill_level
     [m] (default: up to the proximal cut, z = 0); motility: MotilityTable.to_dict() overrides (merged into the
@@ -129,6 +130,16 @@ def author_scene(name: str, *, beads: int = 6, diameter: float = BEAD_DIAMETER, 
     """
     from warpgut.stomach.motility import MotilityTable
 
+    if isinstance(beads, bool) or not isinstance(beads, (int, np.integer)) or beads < 0:
+        raise InputError(f"beads must be a whole number >= 0 (0: liquid only), got {beads!r} (--beads)")
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise InputError(f"seed must be a whole number >= 0, got {seed!r} (--seed)")
+    for value, what, flag in ((fluid_volume, "fluid volume [m^3]", "--fluid-volume"),
+                              (fill_level, "fill level [m]", "--fill-level")):
+        if value is not None and not math.isfinite(float(value)):
+            raise InputError(f"{what} must be finite, got {value!r} ({flag})")
+    if fluid_volume is not None and not float(fluid_volume) > 0.0:
+        raise InputError(f"fluid volume must be positive [m^3], got {fluid_volume!r} (--fluid-volume)")
     mot = MotilityTable().to_dict()
     for k, v in (motility or {}).items():
         if isinstance(v, dict) and isinstance(mot.get(k), dict):
@@ -145,7 +156,7 @@ def author_scene(name: str, *, beads: int = 6, diameter: float = BEAD_DIAMETER, 
         scene.fill_level = fill_level_for_volume(scene, float(fluid_volume))
     elif fill_level is not None:
         scene.fill_level = float(fill_level)
-    if beads:
+    if beads > 0:
         mname = (material or {}).get("name", "bead")
         scene.materials = {mname: table1_material(mname, **{k: v for k, v in (material or {}).items() if k != "name"})}
         if placement == "paper":
@@ -157,9 +168,13 @@ def author_scene(name: str, *, beads: int = 6, diameter: float = BEAD_DIAMETER, 
         elif placement == "random":
             scene.beads = random_beads(scene, beads, diameter, mname, seed=seed)
         elif placement == "explicit":
-            pos = np.asarray(positions if positions is not None else [], dtype=np.float64).reshape(-1, 3)
+            pos = [] if positions is None else list(positions)
+            for p in pos:
+                if np.shape(p) != (3,) or not np.all(np.isfinite(np.asarray(p, dtype=np.float64))):
+                    raise InputError(f"a bead position must be three finite numbers x, y, z [m], got {p!r}")
             if len(pos) != beads:
-                raise InputError(f"explicit placement needs {beads} positions, got {len(pos)}")
+                raise InputError(f"explicit placement needs {beads} positions (--beads), got {len(pos)} (--position)")
+            pos = np.asarray(pos, dtype=np.float64).reshape(-1, 3)
             scene.beads = [BeadSpec(f"bead{k + 1}", tuple(p.tolist()), float(diameter), mname) for k, p in enumerate(pos)]
         else:
             raise InputError(f"placement must be paper, random or explicit, got {placement!r}")

@@ -157,18 +157,29 @@ def _finite_positive(value, what):
 
 
 def check_scene(scene: MealScene, *, dx: float | None = None, device=None) -> dict:
-    """Refuse a scene that cannot run, before any compute (InputError naming the problem): settings, materials,
-    bead placement (inside the wall at t = 0 with a clearance of one particle spacing, below the fill level,
-    not overlapping). Returns facts about it (fill volume [m^3], per-bead clearance [m])."""
+    """Refuse a scene that cannot run, before any compute (InputError naming the problem): settings, gravity,
+    materials, the fill level (within the wall at t = 0), the wall mesh (closed and outward-facing where it is the
+    user's), bead placement (inside the wall at t = 0 with a clearance of one particle spacing, below the fill
+    level, not overlapping). Returns facts about it (per-bead clearance [m])."""
     from warpgut.walls import signed_distances
 
     dx = _finite_positive(dx if dx is not None else scene.dx, f"scene {scene.name!r}: dx [m]")
     _finite_positive(scene.end_time, f"scene {scene.name!r}: end time [s]")
     _finite_positive(scene.output_interval, f"scene {scene.name!r}: output interval [s]")
     _ = scene.contact  # validates friction, restitution, stiffness
+    g = np.asarray(scene.gravity, dtype=np.float64)
+    if g.shape != (3,) or not np.all(np.isfinite(g)):
+        raise InputError(f"scene {scene.name!r}: gravity must be a finite vector [m/s^2], got {scene.gravity!r}")
     if not math.isfinite(float(scene.fill_level)):
         raise InputError(f"scene {scene.name!r}: fill level must be finite, got {scene.fill_level!r}")
     geom = scene.geometry()
+    # the digesta's free surface within the wall at t = 0: above it the liquid would start pressurised by a column
+    # that is not there, below it there is no liquid
+    z = np.asarray(scene.wall_driver().node_positions(0.0), dtype=np.float64)[:, 2]
+    if not float(z.min()) < float(scene.fill_level) <= float(z.max()) + 1e-9:
+        raise InputError(f"scene {scene.name!r}: fill level z = {scene.fill_level * 1e3:.4g} mm lies outside the "
+                         f"stomach wall, which spans z = {z.min() * 1e3:.4g} to {z.max() * 1e3:.4g} mm: give a height "
+                         f"in that range (in metres; the full antrum is z = {z.max():.4g})")
     names = set()
     for b in scene.beads:
         if b.name in names:
@@ -223,6 +234,13 @@ def _f32(v):
     return None if v is None else float(f"{float(v):.7g}")
 
 
+def _bool(v) -> bool:
+    """A USD value meant as a bool (bool, 0 / 1); ValueError otherwise."""
+    if v in (0, 1):
+        return bool(v)
+    raise ValueError(v)
+
+
 def _check_attrs(prim, known: set):
     for a in prim.GetAttributes():
         n = a.GetName()
@@ -230,17 +248,43 @@ def _check_attrs(prim, known: set):
             raise InputError(f"{prim.GetPath()}: unknown attribute {n!r} (known: {sorted(known)})")
 
 
+def _number(prim, name, default=None):
+    """An authored numeric attribute as a float (default if not authored); InputError naming it otherwise."""
+    v = _attr(prim, name)
+    if v is None:
+        return default
+    try:
+        return float(v)
+    except (TypeError, ValueError):
+        raise InputError(f"{prim.GetPath()}: {name} must be a number, got {v!r}") from None
+
+
 def read_scene(path) -> MealScene:
-    """Read a meal scene from a USD stage (see the module docstring); InputError for a missing file, a missing
-    prim, an unknown warpgut attribute or a bad value."""
+    """Read a meal scene from a USD stage (see the module docstring); InputError for a missing file, a folder, a
+    file that is not a USD stage (empty, text, truncated), a stage in other units than metres or not Z up, a missing
+    prim, an unknown warpgut attribute or a bad value. Unauthored values take the defaults of MealScene and the
+    materials (UsdPhysics' own: an unauthored gravity magnitude is Earth's, 9.81 m/s^2, and an unauthored
+    direction is down the Z axis); authored ones are used as they are, or refused."""
     from pxr import Usd, UsdGeom, UsdPhysics, UsdShade
 
     path = os.fspath(path)
     if not os.path.exists(path):
         raise InputError(f"scene file not found: {path}")
-    stage = Usd.Stage.Open(path)
+    if os.path.isdir(path):
+        raise InputError(f"scene {path}: is a folder, not a USD file: give the scene's .usda or .usd file")
+    try:
+        stage = Usd.Stage.Open(path)
+    except RuntimeError as exc:  # pxr's Tf.ErrorException: no such format, a syntax error, a truncated crate
+        first = next((ln.strip() for ln in str(exc).splitlines() if ln.strip()), "")
+        raise InputError(f"scene {path}: not a readable USD stage (empty, truncated or not USD: {first}); give a "
+                         f"scene written by 'warpgut author' or tools/make_scenes.py") from None
     if stage is None:
         raise InputError(f"scene {path}: not a USD stage")
+    if stage.HasAuthoredMetadata("metersPerUnit") and UsdGeom.GetStageMetersPerUnit(stage) != 1.0:
+        raise InputError(f"scene {path}: metersPerUnit is {UsdGeom.GetStageMetersPerUnit(stage)!r}; warpgut scenes "
+                         f"are in metres (metersPerUnit = 1): scale the stage")
+    if stage.HasAuthoredMetadata("upAxis") and UsdGeom.GetStageUpAxis(stage) != UsdGeom.Tokens.z:
+        raise InputError(f"scene {path}: upAxis is {UsdGeom.GetStageUpAxis(stage)!r}; warpgut scenes are Z up")
     name = os.path.splitext(os.path.basename(path))[0]
     world = stage.GetPrimAtPath("/World")
     if not world:
@@ -249,19 +293,26 @@ def read_scene(path) -> MealScene:
     kw = {"name": name}
     for attr, key in (("warpgut:dx", "dx"), ("warpgut:endTime", "end_time"), ("warpgut:outputInterval", "output_interval"),
                       ("warpgut:contactStiffness", "contact_stiffness")):
-        v = _attr(world, attr)
+        v = _number(world, attr)
         if v is not None:
-            kw[key] = float(v)
-    # gravity
+            kw[key] = v
+    # gravity (UsdPhysics: magnitude -inf, its fallback, is Earth's gravity; direction (0, 0, 0), its fallback, is
+    # down the up axis, Z here)
     for prim in stage.Traverse():
         if prim.IsA(UsdPhysics.Scene):
             ps = UsdPhysics.Scene(prim)
-            g_dir = np.array(ps.GetGravityDirectionAttr().Get() or (0, 0, -1), dtype=np.float64)
+            g_dir = np.array(ps.GetGravityDirectionAttr().Get() or (0, 0, 0), dtype=np.float64)
             g_mag = ps.GetGravityMagnitudeAttr().Get()
-            g_mag = 9.81 if g_mag is None or not math.isfinite(g_mag) or g_mag < 0 else float(g_mag)
+            if g_mag is None or g_mag == -math.inf:
+                g_mag = 9.81
+            elif not (math.isfinite(g_mag) and g_mag >= 0.0):
+                raise InputError(f"{prim.GetPath()}: gravity magnitude must be a finite number >= 0 [m/s^2], got "
+                                 f"{g_mag!r} (leave it unauthored for Earth's 9.81)")
+            if not np.all(np.isfinite(g_dir)):
+                raise InputError(f"{prim.GetPath()}: gravity direction must be finite, got {g_dir.tolist()}")
             if np.linalg.norm(g_dir) == 0.0:
                 g_dir = np.array([0.0, 0.0, -1.0])
-            kw["gravity"] = tuple((g_mag * g_dir / np.linalg.norm(g_dir)).tolist())
+            kw["gravity"] = tuple((float(g_mag) * g_dir / np.linalg.norm(g_dir)).tolist())
             break
     # stomach
     st = stage.GetPrimAtPath("/World/Stomach")
@@ -306,9 +357,10 @@ def read_scene(path) -> MealScene:
             geom = make_antrum(**procedural)
         except TypeError as exc:
             raise InputError(f"scene {path}: warpgut:procedural: {exc}") from exc
-        same = geom.mesh.vertices.shape == pts.shape and np.allclose(geom.mesh.vertices, pts, atol=1e-6)
+        same = (geom.mesh.vertices.shape == pts.shape and np.allclose(geom.mesh.vertices, pts, atol=1e-6)
+                and np.array_equal(np.asarray(geom.mesh.faces), faces))
         if not same:
-            procedural = None  # the user moved the vertices: rig the authored mesh
+            procedural = None  # the user moved the vertices or changed the faces: rig (and check) the authored mesh
     if procedural is None:
         if centre is None:
             raise InputError(f"scene {path}: a user mesh needs warpgut:centreline on /World/Stomach")
@@ -321,9 +373,9 @@ def read_scene(path) -> MealScene:
     if not dg:
         raise InputError(f"scene {path}: no /World/Digesta prim")
     _check_attrs(dg, DIGESTA_ATTRS)
-    kw["fluid"] = FluidMaterial(float(_attr(dg, "warpgut:density", 1000.0)), float(_attr(dg, "warpgut:viscosity", 0.2)),
+    kw["fluid"] = FluidMaterial(_number(dg, "warpgut:density", 1000.0), _number(dg, "warpgut:viscosity", 0.2),
                                 name="digesta")
-    kw["fill_level"] = float(_attr(dg, "warpgut:fillLevel", 0.0))
+    kw["fill_level"] = _number(dg, "warpgut:fillLevel", 0.0)
     # materials
     materials, frictions, restitutions = {}, set(), set()
     mats = stage.GetPrimAtPath("/World/Materials")
@@ -333,14 +385,21 @@ def read_scene(path) -> MealScene:
         for attr, (fname, kind) in SOLID_ATTRS.items():
             v = _attr(prim, attr)
             if v is not None:
-                fields[fname] = kind(v)
+                try:
+                    fields[fname] = kind(v) if kind is not bool or isinstance(v, bool) else _bool(v)
+                except (TypeError, ValueError):
+                    raise InputError(f"{prim.GetPath()}: {attr} must be a {kind.__name__}, got {v!r}") from None
         if prim.HasAPI(UsdPhysics.MaterialAPI):
             pm = UsdPhysics.MaterialAPI(prim)
-            dens = _f32(pm.GetDensityAttr().Get())
-            if dens:
-                fields["density"] = dens
-            mu = _f32(pm.GetDynamicFrictionAttr().Get())
-            e = _f32(pm.GetRestitutionAttr().Get())
+
+            def authored(a):  # UsdPhysics' fallbacks (density 0: none given) are not values of the scene
+                return _f32(a.Get()) if a and a.HasAuthoredValue() else None
+
+            dens = authored(pm.GetDensityAttr())
+            if dens is not None:
+                fields["density"] = dens  # SolidMaterial refuses 0 or less
+            mu = authored(pm.GetDynamicFrictionAttr())
+            e = authored(pm.GetRestitutionAttr())
             if mu is not None:
                 frictions.add(mu)
             if e is not None:
@@ -371,8 +430,12 @@ def read_scene(path) -> MealScene:
         rel = UsdShade.MaterialBindingAPI(prim).GetDirectBinding(materialPurpose="physics").GetMaterialPath()
         if not rel:
             raise InputError(f"{prim.GetPath()}: no physics material bound (UsdShade.MaterialBindingAPI, purpose physics)")
-        beads.append(BeadSpec(prim.GetName(), tuple(float(c) for c in centre_), 2.0 * float(sph.GetRadiusAttr().Get()) * scale,
-                              rel.name))
+        radius = sph.GetRadiusAttr().Get()
+        if radius is None or not math.isfinite(float(radius)):
+            raise InputError(f"{prim.GetPath()}: the sphere's radius must be a finite number [m], got {radius!r}")
+        if not all(math.isfinite(float(c)) for c in centre_):
+            raise InputError(f"{prim.GetPath()}: the bead's position must be finite, got {tuple(centre_)}")
+        beads.append(BeadSpec(prim.GetName(), tuple(float(c) for c in centre_), 2.0 * float(radius) * scale, rel.name))
     kw["beads"] = beads
     return MealScene(**kw)
 
