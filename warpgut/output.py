@@ -516,9 +516,14 @@ class RunUSD:
 
 
 def _first_line(e: BaseException) -> str:
-    """The first non-empty line of an error's message (pxr's messages run over several lines)."""
+    """The first non-empty line of an error's message, without pxr's "Error in 'function' at line N in file F : "
+    prefix (pxr's messages run over several lines); an OSError with an errno: its system message."""
+    import re
+
+    if isinstance(e, OSError) and e.errno:
+        return os.strerror(e.errno)
     for line in str(e).splitlines():
-        line = line.strip()
+        line = re.sub(r"^Error in '.*?' at line \d+ in file \S+ : ", "", line.strip()).strip("'")
         if line:
             return line
     return type(e).__name__
