@@ -120,4 +120,4 @@ def test_cli_json_contract_when_registered(device):
     for key in ("case", "params", "measured", "reference", "error", "tolerance", "passed"):
         assert key in res
     assert res["params"]["stretch"] == 0.8 and math.isfinite(res["reference"]["onset_axial_strain"])
-    assert out.returncode == (0 if res["passed"] else 1)
+    assert out.returncode == (0 if res["passed"] else 4)  # 4: a case that ran and failed (warpgut.cli)

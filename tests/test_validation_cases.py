@@ -57,7 +57,7 @@ def test_validate_cli_json_contract(device):
     for key in ("case", "params", "measured", "reference", "error", "tolerance", "passed"):
         assert key in res
     assert res["params"]["gap"] == 1e-3 and res["params"]["viscosity"] == 1e-3
-    assert out.returncode == (0 if res["passed"] else 1)
+    assert out.returncode == (0 if res["passed"] else 4)  # 4: a case that ran and failed (warpgut.cli)
 
 
 def test_every_case_help_renders_and_names_every_flag(capsys):

@@ -1,11 +1,57 @@
-"""Command line: `warpgut run [SCENE]`, `warpgut author OUT ...`, `warpgut plot OUTDIR`, `warpgut validate CASE ...`."""
+"""Command line: `warpgut run [SCENE]`, `warpgut author OUT ...`, `warpgut plot OUTDIR`, `warpgut validate CASE ...`.
+
+Exit codes: 0 done (a validation case passed); 1 a bug in warpgut (the traceback is printed); 2 bad input, refused
+before any compute, or an output that could not be written (disk full, permissions); 3 the run went unstable;
+4 a validation case ran and failed its tolerance; 130 interrupted (Ctrl-C). Every outcome but 0 prints one line
+``warpgut: error: ...`` (``warpgut: unstable: ...``, ``warpgut: interrupted: ...``) on stderr that names the input
+and the remedy; with ``--json`` stdout gets one JSON object with ``status`` and ``message`` for every outcome.
+"""
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
+import re
 import sys
+
+EXIT_OK, EXIT_BUG, EXIT_INPUT, EXIT_UNSTABLE, EXIT_FAILED, EXIT_INTERRUPTED = 0, 1, 2, 3, 4, 130
+"""The exit codes (module docstring)."""
+
+_NUMBER = re.compile(r"^-(\d+\.?\d*([eE][-+]?\d+)?|\.\d+([eE][-+]?\d+)?|inf|infinity|nan)(,.*)?$", re.IGNORECASE)
+"""A command-line word that is a negative number (or a comma list starting with one), not an option: argparse's
+own pattern misses scientific notation (-4e-3), -inf and -0.01,0,-0.05."""
+
+
+class _UsageError(Exception):
+    """A command line argparse cannot parse (reported as bad input, exit 2)."""
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with negative numbers in any notation taken as values, and its errors raised as _UsageError (one
+    line, JSON with --json) instead of its usage text and exit."""
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self._negative_number_matcher = _NUMBER
+
+    def error(self, message):
+        raise _UsageError(f"{self.prog}: {message} (see {self.prog} --help)")
+
+
+def _number_list(text: str, count: int | None, what: str) -> list[float]:
+    """Comma-separated numbers (exactly ``count`` of them, if given); InputError naming ``what`` otherwise."""
+    from warpgut.errors import InputError
+
+    try:
+        values = [float(c) for c in text.split(",")]
+    except ValueError:
+        values = None
+    if values is None or (count is not None and len(values) != count) or not all(math.isfinite(v) for v in values):
+        need = f"{count} comma-separated numbers" if count else "comma-separated numbers"
+        raise InputError(f"{what} {text!r}: needs {need}" + (" x,y,z [m], e.g. 0.05,0,-0.06" if count == 3 else ""))
+    return values
 
 
 def _add_case_parsers(sub):
@@ -32,40 +78,67 @@ def _validate(args) -> int:
     case = CASES[args.case]
     overrides = {p.name: getattr(args, p.name) for p in case.params}
     res = run_case(args.case, overrides)
+    passed = bool(res["passed"])
     if args.json:
-        print(json.dumps(res))
+        print(json.dumps({"status": "ok" if passed else "failed",
+                          "message": f"{res['case']}: {'PASSED' if passed else 'FAILED'}", **res}))
     else:
-        print(f"{res['case']}: {'PASSED' if res['passed'] else 'FAILED'}")
+        print(f"{res['case']}: {'PASSED' if passed else 'FAILED'}")
         for key in ("error", "tolerance"):
             print(f"  {key}: {json.dumps(res[key])}")
         print(f"  wall time {res['wall_seconds']:.1f} s, {res.get('steps', '?')} steps, {res.get('particles', '?')} particles")
-    return 0 if res["passed"] else 1
+    return EXIT_OK if passed else EXIT_FAILED
 
 
 def _run(args) -> int:
     from warpgut.stomach.run import run_meal
 
     res = run_meal(args.scene, out=args.out, device=args.device, dx=args.dx, end_time=args.end_time,
-                   output_interval=args.output_interval, resume=args.resume, fluid_stride=args.fluid_stride,
-                   snapshot_every=args.snapshot_every, surface=not args.no_surface, progress=not args.json,
-                   min_gap=args.min_gap, neck_gap=args.neck_gap, kernel=args.kernel,
+                   output_interval=args.output_interval, resume=args.resume, overwrite=args.overwrite,
+                   fluid_stride=args.fluid_stride, snapshot_every=args.snapshot_every, surface=not args.no_surface,
+                   progress=not args.json, min_gap=args.min_gap, neck_gap=args.neck_gap, kernel=args.kernel,
                    density_tolerance=args.density_tolerance, solid_density_tolerance=args.solid_density_tolerance,
                    log=(lambda *a: print(*a, file=sys.stderr)) if args.json else print)
     if args.json:
-        print(json.dumps(res))
-    return 0
+        print(json.dumps({"status": "ok", "message": f"{res['scene']} ran to t = {res['end_time']:.6g} s; outputs "
+                                                     f"{res['outputs']['usd']}, {res['outputs']['hdf5']}", **res}))
+    return EXIT_OK
+
+
+def _author_path(out: str, overwrite: bool) -> str:
+    """The scene file `warpgut author` writes, checked before anything is built (InputError naming it)."""
+    from warpgut.errors import InputError
+
+    if os.path.isdir(out):
+        raise InputError(f"author: {out} is a folder: give the scene file to write, e.g. {os.path.join(out, 'meal.usda')}")
+    if os.path.splitext(out)[1] not in (".usda", ".usd", ".usdc"):
+        raise InputError(f"author: {out}: a scene file ends in .usda (text), .usd or .usdc")
+    parent = os.path.dirname(os.path.abspath(out))
+    p = parent
+    while not os.path.exists(p):
+        p = os.path.dirname(p)
+    if not os.path.isdir(p):
+        raise InputError(f"author: {out}: {p} is a file, so no folder can be made under it: give another path")
+    if os.path.exists(out) and not overwrite:
+        raise InputError(f"author: {out} exists: give another file name, or --overwrite to replace it")
+    return out
 
 
 def _author(args) -> int:
+    from warpgut.errors import InputError
     from warpgut.stomach.author import author_scene, paper_scene
     from warpgut.stomach.scene import write_scene
 
+    out = _author_path(args.out, args.overwrite)
     settings = {k: v for k, v in (("dx", args.dx), ("end_time", args.end_time),
                                   ("output_interval", args.output_interval)) if v is not None}
-    name = args.name or os.path.splitext(os.path.basename(args.out))[0]
+    name = args.name or os.path.splitext(os.path.basename(out))[0]
     if args.paper:
         scene = paper_scene(args.paper, **settings)
         scene.name = name
+        from warpgut.stomach.scene import check_scene
+
+        check_scene(scene)
     else:
         material = {"kind": args.kind}
         for key in ("yield_stress", "hardening", "threshold_strain", "weibull_modulus", "flaw_density", "crack_speed",
@@ -75,37 +148,54 @@ def _author(args) -> int:
                 material["density" if key == "density_solid" else key] = val
         motility = {}
         if args.motility:
-            with open(args.motility) as f:
-                motility = json.load(f)
+            try:
+                with open(args.motility) as f:
+                    motility = json.load(f)
+            except OSError as e:
+                raise InputError(f"--motility {args.motility}: cannot be read ({e.strerror})") from None
+            except (json.JSONDecodeError, UnicodeDecodeError) as e:
+                raise InputError(f"--motility {args.motility}: not valid JSON ({e})") from None
+            if not isinstance(motility, dict):
+                raise InputError(f"--motility {args.motility}: must hold a JSON object of MotilityTable keys")
         positions = None
         if args.position:
-            positions = [[float(c) for c in p.split(",")] for p in args.position]
+            positions = [_number_list(p, 3, "--position") for p in args.position]
         scene = author_scene(name, beads=args.beads, diameter=args.diameter, material=material,
                              placement="explicit" if positions else args.placement, positions=positions,
                              seed=args.seed, fluid_volume=args.fluid_volume, fill_level=args.fill_level,
                              viscosity=args.viscosity, friction=args.friction, restitution=args.restitution,
                              motility=motility, **settings)
-    path = write_scene(scene, args.out)
+    try:
+        path = write_scene(scene, out)
+    except (OSError, RuntimeError) as e:  # pxr's Tf.ErrorException is a RuntimeError
+        from warpgut.errors import OutputError
+
+        raise OutputError(f"author: {out}: cannot be written ({str(e).strip().splitlines()[0] if str(e).strip() else e})",
+                          out) from e
     print(f"wrote {path}: {len(scene.beads)} beads, fill level z = {scene.fill_level * 1e3:.1f} mm")
-    return 0
+    return EXIT_OK
 
 
 def _plot(args) -> int:
+    from warpgut.errors import InputError
     from warpgut.plot import plot_run
 
-    times = [float(t) for t in args.times.split(",")] if args.times else None
+    if not os.path.isdir(args.outdir):
+        raise InputError(f"plot: {args.outdir} is not a folder: give the output folder of a run (--out of warpgut run)")
+    times = _number_list(args.times, None, "--times") if args.times else None
     for p in plot_run(args.outdir, times=times, dest=args.dest):
         print(p)
-    return 0
+    return EXIT_OK
 
 
-def main(argv: list[str] | None = None) -> int:
-    import warp as wp
-
+def _parser():
+    from warpgut import __version__
     from warpgut.model import KERNELS
 
-    wp.config.log_level = wp.LOG_WARNING
-    parser = argparse.ArgumentParser(prog="warpgut", description=__doc__)
+    parser = _Parser(prog="warpgut", description=__doc__.split("\n\n")[0],
+                     epilog="exit codes: 0 done, 1 a bug, 2 bad input or an output that cannot be written, "
+                            "3 unstable, 4 a validation case failed, 130 interrupted")
+    parser.add_argument("--version", action="version", version=f"warpgut {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
     _add_case_parsers(sub)
     rp = sub.add_parser("run", help="run a meal scene in the moving antrum (default: the elastic-plastic baseline)")
@@ -113,10 +203,13 @@ def main(argv: list[str] | None = None) -> int:
                     help="USD scene (default: ep_ys100 on the best device; a short coarse preset on CPU)")
     rp.add_argument("--out", default="out", help="output folder (<scene>.usd, <scene>.h5)")
     rp.add_argument("--device", default=None, help="Warp device (default: best present)")
-    rp.add_argument("--dx", type=float, default=None, help="particle spacing [m] (default: the scene's)")
+    rp.add_argument("--dx", type=float, default=None, help="particle spacing [m] (default: the scene's; a resume's: "
+                                                           "the run's)")
     rp.add_argument("--end-time", type=float, default=None, help="simulated time [s] (default: the scene's)")
     rp.add_argument("--output-interval", type=float, default=None, help="time between outputs [s]")
     rp.add_argument("--resume", action="store_true", help="continue from the checkpoint in the output folder")
+    rp.add_argument("--overwrite", action="store_true",
+                    help="replace a run of this scene in the output folder (refused without this or --resume)")
     rp.add_argument("--min-gap", type=float, default=None,
                     help="narrowest the wall closes [m], a diameter (default: one spacing dx; 0: fully)")
     rp.add_argument("--neck-gap", type=float, default=None,
@@ -131,10 +224,11 @@ def main(argv: list[str] | None = None) -> int:
     rp.add_argument("--fluid-stride", type=int, default=4, help="every n-th fluid particle in the USD (0: none)")
     rp.add_argument("--snapshot-every", type=int, default=1, help="outputs between HDF5 particle snapshots")
     rp.add_argument("--no-surface", action="store_true", help="skip the bead surface areas (marching cubes)")
-    rp.add_argument("--json", action="store_true", help="print the run summary as JSON")
+    rp.add_argument("--json", action="store_true", help="print the run summary (or the error) as JSON")
 
     ap = sub.add_parser("author", help="write a meal scene (USD) from arguments, checked")
     ap.add_argument("out", help="scene file to write (.usda or .usd)")
+    ap.add_argument("--overwrite", action="store_true", help="replace an existing scene file")
     ap.add_argument("--name", default=None, help="scene name (default: the file name)")
     ap.add_argument("--paper", default=None, help="one of the paper's sets: liquid_only, ep_ys100, ep_ys250, ep_ys500, "
                                                   "eb_ts0025, eb_ts001, eb_ts005 (other bead flags ignored)")
@@ -163,10 +257,37 @@ def main(argv: list[str] | None = None) -> int:
     pp.add_argument("outdir", help="the run's output folder")
     pp.add_argument("--times", default=None, help="comma-separated snapshot times [s] for shapes and velocity slices")
     pp.add_argument("--dest", default=None, help="folder for the PNGs (default OUTDIR/plots)")
-    args = parser.parse_args(argv)
+    return parser
 
-    from warpgut.errors import InputError, InstabilityError
 
+def _report(status: str, message: str, code: int, as_json: bool, prefix: str = "error", **extra) -> int:
+    """Prints the one line of an outcome that is not 'ok' on stderr (and its JSON object on stdout); returns code."""
+    print(f"warpgut: {prefix}: {message}", file=sys.stderr)
+    if as_json:
+        print(json.dumps({"status": status, "message": message, "exit_code": code, **extra}, default=str))
+    return code
+
+
+def main(argv: list[str] | None = None) -> int:
+    """The `warpgut` command; returns its exit code (module docstring)."""
+    argv = sys.argv[1:] if argv is None else list(argv)
+    as_json = "--json" in argv
+    try:
+        return _main(argv, as_json)
+    except KeyboardInterrupt:  # in the imports or the parser, before a command began
+        return _report("interrupted", "interrupted before anything was done", EXIT_INTERRUPTED, as_json, "interrupted")
+
+
+def _main(argv: list[str], as_json: bool) -> int:
+    import warp as wp
+
+    from warpgut.errors import InputError, InstabilityError, OutputError, RunInterrupted
+
+    wp.config.log_level = wp.LOG_WARNING
+    try:
+        args = _parser().parse_args(argv)
+    except _UsageError as exc:
+        return _report("bad_input", str(exc), EXIT_INPUT, as_json)
     try:
         if args.command == "validate":
             return _validate(args)
@@ -177,12 +298,29 @@ def main(argv: list[str] | None = None) -> int:
         if args.command == "plot":
             return _plot(args)
     except InputError as exc:
-        print(f"warpgut: error: {exc}", file=sys.stderr)
-        return 2
+        return _report("bad_input", str(exc), EXIT_INPUT, as_json)
+    except OutputError as exc:
+        return _report("write_error", str(exc), EXIT_INPUT, as_json, path=exc.path,
+                       time=exc.time if math.isfinite(exc.time) else None)
     except InstabilityError as exc:
-        print(f"warpgut: unstable: {exc}", file=sys.stderr)
-        return 3
-    return 1
+        return _report("unstable", str(exc), EXIT_UNSTABLE, as_json, "unstable", phase=exc.phase,
+                       time=exc.time if math.isfinite(exc.time) else None, step=exc.step, report=exc.report)
+    except RunInterrupted as exc:
+        return _report("interrupted", str(exc), EXIT_INTERRUPTED, as_json, "interrupted",
+                       time=exc.time if math.isfinite(exc.time) else None)
+    except KeyboardInterrupt:
+        return _report("interrupted", f"interrupted ({args.command})", EXIT_INTERRUPTED, as_json, "interrupted")
+    except OSError as exc:  # a file or folder the command was given, or the disk it writes to
+        where = f"{exc.filename}: " if getattr(exc, "filename", None) else ""
+        return _report("write_error" if exc.errno in (28, 30, 13, 122) else "bad_input",
+                       f"{where}{exc.strerror or exc}", EXIT_INPUT, as_json)
+    except Exception as exc:  # a bug in warpgut: the traceback, then the line
+        import traceback
+
+        traceback.print_exc()
+        return _report("bug", f"internal error ({type(exc).__name__}: {exc}); this is a bug in warpgut: please report "
+                              f"it with the traceback above", EXIT_BUG, as_json)
+    return EXIT_BUG
 
 
 if __name__ == "__main__":
