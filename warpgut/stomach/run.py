@@ -336,7 +336,7 @@ def _health_text(e: InstabilityError, sim) -> str:
                                   ("solid_density_error", "in a solid", sim.solid_tolerance,
                                    "--solid-density-tolerance")):
         if rep.get(key, 0.0) > tol:
-            parts.append(f"density departs {100 * rep[key]:.1f}% from the reference {where} (limit {100 * tol:.0f}%, "
+            parts.append(f"density departs {100 * rep[key]:.1f}% from the reference {where} (limit {100 * tol:.3g}%, "
                          f"{flag})" + (f"; {worst.pop(0)}" if worst else ""))
     if not parts:
         parts.append("the time step (eq 4) became non-positive or non-finite: a density went non-positive or "
@@ -413,7 +413,13 @@ def _run_checked(scene, scene_text, *, out, h5_path, usd_path, dev, dx, end_time
     usd_resume = None
     if resume:
         recover_truncated(h5_path)  # a disk-full write can leave the file shorter than its own end address
-        ckpt = read_checkpoint(h5_path)
+        try:
+            ckpt = read_checkpoint(h5_path)
+        except InputError as e:
+            if "cannot open as HDF5" not in str(e):
+                raise
+            raise InputError(f"{e}: this run cannot be resumed; start it again with --overwrite, or give another "
+                             f"--out") from None
         t0, extra = ckpt[0], ckpt[3]
         # the output frames go on where they stopped (frame * interval): a resumed run keeps its run's interval
         with open_h5(h5_path, "r") as f:
@@ -650,9 +656,14 @@ def _run_checked(scene, scene_text, *, out, h5_path, usd_path, dev, dx, end_time
         wall_now = max(_time.perf_counter() - wall0, 1e-9)
         return wall_now, (sim.steps - steps0) / wall_now, (sim.steps - steps0) * model.particle_count / wall_now
 
+    def go_on(flags: str) -> str:  # how to continue with other flags: from the checkpoint, or from the start
+        if math.isfinite(t_ckpt):
+            return f"go on from its checkpoint with --resume {flags}"
+        return f"start again with --overwrite {flags}"
+
     def kept() -> str:
         return (f"the outputs up to t = {t_ckpt:.6g} s are kept in {out}" if math.isfinite(t_ckpt)
-                else f"no output was complete ({out} holds a partial one: start again with --overwrite)")
+                else f"no output was complete ({out} holds a partial one)")
 
     failed = True
     try:
@@ -679,7 +690,8 @@ def _run_checked(scene, scene_text, *, out, h5_path, usd_path, dev, dx, end_time
         if e.path == out:
             raise  # room(): the output was not begun, and its message says what is kept
         hint = (": free some space (or make the folder writable) and continue with --resume"
-                if math.isfinite(t_ckpt) else "")
+                if math.isfinite(t_ckpt) else ": free some space (or make the folder writable) and start again with "
+                                              "--overwrite")
         raise OutputError(f"{e}; {kept()}{hint}", e.path, t_ckpt) from e
     except InstabilityError as e:
         rep = e.report or {}
@@ -687,23 +699,23 @@ def _run_checked(scene, scene_text, *, out, h5_path, usd_path, dev, dx, end_time
             if "time step" not in str(e):
                 raise  # the run's own (leaks through the wall)
             raise InstabilityError(f"simulation unstable at t = {e.time:.6g} s (step {e.step}): {_health_text(e, sim)}; "
-                                   f"{kept()}: refine --dx", e.time, e.step, e.report) from e
+                                   f"{kept()}: refine --dx (a new run: --overwrite or another --out)", e.time, e.step,
+                                   e.report) from e
         what = f"simulation unstable at t = {e.time:.6g} s (step {e.step}): {_health_text(e, sim)}"
         if rep.get("fluid_density_error", 0.0) > sim.density_tolerance:
             # in the stomach the liquid's bound trips where liquid is trapped between walls that close to the
             # narrowest passage (the TAC's neck beside the closed sphincter, docs/results.md session 18)
             raise InstabilityError(
                 f"{what}. In a meal run this is most often liquid trapped where the wall closes to its narrowest passage "
-                f"(a TAC neck beside the closed sphincter): {kept()}; go on from its checkpoint with --resume "
-                f"--density-tolerance 0.2 (the excursion is then in the snapshots), or refine --dx", e.time, e.step,
-                e.report) from e
+                f"(a TAC neck beside the closed sphincter): {kept()}; {go_on('--density-tolerance 0.2')} (the "
+                f"excursion is then in the snapshots), or refine --dx", e.time, e.step, e.report) from e
         if rep.get("solid_density_error", 0.0) > sim.solid_tolerance:
             # a bead squeezed in the TAC's neck (the EB baseline at dx 1.5 mm: one particle at 1.26 rho0, 9.49 s)
             raise InstabilityError(
-                f"{what}. In a meal run this is most often a bead squeezed where the wall closes on it: {kept()}; go "
-                f"on from its checkpoint with --resume --solid-density-tolerance 0.5, or refine --dx", e.time, e.step,
-                e.report) from e
-        raise InstabilityError(f"{what}; {kept()}: refine --dx", e.time, e.step, e.report) from e
+                f"{what}. In a meal run this is most often a bead squeezed where the wall closes on it: {kept()}; "
+                f"{go_on('--solid-density-tolerance 0.5')}, or refine --dx", e.time, e.step, e.report) from e
+        raise InstabilityError(f"{what}; {kept()}: refine --dx (a new run: --overwrite or another --out)", e.time,
+                               e.step, e.report) from e
     finally:
         if bar is not None:
             bar.n = min(sim.time, bar.total)

@@ -29,6 +29,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import re
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -275,7 +276,8 @@ def read_scene(path) -> MealScene:
     try:
         stage = Usd.Stage.Open(path)
     except RuntimeError as exc:  # pxr's Tf.ErrorException: no such format, a syntax error, a truncated crate
-        first = next((ln.strip() for ln in str(exc).splitlines() if ln.strip()), "")
+        first = next((re.sub(r"^Error in '.*?' at line \d+ in file \S+ : ", "", ln.strip()).strip("'")
+                      for ln in str(exc).splitlines() if ln.strip()), "")
         raise InputError(f"scene {path}: not a readable USD stage (empty, truncated or not USD: {first}); give a "
                          f"scene written by 'warpgut author' or tools/make_scenes.py") from None
     if stage is None:
