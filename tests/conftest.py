@@ -12,3 +12,36 @@ def pytest_addoption(parser):
 def device(request):
     wp.init()
     return wp.get_device(request.config.getoption("--device"))
+
+
+TINY_DX = 3.0e-3
+"""The meal tests' spacing (test_meal.DX): the beads are 4 particles across; enough for the pipeline, not for the
+physics."""
+
+
+@pytest.fixture(scope="session")
+def eb_scene():
+    """The EB baseline (paper_scene eb_ts0025) at dx = 3 mm."""
+    from warpgut.stomach.author import paper_scene
+
+    return paper_scene("eb_ts0025", dx=TINY_DX)
+
+
+TINY_RUN = {"device": "cpu", "output_interval": 0.002, "settle": False, "progress": False}
+"""The run_meal settings of tiny_runs (with end_time 0.006 s: 4 outputs, 31 steps)."""
+
+
+@pytest.fixture(scope="session")
+def tiny_runs(tmp_path_factory, eb_scene):
+    """The EB baseline at dx = 3 mm without settling: 3 outputs 2 ms apart uninterrupted, and the same run
+    stopped after the first output and resumed. Read them, never write into their folders (copy them)."""
+    from warpgut.stomach.run import run_meal
+
+    root = tmp_path_factory.mktemp("runs")
+    kw = {**TINY_RUN, "log": lambda *a: None}
+    lines = []
+    full = run_meal(eb_scene, out=str(root / "full"), end_time=0.006, **{**kw, "log": lines.append})
+    full["log"] = lines
+    run_meal(eb_scene, out=str(root / "cut"), end_time=0.002, **kw)
+    resumed = run_meal(eb_scene, out=str(root / "cut"), end_time=0.006, resume=True, **kw)
+    return full, resumed

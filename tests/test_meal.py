@@ -14,11 +14,8 @@ from warpgut.stomach.author import PAPER_SCENES, author_scene, paper_scene
 from warpgut.stomach.scene import BeadSpec, check_scene, read_scene, with_overrides, write_scene
 
 DX = 3.0e-3  # coarse: the beads are 4 particles across; enough for the pipeline, not for the physics
-
-
-@pytest.fixture(scope="module")
-def eb_scene():
-    return paper_scene("eb_ts0025", dx=DX)
+# the fixtures eb_scene (the EB baseline at DX) and tiny_runs are in conftest.py (tests/test_run_safety.py
+# uses them too)
 
 
 def test_paper_scenes_round_trip_through_usd(tmp_path, eb_scene):
@@ -112,9 +109,10 @@ def test_run_refuses_a_density_tolerance_outside_0_1_before_building(tmp_path, e
 
 
 def test_a_meal_run_stopped_by_the_liquids_bound_says_how_to_go_on(tmp_path, eb_scene):
+    # stopped at its first output, it has no checkpoint to resume from (test_run_safety: one that has)
     from warpgut.stomach.run import run_meal
 
-    with pytest.raises(wg.InstabilityError, match="--resume --density-tolerance") as e:
+    with pytest.raises(wg.InstabilityError, match="start again with --overwrite --density-tolerance") as e:
         run_meal(eb_scene, out=str(tmp_path), device="cpu", end_time=0.002, output_interval=0.002, settle=False,
                  progress=False, log=lambda *a: None, density_tolerance=1e-9)
     assert e.value.report["fluid_density_error"] > 1e-9 and "in the liquid" in str(e.value)
@@ -123,28 +121,12 @@ def test_a_meal_run_stopped_by_the_liquids_bound_says_how_to_go_on(tmp_path, eb_
 def test_a_meal_run_stopped_by_the_beads_bound_says_how_to_go_on(tmp_path, eb_scene):
     from warpgut.stomach.run import run_meal
 
-    with pytest.raises(wg.InstabilityError, match="--resume --solid-density-tolerance") as e:
+    with pytest.raises(wg.InstabilityError, match="start again with --overwrite --solid-density-tolerance") as e:
         run_meal(eb_scene, out=str(tmp_path), device="cpu", end_time=0.002, output_interval=0.002, settle=False,
                  progress=False, log=lambda *a: None, solid_density_tolerance=1e-9)
     rep = e.value.report
     assert rep["solid_density_error"] > 1e-9 and rep["fluid_density_error"] <= 0.1 and "in a solid" in str(e.value)
     assert (tmp_path / "eb_ts0025.h5").exists()  # the outputs so far are kept
-
-
-@pytest.fixture(scope="module")
-def tiny_runs(tmp_path_factory, eb_scene):
-    """The EB baseline at dx = 3 mm without settling: 3 outputs 2 ms apart uninterrupted, and the same run
-    stopped after the first output and resumed."""
-    from warpgut.stomach.run import run_meal
-
-    root = tmp_path_factory.mktemp("runs")
-    kw = {"device": "cpu", "output_interval": 0.002, "settle": False, "progress": False, "log": lambda *a: None}
-    lines = []
-    full = run_meal(eb_scene, out=str(root / "full"), end_time=0.006, **{**kw, "log": lines.append})
-    full["log"] = lines
-    run_meal(eb_scene, out=str(root / "cut"), end_time=0.002, **kw)
-    resumed = run_meal(eb_scene, out=str(root / "cut"), end_time=0.006, resume=True, **kw)
-    return full, resumed
 
 
 def test_a_run_without_the_bar_logs_a_line_an_output(tiny_runs):

@@ -1,0 +1,274 @@
+"""No run destroys another, and a run stopped by a full disk, a failed write, Ctrl-C or kill -9 goes on with
+--resume to the state an uninterrupted run reaches, bit for bit on the CPU (issue 28). The runs are the tiny EB
+runs of conftest (dx 3 mm, no settle, 4 outputs 2 ms apart); through the command line the settle is skipped by
+patching meal.settle_meal (the runs then start as conftest.TINY_RUN's)."""
+
+import errno
+import hashlib
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pytest
+from conftest import TINY_DX, TINY_RUN
+
+import warpgut.stomach.meal as meal
+from warpgut.cli import main
+from warpgut.errors import OutputError
+
+REPO = Path(__file__).resolve().parents[1]
+FLAGS = ["--device", "cpu", "--dx", str(TINY_DX), "--end-time", "0.006", "--output-interval", "0.002"]
+"""The command line of conftest.TINY_RUN to t = 6 ms."""
+NO_SETTLE = "import sys\nimport warpgut.stomach.meal as m\nm.settle_meal = lambda *a, **k: 0.0\n"
+"""Python that makes `warpgut run` start as run_meal(settle=False) does."""
+
+
+def _hashes(folder: Path) -> dict:
+    return {p.name: hashlib.sha256(p.read_bytes()).hexdigest() for p in sorted(folder.iterdir())}
+
+
+def _same_final_state(a: str, b: str) -> None:
+    """The two runs' HDF5 files end in the same state: every checkpoint array bit for bit, the step, the metrics'
+    times and the snapshot count; and their USDs hold the same frames."""
+    from pxr import Usd, UsdGeom
+
+    with h5py.File(a, "r") as fa, h5py.File(b, "r") as fb:
+        assert fa["checkpoint"].attrs["step"] == fb["checkpoint"].attrs["step"]
+        assert sorted(fa["checkpoint"]) == sorted(fb["checkpoint"])
+        for k in fa["checkpoint"]:
+            assert np.array_equal(fa["checkpoint"][k][()], fb["checkpoint"][k][()]), k
+        assert np.array_equal(fa["metrics/time"][()], fb["metrics/time"][()])
+        assert np.array_equal(fa["metrics/beads/bead1/centroid"][()], fb["metrics/beads/bead1/centroid"][()])
+        assert sorted(fa["snapshots"]) == sorted(fb["snapshots"])
+    frames = []
+    for h5 in (a, b):
+        stage = Usd.Stage.Open(h5[:-3] + ".usd")
+        frames.append(UsdGeom.Mesh(stage.GetPrimAtPath("/Run/Stomach")).GetPointsAttr().GetTimeSamples())
+    assert frames[0] == frames[1] and len(frames[0]) == 4
+
+
+@pytest.fixture(scope="module")
+def scene_file(tmp_path_factory, eb_scene):
+    """The tiny runs' scene as a file for the command line (its gravity is float32, so its runs are not
+    tiny_runs' bit for bit: cli_reference is their reference)."""
+    from warpgut.stomach.scene import write_scene
+
+    return str(write_scene(eb_scene, tmp_path_factory.mktemp("scene") / "eb_ts0025.usda"))
+
+
+@pytest.fixture(scope="module")
+def cli_reference(tmp_path_factory, scene_file):
+    """`warpgut run SCENE` of the tiny run to t = 6 ms, uninterrupted: its HDF5 path."""
+    out = tmp_path_factory.mktemp("cli_reference")
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(meal, "settle_meal", lambda *a, **k: 0.0)
+        assert main(["run", scene_file, "--out", str(out), *FLAGS, "--json"]) == 0
+    return str(out / "eb_ts0025.h5")
+
+
+def _no_settle(monkeypatch):
+    monkeypatch.setattr(meal, "settle_meal", lambda *a, **k: 0.0)
+
+
+def test_a_run_into_a_folder_holding_a_run_is_refused_and_overwrite_replaces_it(tiny_runs, scene_file, tmp_path,
+                                                                                 capsys, monkeypatch):
+    import shutil
+
+    full, _ = tiny_runs
+    folder = tmp_path / "run"
+    shutil.copytree(Path(full["outputs"]["hdf5"]).parent, folder)
+    before = _hashes(folder)
+    monkeypatch.setattr(meal, "build_meal", lambda *a, **k: pytest.fail("built before refusing"))
+    assert main(["run", scene_file, "--out", str(folder), *FLAGS]) == 2
+    err = capsys.readouterr().err
+    assert "already holds a run of this scene" in err and "--resume" in err and "--overwrite" in err
+    assert _hashes(folder) == before  # refused before any compute, every byte as it was
+    monkeypatch.undo()
+    _no_settle(monkeypatch)
+    assert main(["run", scene_file, "--out", str(folder), *FLAGS, "--end-time", "0.002", "--overwrite"]) == 0
+    after = _hashes(folder)
+    assert set(after) == set(before) and all(after[k] != before[k] for k in before)
+    with h5py.File(folder / "eb_ts0025.h5", "r") as f:
+        assert len(f["metrics/time"]) == 2  # the new run's outputs at 0 and 2 ms, not the old run's 4
+
+
+@pytest.mark.parametrize("where", ["snapshot", "checkpoint"])
+def test_a_full_disk_stops_the_run_with_exit_2_and_resume_reaches_the_uninterrupted_state(
+        where, scene_file, cli_reference, tmp_path, capsys, monkeypatch):
+    """The third output's write fails with ENOSPC: in its snapshot (after its metrics row), or half-way through its
+    checkpoint (one array written). The run stops with exit 2 and one line naming the file, the reason and
+    --resume; once the disk has room, the resume ends as the uninterrupted run does."""
+    from warpgut.output import RunHDF5
+
+    _no_settle(monkeypatch)
+    calls = {"n": 0}
+    original = getattr(RunHDF5, f"write_{where}")
+
+    def full_disk(self, *args, **kwargs):
+        calls["n"] += 1
+        if calls["n"] == 3:
+            if where == "checkpoint":  # a checkpoint begun: its group and first array are in the file
+                g = self.file.require_group("checkpoint_tmp")
+                g.create_dataset("particle_x", data=np.zeros(7))
+                self.file.flush()
+            raise OSError(errno.ENOSPC, "No space left on device")
+        return original(self, *args, **kwargs)
+
+    monkeypatch.setattr(RunHDF5, f"write_{where}", full_disk)
+    out = tmp_path / "run"
+    assert main(["run", scene_file, "--out", str(out), *FLAGS, "--json"]) == 2
+    stdout, err = capsys.readouterr()
+    line = [ln for ln in err.splitlines() if ln.startswith("warpgut:")][-1]
+    assert line.startswith("warpgut: error: ") and "Traceback" not in err
+    assert "eb_ts0025.h5: writing the output failed (No space left on device)" in line
+    assert "the outputs up to t = 0.0021" in line and "continue with --resume" in line
+    res = json.loads(stdout.strip().splitlines()[-1])
+    assert res["status"] == "write_error" and res["message"] in line and res["exit_code"] == 2
+    with h5py.File(out / "eb_ts0025.h5", "r") as f:  # the last complete output's checkpoint is the one there
+        assert f["checkpoint"].attrs["time"] == pytest.approx(0.0022, abs=1e-4)
+    monkeypatch.setattr(RunHDF5, f"write_{where}", original)  # space is back
+    assert main(["run", scene_file, "--out", str(out), *FLAGS, "--resume"]) == 0
+    _same_final_state(str(out / "eb_ts0025.h5"), cli_reference)
+
+
+def test_a_disk_filled_mid_run_stops_it_before_the_next_output_and_resume_goes_on(tiny_runs, eb_scene, tmp_path):
+    """A real small disk (tmpfs; skipped where it cannot be mounted) that another program fills after the run's
+    second output: the run stops before writing the third (OutputError naming the free space), and once the filler
+    is gone the resume ends bit for bit as the uninterrupted run."""
+    from warpgut.stomach.run import run_meal
+
+    disk = tmp_path / "disk"
+    disk.mkdir()
+    r = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=64m", "tmpfs", str(disk)], capture_output=True)
+    if r.returncode != 0:
+        pytest.skip("cannot mount a tmpfs here: " + r.stderr.decode().strip())
+    try:
+        filler = disk / "filler"
+
+        def log(line, *a):  # after the second output's line: the disk is filled to 200 kB
+            if str(line).startswith("warpgut: t = ") and not filler.exists():
+                import shutil
+
+                with open(filler, "wb") as f:
+                    f.write(b"\0" * (shutil.disk_usage(disk).free - 200_000))
+
+        out = disk / "run"
+        with pytest.raises(OutputError, match=r"has 0.\d+ MB free and the next output needs about .*the outputs up to "
+                                              r"t = 0.0021\d* s are kept: free some space and continue with --resume"):
+            run_meal(eb_scene, out=str(out), end_time=0.006, log=log, **TINY_RUN)
+        with h5py.File(out / "eb_ts0025.h5", "r") as f:
+            assert len(f["metrics/time"]) == 2 and f["checkpoint"].attrs["time"] == pytest.approx(0.0022, abs=1e-4)
+        filler.unlink()
+        run_meal(eb_scene, out=str(out), end_time=0.006, resume=True, log=lambda *a: None, **TINY_RUN)
+        _same_final_state(str(out / "eb_ts0025.h5"), tiny_runs[0]["outputs"]["hdf5"])
+    finally:
+        subprocess.run(["umount", str(disk)], capture_output=True)
+
+
+def _wait_for_outputs(proc, h5: Path, outputs: int, timeout: float = 120.0) -> None:
+    """Waits until the run writing h5 has a checkpoint after ``outputs`` outputs (reading as it writes)."""
+    from warpgut.output import open_h5
+
+    t_end = time.monotonic() + timeout
+    while time.monotonic() < t_end:
+        assert proc.poll() is None, proc.communicate()
+        try:
+            with open_h5(str(h5)) as f:
+                if "checkpoint" in f and json.loads(f["checkpoint"].attrs["extra"])["frame"] >= outputs:
+                    return
+        except Exception:  # not there yet, or caught between two writes
+            pass
+        time.sleep(0.05)
+    proc.kill()
+    pytest.fail(f"no {outputs} outputs in {timeout} s")
+
+
+def test_kill_9_mid_run_then_resume_ends_as_the_uninterrupted_run(tiny_runs, eb_scene, tmp_path):
+    from pxr import Usd, UsdGeom
+
+    from warpgut.stomach.run import run_meal
+
+    out = tmp_path / "run"
+    code = ("import sys\nfrom warpgut.stomach.author import paper_scene\nfrom warpgut.stomach.run import run_meal\n"
+            f"run_meal(paper_scene('eb_ts0025', dx={TINY_DX!r}), out=sys.argv[1], end_time=0.006, "
+            f"log=lambda *a: None, **{TINY_RUN!r})\n")
+    proc = subprocess.Popen([sys.executable, "-c", code, str(out)], cwd=REPO, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE)
+    _wait_for_outputs(proc, out / "eb_ts0025.h5", 2)
+    proc.send_signal(signal.SIGKILL)
+    assert proc.wait() == -signal.SIGKILL
+    # what it wrote before the kill opens: the HDF5 with h5py, the USD with pxr
+    with h5py.File(out / "eb_ts0025.h5", "r") as f:
+        assert len(f["metrics/time"]) >= 2 and f["checkpoint/particle_x"].shape == (tiny_runs[0]["particles"], 3)
+    stage = Usd.Stage.Open(str(out / "eb_ts0025.usd"))
+    assert len(UsdGeom.Mesh(stage.GetPrimAtPath("/Run/Stomach")).GetPointsAttr().GetTimeSamples()) >= 2
+    del stage
+    run_meal(eb_scene, out=str(out), end_time=0.006, resume=True, log=lambda *a: None, **TINY_RUN)
+    _same_final_state(str(out / "eb_ts0025.h5"), tiny_runs[0]["outputs"]["hdf5"])
+
+
+def test_ctrl_c_stops_with_one_line_and_exit_130_and_resume_ends_as_the_uninterrupted_run(
+        scene_file, cli_reference, tmp_path, capsys):
+    out = tmp_path / "run"
+    proc = subprocess.Popen([sys.executable, "-c", NO_SETTLE + "from warpgut.cli import main\nsys.exit(main(sys.argv[1:]))",
+                             "run", scene_file, "--out", str(out), *FLAGS, "--json"], cwd=REPO,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    _wait_for_outputs(proc, out / "eb_ts0025.h5", 2)
+    proc.send_signal(signal.SIGINT)
+    stdout, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    assert "Traceback" not in err and "KeyboardInterrupt" not in err
+    lines = [ln for ln in err.splitlines() if ln.startswith("warpgut:") and not ln.startswith("warpgut: t = ")]
+    assert lines[-1].startswith("warpgut: interrupted: interrupted at t = ") and "continue with --resume" in lines[-1]
+    res = json.loads(stdout.strip().splitlines()[-1])
+    assert res["status"] == "interrupted" and res["exit_code"] == 130 and res["time"] >= 0.002
+    assert main(["run", scene_file, "--out", str(out), *FLAGS, "--resume"]) == 0
+    capsys.readouterr()
+    _same_final_state(str(out / "eb_ts0025.h5"), cli_reference)
+
+
+def test_an_unstable_run_prints_json_and_names_only_flags_run_has(tiny_runs, eb_scene, scene_file, tmp_path, capsys,
+                                                                  monkeypatch):
+    import shutil
+
+    from warpgut.errors import InstabilityError
+    from warpgut.stomach.run import run_meal
+
+    _no_settle(monkeypatch)
+    assert main(["run", scene_file, "--out", str(tmp_path / "run"), *FLAGS, "--json",
+                 "--density-tolerance", "1e-9"]) == 3
+    stdout, err = capsys.readouterr()
+    res = json.loads(stdout.strip().splitlines()[-1])
+    assert res["status"] == "unstable" and res["phase"] == "run" and res["exit_code"] == 3
+    assert res["message"].startswith("simulation unstable at t = 0 s (step 0): density departs")
+    # at its first output there is no checkpoint: it is started again, not resumed
+    assert "start again with --overwrite --density-tolerance 0.2" in res["message"] and "--resume" not in res["message"]
+    for absent in ("CFL", "reference speed", "Simulation."):
+        assert absent not in res["message"]
+    assert f"warpgut: unstable: {res['message']}" in err
+    # one that has a checkpoint goes on from it
+    shutil.copytree(Path(tiny_runs[0]["outputs"]["hdf5"]).parent, tmp_path / "resumed")
+    with pytest.raises(InstabilityError) as e:
+        run_meal(eb_scene, out=str(tmp_path / "resumed"), end_time=0.008, resume=True, log=lambda *a: None,
+                 density_tolerance=1e-9, **TINY_RUN)
+    msg = str(e.value)
+    assert "the outputs up to t = 0.0061" in msg and "go on from its checkpoint with --resume --density-tolerance 0.2" in msg
+    assert not any(absent in msg for absent in ("CFL", "reference speed", "Simulation."))
+
+
+def test_an_instability_in_the_settle_says_it_was_before_t_0_and_leaves_no_folder(scene_file, tmp_path, capsys):
+    out = tmp_path / "new" / "run"
+    assert main(["run", scene_file, "--out", str(out), *FLAGS, "--json", "--density-tolerance", "1e-9"]) == 3
+    res = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert res["status"] == "unstable" and res["phase"] == "settle"
+    assert res["message"].startswith("unstable in the settle before t = 0, ")
+    assert "Nothing was written" in res["message"] and "--dx" in res["message"]
+    for absent in ("CFL", "reference speed", "Simulation."):
+        assert absent not in res["message"]
+    assert not (tmp_path / "new").exists()  # the folders it made are gone again
