@@ -126,7 +126,12 @@ def repair_run_file(path: str, frames: int | None = None) -> str:
                 later = np.nonzero(t > t0)[0]
                 n = int(later[0]) if later.size else t.shape[0]
                 series = {}
-                src["metrics"].visititems(lambda k, o: series.setdefault(k, o) if isinstance(o, h5py.Dataset) else None)
+
+                def collect(k, o):  # returns None: visititems stops at the first callback that returns a value
+                    if isinstance(o, h5py.Dataset):
+                        series[k] = o
+
+                src["metrics"].visititems(collect)
                 for k, d in series.items():
                     data = np.full((n,) + d.shape[1:], np.nan)
                     k_rows = min(n, d.shape[0])
