@@ -289,3 +289,14 @@ def test_version_and_a_negative_number_list_reach_their_checks(capsys, tmp_path)
     err = capsys.readouterr().err
     assert code == 2 and "--position '-0.01,0,-0.05,7': needs 3 comma-separated numbers" in err
     assert not list(tmp_path.iterdir())
+
+
+def test_a_bug_exits_1_with_its_traceback_and_json(monkeypatch, capsys, tmp_path):
+    import warpgut.stomach.run as run
+
+    monkeypatch.setattr(run, "run_meal", lambda *a, **k: 1 / 0)
+    assert main(["run", "--out", str(tmp_path), "--json"]) == 1
+    out, err = capsys.readouterr()
+    assert "Traceback" in err and "ZeroDivisionError" in err
+    assert err.strip().splitlines()[-1].startswith("warpgut: error: internal error (ZeroDivisionError")
+    assert json.loads(out)["status"] == "bug"

@@ -40,17 +40,22 @@ def test_missing_mesh_file(tmp_path):
 
 
 def test_cli_reports_bad_parameter_without_computing():
+    # the installed entry point (python -m warpgut) exits with the code: 2 for bad input, one line, no traceback
     out = subprocess.run([sys.executable, "-m", "warpgut", "validate", "poiseuille", "--viscosity", "-1"],
                          capture_output=True, text=True, timeout=120)
-    assert out.returncode == 2
+    assert out.returncode == 2 and "Traceback" not in out.stderr
+    assert out.stderr.strip().splitlines()[-1].startswith("warpgut: error: ")
     assert "viscosity" in out.stderr and "positive" in out.stderr
 
 
 @pytest.mark.parametrize("flags, message", [(["--min-gap", "-0.001"], "min_gap"), (["--neck-gap", "nan"], "neck_gap"),
                                            (["--solid-density-tolerance", "1.5"], "solid_density_tolerance"),
                                            (["--kernel", "gaussian"], "kernel")])
-def test_run_refuses_a_bad_gap_or_kernel_before_computing(tmp_path, flags, message):
-    out = subprocess.run([sys.executable, "-m", "warpgut", "run", "--device", "cpu", "--out", str(tmp_path), *flags],
-                         capture_output=True, text=True, timeout=300, check=False)
-    assert out.returncode != 0 and message in out.stderr
-    assert not list(tmp_path.iterdir())  # nothing written
+def test_run_refuses_a_bad_gap_or_kernel_before_computing(tmp_path, flags, message, capsys):
+    from warpgut.cli import main
+
+    out = tmp_path / "out"
+    assert main(["run", "--device", "cpu", "--out", str(out), *flags]) == 2
+    err = capsys.readouterr().err
+    assert message in err and "Traceback" not in err
+    assert not list(tmp_path.iterdir())  # nothing written, not even the folder

@@ -272,3 +272,151 @@ def test_an_instability_in_the_settle_says_it_was_before_t_0_and_leaves_no_folde
     for absent in ("CFL", "reference speed", "Simulation."):
         assert absent not in res["message"]
     assert not (tmp_path / "new").exists()  # the folders it made are gone again
+
+
+def _synthetic_run(path: str, outputs: int = 4) -> None:
+    """A RunHDF5 of ``outputs`` outputs 0.1 s apart: a metrics row, a snapshot and a checkpoint each."""
+    from warpgut.output import RunHDF5
+
+    with RunHDF5(path, {"scene": "s"}) as h:
+        for i in range(outputs):
+            h.write_metrics(0.1 * i, {"flow/x": float(i), "beads/b/c": np.arange(3.0) * i})
+            h.write_snapshot(0.1 * i, {"x": np.full((5, 3), float(i))})
+            h.write_checkpoint(0.1 * i, 10 * i, {"x": np.full(5, float(i))}, {"frame": i + 1})
+
+
+def test_truncate_to_drops_a_partial_row_snapshot_and_checkpoint(tmp_path):
+    """What a write that failed half-way leaves after the last checkpoint (t = 0.2 s, 3 snapshots): a metrics row
+    whose series got their value but not its time, a snapshot group without its time attribute, a checkpoint_tmp
+    without 'complete'. A resume drops them all and goes on; a complete checkpoint_tmp that lost its 'checkpoint'
+    (a crash between delete and rename) becomes the checkpoint."""
+    from warpgut.output import RunHDF5, read_checkpoint
+
+    path = str(tmp_path / "run.h5")
+    _synthetic_run(path, 3)
+    with h5py.File(path, "a") as f:
+        d = f["metrics/flow/x"]
+        d.resize(4, axis=0)
+        d[3] = 99.0  # its time never came
+        f["snapshots"].create_group("000003").create_dataset("x", data=np.zeros(2))  # no time attribute
+        f.create_group("checkpoint_tmp").create_dataset("x", data=np.zeros(5))  # never complete
+    t0, step, arrays, extra, frames = read_checkpoint(path)
+    assert (t0, step, frames) == (pytest.approx(0.2), 20, 3) and arrays["x"][0] == 2.0
+    with RunHDF5(path, {}, mode="a") as h:
+        assert h.rows == 3 and h.frames == 4
+        h.truncate_to(t0, frames)
+        assert h.rows == 3 and h.frames == 3 and "checkpoint_tmp" not in h.file
+        h.write_metrics(0.3, {"flow/x": 3.0})
+        assert h.write_snapshot(0.3, {"x": np.zeros((5, 3))}) == 3
+        h.write_checkpoint(0.3, 30, {"x": np.full(5, 3.0)}, {"frame": 4})
+    with h5py.File(path, "r") as f:
+        assert f["metrics/flow/x"][()].tolist() == [0.0, 1.0, 2.0, 3.0] and sorted(f["snapshots"])[-1] == "000003"
+    with h5py.File(path, "a") as f:  # deleted, not yet renamed
+        f.move("checkpoint", "checkpoint_tmp")
+    with RunHDF5(path, {}, mode="a") as h:
+        h.truncate_to(0.3, 4)
+        assert "checkpoint" in h.file and "checkpoint_tmp" not in h.file
+    assert read_checkpoint(path)[1] == 30
+
+
+def test_a_damaged_run_file_is_repaired_up_to_its_checkpoint(tmp_path):
+    """repair_run_file copies what a resume needs into a fresh file (attributes, metrics rows up to the checkpoint,
+    snapshots before its frame count, the checkpoint), and recover_truncated makes a file that a failed write left
+    shorter than its own end address open again."""
+    from warpgut.output import open_h5, read_checkpoint, recover_truncated, repair_run_file
+
+    path = str(tmp_path / "run.h5")
+    _synthetic_run(path, 4)
+    with h5py.File(path, "a") as f:
+        f.attrs["dx"] = 0.003
+        f.create_group("geometry").create_dataset("faces", data=np.arange(6).reshape(2, 3))
+        f["checkpoint"].attrs["frames"] = 2  # as if the checkpoint were that of the second output
+        f["checkpoint"].attrs["time"] = 0.1
+    repair_run_file(path)
+    with h5py.File(path, "r") as f:
+        assert f.attrs["dx"] == 0.003 and f["geometry/faces"].shape == (2, 3)
+        assert f["metrics/time"][()].tolist() == [0.0, 0.1] and f["metrics/beads/b/c"].shape == (2, 3)
+        assert sorted(f["snapshots"]) == ["000000", "000001"] and f["metrics/time"].maxshape == (None,)
+    assert read_checkpoint(path)[0] == 0.1
+    # a file cut short of its end address: it does not open, and opens once extended
+    size = os.path.getsize(path)
+    with h5py.File(path, "a") as f:
+        f.create_dataset("late", data=np.arange(20000.0))
+    with open(path, "r+b") as f:
+        f.truncate(size + 1000)
+    with pytest.raises(Exception):
+        open_h5(path).close()
+    assert recover_truncated(path) and not recover_truncated(path)
+    assert read_checkpoint(path)[0] == 0.1
+
+
+def test_a_usd_save_that_fails_on_a_full_disk_leaves_the_frames_before_it(tmp_path):
+    """RunUSD on a small real disk (tmpfs; skipped where it cannot be mounted): the save of a frame that does not
+    fit raises OutputError and the file keeps the frames before it (the crate save overwrites its table of
+    contents in place: the file did not open again); once there is room a reopened RunUSD goes on."""
+    import shutil
+
+    from pxr import Usd, UsdGeom
+
+    from warpgut.output import RunUSD
+
+    disk = tmp_path / "disk"
+    disk.mkdir()
+    r = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=8m", "tmpfs", str(disk)], capture_output=True)
+    if r.returncode != 0:
+        pytest.skip("cannot mount a tmpfs here: " + r.stderr.decode().strip())
+    try:
+        rng = np.random.default_rng(0)
+        path = str(disk / "r.usd")
+
+        def frame(u, i):
+            u.add_frame(0.01 * i, wall_points=rng.random((3000, 3)), point_width=1e-3, fluid_points=rng.random((2000, 3)),
+                        beads={"b": {"points": rng.random((500, 3)), "damage": np.zeros(500),
+                                     "plastic_strain": np.zeros(500), "fragment": np.zeros(500, int),
+                                     "centroid": np.zeros(3)}})
+
+        u = RunUSD(path, time_codes_per_second=100, wall_faces=np.array([[0, 1, 2]] * 2000), bead_names=["b"])
+        for i in range(3):
+            frame(u, i)
+        with open(disk / "filler", "wb") as f:
+            f.write(b"\0" * (shutil.disk_usage(disk).free - 20_000))
+        with pytest.raises(OutputError, match="saving a frame failed .*No space left on device.*keeps the frames"):
+            frame(u, 3)
+        u.close()  # saves nothing more
+        (disk / "filler").unlink()
+        check = ("import sys\nfrom pxr import Usd, UsdGeom\nst = Usd.Stage.Open(sys.argv[1])\n"
+                 "print(len(UsdGeom.Mesh(st.GetPrimAtPath('/Run/Stomach')).GetPointsAttr().GetTimeSamples()))")
+        opened = subprocess.run([sys.executable, "-c", check, path], capture_output=True, text=True)
+        assert opened.stdout.strip() == "3", opened.stderr  # in a fresh process: the file on disk
+        u = RunUSD.reopen(path)
+        frame(u, 3)
+        u.close()
+        stage = Usd.Stage.Open(path)
+        assert UsdGeom.Mesh(stage.GetPrimAtPath("/Run/Stomach")).GetPointsAttr().GetTimeSamples() == [0, 1, 2, 3]
+    finally:
+        subprocess.run(["umount", str(disk)], capture_output=True)
+
+
+def test_a_resume_repairs_a_run_file_it_cannot_truncate_and_goes_on_bit_for_bit(tiny_runs, eb_scene, tmp_path,
+                                                                                monkeypatch):
+    """Where dropping what came after the checkpoint fails in the file's own structure (h5py: "Couldn't delete
+    link" after a disk-full write), the resume copies the run up to its checkpoint into a fresh file and goes on
+    from it to the uninterrupted run's final state."""
+    from warpgut.output import RunHDF5
+    from warpgut.stomach.run import run_meal
+
+    out = str(tmp_path / "run")
+    run_meal(eb_scene, out=out, end_time=0.002, log=lambda *a: None, **TINY_RUN)
+    original, calls = RunHDF5.truncate_to, []
+
+    def damaged(self, *args):
+        calls.append(args)
+        if len(calls) == 1:
+            raise RuntimeError("Unable to delete attribute (Couldn't delete link)")
+        return original(self, *args)
+
+    monkeypatch.setattr(RunHDF5, "truncate_to", damaged)
+    lines = []
+    run_meal(eb_scene, out=out, end_time=0.006, resume=True, log=lines.append, **TINY_RUN)
+    assert len(calls) == 2 and any("was damaged" in ln and "into a fresh file" in ln for ln in lines)
+    _same_final_state(os.path.join(out, "eb_ts0025.h5"), tiny_runs[0]["outputs"]["hdf5"])
