@@ -54,6 +54,9 @@ class SPHParams:
     wall_crowding: int
     """1: each wall node's penalty is divided by the surface weight of the nodes with like normals where that
     exceeds one (like_normal_surface_weight), so a wall counts once however its nodes crowd; 0: the plain sum."""
+    wall_fill: float
+    """Largest share of a fluid particle's kernel support that the fluid and the wall particles fill together
+    (wall_fill_scale) [-]; 0: no limit."""
 
 
 @wp.func
@@ -158,6 +161,52 @@ def adami2012_wall_pair(v_aw: wp.vec3, grad: wp.vec3, p_over_rho2_a: float, wall
     mw = wall_rho * volume
     return (grad_norm * mw * wp.dot(v_aw, grad),
             -(grad_norm * mw * (p_over_rho2_a + wall_p / (wall_rho * wall_rho))) * grad)
+
+
+@wp.func
+def wall_fill_scale(
+    i: int,
+    xi_: wp.vec3,
+    nbr_count: wp.array(dtype=wp.int32),
+    nbr: wp.array2d(dtype=wp.int32),
+    x: wp.array(dtype=wp.vec3),
+    rho: wp.array(dtype=float),
+    mass: wp.array(dtype=float),
+    wall_nbr_count: wp.array(dtype=wp.int32),
+    wall_nbr: wp.array2d(dtype=wp.int32),
+    wall_x: wp.array(dtype=wp.vec3),
+    wall_volume: wp.array(dtype=float),
+    params: SPHParams,
+) -> float:
+    """Factor [-] on the wall particles' volumes in fluid particle i's sums (the viscous and Adami terms): 1 unless
+    the wall's Shepard sum S_w = sum_w V_w W_iw exceeds what the fluid's, S_f = sum_b (m_b / rho_b) W_ib (i
+    itself included), leaves of params.wall_fill, then (wall_fill - S_f)_+ / S_w. The wall particles complete a
+    kernel support that the fluid leaves empty (S_f + S_w ~ 1 beside a wall); where the nodes crowd on their rest
+    volumes (the closed sphincter's ring on the centreline) or a neck is narrower than the support, they fill it
+    several times over (S_w 2.6 beside S_f 0.35 at the closed sphincter, dx 0.75 mm), and the wall's pressure term
+    threw the particle at 3e4 m/s^2 (docs/model.md, "The wall's fill"). *Design*; the penalty stays the guard."""
+    if params.wall_fill <= 0.0:
+        return 1.0
+    h = params.h
+    support = 2.0 * h
+    sw = float(0.0)
+    for k in range(wall_nbr_count[i]):
+        w = wall_nbr[k, i]
+        r = wp.length(min_image(xi_ - wall_x[w], params.period))
+        if r < support:
+            sw += wall_volume[w] * sph_w(r, h, params.kernel)
+    if sw <= 0.0:
+        return 1.0
+    sf = mass[i] / rho[i] * sph_w(0.0, h, params.kernel)
+    for k in range(nbr_count[i]):
+        j = nbr[k, i]
+        r = wp.length(min_image(xi_ - x[j], params.period))
+        if r < support:
+            sf += mass[j] / rho[j] * sph_w(r, h, params.kernel)
+    room = params.wall_fill - sf
+    if sw <= room:
+        return 1.0
+    return wp.max(room, 0.0) / sw
 
 
 LIKE_NORMAL_COS = wp.constant(0.5)
@@ -384,6 +433,8 @@ def wcsph_rates(
             visc = cleary_viscous_coefficient(params.xi, mui, mat_mu[material[j]], rhoi, rhoj) * vr * inv_r2
             acc -= (mj * (gn * (pi + p_over_rho2[j]) - visc) * f) * r_ab
 
+    fill = wall_fill_scale(i, xi_, nbr_count, nbr, x, rho, mass, wall_nbr_count, wall_nbr, wall_x, wall_volume,
+                           params)
     for k in range(wall_nbr_count[i]):
         w = wall_nbr[k, i]
         r_aw = min_image(xi_ - wall_x[w], params.period)
@@ -398,7 +449,7 @@ def wcsph_rates(
             beta = 1.0 + depth / wp.max(d_a, params.beta_floor)
             v_aw = beta * (vi - wall_v[w])
             # the wall node carries the fluid particle's density and viscosity: m_b / rho_b = volume
-            vol = wall_volume[w]
+            vol = fill * wall_volume[w]
             visc = params.xi / rhoi * 2.0 * mui * wp.dot(v_aw, r_aw) / (r * r + params.eta2)
             acc += vol * visc * grad
             if params.wall_adami != 0 and wall_rho[w] > 0.0:

@@ -130,6 +130,9 @@ class ModelBuilder:
         kernel: "cubic" (the cubic spline, Monaghan 1992, as the paper), "cubic_tc" (its value with the gradient
             of Thomas & Couchman 1992, flat inside 2h/3: no pairing of a disordered liquid) or "wendland_c2"
             (Wendland 1995: no pairing at ~74 neighbours, Dehnen & Aly 2012; docs/model.md).
+        wall_fill: the largest share of a fluid particle's kernel support that the fluid and the wall particles
+            fill together; beyond it (crowded nodes, a neck narrower than the support) the wall's volumes in that
+            particle's sums are scaled down (kernels/fluid.py wall_fill_scale; docs/model.md). 0: no limit.
     """
 
     def __init__(
@@ -147,6 +150,7 @@ class ModelBuilder:
         wall_stretch: bool = True,
         wall_crowding: bool = True,
         kernel: str = "cubic",
+        wall_fill: float = 1.1,
     ):
         dx = float(dx)
         kernel_id(kernel)
@@ -179,6 +183,9 @@ class ModelBuilder:
         self.wall_pressure = wall_pressure
         self.wall_stretch = bool(wall_stretch)
         self.wall_crowding = bool(wall_crowding)
+        if not (math.isfinite(wall_fill) and wall_fill >= 0.0):
+            raise InputError(f"wall_fill must be a finite number >= 0 (0: no limit), got {wall_fill!r}")
+        self.wall_fill = float(wall_fill)
 
         self.materials: list = []
         self._x: list[np.ndarray] = []
@@ -401,6 +408,61 @@ class ModelBuilder:
         index, motion, _ = self._antrum
         return motion.positions(self._walls[index][0], t)
 
+    def moving_wall_frame(self, t: float) -> tuple:
+        """Host positions [m], unit normals into the fluid [-] and surface areas [m^2] at time t [s] of the particles
+        of the model's moving mesh wall, shapes [n, 3], [n, 3], [n]: the host twin of SolverWCSPH.update_walls
+        (kernels/walls.py surface_accumulate, surface_normals_stretch: each node's area-weighted normal over the
+        moved surface, a collapsed node keeping its rest normal; areas times the stretch with wall_stretch)."""
+        if self._antrum is None:
+            raise InputError("moving_wall_frame: the model has no antral or sampled-mesh wall")
+        index, motion, (faces, surface, vertex_area, sign) = self._antrum
+        samples = self._walls[index][0]
+        x = motion.positions(samples, t)
+        n_surf = len(vertex_area)
+        p = surface + (x[:n_surf] - samples.points[:n_surf])  # kernels/walls.py moved_surface_point
+        f = np.asarray(faces, np.int64)
+        cr = np.cross(p[f[:, 1]] - p[f[:, 0]], p[f[:, 2]] - p[f[:, 0]])
+        acc, area = np.zeros_like(p), np.zeros(n_surf)
+        for k in range(3):
+            np.add.at(acc, f[:, k], cr)
+            np.add.at(area, f[:, k], np.linalg.norm(cr, axis=1) / 6.0)
+        length = np.linalg.norm(acc, axis=1)
+        layers = len(samples) // n_surf
+        normals = samples.normals.copy()
+        moved = np.tile(length > 6.0e-3 * vertex_area, layers)
+        normals[moved] = np.tile(sign * acc / np.maximum(length, 1e-300)[:, None], (layers, 1))[moved]
+        areas = samples.areas.copy()
+        if self.wall_stretch:
+            areas = areas * np.tile(np.where(vertex_area > 0.0, area / np.maximum(vertex_area, 1e-300), 1.0), layers)
+        return x, normals, areas
+
+    def in_penalty_reach(self, points, t: float = 0.0) -> np.ndarray:
+        """Which points [m], shape [n, 3], a fluid particle there would feel the wall penalty of the moving mesh wall
+        at time t [s] from (bool [n]): some wall node with area within the normal distance r0 = dx of it whose
+        patch (a disc of radius dx/2) lies nearer than r0 (kernels/fluid.py wall_penalty_weight, evaluated on
+        moving_wall_frame). A fill kept out of it starts with no penalty force at all, at any dx; the penalty
+        is D ((r0/d)^4 - (r0/d)^2) / d with D = c^2, so a particle started at 0.9 dx from a node felt ~4e4 m/s^2 at
+        dx 0.75 mm (and more over a node's tilted patch), 1/dx times more as dx shrinks."""
+        from scipy.spatial import cKDTree
+
+        pts = np.asarray(points, np.float64).reshape(-1, 3)
+        out = np.zeros(len(pts), bool)
+        wx, wn, wa = self.moving_wall_frame(t)
+        keep = wa > 0.0
+        wx, wn = wx[keep], wn[keep]
+        if len(pts) == 0 or len(wx) == 0:
+            return out
+        r0, half, h = self.dx, 0.5 * self.dx, self.smoothing_ratio * self.dx  # Model.wall_r0 = dx (finalize)
+        pairs = cKDTree(pts).sparse_distance_matrix(cKDTree(wx), math.hypot(r0, r0 + half), output_type="ndarray")
+        i, j = pairs["i"], pairs["j"]
+        r = pts[i] - wx[j]
+        d = np.einsum("ij,ij->i", r, wn[j])
+        s = np.linalg.norm(r - d[:, None] * wn[j], axis=1)
+        dd = np.hypot(d, np.maximum(s - half, 0.0))
+        hit = (np.abs(d) < r0) & (s < 2.0 * h) & (dd < r0) & ((d > 0.0) | (s < half))
+        out[i[hit]] = True
+        return out
+
     # domain --------------------------------------------------------------------------------
     def set_periodic(self, lo, hi, axes) -> None:
         """Make the given axes (0, 1, 2) periodic over [lo[k], hi[k]) [m]."""
@@ -588,6 +650,7 @@ class ModelBuilder:
         m.wall_adami = self.wall_pressure == "adami"
         m.wall_stretch = self.wall_stretch
         m.wall_crowding = self.wall_crowding
+        m.wall_fill = self.wall_fill
 
         m.period = tuple(self._period.tolist())
         m.period_lo = tuple(self._period_lo.tolist())

@@ -141,6 +141,9 @@ class Model:
         """A deforming wall's particles (antral rings, sampled meshes, the peristaltic material wall) carry their
         rest area and volume times the local area stretch of the surface (State.wall_area, wall_volume), so that
         particles bunched by a contraction represent the surface they share; False keeps the rest values."""
+        self.wall_fill: float = 1.1
+        """Largest share of a fluid particle's kernel support that the fluid and the wall particles fill together:
+        the wall's volumes in its sums are scaled down beyond it (kernels/fluid.py wall_fill_scale); 0: no limit."""
         self.wall_crowding: bool = True
         """The penalty of each wall node is divided by the summed surface weight of the nodes with like normals
         where that exceeds one (kernels/fluid.py like_normal_surface_weight): a wall pushes once however its nodes

@@ -122,6 +122,7 @@ class SolverWCSPH:
         p.beta_floor = 0.5 * model.dx
         p.wall_adami = int(model.wall_adami)
         p.wall_crowding = int(model.wall_crowding)
+        p.wall_fill = float(model.wall_fill)
         p.n_fluid = int(model.fluid_count)
         p.spacing = float(model.dx)
         p.kernel = kernel_id(model.kernel)

@@ -82,11 +82,14 @@ plain spline's pairing instability paired 58 % of the stirred liquid in the stom
 dx/2 of 4 609 particles at 2 s), this one 0-6 over the first 3.9 s, at the same cost and, where no pair comes
 within 2h/3, with the same results to the last digit (docs/model.md)."""
 
-MIN_GAP = 1.0
-"""The narrowest a meal scene's wall closes, in spacings dx (AntralMotility.min_gap): the closed sphincter and the
-TAC's near-occlusion leave a neck one particle wide, dx/2 from each wall, as the liquid's first layer lies
-everywhere else. Closed to less, the neck squeezed its liquid between the walls' penalty until it shot out (dx 3 mm,
-D 2.6 mm at 7.67 s; docs/stomach.md §3)."""
+MIN_GAP = 1.5
+"""The narrowest a meal scene's wall closes, in spacings dx (AntralMotility.min_gap). Its wall nodes lie dx/2
+behind the mesh surface, so a neck of mesh diameter g holds a particle on its axis (g + dx) / 2 from the nodes all
+around, against the penalty's reach r0 = dx: at g = 1 dx exactly at the reach, so that the least jitter puts it
+in the penalty of the nodes on a converging cone, whose normals add up along the axis and shoot it through (the
+sphincter opened to 1 dx at t = 0 threw its first particles at 8-15 m/s by 0.015 s at dx 4 mm, every scene);
+at 1.5 dx it has dx/4 of room all around (that run held). Closed to less, the neck squeezed its liquid between the
+walls' penalty until it shot out (dx 3 mm, D 2.6 mm at 7.67 s; docs/stomach.md §3)."""
 
 SOLID_DENSITY_TOLERANCE = 0.25
 """The health check's largest |rho / rho0 - 1| for a bead particle in meal runs (Simulation.solid_density_tolerance;
@@ -139,9 +142,10 @@ def lattice_inside(mesh_vertices, faces, dx: float, *, margin: float, **kw) -> n
 def build_meal(scene: MealScene, *, dx: float | None = None, device=None, min_gap: float | None = None,
                neck_gap: float | None = None, kernel: str = KERNEL):
     """The Model of a meal scene and its MealInfo. The scene is checked first (check_scene); the fluid fills the
-    lumen of the wall at t = 0 (the default wave train is already under way) up to the fill level, at least 0.9 dx
-    from every wall particle (near the penalty's reach r0 = dx, where it is idle; they lie dx/2 behind the mesh surface, so
-    the liquid fills the lumen to dx/2 from its surface, and stays clear of the closed sphincter's crowded nodes;
+    lumen of the wall at t = 0 (the default wave train is already under way) up to the fill level, out of every
+    wall node's penalty reach (ModelBuilder.in_penalty_reach: no liquid particle starts with a penalty force; the
+    nodes lie dx/2 behind the mesh surface, so the liquid fills the lumen to dx/2 from its surface, and stays clear
+    of the closed sphincter's crowded nodes;
     in the closed duodenum the lattice's outer points move onto the surface offset by dx/2, and its liquid starts
     compressed by its lumen over its particles' volume times DUODENUM_OVERFILL, so that it is full), at
     hydrostatic density; each bead is the lattice
@@ -192,13 +196,14 @@ def build_meal(scene: MealScene, *, dx: float | None = None, device=None, min_ga
         inside = np.linalg.norm(pts - np.asarray(bead.center), axis=1) < 0.5 * bead.diameter
         bead_pts.append(pts[inside])
         free &= ~inside
-    # within 10 % of the penalty's reach r0 = dx from every wall particle or farther: where the wall's nodes crowd
-    # (the closed sphincter's ring pulled onto the centreline) the distance to the degenerate mesh does not hold
-    # them off; and no two liquid points closer than dx/2 (the duodenum's moved ones)
+    # out of every wall node's penalty reach (ModelBuilder.in_penalty_reach), so that no liquid particle starts
+    # with a penalty force, at any dx (where the wall's nodes crowd, the closed sphincter's ring pulled onto the
+    # centreline, the distance to the degenerate mesh does not hold them off); and no two liquid points closer
+    # than dx/2 (the duodenum's moved ones)
     from scipy.spatial import cKDTree
 
     fill = free & (dist <= -0.5 * dx)
-    fill[fill] = cKDTree(b.moving_wall_positions(0.0)).query(pts[fill], distance_upper_bound=dx)[0] >= 0.9 * dx
+    fill[fill] = ~b.in_penalty_reach(pts[fill], 0.0)
     ids = np.flatnonzero(fill)
     for i, j in sorted(cKDTree(pts[ids]).query_pairs(0.5 * dx)):
         if fill[ids[i]] and fill[ids[j]]:

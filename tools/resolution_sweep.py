@@ -1,0 +1,187 @@
+"""Does every scene start at every resolution? Each scene built, settled and run for a stated simulated time at each dx.
+
+    python tools/resolution_sweep.py --dx 0.004,0.003,0.0025,0.002,0.0015 --hold 0.1 --out sweep_cpu.json
+    python tools/resolution_sweep.py --scenes scenes/liquid_only.usda scenes/ep_ys100.usda \\
+        --dx 0.0012,0.001,0.0009,0.0008,0.00075,0.0007,0.00065,0.0006,0.00055,0.0005 --device cuda:0 --out sweep.json
+
+Each (scene, dx) starts as `warpgut run` starts it (warpgut.stomach.meal: build_meal, settle_meal,
+open_to_min_gap; the run's health bounds, meal.SOLID_DENSITY_TOLERANCE for the beads) and then steps the moving
+antrum for --hold seconds after the settle, with a health check every --check-every steps (the run's: every 50).
+A row records whether it held (no InstabilityError, no fluid particle through the moving wall), where it stopped
+if not (settle or run, t, the message), the peak density ratios rho / rho0 of the liquid and of the beads over
+the checks, the closest fluid-wall distance after the settle (in dx), the particle counts, steps and wall times.
+Prints a line a case and a markdown table; --out writes the JSON list of rows. --dump DIR writes, for a case that
+stops, the particles near the worst one (npz) for a look at why.
+"""
+
+from __future__ import annotations
+
+import argparse
+import glob
+import json
+import math
+import os
+import sys
+import time
+
+import numpy as np
+
+FLUID_TOLERANCE = 0.1
+"""The liquid's density bound of a default `warpgut run` (|rho / rho0 - 1|)."""
+
+
+def _peak_ratios(sim) -> tuple[float, float]:
+    """Largest rho / rho0 of the liquid and of the solid particles now (NaN where there are none)."""
+    m = sim.model
+    ratio = sim.state.particle_rho.numpy() / m.material_rho0.numpy()[m.particle_material.numpy()]
+    nf = m.fluid_count
+    return (float(ratio[:nf].max()) if nf else math.nan,
+            float(ratio[nf:m.fluid_count + m.solid_count].max()) if m.solid_count else math.nan)
+
+
+def _wall_gap(sim, dx: float) -> float:
+    """Closest fluid particle to a wall particle [dx]."""
+    from scipy.spatial import cKDTree
+
+    nf = sim.model.fluid_count
+    if nf == 0 or sim.model.wall_count == 0:
+        return math.nan
+    d, _ = cKDTree(sim.state.wall_x.numpy()).query(sim.state.particle_x.numpy()[:nf])
+    return float(d.min() / dx)
+
+
+def _dump(sim, path: str, dx: float) -> None:
+    """The particles and wall nodes within 4 dx of the particle farthest from its reference density (npz)."""
+    m = sim.model
+    x = sim.state.particle_x.numpy()
+    rho = sim.state.particle_rho.numpy()
+    ratio = rho / m.material_rho0.numpy()[m.particle_material.numpy()]
+    bad = ~np.isfinite(ratio) | ~np.all(np.isfinite(x), axis=1)
+    i = int(np.flatnonzero(bad)[0]) if bad.any() else int(np.argmax(np.abs(ratio - 1.0)))
+    c = x[i] if np.all(np.isfinite(x[i])) else sim.state.particle_x.numpy()[i]
+    near = np.flatnonzero(np.linalg.norm(x - c, axis=1) < 4 * dx)
+    w = sim.state.wall_x.numpy()
+    wn = np.flatnonzero(np.linalg.norm(w - c, axis=1) < 4 * dx) if len(w) else np.zeros(0, int)
+    np.savez(path, worst=i, ids=near, x=x[near], v=sim.state.particle_v.numpy()[near], rho_ratio=ratio[near],
+             wall_ids=wn, wall_x=w[wn], wall_normal=sim.state.wall_normal.numpy()[wn] if len(wn) else w[wn],
+             time=sim.time, steps=sim.steps, dx=dx)
+
+
+def run_case(scene_path: str, dx: float, *, hold: float, device, check_every: int = 50,
+             dump: str | None = None) -> dict:
+    """Build, settle and run one scene at dx [m] for hold [s]; the row described in the module docstring."""
+    import warpgut as wg
+    from warpgut.errors import InputError, InstabilityError
+    from warpgut.stomach.meal import SOLID_DENSITY_TOLERANCE, build_meal, open_to_min_gap, settle_meal
+    from warpgut.stomach.run import _LeakMeter
+    from warpgut.stomach.scene import read_scene
+
+    row = {"scene": os.path.splitext(os.path.basename(scene_path))[0], "dx_m": dx, "hold_s": hold,
+           "device": str(device), "held": False, "phase": "build"}
+    t0 = time.perf_counter()
+    try:
+        scene = read_scene(scene_path)
+        model, info = build_meal(scene, dx=dx, device=device)
+    except InputError as e:
+        row.update(message=str(e), build_s=time.perf_counter() - t0)
+        return row
+    row.update(fluid=model.fluid_count, solid=model.solid_count, walls=model.wall_count,
+               build_s=time.perf_counter() - t0)
+    sim = wg.Simulation(model, check_interval=check_every, density_tolerance=FLUID_TOLERANCE,
+                        solid_density_tolerance=SOLID_DENSITY_TOLERANCE)
+    peak_f, peak_s = _peak_ratios(sim)
+    row["start_peak_fluid_ratio"] = peak_f
+    leak = _LeakMeter(model, info)
+    try:
+        row["phase"] = "settle"
+        t1 = time.perf_counter()
+        row["settle_time_s"] = settle_meal(sim, dx, scene.gravity, info)
+        sim.check()
+        row["settle_s"] = time.perf_counter() - t1
+        row["settled_wall_gap_dx"] = _wall_gap(sim, dx)
+        row["settled_peak_fluid_ratio"], row["settled_peak_solid_ratio"] = _peak_ratios(sim)
+        open_to_min_gap(sim, info)
+        row["opened_wall_gap_dx"] = _wall_gap(sim, dx)
+        row["phase"] = "run"
+        t2 = time.perf_counter()
+        while sim.time < hold - 1e-12:
+            sim.step()
+            if sim.steps % check_every == 0:
+                f, s = _peak_ratios(sim)
+                peak_f, peak_s = max(peak_f, f) if math.isfinite(f) else f, max(peak_s, s) if math.isfinite(s) else s
+        sim.check()
+        leaks, worst = leak(sim.time, sim.state.particle_x, dx)
+        row.update(run_s=time.perf_counter() - t2, steps=sim.steps, end_s=sim.time, leaks=leaks)
+        if leaks:
+            row["message"] = f"{leaks} fluid particles outside the wall (farthest {worst / dx:.2f} dx)"
+        else:
+            row["held"] = True
+    except InstabilityError as e:
+        row.update(message=str(e), stop_s=sim.time, steps=sim.steps)
+        if dump:
+            os.makedirs(dump, exist_ok=True)
+            _dump(sim, os.path.join(dump, f"{row['scene']}_{dx * 1e3:g}mm.npz"), dx)
+    f, s = _peak_ratios(sim)
+    row["peak_fluid_ratio"] = max(peak_f, f) if math.isfinite(f) else f
+    row["peak_solid_ratio"] = max(peak_s, s) if math.isfinite(s) else s
+    row["particle_steps_per_s"] = (row.get("steps", 0) * (model.fluid_count + model.solid_count)
+                                   / row["run_s"]) if row.get("run_s") else None
+    return row
+
+
+def table(rows: list[dict]) -> str:
+    """Markdown: a row a scene, a column a dx; each cell 'held 1.012' (peak liquid rho / rho0) or where it stopped."""
+    dxs = sorted({r["dx_m"] for r in rows}, reverse=True)
+    scenes = list(dict.fromkeys(r["scene"] for r in rows))
+    out = ["| scene | " + " | ".join(f"{d * 1e3:g} mm" for d in dxs) + " |", "|---|" + "---|" * len(dxs)]
+    for s in scenes:
+        cells = []
+        for d in dxs:
+            r = next((r for r in rows if r["scene"] == s and r["dx_m"] == d), None)
+            if r is None:
+                cells.append("")
+            elif r["held"]:
+                peak = r["peak_fluid_ratio"] if math.isfinite(r.get("peak_fluid_ratio", math.nan)) else r["peak_solid_ratio"]
+                cells.append(f"held, {peak:.3f}")
+            else:
+                where = r["phase"] + (f" t={r['stop_s'] * 1e3:.2f} ms" if r.get("stop_s") is not None else "")
+                cells.append(f"**stopped** ({where})")
+        out.append(f"| {s} | " + " | ".join(cells) + " |")
+    return "\n".join(out)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    here = os.path.dirname(os.path.abspath(__file__))
+    ap.add_argument("--scenes", nargs="+", default=sorted(glob.glob(os.path.join(here, "..", "scenes", "*_*.usda"))),
+                    help="scene files (default: every paper scene in scenes/)")
+    ap.add_argument("--dx", required=True, help="comma-separated particle spacings [m]")
+    ap.add_argument("--hold", type=float, default=0.1, help="simulated time to run after the settle [s]")
+    ap.add_argument("--device", default=None, help="Warp device (default: the best present)")
+    ap.add_argument("--check-every", type=int, default=50, help="steps between health checks (the run's: 50)")
+    ap.add_argument("--out", default=None, help="JSON file of the rows")
+    ap.add_argument("--dump", default=None, help="folder for the npz of a stopped case's worst particle's neighbours")
+    args = ap.parse_args(argv)
+    import warp as wp
+
+    wp.config.log_level = wp.LOG_WARNING
+    wp.config.quiet = True
+    wp.init()
+    device = wp.get_device(args.device) if args.device else wp.get_preferred_device()
+    rows = []
+    for dx in (float(d) for d in args.dx.split(",")):
+        for path in args.scenes:
+            row = run_case(path, dx, hold=args.hold, device=device, check_every=args.check_every, dump=args.dump)
+            row["device_name"] = device.name if device.is_cuda else "cpu"
+            row["warp"] = wp.__version__
+            rows.append(row)
+            print(json.dumps(row), flush=True)
+            if args.out:
+                with open(args.out, "w") as f:
+                    json.dump(rows, f, indent=1)
+    print(table(rows))
+    return 0 if all(r["held"] for r in rows) else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
