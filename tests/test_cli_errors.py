@@ -94,7 +94,7 @@ class Ctx:
         r = subprocess.run(["mount", "-t", "tmpfs", "-o", "ro,size=1m", "tmpfs", str(ro)], capture_output=True)
         if r.returncode != 0:
             pytest.skip("cannot mount a read-only tmpfs here (root ignores chmod): " + r.stderr.decode().strip())
-        self.request.addfinalizer(lambda: subprocess.run(["umount", str(ro)], capture_output=True))
+        self.request.addfinalizer(lambda: subprocess.run(["umount", "-l", str(ro)], capture_output=True))
         return ro
 
 
@@ -264,6 +264,10 @@ def test_bad_input_is_refused_with_exit_2_and_one_line(name, argv, pattern, as_j
             pytest.skip("--json is a flag of run and validate")
         args = [*args, "--json"]
     monkeypatch.chdir(tmp_path)  # a default --out would land here, and be seen
+    import warpgut.stomach.meal as meal
+
+    for name_ in ("build_meal", "settle_meal"):  # refused before any compute: neither may run
+        monkeypatch.setattr(meal, name_, lambda *a, _n=name_, **k: pytest.fail(f"{_n} ran before the refusal"))
     before, shared = _tree(tmp_path), _tree(world["root"])
     t0 = time.perf_counter()
     code = main(args)
@@ -277,7 +281,7 @@ def test_bad_input_is_refused_with_exit_2_and_one_line(name, argv, pattern, as_j
     if as_json:
         res = json.loads(out.strip().splitlines()[-1])
         assert res["status"] in ("bad_input", "write_error") and res["message"] == lines[0][len("warpgut: error: "):]
-    assert wall < 5.0, f"{name}: refused after {wall:.1f} s: some compute ran first"
+    assert wall < 5.0, f"{name}: refused after {wall:.1f} s"
 
 
 def test_version_and_a_negative_number_list_reach_their_checks(capsys, tmp_path):

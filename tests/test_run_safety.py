@@ -168,7 +168,7 @@ def test_a_disk_filled_mid_run_stops_it_before_the_next_output_and_resume_goes_o
         run_meal(eb_scene, out=str(out), end_time=0.006, resume=True, log=lambda *a: None, **TINY_RUN)
         _same_final_state(str(out / "eb_ts0025.h5"), tiny_runs[0]["outputs"]["hdf5"])
     finally:
-        subprocess.run(["umount", str(disk)], capture_output=True)
+        subprocess.run(["umount", "-l", str(disk)], capture_output=True)  # -l: even while a file there is open
 
 
 def _wait_for_outputs(proc, h5: Path, outputs: int, timeout: float = 120.0) -> None:
@@ -394,7 +394,7 @@ def test_a_usd_save_that_fails_on_a_full_disk_leaves_the_frames_before_it(tmp_pa
         stage = Usd.Stage.Open(path)
         assert UsdGeom.Mesh(stage.GetPrimAtPath("/Run/Stomach")).GetPointsAttr().GetTimeSamples() == [0, 1, 2, 3]
     finally:
-        subprocess.run(["umount", str(disk)], capture_output=True)
+        subprocess.run(["umount", "-l", str(disk)], capture_output=True)  # -l: even while a file there is open
 
 
 def test_a_resume_repairs_a_run_file_it_cannot_truncate_and_goes_on_bit_for_bit(tiny_runs, eb_scene, tmp_path,
