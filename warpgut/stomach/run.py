@@ -393,6 +393,12 @@ def run_meal(scene=None, *, out: str = "out", device=None, dx: float | None = No
                             progress=progress, min_gap=min_gap, neck_gap=neck_gap, kernel=kernel,
                             density_tolerance=density_tolerance, solid_density_tolerance=solid_density_tolerance,
                             log=log)
+    except KeyboardInterrupt as e:
+        _remove_empty(made)
+        if isinstance(e, RunInterrupted):
+            raise
+        raise RunInterrupted("interrupted before the first output was complete: start the run again (with "
+                             "--overwrite if it wrote files)") from None
     except BaseException:
         _remove_empty(made)
         raise
@@ -411,6 +417,7 @@ def _run_checked(scene, scene_text, *, out, h5_path, usd_path, dev, dx, end_time
 
     ckpt = None
     usd_resume = None
+    asked_gaps = (min_gap, neck_gap)  # as given (a resume fills in the run's)
     if resume:
         recover_truncated(h5_path)  # a disk-full write can leave the file shorter than its own end address
         try:
@@ -457,7 +464,7 @@ def _run_checked(scene, scene_text, *, out, h5_path, usd_path, dev, dx, end_time
     solid_density_tolerance = SOLID_DENSITY_TOLERANCE if solid_density_tolerance is None else solid_density_tolerance
     check_scene(scene, dx=dx, device=dev)
     _check_dx_fits(scene, dx)
-    _check_gaps(scene, min_gap, neck_gap)
+    _check_gaps(scene, *asked_gaps)
     t_build = _time.perf_counter()
     try:
         model, info = build_meal(scene, dx=dx, device=dev, min_gap=min_gap, neck_gap=neck_gap, kernel=kernel)
@@ -720,8 +727,10 @@ def _run_checked(scene, scene_text, *, out, h5_path, usd_path, dev, dx, end_time
         if bar is not None:
             bar.n = min(sim.time, bar.total)
             bar.close()
-        usd.close(save=not failed)
-        h5.close(quiet=failed)
+        try:
+            usd.close(save=not failed)
+        finally:
+            h5.close(quiet=failed)
     wall = _time.perf_counter() - wall0
     steps = sim.steps - steps0
     summary = {"scene": scene.name, "device": str(dev), "dx": dx, "end_time": sim.time, "steps": steps,
