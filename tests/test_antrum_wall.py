@@ -211,3 +211,17 @@ def test_wall_normals_and_areas_follow_the_moving_surface(antrum, t):
     assert np.all(st.wall_area.numpy()[:n_plate] == model.wall_area.numpy()[:n_plate])
     if t == T_PEAK:
         assert rest_area.sum() > 1.05 * area.sum()
+
+
+@pytest.mark.parametrize("t", [0.0, T_PEAK])
+def test_builder_host_frame_of_the_moving_wall_matches_the_device(antrum, t):
+    # ModelBuilder.moving_wall_frame is the host twin of update_walls (the fill's penalty check uses it)
+    b, model, solver, group, offset = antrum
+    n = model.wall_count
+    x, nrm, area = (wp.zeros(n, dtype=wp.vec3, device=model.device), wp.clone(model.wall_normal),
+                    wp.clone(model.wall_area))
+    solver.update_walls(t, x, wp.zeros(n, dtype=wp.vec3, device=model.device), nrm, area, wp.clone(model.wall_volume))
+    hx, hn, ha = b.moving_wall_frame(t)
+    np.testing.assert_allclose(hx, x.numpy()[offset:], atol=1e-6 * DX)
+    assert np.max(np.linalg.norm(hn - nrm.numpy()[offset:], axis=1)) < 1e-4
+    np.testing.assert_allclose(ha, area.numpy()[offset:], rtol=1e-4)  # float32 on the device

@@ -54,3 +54,33 @@ def test_wall_crowding_counts_a_crowded_wall_once(device):
     assert plain_twice == pytest.approx(2.0 * plain_one, rel=2e-3)  # (the step moves the particle a little)
     assert twice == pytest.approx(one, rel=0.01)
     assert one == pytest.approx(plain_one, rel=0.01)
+
+
+def _floor_push(device, copies: int, wall_fill: float) -> np.ndarray:
+    """Vertical accelerations [m/s^2] after one step of the bottom layer of a still, hydrostatic liquid column
+    (dx 2 mm, laterally periodic) on an Adami floor of 3 layers sampled ``copies`` times over (crowded nodes)."""
+    dx, n = 2.0e-3, 9
+    b = wg.ModelBuilder(dx, gravity=(0.0, 0.0, -9.81), reference_speed=0.5, wall_fill=wall_fill)
+    fluid = b.add_fluid_material(wg.FluidMaterial(density=1000.0, viscosity=1.0e-3))
+    b.add_fluid_block((0.5 * dx, 0.5 * dx, dx), (n * dx + 0.5 * dx, n * dx + 0.5 * dx, 7 * dx), fluid, hydrostatic=True)
+    for _ in range(copies):
+        b.add_wall(wg.sample_plane((-3 * dx, -3 * dx, 0.0), (1, 0, 0), (0, 1, 0), n + 6, n + 6, dx, (0, 0, 1),
+                                   layers=3))
+    b.set_periodic((0.0, 0.0, -1.0), (n * dx, n * dx, 1.0), (0, 1))
+    sim = wg.Simulation(b.finalize(device))
+    sim.step()
+    low = sim.state.particle_x.numpy()[:, 2] < 1.6 * dx
+    return sim.state.particle_v.numpy()[low, 2] / sim.dt
+
+
+def test_wall_fill_leaves_a_plain_wall_and_bounds_a_crowded_one(device):
+    # a floor at its rest spacing: fluid and wall fill each bottom particle's kernel about once, the limit (1.1)
+    # is idle, and the rates are those without it to the last bit
+    np.testing.assert_array_equal(_floor_push(device, 1, 1.1), _floor_push(device, 1, 0.0))
+    # crowded floors: without the limit each copy of the wall adds its pressure (the first step's push grows
+    # with the copies); with it the wall fills what the fluid leaves of the kernel, however its nodes crowd
+    plain2, plain3 = (float(_floor_push(device, c, 0.0).mean()) for c in (2, 3))
+    fill2, fill3 = (float(_floor_push(device, c, 1.1).mean()) for c in (2, 3))
+    assert plain3 > 1.6 * plain2 > 0.0
+    assert fill3 == pytest.approx(fill2, rel=0.25)
+    assert fill3 < 0.6 * plain3

@@ -89,17 +89,17 @@ def run_case(scene_path: str, dx: float, *, hold: float, device, check_every: in
                build_s=time.perf_counter() - t0)
     sim = wg.Simulation(model, check_interval=check_every, density_tolerance=FLUID_TOLERANCE,
                         solid_density_tolerance=SOLID_DENSITY_TOLERANCE)
-    peak_f, peak_s = _peak_ratios(sim)
-    row["start_peak_fluid_ratio"] = peak_f
+    row["start_peak_fluid_ratio"], row["start_peak_solid_ratio"] = _peak_ratios(sim)
+    peak_f = peak_s = math.nan  # over the run after the settle
     leak = _LeakMeter(model, info)
     try:
         row["phase"] = "settle"
         t1 = time.perf_counter()
-        row["settle_time_s"] = settle_meal(sim, dx, scene.gravity, info)
-        sim.check()
+        row["settle_time_s"] = settle_meal(sim, dx, scene.gravity, info)  # checked against the run's bounds
         row["settle_s"] = time.perf_counter() - t1
         row["settled_wall_gap_dx"] = _wall_gap(sim, dx)
         row["settled_peak_fluid_ratio"], row["settled_peak_solid_ratio"] = _peak_ratios(sim)
+        peak_f, peak_s = row["settled_peak_fluid_ratio"], row["settled_peak_solid_ratio"]
         open_to_min_gap(sim, info)
         row["opened_wall_gap_dx"] = _wall_gap(sim, dx)
         row["phase"] = "run"
@@ -108,7 +108,7 @@ def run_case(scene_path: str, dx: float, *, hold: float, device, check_every: in
             sim.step()
             if sim.steps % check_every == 0:
                 f, s = _peak_ratios(sim)
-                peak_f, peak_s = max(peak_f, f) if math.isfinite(f) else f, max(peak_s, s) if math.isfinite(s) else s
+                peak_f, peak_s = float(np.fmax(peak_f, f)), float(np.fmax(peak_s, s))
         sim.check()
         leaks, worst = leak(sim.time, sim.state.particle_x, dx)
         row.update(run_s=time.perf_counter() - t2, steps=sim.steps, end_s=sim.time, leaks=leaks)
@@ -122,8 +122,7 @@ def run_case(scene_path: str, dx: float, *, hold: float, device, check_every: in
             os.makedirs(dump, exist_ok=True)
             _dump(sim, os.path.join(dump, f"{row['scene']}_{dx * 1e3:g}mm.npz"), dx)
     f, s = _peak_ratios(sim)
-    row["peak_fluid_ratio"] = max(peak_f, f) if math.isfinite(f) else f
-    row["peak_solid_ratio"] = max(peak_s, s) if math.isfinite(s) else s
+    row["peak_fluid_ratio"], row["peak_solid_ratio"] = float(np.fmax(peak_f, f)), float(np.fmax(peak_s, s))
     row["particle_steps_per_s"] = (row.get("steps", 0) * (model.fluid_count + model.solid_count)
                                    / row["run_s"]) if row.get("run_s") else None
     return row

@@ -248,18 +248,34 @@ def settle_time(dx: float, gravity) -> float:
     return 4.0 * math.sqrt(2.0 * dx / g) if g > 0 else 0.0
 
 
+SETTLE_DENSITY_TOLERANCE = 0.3
+"""The health check's largest |rho / rho0 - 1| while settle_meal relaxes the start (liquid and beads), where the run
+keeps its own bounds: the lattice's start is not a state of the meal. The closed duodenum starts compressed by up
+to DUODENUM_MAX_COMPRESSION, as its lumen and the lattice meet, and its first 50 steps went past the liquid's 10 %
+at dx 0.7 and 0.65 mm (1.10 rho0; H200, tools/resolution_sweep.py). The settled state is checked against the
+run's bounds."""
+
+
 def settle_meal(sim, dx: float, gravity, info: MealInfo | None = None) -> float:
     """Let the liquid and beads come to rest in the wall at t = 0 (Simulation.settle over settle_time, velocities
-    damped with a quarter of it as relaxation time); the clock then restarts at 0 and the wall is put back at its
-    t = 0 place (it moved on during the settling by < 0.1 dx at the default pattern's ~2 mm/s). With the meal's
-    info, the duodenum then takes the antrum's hydrostatic pressure (equalize_duodenum). Returns the settling time
-    [s]."""
+    damped with a quarter of it as relaxation time, the health check's density bounds widened to
+    SETTLE_DENSITY_TOLERANCE); the clock then restarts at 0 and the wall is put back at its t = 0 place (it moved
+    on during the settling by < 0.1 dx at the default pattern's ~2 mm/s). With the meal's info, the duodenum then
+    takes the antrum's hydrostatic pressure (equalize_duodenum). The settled state then passes the simulation's
+    own bounds (Simulation.check; InstabilityError otherwise). Returns the settling time [s]."""
     t = settle_time(dx, gravity)
     if t > 0:
-        sim.settle(t)
+        bounds = sim.density_tolerance, sim.solid_density_tolerance
+        sim.density_tolerance = max(bounds[0], SETTLE_DENSITY_TOLERANCE)
+        sim.solid_density_tolerance = max(sim.solid_tolerance, SETTLE_DENSITY_TOLERANCE)
+        try:
+            sim.settle(t)
+        finally:
+            sim.density_tolerance, sim.solid_density_tolerance = bounds
         sim.solver.update_walls(0.0, *sim.solver.wall_arrays(sim.state))
     if info is not None:
         equalize_duodenum(sim, info, dx, gravity)
+    sim.check()
     return t
 
 

@@ -1,0 +1,45 @@
+"""The start of a meal run at any dx (docs/model.md, "The start"): no liquid particle begins inside a wall node's
+penalty, and scenes that stopped ~0.015 s after their settle at dx 4 mm now hold."""
+
+import numpy as np
+import pytest
+
+from _tools import load_tool
+
+SCENES = __import__("pathlib").Path(__file__).resolve().parents[1] / "scenes"
+
+
+def _first_step_accelerations(model, strength_factor: float) -> np.ndarray:
+    import warpgut as wg
+
+    base = model.wall_strength
+    model.wall_strength = base * strength_factor
+    try:
+        sim = wg.Simulation(model, check_interval=0)
+        sim.step()
+        return sim.state.particle_v.numpy()[: model.fluid_count] / sim.dt
+    finally:
+        model.wall_strength = base
+
+
+def test_no_liquid_particle_starts_inside_a_wall_penalty(device):
+    from warpgut.stomach.meal import build_meal
+    from warpgut.stomach.scene import read_scene
+
+    model, _ = build_meal(read_scene(SCENES / "liquid_only.usda"), dx=4.0e-3, device=device)
+    # the penalty's strength D scales every penalty force: a fill clear of its reach steps the same with 2 D
+    # (to within what the midpoint's half step moves particles lying at exactly r0 from a flat wall's nodes)
+    a1, a2 = _first_step_accelerations(model, 1.0), _first_step_accelerations(model, 2.0)
+    assert np.max(np.abs(a2 - a1)) < 1.0e-3 * 9.81
+
+
+@pytest.mark.parametrize("scene", ["liquid_only", "ep_ys100"])
+def test_a_scene_that_stopped_after_its_settle_at_dx_4mm_holds(device, scene):
+    # before the fill's penalty check, the wall's fill limit and the 1.5 dx neck, both stopped at t = 0.0148 s
+    # (the sphincter opened to 1 dx shot its first particles through at 8-15 m/s)
+    sweep = load_tool("resolution_sweep")
+    row = sweep.run_case(str(SCENES / f"{scene}.usda"), 4.0e-3, hold=0.025, device=device, check_every=10)
+    assert row["held"], row.get("message")
+    assert row["end_s"] >= 0.025
+    assert row["peak_fluid_ratio"] < 1.1
+    assert row["settled_wall_gap_dx"] > 0.9
