@@ -216,8 +216,8 @@ def test_kill_9_mid_run_then_resume_ends_as_the_uninterrupted_run(tiny_runs, eb_
 def test_ctrl_c_stops_with_one_line_and_exit_130_and_resume_ends_as_the_uninterrupted_run(
         scene_file, cli_reference, tmp_path, capsys):
     out = tmp_path / "run"
-    proc = subprocess.Popen([sys.executable, "-c", NO_SETTLE + "from warpgut.cli import main\nsys.exit(main(sys.argv[1:]))",
-                             "run", scene_file, "--out", str(out), *FLAGS, "--json"], cwd=REPO,
+    cli = NO_SETTLE + "from warpgut.cli import main\nsys.exit(main(sys.argv[1:]))"
+    proc = subprocess.Popen([sys.executable, "-c", cli, "run", scene_file, "--out", str(out), *FLAGS, "--json"], cwd=REPO,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     _wait_for_outputs(proc, out / "eb_ts0025.h5", 2)
     proc.send_signal(signal.SIGINT)
@@ -258,7 +258,8 @@ def test_an_unstable_run_prints_json_and_names_only_flags_run_has(tiny_runs, eb_
         run_meal(eb_scene, out=str(tmp_path / "resumed"), end_time=0.008, resume=True, log=lambda *a: None,
                  density_tolerance=1e-9, **TINY_RUN)
     msg = str(e.value)
-    assert "the outputs up to t = 0.0061" in msg and "go on from its checkpoint with --resume --density-tolerance 0.2" in msg
+    assert "the outputs up to t = 0.0061" in msg
+    assert "go on from its checkpoint with --resume --density-tolerance 0.2" in msg
     assert not any(absent in msg for absent in ("CFL", "reference speed", "Simulation."))
 
 

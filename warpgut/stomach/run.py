@@ -445,7 +445,10 @@ def _run_checked(scene, scene_text, *, out, h5_path, usd_path, dev, dx, end_time
             value = given[key]
             if value is None or run_value is None:
                 continue
-            same = value == run_value if key == "kernel" else abs(float(value) - float(run_value)) <= 1e-12 * float(run_dx or 1.0)
+            if key == "kernel":
+                same = value == run_value
+            else:
+                same = abs(float(value) - float(run_value)) <= 1e-12 * float(run_dx or 1.0)
             if not same:
                 raise InputError(f"{h5_path}: this run has {key} {run_value!r} and the resume asks for {value!r}; a "
                                  f"resume keeps the run's dx, min_gap or kernel: leave --{key.replace('_', '-')} out, "
