@@ -54,6 +54,9 @@ class SPHParams:
     wall_crowding: int
     """1: each wall node's penalty is divided by the surface weight of the nodes with like normals where that
     exceeds one (like_normal_surface_weight), so a wall counts once however its nodes crowd; 0: the plain sum."""
+    wall_damping: float
+    """Dashpot rate gamma [1/s] of the wall penalty: a particle within a node's reach also takes
+    -A_w W2D gamma ((v_a - v_w) . n) n (penalty_dashpot); 0: the penalty alone."""
     wall_fill: float
     """Largest share of a fluid particle's kernel support that the fluid and the wall particles fill together
     (wall_fill_scale) [-]; 0: no limit."""
@@ -464,7 +467,7 @@ def wcsph_rates(
                 # (a contracted ring keeps its rest areas on a shorter circumference)
                 a_w = a_w / wall_like[k, i]
             dd = wall_patch_distance(d, wp.length(r_aw - d * n), params.spacing)
-            acc += (a_w * lennard_jones_wall(dd, params)) * n
+            acc += (a_w * (lennard_jones_wall(dd, params) - params.wall_damping * wp.dot(vi - wall_v[w], n))) * n
 
     drho_out[i] = drho
     acc_out[i] = acc

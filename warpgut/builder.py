@@ -130,6 +130,10 @@ class ModelBuilder:
         kernel: "cubic" (the cubic spline, Monaghan 1992, as the paper), "cubic_tc" (its value with the gradient
             of Thomas & Couchman 1992, flat inside 2h/3: no pairing of a disordered liquid) or "wendland_c2"
             (Wendland 1995: no pairing at ~74 neighbours, Dehnen & Aly 2012; docs/model.md).
+        wall_damping: a dashpot on the wall penalty, in units of c / r0 (kernels/fluid.py wcsph_rates): a particle
+            within a node's reach also takes -A_w W2D gamma ((v_a - v_w) . n) n, gamma = wall_damping c / r0, so that
+            liquid squeezed into the penalty of a neck is not thrown out with the energy it stored there
+            (docs/model.md, "Penalty"). 0: the penalty alone (the paper).
         wall_fill: the largest share of a fluid particle's kernel support that the fluid and the wall particles
             fill together; beyond it (crowded nodes, a neck narrower than the support) the wall's volumes in that
             particle's sums are scaled down (kernels/fluid.py wall_fill_scale; docs/model.md). 0: no limit.
@@ -151,6 +155,7 @@ class ModelBuilder:
         wall_crowding: bool = True,
         kernel: str = "cubic",
         wall_fill: float = 1.1,
+        wall_damping: float = 1.0,
     ):
         dx = float(dx)
         kernel_id(kernel)
@@ -186,6 +191,9 @@ class ModelBuilder:
         if not (math.isfinite(wall_fill) and wall_fill >= 0.0):
             raise InputError(f"wall_fill must be a finite number >= 0 (0: no limit), got {wall_fill!r}")
         self.wall_fill = float(wall_fill)
+        if not (math.isfinite(wall_damping) and 0.0 <= wall_damping <= 2.0):
+            raise InputError(f"wall_damping must lie in [0, 2] (in units of c / r0; 0: none), got {wall_damping!r}")
+        self.wall_damping = float(wall_damping)
 
         self.materials: list = []
         self._x: list[np.ndarray] = []
@@ -651,6 +659,7 @@ class ModelBuilder:
         m.wall_stretch = self.wall_stretch
         m.wall_crowding = self.wall_crowding
         m.wall_fill = self.wall_fill
+        m.wall_damping = self.wall_damping * c / self.dx  # gamma = wall_damping c / r0, r0 = dx
 
         m.period = tuple(self._period.tolist())
         m.period_lo = tuple(self._period_lo.tolist())

@@ -141,6 +141,9 @@ class Model:
         """A deforming wall's particles (antral rings, sampled meshes, the peristaltic material wall) carry their
         rest area and volume times the local area stretch of the surface (State.wall_area, wall_volume), so that
         particles bunched by a contraction represent the surface they share; False keeps the rest values."""
+        self.wall_damping: float = 0.0
+        """Dashpot rate of the wall penalty [1/s]: a fluid particle within a node's reach also takes -A_w W2D gamma
+        ((v_a - v_w) . n) n (kernels/fluid.py wcsph_rates; ModelBuilder.wall_damping x c / r0)."""
         self.wall_fill: float = 1.1
         """Largest share of a fluid particle's kernel support that the fluid and the wall particles fill together:
         the wall's volumes in its sums are scaled down beyond it (kernels/fluid.py wall_fill_scale); 0: no limit."""

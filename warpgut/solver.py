@@ -123,6 +123,7 @@ class SolverWCSPH:
         p.wall_adami = int(model.wall_adami)
         p.wall_crowding = int(model.wall_crowding)
         p.wall_fill = float(model.wall_fill)
+        p.wall_damping = float(model.wall_damping)
         p.n_fluid = int(model.fluid_count)
         p.spacing = float(model.dx)
         p.kernel = kernel_id(model.kernel)
