@@ -27,8 +27,11 @@ def eb_scene():
     return paper_scene("eb_ts0025", dx=TINY_DX)
 
 
-TINY_RUN = {"device": "cpu", "output_interval": 0.002, "settle": False, "progress": False}
-"""The run_meal settings of tiny_runs (with end_time 0.006 s: 4 outputs, 31 steps)."""
+TINY_RUN = {"device": "cpu", "output_interval": 0.002, "settle": False, "progress": False, "density_tolerance": 0.2}
+"""The run_meal settings of tiny_runs (with end_time 0.006 s: 4 outputs, 31 steps). Started from the lattice as
+built, without the settle: since the fill keeps out of every wall node's penalty reach (3c88ac4) the unsettled
+liquid closes that gap at once, and a few of its particles reach 1.11-1.12 rho0 at 4.2 ms, over the run's default
+bound of 0.1 (a pipeline test, not a physics one)."""
 
 
 @pytest.fixture(scope="session")

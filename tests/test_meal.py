@@ -261,7 +261,7 @@ def test_a_resume_without_its_usd_writes_a_new_one_from_the_checkpoint(tiny_runs
     (tmp_path / "h5only" / "eb_ts0025.usd").unlink()
     lines = []
     res = run_meal(eb_scene, out=str(tmp_path / "h5only"), end_time=0.010, resume=True, device="cpu", settle=False,
-                   progress=False, log=lines.append)
+                   progress=False, log=lines.append, density_tolerance=0.2)  # as conftest.TINY_RUN
     assert any("a new one from t = " in ln for ln in lines)
     with h5py.File(res["outputs"]["hdf5"], "r") as f:
         t = f["metrics/time"][()]

@@ -23,7 +23,8 @@ from warpgut.cli import main
 from warpgut.errors import OutputError
 
 REPO = Path(__file__).resolve().parents[1]
-FLAGS = ["--device", "cpu", "--dx", str(TINY_DX), "--end-time", "0.006", "--output-interval", "0.002"]
+FLAGS = ["--device", "cpu", "--dx", str(TINY_DX), "--end-time", "0.006", "--output-interval", "0.002",
+         "--density-tolerance", str(TINY_RUN["density_tolerance"])]
 """The command line of conftest.TINY_RUN to t = 6 ms."""
 NO_SETTLE = "import sys\nimport warpgut.stomach.meal as m\nm.settle_meal = lambda *a, **k: 0.0\n"
 """Python that makes `warpgut run` start as run_meal(settle=False) does."""
@@ -256,7 +257,7 @@ def test_an_unstable_run_prints_json_and_names_only_flags_run_has(tiny_runs, eb_
     shutil.copytree(Path(tiny_runs[0]["outputs"]["hdf5"]).parent, tmp_path / "resumed")
     with pytest.raises(InstabilityError) as e:
         run_meal(eb_scene, out=str(tmp_path / "resumed"), end_time=0.008, resume=True, log=lambda *a: None,
-                 density_tolerance=1e-9, **TINY_RUN)
+                 **{**TINY_RUN, "density_tolerance": 1e-9})
     msg = str(e.value)
     assert "the outputs up to t = 0.0061" in msg
     assert "go on from its checkpoint with --resume --density-tolerance 0.2" in msg
