@@ -7,6 +7,7 @@ import errno
 import hashlib
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -264,12 +265,25 @@ def test_an_unstable_run_prints_json_and_names_only_flags_run_has(tiny_runs, eb_
     assert not any(absent in msg for absent in ("CFL", "reference speed", "Simulation."))
 
 
-def test_an_instability_in_the_settle_says_it_was_before_t_0_and_leaves_no_folder(scene_file, tmp_path, capsys):
+@pytest.mark.parametrize("where", ["part-way", "settled state"])
+def test_an_instability_in_the_settle_says_it_was_before_t_0_and_leaves_no_folder(where, scene_file, tmp_path, capsys,
+                                                                                    monkeypatch):
+    """The settle stopped part-way (its own bound, meal.SETTLE_DENSITY_TOLERANCE, lowered to nothing: its first
+    health check fails) or its settled state outside the run's bound (the settle shortened to 2 ms, 10 steps):
+    exit 3, JSON, a message that says it was in the settle before t = 0 and names run's flags only."""
+    if where == "part-way":
+        monkeypatch.setattr(meal, "SETTLE_DENSITY_TOLERANCE", 1e-9)
+    else:
+        monkeypatch.setattr(meal, "settle_time", lambda dx, gravity: 0.002)
     out = tmp_path / "new" / "run"
     assert main(["run", scene_file, "--out", str(out), *FLAGS, "--json", "--density-tolerance", "1e-9"]) == 3
     res = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     assert res["status"] == "unstable" and res["phase"] == "settle"
-    assert res["message"].startswith("unstable in the settle before t = 0, ")
+    head = {"part-way": "unstable in the settle before t = 0, 0.0", "settled state":
+            "unstable in the settle before t = 0: its settled state is outside the run's bounds: density departs"}
+    assert res["message"].startswith(head[where]), res["message"]
+    if where == "part-way":
+        assert re.search(r" s into its [\d.]+ s \(step [1-9]\d*\): density departs", res["message"]), res["message"]
     assert "Nothing was written" in res["message"] and "--dx" in res["message"]
     for absent in ("CFL", "reference speed", "Simulation."):
         assert absent not in res["message"]

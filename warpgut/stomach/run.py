@@ -565,10 +565,14 @@ def _run_checked(scene, scene_text, *, out, h5_path, usd_path, dev, dx, end_time
             except InstabilityError as e:
                 tol = ", or a larger --density-tolerance" if (e.report or {}).get("fluid_density_error", 0.0) > \
                     sim.density_tolerance else ""
+                # step 0: the settle ran its course and its end state fails the run's own bounds (the clock
+                # restarted at 0); otherwise it stopped part-way
+                when = (": its settled state is outside the run's bounds" if e.step == 0 and sim.steps == 0 else
+                        f", {e.time:.3g} s into its {span:.3g} s (step {e.step})")
                 raise InstabilityError(
-                    f"unstable in the settle before t = 0, {e.time:.3g} s into its {span:.3g} s (step {e.step}): "
-                    f"{_health_text(e, sim)}. Nothing was written: the start did not hold at dx = {dx * 1e3:.3g} mm; "
-                    f"try another --dx{tol}", e.time, e.step, e.report, phase="settle") from e
+                    f"unstable in the settle before t = 0{when}: {_health_text(e, sim)}. Nothing was written: the "
+                    f"start did not hold at dx = {dx * 1e3:.3g} mm; try another --dx{tol}", e.time, e.step, e.report,
+                    phase="settle") from e
             log(f"warpgut: settled the start over {ts:.3g} s ({_time.perf_counter() - t_settle:.1f} s wall)")
         room(True, math.nan, start=True)
         with _writing(h5_path):
