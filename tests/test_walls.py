@@ -35,7 +35,7 @@ def _penalty_push(device, planes: int, crowding: bool) -> float:
     over (each copy's nodes on the same lattice, with the same areas: a wall whose nodes crowd), penalty walls."""
     dx = 1.0e-3
     b = wg.ModelBuilder(dx, gravity=(0.0, 0.0, 0.0), reference_speed=0.1, wall_pressure="penalty",
-                        wall_crowding=crowding)
+                        wall_crowding=crowding, wall_damping=0.0)  # the penalty's push alone, no dashpot
     fluid = b.add_fluid_material(wg.FluidMaterial(density=1000.0, viscosity=1.0e-3))
     b.add_fluid_particles([[0.0, 0.0, 0.6 * dx]], fluid)
     for _ in range(planes):
@@ -84,3 +84,26 @@ def test_wall_fill_leaves_a_plain_wall_and_bounds_a_crowded_one(device):
     assert plain3 > 1.6 * plain2 > 0.0
     assert fill3 == pytest.approx(fill2, rel=0.25)
     assert fill3 < 0.6 * plain3
+
+
+def _rebound_speed(device, damping: float) -> float:
+    """Normal speed [m/s] at which one liquid particle thrown at 0.3 m/s onto a penalty wall (dx 1 mm, no gravity)
+    leaves it again."""
+    dx = 1.0e-3
+    b = wg.ModelBuilder(dx, gravity=(0.0, 0.0, 0.0), reference_speed=0.1, wall_pressure="penalty",
+                        wall_damping=damping)
+    fluid = b.add_fluid_material(wg.FluidMaterial(density=1000.0, viscosity=1.0e-6))
+    b.add_fluid_particles([[0.0, 0.0, 1.05 * dx]], fluid, velocity=[[0.0, 0.0, -0.3]])
+    b.add_wall(wg.sample_plane((-6 * dx, -6 * dx, 0.0), (1, 0, 0), (0, 1, 0), 12, 12, dx, (0, 0, 1)))
+    sim = wg.Simulation(b.finalize(device))
+    for _ in range(400):
+        sim.step()
+        if sim.state.particle_x.numpy()[0, 2] > 1.05 * dx:
+            break
+    return float(sim.state.particle_v.numpy()[0, 2])
+
+
+def test_the_penalty_dashpot_takes_energy_out_of_a_particle_thrown_at_the_wall(device):
+    elastic, damped = _rebound_speed(device, 0.0), _rebound_speed(device, 1.0)
+    assert elastic == pytest.approx(0.3, rel=0.05)  # the Lennard-Jones penalty alone gives back what it stored
+    assert 0.0 <= damped < 0.7 * elastic
