@@ -307,10 +307,10 @@ def test_time_sampled_stomach_points_drive_the_wall(tmp_path, eb_scene):
     2 ms) is driven by them: it round-trips through USD, and its wall particles at a sample time lie where the
     ring-rigged wall puts them: 99 % within 5 % of dx, all within 25 % (near the closed sphincter, where the
     coarse triangles' linear interpolation departs most from the rig's per-particle blend). With either wall the
-    liquid starts within 10 % of the penalty's reach r0 = dx from every wall particle or farther (the fill keeps
-    clear of the host's positions of the wall at t = 0, which are the device's), and the duodenum is full: its
-    particles' volume within 5 % of its lumen beyond the pylorus section (a lattice kept dx/2 inside the wall held
-    26 % less at this dx)."""
+    liquid starts out of every wall node's penalty reach (ModelBuilder.in_penalty_reach on the host's frame of the
+    wall at t = 0, which is the device's), so at least 0.9 dx from every wall particle, and the duodenum is full: its
+    particles' volume within 6 % of its lumen beyond the pylorus section (a lattice kept dx/2 inside the wall held
+    26 % less at this dx; the closed sphincter's reach keeps 4 of the 657 points that the old 0.9 dx rule let in)."""
     from scipy.spatial import cKDTree
 
     from warpgut.stomach.meal import build_meal, duodenal_lumen
@@ -335,7 +335,7 @@ def test_time_sampled_stomach_points_drive_the_wall(tmp_path, eb_scene):
         p, n = info.pylorus_point, info.pylorus_tangent
         lumen = duodenal_lumen(mot.node_positions(0.0), info.geometry.mesh.faces, p, n)
         duodenal = np.count_nonzero((x_fluid - p) @ n > 0.0) * DX**3
-        assert duodenal == pytest.approx(lumen, rel=0.05)
+        assert duodenal == pytest.approx(lumen, rel=0.06)
         solver.update_walls(0.004, *solver.wall_arrays(st))
         walls.append((st.wall_x.numpy(), st.wall_normal.numpy()))
     assert (model.wall_sampled_motion is not None) and walls[0][0].shape == walls[1][0].shape

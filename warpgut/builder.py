@@ -104,6 +104,12 @@ def _moving_surface(samples):
     return samples.faces, surface, area, sign
 
 
+REACH_TOLERANCE = 1.0e-3
+"""ModelBuilder.in_penalty_reach counts a point at 0.999 r0 or farther from a node's patch as out of its reach: the
+penalty there is at most 0.002 D / r0, and points placed at r0 by construction (the closed duodenum's outer
+lattice points, moved onto the surface offset by dx/2) lie there to rounding."""
+
+
 class ModelBuilder:
     """Builds a Model of WCSPH fluid particles and moving walls (paper §2.1.1, §2.1.6).
 
@@ -447,8 +453,8 @@ class ModelBuilder:
     def in_penalty_reach(self, points, t: float = 0.0) -> np.ndarray:
         """Which points [m], shape [n, 3], a fluid particle there would feel the wall penalty of the moving mesh wall
         at time t [s] from (bool [n]): some wall node with area within the normal distance r0 = dx of it whose
-        patch (a disc of radius dx/2) lies nearer than r0 (kernels/fluid.py wall_penalty_weight, evaluated on
-        moving_wall_frame). A fill kept out of it starts with no penalty force at all, at any dx; the penalty
+        patch (a disc of radius dx/2) lies nearer than r0, less REACH_TOLERANCE (kernels/fluid.py
+        wall_penalty_weight, evaluated on moving_wall_frame). A fill kept out of it starts with no penalty force at all, at any dx; the penalty
         is D ((r0/d)^4 - (r0/d)^2) / d with D = c^2, so a particle started at 0.9 dx from a node felt ~4e4 m/s^2 at
         dx 0.75 mm (and more over a node's tilted patch), 1/dx times more as dx shrinks."""
         from scipy.spatial import cKDTree
@@ -467,7 +473,8 @@ class ModelBuilder:
         d = np.einsum("ij,ij->i", r, wn[j])
         s = np.linalg.norm(r - d[:, None] * wn[j], axis=1)
         dd = np.hypot(d, np.maximum(s - half, 0.0))
-        hit = (np.abs(d) < r0) & (s < 2.0 * h) & (dd < r0) & ((d > 0.0) | (s < half))
+        edge = (1.0 - REACH_TOLERANCE) * r0  # a point placed at r0 (the duodenum's, on the offset surface) is out
+        hit = (np.abs(d) < edge) & (s < 2.0 * h) & (dd < edge) & ((d > 0.0) | (s < half))
         out[i[hit]] = True
         return out
 
