@@ -211,7 +211,7 @@ def _parser():
     rp.add_argument("--overwrite", action="store_true",
                     help="replace a run of this scene in the output folder (refused without this or --resume)")
     rp.add_argument("--min-gap", type=float, default=None,
-                    help="narrowest the wall closes [m], a diameter (default: one spacing dx; 0: fully)")
+                    help="narrowest the wall closes [m], a diameter (default: 1.5 dx, meal.MIN_GAP; 0: fully)")
     rp.add_argument("--neck-gap", type=float, default=None,
                     help="narrowest every ring but the sphincter's closes [m] (the TAC's neck; default: --min-gap); "
                          "--resume may change it where the wall is then wider than the old and new gap")
