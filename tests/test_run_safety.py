@@ -3,6 +3,7 @@
 runs of conftest (dx 3 mm, no settle, 4 outputs 2 ms apart); through the command line the settle is skipped by
 patching meal.settle_meal (the runs then start as conftest.TINY_RUN's)."""
 
+import contextlib
 import errno
 import hashlib
 import json
@@ -139,18 +140,28 @@ def test_a_full_disk_stops_the_run_with_exit_2_and_resume_reaches_the_uninterrup
     _same_final_state(str(out / "eb_ts0025.h5"), cli_reference)
 
 
+@contextlib.contextmanager
+def _tmpfs(tmp_path: Path, size: str):
+    """A small real disk (a tmpfs of ``size``, e.g. "8m") mounted at tmp_path / "disk" for the block; the test is
+    skipped where it cannot be mounted."""
+    disk = tmp_path / "disk"
+    disk.mkdir()
+    r = subprocess.run(["mount", "-t", "tmpfs", "-o", f"size={size}", "tmpfs", str(disk)], capture_output=True)
+    if r.returncode != 0:
+        pytest.skip("cannot mount a tmpfs here: " + r.stderr.decode().strip())
+    try:
+        yield disk
+    finally:
+        subprocess.run(["umount", "-l", str(disk)], capture_output=True)  # -l: even while a file there is open
+
+
 def test_a_disk_filled_mid_run_stops_it_before_the_next_output_and_resume_goes_on(tiny_runs, eb_scene, tmp_path):
     """A real small disk (tmpfs; skipped where it cannot be mounted) that another program fills after the run's
     second output: the run stops before writing the third (OutputError naming the free space), and once the filler
     is gone the resume ends bit for bit as the uninterrupted run."""
     from warpgut.stomach.run import run_meal
 
-    disk = tmp_path / "disk"
-    disk.mkdir()
-    r = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=64m", "tmpfs", str(disk)], capture_output=True)
-    if r.returncode != 0:
-        pytest.skip("cannot mount a tmpfs here: " + r.stderr.decode().strip())
-    try:
+    with _tmpfs(tmp_path, "64m") as disk:
         filler = disk / "filler"
 
         def log(line, *a):  # after the second output's line: the disk is filled to 200 kB
@@ -169,8 +180,6 @@ def test_a_disk_filled_mid_run_stops_it_before_the_next_output_and_resume_goes_o
         filler.unlink()
         run_meal(eb_scene, out=str(out), end_time=0.006, resume=True, log=lambda *a: None, **TINY_RUN)
         _same_final_state(str(out / "eb_ts0025.h5"), tiny_runs[0]["outputs"]["hdf5"])
-    finally:
-        subprocess.run(["umount", "-l", str(disk)], capture_output=True)  # -l: even while a file there is open
 
 
 def _wait_for_outputs(proc, h5: Path, outputs: int, timeout: float = 120.0) -> None:
@@ -376,12 +385,7 @@ def test_a_usd_save_that_fails_on_a_full_disk_leaves_the_frames_before_it(tmp_pa
 
     from warpgut.output import RunUSD
 
-    disk = tmp_path / "disk"
-    disk.mkdir()
-    r = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=8m", "tmpfs", str(disk)], capture_output=True)
-    if r.returncode != 0:
-        pytest.skip("cannot mount a tmpfs here: " + r.stderr.decode().strip())
-    try:
+    with _tmpfs(tmp_path, "8m") as disk:
         rng = np.random.default_rng(0)
         path = str(disk / "r.usd")
 
@@ -409,8 +413,6 @@ def test_a_usd_save_that_fails_on_a_full_disk_leaves_the_frames_before_it(tmp_pa
         u.close()
         stage = Usd.Stage.Open(path)
         assert UsdGeom.Mesh(stage.GetPrimAtPath("/Run/Stomach")).GetPointsAttr().GetTimeSamples() == [0, 1, 2, 3]
-    finally:
-        subprocess.run(["umount", "-l", str(disk)], capture_output=True)  # -l: even while a file there is open
 
 
 def test_a_resume_repairs_a_run_file_it_cannot_truncate_and_goes_on_bit_for_bit(tiny_runs, eb_scene, tmp_path,
