@@ -56,7 +56,7 @@ class SPHParams:
     exceeds one (like_normal_surface_weight), so a wall counts once however its nodes crowd; 0: the plain sum."""
     wall_damping: float
     """Dashpot rate gamma [1/s] of the wall penalty: a particle within a node's reach also takes
-    -A_w W2D gamma ((v_a - v_w) . n) n (penalty_dashpot); 0: the penalty alone."""
+    -A_w W2D gamma ((v_a - v_w) . n) n (wcsph_rates); 0: the penalty alone."""
     wall_fill: float
     """Largest share of a fluid particle's kernel support that the fluid and the wall particles fill together
     (wall_fill_scale) [-]; 0: no limit."""
