@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import TINY_RUN
 
 import warpgut as wg
 from warpgut.stomach.author import PAPER_SCENES, author_scene, paper_scene
@@ -224,7 +225,8 @@ def test_a_resume_may_widen_the_neck_only_where_the_wall_does_not_move(tiny_runs
 
     full, _ = tiny_runs
     src = Path(full["outputs"]["hdf5"]).parent
-    kw = {"device": "cpu", "settle": False, "progress": False, "log": lambda *a: None, "resume": True}
+    kw = {"device": "cpu", "settle": False, "progress": False, "log": lambda *a: None, "resume": True,
+          "density_tolerance": TINY_RUN["density_tolerance"]}  # the unsettled tiny run's bound, as it was run
     with h5py.File(full["outputs"]["hdf5"], "r") as f:
         t0 = float(f["checkpoint"].attrs["time"])
         assert f.attrs["neck_gap"] == f.attrs["min_gap"] == pytest.approx(MIN_GAP * DX, rel=1e-12)
@@ -292,7 +294,7 @@ def test_a_run_carried_as_its_resume_only_file_goes_on_as_the_whole_one(tiny_run
         assert len(f["snapshots"]) == 0 and not any(k.startswith("wall_") for k in f["checkpoint"])
         assert "particle_x" in f["checkpoint"] and len(f["metrics/time"]) == 4
     kw = {"end_time": 0.008, "resume": True, "device": "cpu", "settle": False, "progress": False,
-          "log": lambda *a: None}
+          "log": lambda *a: None, "density_tolerance": TINY_RUN["density_tolerance"]}
     a = run_meal(eb_scene, out=str(tmp_path / "whole"), **kw)
     b = run_meal(eb_scene, out=str(tmp_path / "slim"), **kw)
     with h5py.File(a["outputs"]["hdf5"], "r") as fa, h5py.File(b["outputs"]["hdf5"], "r") as fb:

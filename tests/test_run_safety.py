@@ -227,12 +227,15 @@ def test_kill_9_mid_run_then_resume_ends_as_the_uninterrupted_run(tiny_runs, eb_
 def test_ctrl_c_stops_with_one_line_and_exit_130_and_resume_ends_as_the_uninterrupted_run(
         scene_file, cli_reference, tmp_path, capsys):
     out = tmp_path / "run"
-    cli = NO_SETTLE + "from warpgut.cli import main\nsys.exit(main(sys.argv[1:]))"
+    # the process sends itself SIGINT as its second checkpoint is written (a signal from outside, timed by polling
+    # the file, came after the last output on a loaded machine)
+    ctrl_c = ("import os, signal\nimport warpgut.output as o\nw = o.RunHDF5.write_checkpoint\n"
+              "def ckpt(self, *a, **k):\n    w(self, *a, **k)\n    ckpt.n = getattr(ckpt, 'n', 0) + 1\n"
+              "    if ckpt.n == 2:\n        os.kill(os.getpid(), signal.SIGINT)\no.RunHDF5.write_checkpoint = ckpt\n")
+    cli = NO_SETTLE + ctrl_c + "from warpgut.cli import main\nsys.exit(main(sys.argv[1:]))"
     proc = subprocess.Popen([sys.executable, "-c", cli, "run", scene_file, "--out", str(out), *FLAGS, "--json"], cwd=REPO,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    _wait_for_outputs(proc, out / "eb_ts0025.h5", 2)
-    proc.send_signal(signal.SIGINT)
-    stdout, err = proc.communicate(timeout=120)
+    stdout, err = proc.communicate(timeout=300)
     assert proc.returncode == 130, err
     assert "Traceback" not in err and "KeyboardInterrupt" not in err
     lines = [ln for ln in err.splitlines() if ln.startswith("warpgut:") and not ln.startswith("warpgut: t = ")]

@@ -27,10 +27,12 @@ def test_no_liquid_particle_starts_inside_a_wall_penalty(device):
     from warpgut.stomach.scene import read_scene
 
     model, _ = build_meal(read_scene(SCENES / "liquid_only.usda"), dx=4.0e-3, device=device)
-    # the penalty's strength D scales every penalty force: a fill clear of its reach steps the same with 2 D
-    # (to within what the midpoint's half step moves particles lying at exactly r0 from a flat wall's nodes)
+    # the penalty's strength D scales every penalty force: a fill clear of its reach steps the same with 2 D, to
+    # within the penalty at its edge (builder.REACH_TOLERANCE: at 0.999 r0, D ((1/0.999)^4 - (1/0.999)^2) / r0 =
+    # 0.002 D / r0 a node) and what the midpoint's half step moves particles lying at r0; the old fill, at 0.9 dx
+    # from every wall particle, started them at 0.29 D / (0.9 r0) and more
     a1, a2 = _first_step_accelerations(model, 1.0), _first_step_accelerations(model, 2.0)
-    assert np.max(np.abs(a2 - a1)) < 1.0e-3 * 9.81
+    assert np.max(np.abs(a2 - a1)) < 0.004 * model.wall_strength / model.wall_r0
 
 
 @pytest.mark.parametrize("scene", ["liquid_only", "ep_ys100"])

@@ -134,7 +134,8 @@ def penalty_column(dx: float = 2.0e-3, *, strength: float = 1.0, height: float =
                    wall_pressure: str = "penalty", device=None, check_interval: int = 50):
     """A still liquid column of ``height`` (hydrostatic start) on a flat wall, periodic sideways over 9 x 9 dx:
     by default the paper's wall, the penalty alone on one layer of wall particles (wall_pressure "penalty"; "adami":
-    the package default, three layers), with wall_strength = strength x c^2. offset [dx]: the liquid lattice
+    the package default, three layers), with wall_strength = strength x c^2 and no dashpot (wall_damping 0: the
+    paper's penalty, the one this probe maps). offset [dx]: the liquid lattice
     shifted sideways from the wall's; 0.5 puts every liquid column over the middle of a cell of four wall
     particles, the weakest spot of the penalty (aligned columns, offset 0, held at 1e-7). Returns (model, sim)."""
     import warpgut as wg
@@ -143,7 +144,7 @@ def penalty_column(dx: float = 2.0e-3, *, strength: float = 1.0, height: float =
     n = 9
     w = n * dx
     b = wg.ModelBuilder(dx, gravity=(0.0, 0.0, -G), reference_speed=math.sqrt(2.0 * G * nz * dx),
-                        wall_pressure=wall_pressure, wall_strength=strength)
+                        wall_pressure=wall_pressure, wall_strength=strength, wall_damping=0.0)
     mat = b.add_fluid_material(wg.FluidMaterial(LIQUID["density"], LIQUID["viscosity"], name="liquid"))
     o = offset * dx
     b.add_fluid_block((o, o, 0.5 * dx), (w + o, w + o, (0.5 + nz) * dx), mat, hydrostatic=True)
