@@ -454,9 +454,10 @@ class ModelBuilder:
         """Which points [m], shape [n, 3], a fluid particle there would feel the wall penalty of the moving mesh wall
         at time t [s] from (bool [n]): some wall node with area within the normal distance r0 = dx of it whose
         patch (a disc of radius dx/2) lies nearer than r0, less REACH_TOLERANCE (kernels/fluid.py
-        wall_penalty_weight, evaluated on moving_wall_frame). A fill kept out of it starts with no penalty force at all, at any dx; the penalty
-        is D ((r0/d)^4 - (r0/d)^2) / d with D = c^2, so a particle started at 0.9 dx from a node felt ~4e4 m/s^2 at
-        dx 0.75 mm (and more over a node's tilted patch), 1/dx times more as dx shrinks."""
+        wall_penalty_weight, evaluated on moving_wall_frame). A fill kept out of it starts with at most the penalty
+        at its edge, at any dx; the penalty is D ((r0/d)^4 - (r0/d)^2) / d with D = c^2, so a particle started at
+        0.9 dx from a node felt ~4e4 m/s^2 at dx 0.75 mm (and more over a node's tilted patch), 1/dx times more as
+        dx shrinks."""
         from scipy.spatial import cKDTree
 
         pts = np.asarray(points, np.float64).reshape(-1, 3)
