@@ -58,7 +58,7 @@ def _dump(sim, path: str, dx: float) -> None:
     ratio = rho / m.material_rho0.numpy()[m.particle_material.numpy()]
     bad = ~np.isfinite(ratio) | ~np.all(np.isfinite(x), axis=1)
     i = int(np.flatnonzero(bad)[0]) if bad.any() else int(np.argmax(np.abs(ratio - 1.0)))
-    c = x[i] if np.all(np.isfinite(x[i])) else sim.state.particle_x.numpy()[i]
+    c = np.nan_to_num(x[i])  # a non-finite particle: its neighbourhood is then the origin's
     near = np.flatnonzero(np.linalg.norm(x - c, axis=1) < 4 * dx)
     w = sim.state.wall_x.numpy()
     wn = np.flatnonzero(np.linalg.norm(w - c, axis=1) < 4 * dx) if len(w) else np.zeros(0, int)
