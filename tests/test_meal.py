@@ -11,7 +11,7 @@ import pytest
 from conftest import TINY_RUN
 
 import warpgut as wg
-from warpgut.stomach.author import PAPER_SCENES, author_scene, paper_scene
+from warpgut.stomach.author import PAPER_SCENES, author_scene
 from warpgut.stomach.scene import BeadSpec, check_scene, read_scene, with_overrides, write_scene
 
 DX = 3.0e-3  # coarse: the beads are 4 particles across; enough for the pipeline, not for the physics
