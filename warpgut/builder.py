@@ -12,7 +12,7 @@ from warpgut.errors import InputError
 from warpgut.materials import ContactParams, FluidMaterial, SolidMaterial
 from warpgut.model import Model, kernel_id
 from warpgut.walls import (RingMotion, SampledMeshMotion, StaticMotion, WallMotion, WallSamples, load_mesh, sample_mesh,
-                           surface_normals_areas)
+                           surface_normals_areas, surface_sums)
 
 SEARCH_SKIN = 0.3
 WALL_PRESSURE_MODELS = ("adami", "penalty")
@@ -433,13 +433,8 @@ class ModelBuilder:
         samples = self._walls[index][0]
         x = motion.positions(samples, t)
         n_surf = len(vertex_area)
-        p = surface + (x[:n_surf] - samples.points[:n_surf])  # kernels/walls.py moved_surface_point
-        f = np.asarray(faces, np.int64)
-        cr = np.cross(p[f[:, 1]] - p[f[:, 0]], p[f[:, 2]] - p[f[:, 0]])
-        acc, area = np.zeros_like(p), np.zeros(n_surf)
-        for k in range(3):
-            np.add.at(acc, f[:, k], cr)
-            np.add.at(area, f[:, k], np.linalg.norm(cr, axis=1) / 6.0)
+        # the moved surface points (kernels/walls.py moved_surface_point) and their sums
+        acc, area = surface_sums(surface + (x[:n_surf] - samples.points[:n_surf]), faces)
         length = np.linalg.norm(acc, axis=1)
         layers = len(samples) // n_surf
         normals = samples.normals.copy()
