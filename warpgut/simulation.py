@@ -103,7 +103,8 @@ class Simulation:
                 f"{int(np.count_nonzero(off > tol))} particles beyond the limit")
 
     def check(self) -> dict:
-        """Raise InstabilityError, naming what failed, if the current state is unhealthy."""
+        """Raise InstabilityError, naming what failed, if the current state is unhealthy; its report is health()'s,
+        with "worst_fluid" / "worst_solid" (where the failed density bound's worst particle is, as text) added."""
         rep = self.health()
         msg = []
         if rep["nonfinite"]:
@@ -122,7 +123,8 @@ class Simulation:
             if err > tol:
                 msg.append(f"density departs {100 * err:.1f}% from the reference {where} (limit {100 * tol:.0f}%): "
                            + advice)
-                msg.append(self._worst_density(solid=solid))
+                rep["worst_solid" if solid else "worst_fluid"] = self._worst_density(solid=solid)
+                msg.append(rep["worst_solid" if solid else "worst_fluid"])
         if rep["contact_history_overflow"] and not self._warned_overflow:
             self._warned_overflow = True
             warnings.warn(

@@ -13,7 +13,6 @@ import contextlib
 import json
 import math
 import os
-import re
 import shutil
 import signal
 import tempfile
@@ -331,13 +330,12 @@ def _health_text(e: InstabilityError, sim) -> str:
         parts.append(f"{rep['nonfinite']} particles have non-finite position, velocity or density")
     if rep.get("escaped"):
         parts.append(f"{rep['escaped']} particles left the domain")
-    worst = re.findall(r"worst: [^;]*", str(e))
-    for key, where, tol, flag in (("fluid_density_error", "in the liquid", sim.density_tolerance, "--density-tolerance"),
-                                  ("solid_density_error", "in a solid", sim.solid_tolerance,
-                                   "--solid-density-tolerance")):
+    for key, where, tol, flag, worst in (
+            ("fluid_density_error", "in the liquid", sim.density_tolerance, "--density-tolerance", "worst_fluid"),
+            ("solid_density_error", "in a solid", sim.solid_tolerance, "--solid-density-tolerance", "worst_solid")):
         if rep.get(key, 0.0) > tol:
             parts.append(f"density departs {100 * rep[key]:.1f}% from the reference {where} (limit {100 * tol:.3g}%, "
-                         f"{flag})" + (f"; {worst.pop(0)}" if worst else ""))
+                         f"{flag})" + (f"; {rep[worst]}" if worst in rep else ""))
     if not parts:
         parts.append("the time step (eq 4) became non-positive or non-finite: a density went non-positive or "
                      "non-finite" if "time step" in str(e) else str(e))
