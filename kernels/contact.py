@@ -41,7 +41,8 @@ def count_contacts(
     wall_n: wp.array(dtype=wp.vec3),
     wall_area: wp.array(dtype=float),
     wall_depth: wp.array(dtype=float),
-    wall_like: wp.array2d(dtype=float),
+    wall_start: wp.array(dtype=wp.int32),
+    wall_like: wp.array(dtype=float),
     params: SPHParams,
     sp: SolidParams,
     # outputs
@@ -70,7 +71,7 @@ def count_contacts(
         r_aw = min_image(xi_ - wall_x[w], params.period)
         wgt = wall_contact_overlap(r_aw, wall_n[w], wall_depth[w], wall_area[w], dc, params.h)[1]
         if wgt > 0.0 and params.wall_crowding != 0:
-            wgt = wgt / wall_like[k, i]
+            wgt = wgt / wall_like[wall_start[i] + k]
         cnt += wgt
     if cnt > 0.0:
         wp.atomic_add(body_contacts_out, bi, cnt)
@@ -182,7 +183,8 @@ def linear_spring_dashpot_contact(
     wall_n: wp.array(dtype=wp.vec3),
     wall_area: wp.array(dtype=float),
     wall_depth: wp.array(dtype=float),
-    wall_like: wp.array2d(dtype=float),
+    wall_start: wp.array(dtype=wp.int32),
+    wall_like: wp.array(dtype=float),
     colour_grad: wp.array(dtype=wp.vec3),
     partner_in: wp.array2d(dtype=wp.int32),
     xi_in: wp.array2d(dtype=wp.vec3),
@@ -287,7 +289,7 @@ def linear_spring_dashpot_contact(
         wgt = ov[1]
         if wgt > 0.0:
             if params.wall_crowding != 0:
-                wgt = wgt / wall_like[k, i]
+                wgt = wgt / wall_like[wall_start[i] + k]
             fn_w = k_n * ov[0] - c_w * wp.dot(vi - wall_v[w], n)
             f_wall += (wgt * fn_w) * n
             fn_sum += wgt * fn_w

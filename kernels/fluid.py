@@ -168,13 +168,9 @@ def adami2012_wall_pair(v_aw: wp.vec3, grad: wp.vec3, p_over_rho2_a: float, wall
 
 @wp.func
 def wall_fill_scale(
-    i: int,
     xi_: wp.vec3,
-    nbr_count: wp.array(dtype=wp.int32),
-    nbr: wp.array2d(dtype=wp.int32),
-    x: wp.array(dtype=wp.vec3),
-    rho: wp.array(dtype=float),
-    mass: wp.array(dtype=float),
+    i: int,
+    fluid_fill: float,
     wall_nbr_count: wp.array(dtype=wp.int32),
     wall_nbr: wp.array2d(dtype=wp.int32),
     wall_x: wp.array(dtype=wp.vec3),
@@ -182,12 +178,13 @@ def wall_fill_scale(
     params: SPHParams,
 ) -> float:
     """Factor [-] on the wall particles' volumes in fluid particle i's sums (the viscous and Adami terms): 1 unless
-    the wall's Shepard sum S_w = sum_w V_w W_iw exceeds what the fluid's, S_f = sum_b (m_b / rho_b) W_ib (i
-    itself included), leaves of params.wall_fill, then (wall_fill - S_f)_+ / S_w. The wall particles complete a
-    kernel support that the fluid leaves empty (S_f + S_w ~ 1 beside a wall); where the nodes crowd on their rest
-    volumes (the closed sphincter's ring on the centreline) or a neck is narrower than the support, they fill it
-    several times over (S_w 2.6 beside S_f 0.35 at the closed sphincter, dx 0.75 mm), and the wall's pressure term
-    threw the particle at 3e4 m/s^2 (docs/model.md, "The wall's fill"). *Design*; the penalty stays the guard."""
+    the wall's Shepard sum S_w = sum_w V_w W_iw exceeds what the fluid's, fluid_fill = S_f = sum_b (m_b / rho_b)
+    W_ib (i itself included; wcsph_rates sums it in its pair loop), leaves of params.wall_fill, then
+    (wall_fill - S_f)_+ / S_w. The wall particles complete a kernel support that the fluid leaves empty (S_f + S_w ~
+    1 beside a wall); where the nodes crowd on their rest volumes (the closed sphincter's ring on the centreline) or
+    a neck is narrower than the support, they fill it several times over (S_w 2.6 beside S_f 0.35 at the closed
+    sphincter, dx 0.75 mm), and the wall's pressure term threw the particle at 3e4 m/s^2 (docs/model.md, "The
+    wall's fill"). *Design*; the penalty stays the guard."""
     if params.wall_fill <= 0.0:
         return 1.0
     h = params.h
@@ -200,13 +197,7 @@ def wall_fill_scale(
             sw += wall_volume[w] * sph_w(r, h, params.kernel)
     if sw <= 0.0:
         return 1.0
-    sf = mass[i] / rho[i] * sph_w(0.0, h, params.kernel)
-    for k in range(nbr_count[i]):
-        j = nbr[k, i]
-        r = wp.length(min_image(xi_ - x[j], params.period))
-        if r < support:
-            sf += mass[j] / rho[j] * sph_w(r, h, params.kernel)
-    room = params.wall_fill - sf
+    room = params.wall_fill - fluid_fill
     if sw <= room:
         return 1.0
     return wp.max(room, 0.0) / sw
@@ -303,6 +294,8 @@ def like_normal_surface_weight(
 def wall_crowding_weights(
     wall_nbr_count: wp.array(dtype=wp.int32),
     wall_nbr: wp.array2d(dtype=wp.int32),
+    wall_start: wp.array(dtype=wp.int32),
+    pair_owner: wp.array(dtype=wp.int32),
     x: wp.array(dtype=wp.vec3),
     wall_x: wp.array(dtype=wp.vec3),
     wall_n: wp.array(dtype=wp.vec3),
@@ -311,16 +304,18 @@ def wall_crowding_weights(
     contact_spacing: float,
     params: SPHParams,
     # outputs
-    like_out: wp.array2d(dtype=float),
+    like_out: wp.array(dtype=float),
 ):
-    """like_normal_surface_weight [-] of each wall neighbour k of each particle i, into like_out[k, i], where the node
-    is within reach of the particle (a fluid particle's penalty, wall_penalty_weight; a solid particle's contact of
-    diameter contact_spacing [m], wall_contact_overlap), 1 elsewhere. One thread a (k, i) pair, launched with
-    dim = wall_nbr.shape: the weight is a sum over the particle's wall neighbours, which wcsph_rates and the contact
-    kernels would otherwise repeat for each node within reach, serially within one particle's thread."""
-    k, i = wp.tid()
-    if k >= wall_nbr_count[i]:
-        return
+    """like_normal_surface_weight [-] of each real wall pair (particle i, its wall neighbour k), into
+    like_out[wall_start[i] + k], where the node is within reach of the particle (a fluid particle's penalty,
+    wall_penalty_weight; a solid particle's contact of diameter contact_spacing [m], wall_contact_overlap), 1
+    elsewhere. One thread a pair, launched over the pairs' compact numbering (neighbors.pair_owners: pair p belongs
+    to particle pair_owner[p], wall_start the exclusive scan of wall_nbr_count): the weight is a sum over the
+    particle's wall neighbours, which wcsph_rates and the contact kernels would otherwise repeat for each node within
+    reach, serially within one particle's thread."""
+    p = wp.tid()
+    i = pair_owner[p]
+    k = p - wall_start[i]
     w = wall_nbr[k, i]
     xi_ = x[i]
     n = wall_n[w]
@@ -333,7 +328,7 @@ def wall_crowding_weights(
     like = float(1.0)
     if reach > 0.0:
         like = like_normal_surface_weight(xi_, i, n, wall_nbr_count, wall_nbr, wall_x, wall_n, wall_area, params)
-    like_out[k, i] = like
+    like_out[p] = like
 
 
 @wp.kernel
@@ -359,7 +354,8 @@ def wcsph_rates(
     wall_depth: wp.array(dtype=float),
     wall_p: wp.array(dtype=float),
     wall_rho: wp.array(dtype=float),
-    wall_like: wp.array2d(dtype=float),
+    wall_start: wp.array(dtype=wp.int32),
+    wall_like: wp.array(dtype=float),
     sigma_rho2: wp.array(dtype=wp.mat33),
     art_stress: wp.array(dtype=wp.mat33),
     params: SPHParams,
@@ -374,7 +370,7 @@ def wcsph_rates(
     fluid's viscosity (no density diffusion). Fluid-wall pairs (§2.1.6): a Lennard-Jones-style
     penalty along the wall node's normal, weighted over the wall surface by a 2D kernel times the node's
     area (with params.wall_crowding divided by wall_like, the weight of the nodes with like normals where that
-    exceeds one, from wall_crowding_weights),
+    exceeds one, wall_like[wall_start[i] + k] from wall_crowding_weights),
     and the viscous term against the wall velocity (no slip), the wall node taking the fluid
     particle's density and viscosity. With params.wall_adami = 1 the wall particles also enter the
     continuity and pressure sums as particles of volume V_w, pressure P_w and density rho_w from
@@ -405,17 +401,24 @@ def wcsph_rates(
     drho = float(0.0)
     acc = params.gravity
 
+    # the fluid's Shepard sum S_f for wall_fill_scale, i itself included
+    fluid_fill = mass[i] / rhoi * sph_w(0.0, h, params.kernel)
+
     for k in range(nbr_count[i]):
         j = nbr[k, i]
         r_ab = min_image(xi_ - x[j], params.period)
         r2 = wp.dot(r_ab, r_ab)
-        if r2 < support2 and r2 > 1.0e-24:
+        if r2 < support2:
             r = wp.sqrt(r2)
+            mj = mass[j]
+            rhoj = rho[j]
+            if r < support:
+                fluid_fill += mj / rhoj * sph_w(r, h, params.kernel)
+            if r2 <= 1.0e-24:
+                continue
             f = sph_dwdr(r, h, params.kernel) / r  # grad W = f r_ab
             v_ab = vi - v[j]
             vr = wp.dot(v_ab, r_ab)
-            mj = mass[j]
-            rhoj = rho[j]
             inv_r2 = 1.0 / (r2 + eta2)
             drho += gn * mj * f * vr
             if j >= params.n_fluid:
@@ -436,8 +439,7 @@ def wcsph_rates(
             visc = cleary_viscous_coefficient(params.xi, mui, mat_mu[material[j]], rhoi, rhoj) * vr * inv_r2
             acc -= (mj * (gn * (pi + p_over_rho2[j]) - visc) * f) * r_ab
 
-    fill = wall_fill_scale(i, xi_, nbr_count, nbr, x, rho, mass, wall_nbr_count, wall_nbr, wall_x, wall_volume,
-                           params)
+    fill = wall_fill_scale(xi_, i, fluid_fill, wall_nbr_count, wall_nbr, wall_x, wall_volume, params)
     for k in range(wall_nbr_count[i]):
         w = wall_nbr[k, i]
         r_aw = min_image(xi_ - wall_x[w], params.period)
@@ -465,7 +467,7 @@ def wcsph_rates(
             if params.wall_crowding != 0:
                 # the surface weight of the nodes that face the same way: more than one where the nodes crowd
                 # (a contracted ring keeps its rest areas on a shorter circumference)
-                a_w = a_w / wall_like[k, i]
+                a_w = a_w / wall_like[wall_start[i] + k]
             dd = wall_patch_distance(d, wp.length(r_aw - d * n), params.spacing)
             acc += (a_w * (lennard_jones_wall(dd, params) - params.wall_damping * wp.dot(vi - wall_v[w], n))) * n
 

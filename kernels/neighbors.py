@@ -53,3 +53,32 @@ def max_displacement(
     """out[0] = max_i |x_i - x_ref_i| [m] (atomic maximum; zero it before launch)."""
     i = wp.tid()
     wp.atomic_max(out, 0, wp.length(min_image(x[i] - x_ref[i], period)))
+
+
+@wp.kernel
+def pair_total(
+    count: wp.array(dtype=wp.int32),
+    start: wp.array(dtype=wp.int32),
+    # outputs
+    total_out: wp.array(dtype=wp.int32),
+):
+    """total_out[0] = the number of real pairs of a padded neighbour list, start[n - 1] + count[n - 1] (start the
+    exclusive scan of count); one thread."""
+    n = count.shape[0]
+    total_out[0] = start[n - 1] + count[n - 1]
+
+
+@wp.kernel
+def pair_owners(
+    count: wp.array(dtype=wp.int32),
+    start: wp.array(dtype=wp.int32),
+    # outputs
+    owner_out: wp.array(dtype=wp.int32),
+):
+    """The compact (CSR) numbering of a padded neighbour list's real pairs: pair start[i] + k (k < count[i], start
+    the exclusive scan of count) belongs to query point i, owner_out[start[i] + k] = i. One thread per query point;
+    owner_out holds at least pair_total's count."""
+    i = wp.tid()
+    s = start[i]
+    for k in range(count[i]):
+        owner_out[s + k] = i

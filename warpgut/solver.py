@@ -45,7 +45,12 @@ class SolverWCSPH:
         self._wall_nbr_count = wp.zeros(n, dtype=wp.int32, device=dev)
         self._nbr = wp.zeros((self._capacity, n), dtype=wp.int32, device=dev)
         self._wall_nbr = wp.zeros((self._wall_capacity, n), dtype=wp.int32, device=dev)
-        self._wall_like = wp.ones((self._wall_capacity, n), dtype=float, device=dev)  # wall_crowding_weights
+        # the wall list's real pairs in a compact numbering (neighbors.pair_owners) and their crowding weights
+        self._wall_start = wp.zeros(n, dtype=wp.int32, device=dev)
+        self._wall_pairs = 0
+        self._wall_pair_owner = wp.zeros(1, dtype=wp.int32, device=dev)
+        self._wall_like = wp.ones(1, dtype=float, device=dev)  # wall_crowding_weights, one per pair
+        self._pair_total = wp.zeros(1, dtype=wp.int32, device=dev)
         # wall -> fluid lists and the wall pressure of Adami et al. (2012)
         self._wf_capacity = 96
         self._wf_count = wp.zeros(nw, dtype=wp.int32, device=dev)
@@ -281,6 +286,27 @@ class SolverWCSPH:
             setattr(self, capacity_attr, cap)
             setattr(self, list_attr, wp.zeros((cap, nq), dtype=wp.int32, device=m.device))
 
+    def _number_wall_pairs(self) -> None:
+        """The wall list's real pairs numbered compactly (wall_start: the exclusive scan of the counts; pair owners),
+        their count into self._wall_pairs (one device read, at a rebuild), the crowding weights' array grown to it."""
+        m = self.model
+        n = m.particle_count
+        if n == 0:
+            self._wall_pairs = 0
+            return
+        wp.utils.array_scan(self._wall_nbr_count, self._wall_start, inclusive=False)
+        # the total first, so that the owners' array can grow before it is filled
+        wp.launch(neighbors.pair_total, dim=1, inputs=[self._wall_nbr_count, self._wall_start],
+                  outputs=[self._pair_total], device=m.device)
+        total = int(self._pair_total.numpy()[0])
+        if total > len(self._wall_pair_owner):
+            cap = int(total * 1.25) + 64
+            self._wall_pair_owner = wp.zeros(cap, dtype=wp.int32, device=m.device)
+            self._wall_like = wp.ones(cap, dtype=float, device=m.device)
+        wp.launch(neighbors.pair_owners, dim=n, inputs=[self._wall_nbr_count, self._wall_start],
+                  outputs=[self._wall_pair_owner], device=m.device)
+        self._wall_pairs = total
+
     def _launch_displacement(self, state: State) -> None:
         m = self.model
         self._disp.zero_()
@@ -323,6 +349,7 @@ class SolverWCSPH:
             self.wall_grid.build(state.wall_x, m.grid_cell)
             self._build_list(self.wall_grid, state.wall_x, state.particle_x, self._wall_nbr_count, 0,
                              "_wall_capacity", "_wall_nbr")
+            self._number_wall_pairs()
             if m.wall_adami:
                 self._build_list(self.grid, state.particle_x, state.wall_x, self._wf_count, 0, "_wf_capacity",
                                  "_wf_nbr")
@@ -384,14 +411,12 @@ class SolverWCSPH:
                 outputs=[self._wall_p, self._wall_rho],
                 device=m.device,
             )
-        if m.wall_count and m.wall_crowding:
-            if self._wall_like.shape != self._wall_nbr.shape:
-                self._wall_like = wp.ones(self._wall_nbr.shape, dtype=float, device=m.device)
+        if m.wall_count and m.wall_crowding and self._wall_pairs:
             wp.launch(
                 fluid.wall_crowding_weights,
-                dim=self._wall_nbr.shape,
-                inputs=[self._wall_nbr_count, self._wall_nbr, x, wall_x, wall_n, wall_area, m.wall_depth,
-                        self.solid_params.spacing if ns else 0.0, self.params],
+                dim=self._wall_pairs,
+                inputs=[self._wall_nbr_count, self._wall_nbr, self._wall_start, self._wall_pair_owner, x, wall_x,
+                        wall_n, wall_area, m.wall_depth, self.solid_params.spacing if ns else 0.0, self.params],
                 outputs=[self._wall_like],
                 device=m.device,
             )
@@ -403,8 +428,8 @@ class SolverWCSPH:
                     self._nbr_count, self._nbr, x, v, rho, self._p_over_rho2, m.particle_mass, m.particle_material,
                     m.material_rho0, m.material_c, m.material_mu,
                     self._wall_nbr_count, self._wall_nbr, wall_x, wall_v, wall_n, wall_area, wall_volume,
-                    m.wall_depth, self._wall_p, self._wall_rho, self._wall_like, self._sigma_rho2, self._art,
-                    self.params,
+                    m.wall_depth, self._wall_p, self._wall_rho, self._wall_start, self._wall_like, self._sigma_rho2,
+                    self._art, self.params,
                 ],
                 outputs=[self._drho, self._acc],
                 device=m.device,
@@ -427,7 +452,7 @@ class SolverWCSPH:
                 contact.count_contacts,
                 dim=ns,
                 inputs=[self._nbr_count, self._nbr, x, m.particle_body, *walls_in, wall_n, wall_area,
-                        m.wall_depth, self._wall_like, self.params, sp],
+                        m.wall_depth, self._wall_start, self._wall_like, self.params, sp],
                 outputs=[self._body_contacts],
                 device=m.device,
             )
@@ -445,7 +470,8 @@ class SolverWCSPH:
                 contact.linear_spring_dashpot_contact,
                 dim=ns,
                 inputs=[self._nbr_count, self._nbr, x, v, m.particle_mass, m.particle_body, m.body_mass,
-                        self._body_contacts, *walls_in, wall_v, wall_n, wall_area, m.wall_depth, self._wall_like,
+                        self._body_contacts, *walls_in, wall_v, wall_n, wall_area, m.wall_depth, self._wall_start,
+                        self._wall_like,
                         self._colour_grad, *contact_in, self.params, sp, self._k_t, self._zeta_t, float(tau)],
                 outputs=[self._acc, *contact_out, self._contact_overflow],
                 device=m.device,

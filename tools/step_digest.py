@@ -1,0 +1,79 @@
+"""Does a change to the step change its arithmetic? A scene started as `warpgut run` starts it, run for a stated
+simulated time, and printed as one JSON object: a SHA-256 digest of every state array (bitwise identity), the
+beads' peak plastic strain and average damage, the largest liquid speed and density ratio.
+
+    python tools/step_digest.py --scene scenes/ep_ys100.usda --dx 0.004 --time 0.2 --out digest.json
+
+Run it on two commits (each installed in its own environment) and compare: equal digests mean the same bits;
+otherwise the measures say by how much the runs differ.
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import time
+
+
+def digest(scene_path: str, dx: float, end_time: float, device=None) -> dict:
+    """Build, settle and run scene_path at dx [m] to end_time [s] after the settle; the JSON object above."""
+    import numpy as np
+    import warp as wp
+
+    import warpgut as wg
+    from warpgut.stomach.meal import SOLID_DENSITY_TOLERANCE, build_meal, open_to_min_gap, settle_meal
+    from warpgut.stomach.scene import read_scene
+
+    device = wp.get_device(device) if device else wp.get_preferred_device()
+    scene = read_scene(scene_path)
+    model, info = build_meal(scene, dx=dx, device=device)
+    sim = wg.Simulation(model, check_interval=50, solid_density_tolerance=SOLID_DENSITY_TOLERANCE)
+    t0 = time.perf_counter()
+    settle_meal(sim, dx, scene.gravity, info)
+    open_to_min_gap(sim, info)
+    while sim.time < end_time - 1e-12:
+        sim.step()
+    wall = time.perf_counter() - t0
+    arrays = sim.state.numpy()
+    out = {"scene": scene_path, "dx_m": dx, "end_time_s": sim.time, "steps": sim.steps, "device": str(device),
+           "warp": wp.__version__, "wall_seconds": wall,
+           "sha256": {k: hashlib.sha256(np.ascontiguousarray(v).tobytes()).hexdigest()[:16]
+                      for k, v in sorted(arrays.items()) if isinstance(v, np.ndarray)}}
+    nf, ns = model.fluid_count, model.solid_count
+    rho0 = model.material_rho0.numpy()[model.particle_material.numpy()]
+    ratio = arrays["particle_rho"] / rho0
+    out["fluid_peak_density_ratio"] = float(ratio[:nf].max()) if nf else None
+    out["fluid_max_speed_m_s"] = float(np.linalg.norm(arrays["particle_v"][:nf], axis=1).max()) if nf else None
+    if ns:
+        body = model.particle_body.numpy()[nf:nf + ns]
+        for b in np.unique(body):
+            sel = body == b
+            out.setdefault("beads", {})[int(b)] = {
+                "peak_plastic_strain": float(arrays["solid_plastic_strain"][sel].max()),
+                "average_damage": float(arrays["solid_damage"][sel].mean()),
+                "centroid_m": arrays["particle_x"][nf:nf + ns][sel].mean(axis=0).tolist()}
+    return out
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--scene", required=True)
+    ap.add_argument("--dx", type=float, required=True, help="particle spacing [m]")
+    ap.add_argument("--time", type=float, default=0.2, help="simulated time after the settle [s]")
+    ap.add_argument("--device", default=None)
+    ap.add_argument("--out", default=None, help="JSON file")
+    args = ap.parse_args(argv)
+    import warp as wp
+
+    wp.config.quiet = True
+    out = digest(args.scene, args.dx, args.time, args.device)
+    text = json.dumps(out, indent=1)
+    print(text)
+    if args.out:
+        with open(args.out, "w") as f:
+            f.write(text + "\n")
+
+
+if __name__ == "__main__":
+    main()
