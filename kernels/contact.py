@@ -52,7 +52,7 @@ def count_contacts(
 
     A contact with another body's particle counts 1; a wall contact counts its surface weight
     sum_w A_w W2D(s) (about 1 for a particle touching a flat wall; with params.wall_crowding each node's weight
-    divided by its like-normal surface weight wall_like, from fluid.wall_crowding_weights)."""
+    divided by its like-normal surface weight wall_like, from fluid.wall_pair_terms)."""
     s = wp.tid()
     i = sp.n_fluid + s
     bi = body[i]

@@ -56,10 +56,10 @@ class SPHParams:
     exceeds one (like_normal_surface_weight), so a wall counts once however its nodes crowd; 0: the plain sum."""
     wall_damping: float
     """Dashpot rate gamma [1/s] of the wall penalty: a particle within a node's reach also takes
-    -A_w W2D gamma ((v_a - v_w) . n) n (wcsph_rates); 0: the penalty alone."""
+    -A_w W2D gamma ((v_a - v_w) . n) n (wall_pair_terms); 0: the penalty alone."""
     wall_fill: float
     """Largest share of a fluid particle's kernel support that the fluid and the wall particles fill together
-    (wall_fill_scale) [-]; 0: no limit."""
+    (wall_fill_factor) [-]; 0: no limit."""
 
 
 @wp.func
@@ -167,40 +167,21 @@ def adami2012_wall_pair(v_aw: wp.vec3, grad: wp.vec3, p_over_rho2_a: float, wall
 
 
 @wp.func
-def wall_fill_scale(
-    xi_: wp.vec3,
-    i: int,
-    fluid_fill: float,
-    wall_nbr_count: wp.array(dtype=wp.int32),
-    wall_nbr: wp.array2d(dtype=wp.int32),
-    wall_x: wp.array(dtype=wp.vec3),
-    wall_volume: wp.array(dtype=float),
-    params: SPHParams,
-) -> float:
-    """Factor [-] on the wall particles' volumes in fluid particle i's sums (the viscous and Adami terms): 1 unless
-    the wall's Shepard sum S_w = sum_w V_w W_iw exceeds what the fluid's, fluid_fill = S_f = sum_b (m_b / rho_b)
-    W_ib (i itself included; wcsph_rates sums it in its pair loop), leaves of params.wall_fill, then
-    (wall_fill - S_f)_+ / S_w. The wall particles complete a kernel support that the fluid leaves empty (S_f + S_w ~
-    1 beside a wall); where the nodes crowd on their rest volumes (the closed sphincter's ring on the centreline) or
-    a neck is narrower than the support, they fill it several times over (S_w 2.6 beside S_f 0.35 at the closed
-    sphincter, dx 0.75 mm), and the wall's pressure term threw the particle at 3e4 m/s^2 (docs/model.md, "The
-    wall's fill"). *Design*; the penalty stays the guard."""
-    if params.wall_fill <= 0.0:
-        return 1.0
-    h = params.h
-    support = 2.0 * h
-    sw = float(0.0)
-    for k in range(wall_nbr_count[i]):
-        w = wall_nbr[k, i]
-        r = wp.length(min_image(xi_ - wall_x[w], params.period))
-        if r < support:
-            sw += wall_volume[w] * sph_w(r, h, params.kernel)
-    if sw <= 0.0:
+def wall_fill_factor(fluid_fill: float, wall_fill: float, params: SPHParams) -> float:
+    """Factor [-] on the wall particles' volumes in a fluid particle's sums (the viscous and Adami terms): 1 unless
+    the wall's Shepard sum wall_fill = S_w = sum_w V_w W_aw exceeds what the fluid's, fluid_fill = S_f = sum_b
+    (m_b / rho_b) W_ab (a itself included), leaves of params.wall_fill, then (params.wall_fill - S_f)_+ / S_w. The
+    wall particles complete a kernel support that the fluid leaves empty (S_f + S_w ~ 1 beside a wall); where the
+    nodes crowd on their rest volumes (the closed sphincter's ring on the centreline) or a neck is narrower than the
+    support, they fill it several times over (S_w 2.6 beside S_f 0.35 at the closed sphincter, dx 0.75 mm), and the
+    wall's pressure term threw the particle at 3e4 m/s^2 (docs/model.md, "The wall's fill"). *Design*; the penalty
+    stays the guard."""
+    if params.wall_fill <= 0.0 or wall_fill <= 0.0:
         return 1.0
     room = params.wall_fill - fluid_fill
-    if sw <= room:
+    if wall_fill <= room:
         return 1.0
-    return wp.max(room, 0.0) / sw
+    return wp.max(room, 0.0) / wall_fill
 
 
 LIKE_NORMAL_COS = wp.constant(0.5)
@@ -291,28 +272,50 @@ def like_normal_surface_weight(
 
 
 @wp.kernel
-def wall_crowding_weights(
+def wall_pair_terms(
     wall_nbr_count: wp.array(dtype=wp.int32),
     wall_nbr: wp.array2d(dtype=wp.int32),
     wall_start: wp.array(dtype=wp.int32),
     pair_owner: wp.array(dtype=wp.int32),
     x: wp.array(dtype=wp.vec3),
+    v: wp.array(dtype=wp.vec3),
+    rho: wp.array(dtype=float),
+    p_over_rho2: wp.array(dtype=float),
+    material: wp.array(dtype=wp.int32),
+    mat_mu: wp.array(dtype=float),
     wall_x: wp.array(dtype=wp.vec3),
+    wall_v: wp.array(dtype=wp.vec3),
     wall_n: wp.array(dtype=wp.vec3),
     wall_area: wp.array(dtype=float),
+    wall_volume: wp.array(dtype=float),
     wall_depth: wp.array(dtype=float),
+    wall_p: wp.array(dtype=float),
+    wall_rho: wp.array(dtype=float),
     contact_spacing: float,
     params: SPHParams,
     # outputs
     like_out: wp.array(dtype=float),
+    volume_acc_out: wp.array(dtype=wp.vec3),
+    volume_drho_out: wp.array(dtype=float),
+    fill_out: wp.array(dtype=float),
+    penalty_out: wp.array(dtype=wp.vec3),
 ):
-    """like_normal_surface_weight [-] of each real wall pair (particle i, its wall neighbour k), into
-    like_out[wall_start[i] + k], where the node is within reach of the particle (a fluid particle's penalty,
-    wall_penalty_weight; a solid particle's contact of diameter contact_spacing [m], wall_contact_overlap), 1
-    elsewhere. One thread a pair, launched over the pairs' compact numbering (neighbors.pair_owners: pair p belongs
-    to particle pair_owner[p], wall_start the exclusive scan of wall_nbr_count): the weight is a sum over the
-    particle's wall neighbours, which wcsph_rates and the contact kernels would otherwise repeat for each node within
-    reach, serially within one particle's thread."""
+    """What each real wall pair (particle a, its wall neighbour k, node w) gives a (paper §2.1.6), one thread a pair
+    over the pairs' compact numbering (neighbors.pair_owners: pair p = wall_start[a] + k belongs to a =
+    pair_owner[p]), so that a particle beside a crowded wall costs its warp no more than one beside a plain one
+    (wcsph_rates then sums the pair's entries in order):
+
+    - like_out [-]: like_normal_surface_weight where the node is within reach of the particle (a fluid particle's
+      penalty, wall_penalty_weight; a solid particle's contact of diameter contact_spacing [m],
+      wall_contact_overlap), 1 elsewhere (with params.wall_crowding each node's penalty or contact weight is divided
+      by it);
+    - fluid particles only, else 0: volume_acc_out [m/s^2] and volume_drho_out [kg/(m^3 s)], the terms that scale
+      with the node's volume V_w: Cleary's viscous term against the wall velocity (no slip, the Morris et al. 1997
+      extrapolation; the node carries the particle's density and viscosity) and, with params.wall_adami, the
+      pressure and continuity terms of Adami et al. 2012 (adami2012_wall_pair); fill_out [-], V_w W_aw, the node's
+      share of the wall's Shepard sum (wall_fill_factor); penalty_out [m/s^2], the Lennard-Jones-style penalty
+      with its dashpot, A_w W2D / like (LJ(d) - gamma (v_a - v_w) . n) n.
+    """
     p = wp.tid()
     i = pair_owner[p]
     k = p - wall_start[i]
@@ -320,15 +323,56 @@ def wall_crowding_weights(
     xi_ = x[i]
     n = wall_n[w]
     r_aw = min_image(xi_ - wall_x[w], params.period)
-    reach = float(0.0)
-    if i < params.n_fluid:
-        reach = wall_penalty_weight(r_aw, n, wall_area[w], params)
-    else:
-        reach = wall_contact_overlap(r_aw, n, wall_depth[w], wall_area[w], contact_spacing, params.h)[1]
+    if i >= params.n_fluid:
+        like = float(1.0)
+        if wall_contact_overlap(r_aw, n, wall_depth[w], wall_area[w], contact_spacing, params.h)[1] > 0.0:
+            like = like_normal_surface_weight(xi_, i, n, wall_nbr_count, wall_nbr, wall_x, wall_n, wall_area, params)
+        like_out[p] = like
+        volume_acc_out[p] = wp.vec3(0.0)
+        volume_drho_out[p] = 0.0
+        fill_out[p] = 0.0
+        penalty_out[p] = wp.vec3(0.0)
+        return
+    h = params.h
+    vi = v[i]
+    rhoi = rho[i]
+    r = wp.length(r_aw)
+    d = wp.dot(r_aw, n)
+    acc = wp.vec3(0.0)
+    drho = float(0.0)
+    sw = float(0.0)
+    if r < 2.0 * h:
+        vol = wall_volume[w]
+        sw = vol * sph_w(r, h, params.kernel)
+        if r > 1.0e-12:
+            grad = sph_grad(r_aw, r, h, params.kernel)
+            # Morris et al. (1997): extrapolate the velocity difference across the wall surface for no slip
+            depth = wall_depth[w]
+            beta = 1.0 + depth / wp.max(d - depth, params.beta_floor)
+            v_aw = beta * (vi - wall_v[w])
+            visc = params.xi / rhoi * 2.0 * mat_mu[material[i]] * wp.dot(v_aw, r_aw) / (r * r + params.eta2)
+            acc = vol * visc * grad
+            if params.wall_adami != 0 and wall_rho[w] > 0.0:
+                drho_w, acc_w = adami2012_wall_pair(vi - wall_v[w], grad, p_over_rho2[i], wall_p[w], wall_rho[w], vol,
+                                                    params.grad_norm)
+                drho = drho_w
+                acc += acc_w
     like = float(1.0)
-    if reach > 0.0:
-        like = like_normal_surface_weight(xi_, i, n, wall_nbr_count, wall_nbr, wall_x, wall_n, wall_area, params)
+    pen = wp.vec3(0.0)
+    a_w = wall_penalty_weight(r_aw, n, wall_area[w], params)
+    if a_w > 0.0:
+        if params.wall_crowding != 0:
+            # the surface weight of the nodes that face the same way: more than one where the nodes crowd
+            # (a contracted ring keeps its rest areas on a shorter circumference)
+            like = like_normal_surface_weight(xi_, i, n, wall_nbr_count, wall_nbr, wall_x, wall_n, wall_area, params)
+            a_w = a_w / like
+        dd = wall_patch_distance(d, wp.length(r_aw - d * n), params.spacing)
+        pen = (a_w * (lennard_jones_wall(dd, params) - params.wall_damping * wp.dot(vi - wall_v[w], n))) * n
     like_out[p] = like
+    volume_acc_out[p] = acc
+    volume_drho_out[p] = drho
+    fill_out[p] = sw
+    penalty_out[p] = pen
 
 
 @wp.kernel
@@ -345,17 +389,11 @@ def wcsph_rates(
     mat_c: wp.array(dtype=float),
     mat_mu: wp.array(dtype=float),
     wall_nbr_count: wp.array(dtype=wp.int32),
-    wall_nbr: wp.array2d(dtype=wp.int32),
-    wall_x: wp.array(dtype=wp.vec3),
-    wall_v: wp.array(dtype=wp.vec3),
-    wall_n: wp.array(dtype=wp.vec3),
-    wall_area: wp.array(dtype=float),
-    wall_volume: wp.array(dtype=float),
-    wall_depth: wp.array(dtype=float),
-    wall_p: wp.array(dtype=float),
-    wall_rho: wp.array(dtype=float),
     wall_start: wp.array(dtype=wp.int32),
-    wall_like: wp.array(dtype=float),
+    pair_volume_acc: wp.array(dtype=wp.vec3),
+    pair_volume_drho: wp.array(dtype=float),
+    pair_fill: wp.array(dtype=float),
+    pair_penalty: wp.array(dtype=wp.vec3),
     sigma_rho2: wp.array(dtype=wp.mat33),
     art_stress: wp.array(dtype=wp.mat33),
     params: SPHParams,
@@ -367,15 +405,16 @@ def wcsph_rates(
 
     Fluid-fluid pairs: pressure and Cleary's viscous term. Fluid-solid pairs: the solid's pressure
     -tr(sigma_b) / 3 against the fluid's, Gray's artificial stress of the solid, and Cleary's term with the
-    fluid's viscosity (no density diffusion). Fluid-wall pairs (§2.1.6): a Lennard-Jones-style
-    penalty along the wall node's normal, weighted over the wall surface by a 2D kernel times the node's
-    area (with params.wall_crowding divided by wall_like, the weight of the nodes with like normals where that
-    exceeds one, wall_like[wall_start[i] + k] from wall_crowding_weights),
-    and the viscous term against the wall velocity (no slip), the wall node taking the fluid
-    particle's density and viscosity. With params.wall_adami = 1 the wall particles also enter the
-    continuity and pressure sums as particles of volume V_w, pressure P_w and density rho_w from
+    fluid's viscosity (no density diffusion). Fluid-wall pairs (§2.1.6), computed pair by pair in
+    wall_pair_terms (pair_* arrays in the compact numbering, wall_start the exclusive scan of wall_nbr_count) and
+    summed here in order: a Lennard-Jones-style penalty along the wall node's normal, weighted over the wall
+    surface by a 2D kernel times the node's area (with params.wall_crowding divided by the weight of the nodes
+    with like normals where that exceeds one), and the viscous term against the wall velocity (no slip), the wall
+    node taking the fluid particle's density and viscosity. With params.wall_adami = 1 the wall particles also
+    enter the continuity and pressure sums as particles of volume V_w, pressure P_w and density rho_w from
     adami2012_wall_pressure, which completes the kernel support next to a wall; with 0 (the paper) the
-    wall acts through the penalty and the viscous term only.
+    wall acts through the penalty and the viscous term only. The terms that scale with V_w are scaled by
+    wall_fill_factor where the wall overfills the kernel.
 
     With params.delta > 0 the continuity rate gains the density diffusion term of Molteni & Colagrossi
     (2009) in the hydrostatic-corrected form of Fourtakas et al. (2019), which damps the pressure
@@ -401,7 +440,7 @@ def wcsph_rates(
     drho = float(0.0)
     acc = params.gravity
 
-    # the fluid's Shepard sum S_f for wall_fill_scale, i itself included
+    # the fluid's Shepard sum S_f for wall_fill_factor, a itself included
     fluid_fill = mass[i] / rhoi * sph_w(0.0, h, params.kernel)
 
     for k in range(nbr_count[i]):
@@ -439,37 +478,22 @@ def wcsph_rates(
             visc = cleary_viscous_coefficient(params.xi, mui, mat_mu[material[j]], rhoi, rhoj) * vr * inv_r2
             acc -= (mj * (gn * (pi + p_over_rho2[j]) - visc) * f) * r_ab
 
-    fill = wall_fill_scale(xi_, i, fluid_fill, wall_nbr_count, wall_nbr, wall_x, wall_volume, params)
+    # the wall pairs' terms (wall_pair_terms), in the pairs' order; those that scale with the nodes' volumes once
+    # more scaled where the wall overfills the kernel (wall_fill_factor)
+    s0 = wall_start[i]
+    wall_acc = wp.vec3(0.0)
+    wall_drho = float(0.0)
+    wall_fill = float(0.0)
+    penalty = wp.vec3(0.0)
     for k in range(wall_nbr_count[i]):
-        w = wall_nbr[k, i]
-        r_aw = min_image(xi_ - wall_x[w], params.period)
-        r = wp.length(r_aw)
-        n = wall_n[w]
-        d = wp.dot(r_aw, n)
-        if r < support and r > 1.0e-12:
-            grad = sph_grad(r_aw, r, h, params.kernel)
-            # Morris et al. (1997): extrapolate the velocity difference across the wall surface for no slip
-            depth = wall_depth[w]
-            d_a = d - depth
-            beta = 1.0 + depth / wp.max(d_a, params.beta_floor)
-            v_aw = beta * (vi - wall_v[w])
-            # the wall node carries the fluid particle's density and viscosity: m_b / rho_b = volume
-            vol = fill * wall_volume[w]
-            visc = params.xi / rhoi * 2.0 * mui * wp.dot(v_aw, r_aw) / (r * r + params.eta2)
-            acc += vol * visc * grad
-            if params.wall_adami != 0 and wall_rho[w] > 0.0:
-                drho_w, acc_w = adami2012_wall_pair(vi - wall_v[w], grad, pi, wall_p[w], wall_rho[w], vol,
-                                                    params.grad_norm)
-                drho += drho_w
-                acc += acc_w
-        a_w = wall_penalty_weight(r_aw, n, wall_area[w], params)
-        if a_w > 0.0:
-            if params.wall_crowding != 0:
-                # the surface weight of the nodes that face the same way: more than one where the nodes crowd
-                # (a contracted ring keeps its rest areas on a shorter circumference)
-                a_w = a_w / wall_like[wall_start[i] + k]
-            dd = wall_patch_distance(d, wp.length(r_aw - d * n), params.spacing)
-            acc += (a_w * (lennard_jones_wall(dd, params) - params.wall_damping * wp.dot(vi - wall_v[w], n))) * n
+        q = s0 + k
+        wall_acc += pair_volume_acc[q]
+        wall_drho += pair_volume_drho[q]
+        wall_fill += pair_fill[q]
+        penalty += pair_penalty[q]
+    fill = wall_fill_factor(fluid_fill, wall_fill, params)
+    acc += fill * wall_acc + penalty
+    drho += fill * wall_drho
 
     drho_out[i] = drho
     acc_out[i] = acc

@@ -199,3 +199,23 @@ def test_density_sum_is_compensated_over_many_steps(device):
     for _ in range(steps):
         plain = plain + np.float32(dt) * drho.astype(np.float32)
     assert np.min(np.abs(plain.astype(np.float64) - exact)) > 100 * ulp
+
+
+def test_time_step_limits_name_each_limit_and_combine_to_the_step(device):
+    # a liquid block beside a solid block: each limit of eq 4 on its own, the combination equal to time_step's
+    b = wg.ModelBuilder(1.0e-3, gravity=(0.0, 0.0, 0.0), reference_speed=1.0)
+    fluid = b.add_fluid_material(wg.FluidMaterial(1000.0, 0.2))
+    b.add_fluid_block((0, 0, 0), (4e-3, 4e-3, 4e-3), fluid)
+    solid = b.add_solid_material(wg.SolidMaterial(density=1005.0, bulk_modulus=1e6, poisson_ratio=0.3))
+    b.add_solid_box((6e-3, 0, 0), (8e-3, 2e-3, 2e-3), solid)
+    sim = wg.Simulation(b.finalize(device), cfl=0.8)
+    m, lim = sim.model, sim.solver.time_step_limits(sim.state)
+    assert set(lim) == {"fluid_sound", "fluid_viscous", "fluid", "solid_sound", "contact", "step"}
+    rho = sim.state.particle_rho.numpy()[: m.fluid_count]
+    c = m.material_wave_speed.numpy()
+    assert lim["fluid_sound"] == pytest.approx(0.8 * 0.5 * m.h / c[fluid], rel=1e-6)
+    assert lim["solid_sound"] == pytest.approx(0.8 * 0.5 * m.h / c[solid], rel=1e-6)
+    assert lim["fluid_viscous"] == pytest.approx(0.8 * m.h**2 * rho.min() / (4 * m.xi * 0.2), rel=1e-6)
+    assert lim["fluid"] >= 1.0 / (1.0 / lim["fluid_sound"] + 1.0 / lim["fluid_viscous"]) * (1 - 1e-6)
+    assert lim["contact"] == pytest.approx(0.8 * m.contact_time_step, rel=1e-12)
+    assert lim["step"] == pytest.approx(sim.solver.time_step(sim.state), rel=1e-5)

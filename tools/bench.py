@@ -117,6 +117,8 @@ def main(argv=None):
         "advance_steps": advance_steps,
         "timed_from_s": t_timed,
         "dt_s": sim.dt,
+        "dt_limits_s": sim.solver.time_step_limits(sim.state),
+        "wall_pairs": sim.solver.wall_pair_count,
         "wall_seconds": wall,
         "neighbor_reuse": not args.no_reuse,
         "neighbor_rebuilds": rebuilds,

@@ -136,13 +136,13 @@ class ModelBuilder:
         kernel: "cubic" (the cubic spline, Monaghan 1992, as the paper), "cubic_tc" (its value with the gradient
             of Thomas & Couchman 1992, flat inside 2h/3: no pairing of a disordered liquid) or "wendland_c2"
             (Wendland 1995: no pairing at ~74 neighbours, Dehnen & Aly 2012; docs/model.md).
-        wall_damping: a dashpot on the wall penalty, in units of c / r0 (kernels/fluid.py wcsph_rates): a particle
+        wall_damping: a dashpot on the wall penalty, in units of c / r0 (kernels/fluid.py wall_pair_terms): a particle
             within a node's reach also takes -A_w W2D gamma ((v_a - v_w) . n) n, gamma = wall_damping c / r0, so that
             liquid squeezed into the penalty of a neck is not thrown out with the energy it stored there
             (docs/model.md, "Penalty"). 0: the penalty alone (the paper).
         wall_fill: the largest share of a fluid particle's kernel support that the fluid and the wall particles
             fill together; beyond it (crowded nodes, a neck narrower than the support) the wall's volumes in that
-            particle's sums are scaled down (kernels/fluid.py wall_fill_scale; docs/model.md). 0: no limit.
+            particle's sums are scaled down (kernels/fluid.py wall_fill_factor; docs/model.md). 0: no limit.
     """
 
     def __init__(

@@ -143,10 +143,10 @@ class Model:
         particles bunched by a contraction represent the surface they share; False keeps the rest values."""
         self.wall_damping: float = 0.0
         """Dashpot rate of the wall penalty [1/s]: a fluid particle within a node's reach also takes -A_w W2D gamma
-        ((v_a - v_w) . n) n (kernels/fluid.py wcsph_rates; ModelBuilder.wall_damping x c / r0)."""
+        ((v_a - v_w) . n) n (kernels/fluid.py wall_pair_terms; ModelBuilder.wall_damping x c / r0)."""
         self.wall_fill: float = 1.1
         """Largest share of a fluid particle's kernel support that the fluid and the wall particles fill together:
-        the wall's volumes in its sums are scaled down beyond it (kernels/fluid.py wall_fill_scale); 0: no limit."""
+        the wall's volumes in its sums are scaled down beyond it (kernels/fluid.py wall_fill_factor); 0: no limit."""
         self.wall_crowding: bool = True
         """The penalty of each wall node is divided by the summed surface weight of the nodes with like normals
         where that exceeds one (kernels/fluid.py like_normal_surface_weight): a wall pushes once however its nodes

@@ -3,6 +3,7 @@ SPH solids (elastic, elastic-plastic, elastic-brittle beads with contact) when t
 
 from __future__ import annotations
 
+import math
 import os
 
 import numpy as np
@@ -45,11 +46,10 @@ class SolverWCSPH:
         self._wall_nbr_count = wp.zeros(n, dtype=wp.int32, device=dev)
         self._nbr = wp.zeros((self._capacity, n), dtype=wp.int32, device=dev)
         self._wall_nbr = wp.zeros((self._wall_capacity, n), dtype=wp.int32, device=dev)
-        # the wall list's real pairs in a compact numbering (neighbors.pair_owners) and their crowding weights
+        # the wall list's real pairs in a compact numbering (neighbors.pair_owners) and their terms
         self._wall_start = wp.zeros(n, dtype=wp.int32, device=dev)
         self._wall_pairs = 0
-        self._wall_pair_owner = wp.zeros(1, dtype=wp.int32, device=dev)
-        self._wall_like = wp.ones(1, dtype=float, device=dev)  # wall_crowding_weights, one per pair
+        self._allocate_wall_pairs(1)
         self._pair_total = wp.zeros(1, dtype=wp.int32, device=dev)
         # wall -> fluid lists and the wall pressure of Adami et al. (2012)
         self._wf_capacity = 96
@@ -165,6 +165,11 @@ class SolverWCSPH:
             self._contact_overflow = wp.zeros(1, dtype=wp.int32, device=dev)
 
     @property
+    def wall_pair_count(self) -> int:
+        """Particle-wall pairs in the wall neighbour list as of its last build (a host figure, no device read)."""
+        return self._wall_pairs
+
+    @property
     def contact_history_overflow(self) -> int:
         """Contact evaluations (two per step) that found no free history slot since the start: their force
         acted, their tangential spring restarted from zero. Nonzero means ContactParams.history_slots is too
@@ -190,6 +195,35 @@ class SolverWCSPH:
             # the dashpot of one contact must not reverse a particle's velocity within a step
             self.solid_params.max_damping_rate = 0.5 / dt
         return dt
+
+    def time_step_limits(self, state: State) -> dict:
+        """Each limit of the step [s], times the CFL factor, as time_step combines them (host arrays, one read of
+        the densities): "fluid_sound" 0.5 h / c and "fluid_viscous" h^2 rho / (4 xi mu) over the liquid (eq 4 takes
+        0.5 h / (c + 2 xi mu / (h rho)) per particle, "fluid" below), "solid_sound" 0.5 h / sqrt((K + 4G/3) /
+        rho0) over the solids, "contact" Model.contact_time_step; absent where the model has no such particle, and
+        "step" the one time_step takes. For the record of a run or a bench: what sets the step."""
+        m = self.model
+        rho = state.particle_rho.numpy()
+        mat = m.particle_material.numpy()
+        kind = m.material_kind.numpy()[mat]
+        c = m.material_wave_speed.numpy()[mat].astype(np.float64)
+        mu = m.material_mu.numpy()[mat].astype(np.float64)
+        h, xi = float(m.h), float(m.xi)
+        out = {}
+        fluid_ = kind == 0
+        if fluid_.any():
+            out["fluid_sound"] = float(np.min(0.5 * h / c[fluid_]))
+            visc = 2.0 * xi * mu[fluid_] / (h * rho[fluid_].astype(np.float64))
+            if np.any(visc > 0.0):
+                out["fluid_viscous"] = float(np.min(0.5 * h / visc[visc > 0.0]))
+            out["fluid"] = float(np.min(0.5 * h / (c[fluid_] + visc)))
+        if (~fluid_).any():
+            out["solid_sound"] = float(np.min(0.5 * h / c[~fluid_]))
+        if math.isfinite(m.contact_time_step):
+            out["contact"] = float(m.contact_time_step)
+        out = {k: self.cfl * v for k, v in out.items()}
+        out["step"] = min(out.get("fluid", math.inf), out.get("solid_sound", math.inf), out.get("contact", math.inf))
+        return out
 
     def update_walls(self, t: float, wall_x: wp.array, wall_v: wp.array, wall_n: wp.array, wall_area: wp.array,
                      wall_volume: wp.array) -> None:
@@ -286,6 +320,16 @@ class SolverWCSPH:
             setattr(self, capacity_attr, cap)
             setattr(self, list_attr, wp.zeros((cap, nq), dtype=wp.int32, device=m.device))
 
+    def _allocate_wall_pairs(self, capacity: int) -> None:
+        """Per-pair arrays of the wall list's compact numbering (fluid.wall_pair_terms), for capacity pairs."""
+        dev = self.model.device
+        self._wall_pair_owner = wp.zeros(capacity, dtype=wp.int32, device=dev)
+        self._wall_like = wp.ones(capacity, dtype=float, device=dev)
+        self._pair_volume_acc = wp.zeros(capacity, dtype=wp.vec3, device=dev)
+        self._pair_volume_drho = wp.zeros(capacity, dtype=float, device=dev)
+        self._pair_fill = wp.zeros(capacity, dtype=float, device=dev)
+        self._pair_penalty = wp.zeros(capacity, dtype=wp.vec3, device=dev)
+
     def _number_wall_pairs(self) -> None:
         """The wall list's real pairs numbered compactly (wall_start: the exclusive scan of the counts; pair owners),
         their count into self._wall_pairs (one device read, at a rebuild), the crowding weights' array grown to it."""
@@ -300,9 +344,7 @@ class SolverWCSPH:
                   outputs=[self._pair_total], device=m.device)
         total = int(self._pair_total.numpy()[0])
         if total > len(self._wall_pair_owner):
-            cap = int(total * 1.25) + 64
-            self._wall_pair_owner = wp.zeros(cap, dtype=wp.int32, device=m.device)
-            self._wall_like = wp.ones(cap, dtype=float, device=m.device)
+            self._allocate_wall_pairs(int(total * 1.25) + 64)
         wp.launch(neighbors.pair_owners, dim=n, inputs=[self._wall_nbr_count, self._wall_start],
                   outputs=[self._wall_pair_owner], device=m.device)
         self._wall_pairs = total
@@ -411,13 +453,16 @@ class SolverWCSPH:
                 outputs=[self._wall_p, self._wall_rho],
                 device=m.device,
             )
-        if m.wall_count and m.wall_crowding and self._wall_pairs:
+        if m.wall_count and self._wall_pairs:
             wp.launch(
-                fluid.wall_crowding_weights,
+                fluid.wall_pair_terms,
                 dim=self._wall_pairs,
-                inputs=[self._wall_nbr_count, self._wall_nbr, self._wall_start, self._wall_pair_owner, x, wall_x,
-                        wall_n, wall_area, m.wall_depth, self.solid_params.spacing if ns else 0.0, self.params],
-                outputs=[self._wall_like],
+                inputs=[self._wall_nbr_count, self._wall_nbr, self._wall_start, self._wall_pair_owner, x, v, rho,
+                        self._p_over_rho2, m.particle_material, m.material_mu, wall_x, wall_v, wall_n, wall_area,
+                        wall_volume, m.wall_depth, self._wall_p, self._wall_rho,
+                        self.solid_params.spacing if ns else 0.0, self.params],
+                outputs=[self._wall_like, self._pair_volume_acc, self._pair_volume_drho, self._pair_fill,
+                         self._pair_penalty],
                 device=m.device,
             )
         if nf:
@@ -426,10 +471,9 @@ class SolverWCSPH:
                 dim=nf,
                 inputs=[
                     self._nbr_count, self._nbr, x, v, rho, self._p_over_rho2, m.particle_mass, m.particle_material,
-                    m.material_rho0, m.material_c, m.material_mu,
-                    self._wall_nbr_count, self._wall_nbr, wall_x, wall_v, wall_n, wall_area, wall_volume,
-                    m.wall_depth, self._wall_p, self._wall_rho, self._wall_start, self._wall_like, self._sigma_rho2,
-                    self._art, self.params,
+                    m.material_rho0, m.material_c, m.material_mu, self._wall_nbr_count, self._wall_start,
+                    self._pair_volume_acc, self._pair_volume_drho, self._pair_fill, self._pair_penalty,
+                    self._sigma_rho2, self._art, self.params,
                 ],
                 outputs=[self._drho, self._acc],
                 device=m.device,
