@@ -170,7 +170,7 @@ def bonet_lok1999_correction(
 
 
 @wp.kernel
-def solid_rates(
+def solid_pair_terms(
     nbr_count: wp.array(dtype=wp.int32),
     nbr: wp.array2d(dtype=wp.int32),
     x: wp.array(dtype=wp.vec3),
@@ -182,13 +182,91 @@ def solid_rates(
     body: wp.array(dtype=wp.int32),
     mat_c: wp.array(dtype=float),
     mat_mu: wp.array(dtype=float),
-    mat_G: wp.array(dtype=float),
     mat_av_alpha: wp.array(dtype=float),
     mat_av_beta: wp.array(dtype=float),
-    S: wp.array(dtype=wp.mat33),
     sigma_rho2: wp.array(dtype=wp.mat33),
     art_stress: wp.array(dtype=wp.mat33),
     corr: wp.array(dtype=wp.mat33),
+    params: SPHParams,
+    sp: SolidParams,
+    # outputs
+    pair_drho_out: wp.array2d(dtype=float),
+    pair_acc_out: wp.array2d(dtype=wp.vec3),
+    pair_L_out: wp.array2d(dtype=wp.mat33),
+):
+    """What neighbour k of solid particle s = nf + s' gives it, into [k, s'] of the outputs (solid_rates sums them in
+    order; its docstring states the terms): the density rate [kg/(m^3 s)], the acceleration [m/s^2] and the velocity
+    gradient [1/s] of the pair, zeros for a pair beyond the support or with another body. One thread a (k, s') slot,
+    launched with dim = (list capacity, solid count): a bead particle's ~80 pairs in parallel instead of one long
+    serial loop per thread (a scene has few solid particles, so the serial loop left the card idle)."""
+    k, s = wp.tid()
+    i = sp.n_fluid + s
+    if k >= nbr_count[i]:
+        return
+    j = nbr[k, i]
+    xi_ = x[i]
+    r_ab = min_image(xi_ - x[j], params.period)
+    r2 = wp.dot(r_ab, r_ab)
+    h = params.h
+    drho = float(0.0)
+    acc = wp.vec3(0.0)
+    L = wp.mat33(0.0)
+    if r2 < 4.0 * h * h and r2 > 1.0e-24:
+        vi = v[i]
+        rhoi = rho[i]
+        mat_i = material[i]
+        sig_i = sigma_rho2[s]
+        R_i = art_stress[s]
+        gn = params.grad_norm
+        w_dx = sph_w(sp.spacing, h, params.kernel)
+        r = wp.sqrt(r2)
+        grad = sph_grad(r_ab, r, h, params.kernel)
+        v_ab = vi - v[j]
+        mj = mass[j]
+        if j < sp.n_fluid:
+            # fluid neighbour: its pressure against this solid's isotropic stress, and the fluid's viscosity
+            ps_i = -(sig_i[0, 0] + sig_i[1, 1] + sig_i[2, 2]) / 3.0  # the isotropic part, P / rho^2
+            pf = p_over_rho2[j]
+            drho = gn * mj * wp.dot(v_ab, grad)
+            acc = -(gn * mj * (ps_i + pf)) * grad
+            fwf = sph_w(r, h, params.kernel) / w_dx
+            fwf2 = fwf * fwf
+            acc += (mj * fwf2 * fwf2) * (R_i * grad)
+            visc = params.xi / (rhoi * rho[j]) * 2.0 * mat_mu[material[j]] * wp.dot(v_ab, r_ab) / (r2 + params.eta2)
+            acc += mj * visc * grad
+        elif body[j] == body[i]:
+            sj = j - sp.n_fluid
+            g_i = corr[s] * grad
+            drho = mj * wp.dot(v_ab, g_i)
+            L = -(mj / rho[j]) * wp.outer(v_ab, g_i)
+            acc = mj * (sig_i * g_i + sigma_rho2[sj] * (corr[sj] * grad))
+            vr = wp.dot(v_ab, r_ab)
+            if vr < 0.0:
+                mu_ab = h * vr / (r2 + params.eta2)
+                c_ab = 0.5 * (mat_c[mat_i] + mat_c[material[j]])
+                rho_ab = 0.5 * (rhoi + rho[j])
+                pi_ab = (-mat_av_alpha[mat_i] * c_ab * mu_ab + mat_av_beta[mat_i] * mu_ab * mu_ab) / rho_ab
+                acc -= mj * pi_ab * grad
+            fw = sph_w(r, h, params.kernel) / w_dx
+            fw2 = fw * fw
+            acc += (mj * fw2 * fw2) * ((R_i + art_stress[sj]) * grad)
+    pair_drho_out[k, s] = drho
+    pair_acc_out[k, s] = acc
+    pair_L_out[k, s] = L
+
+
+@wp.kernel
+def solid_rates(
+    nbr_count: wp.array(dtype=wp.int32),
+    pair_drho: wp.array2d(dtype=float),
+    pair_acc: wp.array2d(dtype=wp.vec3),
+    pair_L: wp.array2d(dtype=wp.mat33),
+    x: wp.array(dtype=wp.vec3),
+    v: wp.array(dtype=wp.vec3),
+    material: wp.array(dtype=wp.int32),
+    mat_G: wp.array(dtype=float),
+    S: wp.array(dtype=wp.mat33),
+    sigma_rho2: wp.array(dtype=wp.mat33),
     wall_nbr_count: wp.array(dtype=wp.int32),
     wall_nbr: wp.array2d(dtype=wp.int32),
     wall_x: wp.array(dtype=wp.vec3),
@@ -228,66 +306,25 @@ def solid_rates(
     no continuity term to raise its pressure as it closed in (the EP baseline's bead 1 in the TAC, a surface particle
     pulled 1.4 -> 0.14 dx to the wall in 5 ms while its density fell 0.92 -> 0.43 rho0; session 21). Dry nodes act
     through the contact only.
+    The particle pairs' terms come from solid_pair_terms (pair_* [k, s]), summed here in the list's order; the wall
+    pairs are evaluated here.
     """
     s = wp.tid()
     i = sp.n_fluid + s
-    xi_ = x[i]
-    vi = v[i]
-    rhoi = rho[i]
-    mat_i = material[i]
-    bi = body[i]
-    ci = mat_c[mat_i]
-    alpha = mat_av_alpha[mat_i]
-    beta = mat_av_beta[mat_i]
-    sig_i = sigma_rho2[s]
-    ps_i = -(sig_i[0, 0] + sig_i[1, 1] + sig_i[2, 2]) / 3.0  # the isotropic part, P / rho^2, met by the fluid
-    R_i = art_stress[s]
     h = params.h
-    support2 = 4.0 * h * h
-    gn = params.grad_norm
-    w_dx = sph_w(sp.spacing, h, params.kernel)
     drho = float(0.0)
     acc = params.gravity
     L = wp.mat33(0.0)
-    C_i = corr[s]
-
     for k in range(nbr_count[i]):
-        j = nbr[k, i]
-        r_ab = min_image(xi_ - x[j], params.period)
-        r2 = wp.dot(r_ab, r_ab)
-        if r2 < support2 and r2 > 1.0e-24:
-            r = wp.sqrt(r2)
-            grad = sph_grad(r_ab, r, h, params.kernel)
-            v_ab = vi - v[j]
-            mj = mass[j]
-            if j < sp.n_fluid:
-                # fluid neighbour: its pressure against this solid's isotropic stress, and the fluid's viscosity
-                pf = p_over_rho2[j]
-                drho += gn * mj * wp.dot(v_ab, grad)
-                acc -= (gn * mj * (ps_i + pf)) * grad
-                fwf = sph_w(r, h, params.kernel) / w_dx
-                fwf2 = fwf * fwf
-                acc += (mj * fwf2 * fwf2) * (R_i * grad)
-                visc = params.xi / (rhoi * rho[j]) * 2.0 * mat_mu[material[j]] * wp.dot(v_ab, r_ab) / (r2 + params.eta2)
-                acc += mj * visc * grad
-            elif body[j] == bi:
-                sj = j - sp.n_fluid
-                g_i = C_i * grad
-                drho += mj * wp.dot(v_ab, g_i)
-                L -= (mj / rho[j]) * wp.outer(v_ab, g_i)
-                acc += mj * (sig_i * g_i + sigma_rho2[sj] * (corr[sj] * grad))
-                vr = wp.dot(v_ab, r_ab)
-                if vr < 0.0:
-                    mu_ab = h * vr / (r2 + params.eta2)
-                    c_ab = 0.5 * (ci + mat_c[material[j]])
-                    rho_ab = 0.5 * (rhoi + rho[j])
-                    pi_ab = (-alpha * c_ab * mu_ab + beta * mu_ab * mu_ab) / rho_ab
-                    acc -= mj * pi_ab * grad
-                fw = sph_w(r, h, params.kernel) / w_dx
-                fw2 = fw * fw
-                acc += (mj * fw2 * fw2) * ((R_i + art_stress[sj]) * grad)
+        drho += pair_drho[k, s]
+        acc += pair_acc[k, s]
+        L += pair_L[k, s]
 
     if params.wall_adami != 0:
+        xi_ = x[i]
+        vi = v[i]
+        sig_i = sigma_rho2[s]
+        ps_i = -(sig_i[0, 0] + sig_i[1, 1] + sig_i[2, 2]) / 3.0  # the isotropic part, P / rho^2, met by the fluid
         for k in range(wall_nbr_count[i]):
             w = wall_nbr[k, i]
             if wall_rho[w] > 0.0:
@@ -296,13 +333,13 @@ def solid_rates(
                 if r < 2.0 * h and r > 1.0e-12:
                     # the pressure only, and a push only (see above)
                     drho_w, acc_w = adami2012_wall_pair(vi - wall_v[w], sph_grad(r_aw, r, h, params.kernel), ps_i,
-                                                        wall_p[w], wall_rho[w], wall_volume[w], gn)
+                                                        wall_p[w], wall_rho[w], wall_volume[w], params.grad_norm)
                     if wp.dot(acc_w, r_aw) > 0.0:
                         acc += acc_w
 
     drho_out[i] = drho
     acc_out[i] = acc
-    dS_out[s] = gray2001_stress_rate(L, S[s], mat_G[mat_i])
+    dS_out[s] = gray2001_stress_rate(L, S[s], mat_G[material[i]])
 
 
 @wp.kernel

@@ -5,7 +5,8 @@ beads' peak plastic strain and average damage, the largest liquid speed and dens
     python tools/step_digest.py --scene scenes/ep_ys100.usda --dx 0.004 --time 0.2 --out digest.json
 
 Run it on two commits (each installed in its own environment) and compare: equal digests mean the same bits;
-otherwise the measures say by how much the runs differ.
+otherwise the measures say by how much the runs differ, beside how far --perturb 1e-6 (a rounding-sized shift of
+the start) carries one commit's run from itself.
 """
 
 from __future__ import annotations
@@ -16,8 +17,10 @@ import json
 import time
 
 
-def digest(scene_path: str, dx: float, end_time: float, device=None) -> dict:
-    """Build, settle and run scene_path at dx [m] to end_time [s] after the settle; the JSON object above."""
+def digest(scene_path: str, dx: float, end_time: float, device=None, perturb: float = 0.0) -> dict:
+    """Build, settle and run scene_path at dx [m] to end_time [s] after the settle; the JSON object above. perturb
+    [-]: every particle's start moved by perturb dx along x (1e-6: about the float32 rounding of a position), for
+    how far rounding alone carries two runs apart."""
     import numpy as np
     import warp as wp
 
@@ -29,6 +32,10 @@ def digest(scene_path: str, dx: float, end_time: float, device=None) -> dict:
     scene = read_scene(scene_path)
     model, info = build_meal(scene, dx=dx, device=device)
     sim = wg.Simulation(model, check_interval=50, solid_density_tolerance=SOLID_DENSITY_TOLERANCE)
+    if perturb:
+        x = sim.state.particle_x.numpy()
+        x[:, 0] += perturb * dx
+        sim.state.particle_x.assign(x)
     t0 = time.perf_counter()
     settle_meal(sim, dx, scene.gravity, info)
     open_to_min_gap(sim, info)
@@ -36,7 +43,7 @@ def digest(scene_path: str, dx: float, end_time: float, device=None) -> dict:
         sim.step()
     wall = time.perf_counter() - t0
     arrays = sim.state.numpy()
-    out = {"scene": scene_path, "dx_m": dx, "end_time_s": sim.time, "steps": sim.steps, "device": str(device),
+    out = {"scene": scene_path, "dx_m": dx, "perturb": perturb, "end_time_s": sim.time, "steps": sim.steps, "device": str(device),
            "warp": wp.__version__, "wall_seconds": wall,
            "sha256": {k: hashlib.sha256(np.ascontiguousarray(v).tobytes()).hexdigest()[:16]
                       for k, v in sorted(arrays.items()) if isinstance(v, np.ndarray)}}
@@ -62,12 +69,14 @@ def main(argv=None):
     ap.add_argument("--dx", type=float, required=True, help="particle spacing [m]")
     ap.add_argument("--time", type=float, default=0.2, help="simulated time after the settle [s]")
     ap.add_argument("--device", default=None)
+    ap.add_argument("--perturb", type=float, default=0.0,
+                    help="move every particle's start by this fraction of dx along x (1e-6: rounding-sized)")
     ap.add_argument("--out", default=None, help="JSON file")
     args = ap.parse_args(argv)
     import warp as wp
 
     wp.config.quiet = True
-    out = digest(args.scene, args.dx, args.time, args.device)
+    out = digest(args.scene, args.dx, args.time, args.device, args.perturb)
     text = json.dumps(out, indent=1)
     print(text)
     if args.out:

@@ -148,6 +148,9 @@ class SolverWCSPH:
             self._eps_half = wp.zeros(ns, dtype=float, device=dev)
             self._body_contacts = wp.zeros(model.body_count, dtype=float, device=dev)
             self._colour_grad = wp.zeros(ns, dtype=wp.vec3, device=dev)
+            # per-pair terms of solid.solid_pair_terms, shape (neighbour capacity, solid count), sized at first use
+            self._solid_pair_drho = self._solid_pair_acc = self._solid_pair_L = wp.zeros((0, 0), dtype=float,
+                                                                                        device=dev)
             sp = solid.SolidParams()
             sp.n_fluid = int(model.fluid_count)
             sp.spacing = model.dx
@@ -403,18 +406,33 @@ class SolverWCSPH:
         return True
 
     def _solid_rates(self, x, v, rho, S, wall_x, wall_v, wall_volume, wall_rho) -> None:
-        """solid.solid_rates into self._drho, self._acc, self._dS (the solid rows), with the stresses, corrections
-        and wall pressures of this stage already in place (_rates); wall_rho: the wall nodes' mirrored density,
-        0 where dry."""
+        """solid.solid_pair_terms, then solid.solid_rates into self._drho, self._acc, self._dS (the solid rows), with
+        the stresses, corrections and wall pressures of this stage already in place (_rates); wall_rho: the wall
+        nodes' mirrored density, 0 where dry."""
         m = self.model
+        shape = (self._nbr.shape[0], m.solid_count)
+        if self._solid_pair_acc.shape != shape:
+            self._solid_pair_drho = wp.zeros(shape, dtype=float, device=m.device)
+            self._solid_pair_acc = wp.zeros(shape, dtype=wp.vec3, device=m.device)
+            self._solid_pair_L = wp.zeros(shape, dtype=wp.mat33, device=m.device)
+        wp.launch(
+            solid.solid_pair_terms,
+            dim=shape,
+            inputs=[
+                self._nbr_count, self._nbr, x, v, rho, self._p_over_rho2, m.particle_mass, m.particle_material,
+                m.particle_body, m.material_c, m.material_mu, m.material_av_alpha, m.material_av_beta,
+                self._sigma_rho2, self._art, self._corr, self.params, self.solid_params,
+            ],
+            outputs=[self._solid_pair_drho, self._solid_pair_acc, self._solid_pair_L],
+            device=m.device,
+        )
         wp.launch(
             solid.solid_rates,
             dim=m.solid_count,
             inputs=[
-                self._nbr_count, self._nbr, x, v, rho, self._p_over_rho2, m.particle_mass, m.particle_material,
-                m.particle_body, m.material_c, m.material_mu, m.material_G, m.material_av_alpha,
-                m.material_av_beta, S, self._sigma_rho2, self._art, self._corr, self._wall_nbr_count,
-                self._wall_nbr, wall_x, wall_v, wall_volume, self._wall_p, wall_rho, self.params, self.solid_params,
+                self._nbr_count, self._solid_pair_drho, self._solid_pair_acc, self._solid_pair_L, x, v,
+                m.particle_material, m.material_G, S, self._sigma_rho2, self._wall_nbr_count, self._wall_nbr, wall_x,
+                wall_v, wall_volume, self._wall_p, wall_rho, self.params, self.solid_params,
             ],
             outputs=[self._drho, self._acc, self._dS],
             device=m.device,
