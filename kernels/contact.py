@@ -18,7 +18,7 @@ history intact.
 import warp as wp
 
 from warpgut.kernels.fluid import SPHParams, wall_contact_overlap
-from warpgut.kernels.smoothing import min_image, sph_grad
+from warpgut.kernels.smoothing import min_image
 from warpgut.kernels.solid import SolidParams
 
 wp.set_module_options({"enable_backward": False})
@@ -77,45 +77,10 @@ def count_contacts(
         wp.atomic_add(body_contacts_out, bi, cnt)
 
 
-@wp.kernel
-def brackbill1992_colour_gradient(
-    nbr_count: wp.array(dtype=wp.int32),
-    nbr: wp.array2d(dtype=wp.int32),
-    x: wp.array(dtype=wp.vec3),
-    rho: wp.array(dtype=float),
-    mass: wp.array(dtype=float),
-    body: wp.array(dtype=wp.int32),
-    params: SPHParams,
-    sp: SolidParams,
-    # outputs
-    grad_out: wp.array(dtype=wp.vec3),
-):
-    """Outward colour gradient g_a = -sum_b V_b grad W_ab [1/m] of each solid particle over its own body
-    (Brackbill, Kothe & Zemach 1992; V_b = m_b / rho_b): up to |g| ~ 0.7 / h along the outward normal on a body's
-    surface, near zero inside it and for a lone particle. The contact between bodies takes its direction from it
-    (linear_spring_dashpot_contact)."""
-    s = wp.tid()
-    i = sp.n_fluid + s
-    xi_ = x[i]
-    bi = body[i]
-    h = params.h
-    support2 = 4.0 * h * h
-    g = wp.vec3(0.0)
-    for k in range(nbr_count[i]):
-        j = nbr[k, i]
-        if j >= sp.n_fluid and body[j] == bi:
-            r_ab = min_image(xi_ - x[j], params.period)
-            r2 = wp.dot(r_ab, r_ab)
-            if r2 < support2 and r2 > 1.0e-24:
-                r = wp.sqrt(r2)
-                g -= (mass[j] / rho[j]) * sph_grad(r_ab, r, h, params.kernel)
-    grad_out[s] = g
-
-
 @wp.func
 def contact_normal(r_ab: wp.vec3, r: float, g_a: wp.vec3, g_b: wp.vec3, h: float) -> wp.vec3:
     """Unit normal of the contact of particle a with particle b of another body, along which b pushes a: the
-    difference of the two bodies' outward colour gradients g_b - g_a (brackbill1992_colour_gradient), blended
+    difference of the two bodies' outward colour gradients g_b - g_a (solid.brackbill1992_colour_gradient_pair, summed in solid.solid_rates), blended
     with the pair direction r_ab / r at weight 0.1 / h, which alone decides between two particles with no
     surface about them. Along the pair direction alone, a particle that met the other body between its
     particles had its pushes cancel and could pass into it; along the surfaces' normal every overlapping pair

@@ -169,6 +169,13 @@ def bonet_lok1999_correction(
     corr_out[s] = C
 
 
+@wp.func
+def brackbill1992_colour_gradient_pair(m_b: float, rho_b: float, grad: wp.vec3) -> wp.vec3:
+    """-V_b grad W_ab [1/m], V_b = m_b / rho_b: particle b's share of the outward colour gradient of its body at a
+    (Brackbill, Kothe & Zemach 1992), for a pair within one body."""
+    return -(m_b / rho_b) * grad
+
+
 @wp.kernel
 def solid_pair_terms(
     nbr_count: wp.array(dtype=wp.int32),
@@ -193,10 +200,12 @@ def solid_pair_terms(
     pair_drho_out: wp.array2d(dtype=float),
     pair_acc_out: wp.array2d(dtype=wp.vec3),
     pair_L_out: wp.array2d(dtype=wp.mat33),
+    pair_colour_out: wp.array2d(dtype=wp.vec3),
 ):
     """What neighbour k of solid particle s = nf + s' gives it, into [k, s'] of the outputs (solid_rates sums them in
     order; its docstring states the terms): the density rate [kg/(m^3 s)], the acceleration [m/s^2] and the velocity
-    gradient [1/s] of the pair, zeros for a pair beyond the support or with another body. One thread a (k, s') slot,
+    gradient [1/s] of the pair, and its share -V_b grad W_ab [1/m] of the body's colour gradient
+    (contact.brackbill1992_colour_gradient_pair), zeros for a pair beyond the support or with another body. One thread a (k, s') slot,
     launched with dim = (list capacity, solid count): a bead particle's ~80 pairs in parallel instead of one long
     serial loop per thread (a scene has few solid particles, so the serial loop left the card idle)."""
     k, s = wp.tid()
@@ -211,6 +220,7 @@ def solid_pair_terms(
     drho = float(0.0)
     acc = wp.vec3(0.0)
     L = wp.mat33(0.0)
+    colour = wp.vec3(0.0)
     if r2 < 4.0 * h * h and r2 > 1.0e-24:
         vi = v[i]
         rhoi = rho[i]
@@ -236,6 +246,7 @@ def solid_pair_terms(
             acc += mj * visc * grad
         elif body[j] == body[i]:
             sj = j - sp.n_fluid
+            colour = brackbill1992_colour_gradient_pair(mj, rho[j], grad)
             g_i = corr[s] * grad
             drho = mj * wp.dot(v_ab, g_i)
             L = -(mj / rho[j]) * wp.outer(v_ab, g_i)
@@ -253,6 +264,7 @@ def solid_pair_terms(
     pair_drho_out[k, s] = drho
     pair_acc_out[k, s] = acc
     pair_L_out[k, s] = L
+    pair_colour_out[k, s] = colour
 
 
 @wp.kernel
@@ -261,6 +273,7 @@ def solid_rates(
     pair_drho: wp.array2d(dtype=float),
     pair_acc: wp.array2d(dtype=wp.vec3),
     pair_L: wp.array2d(dtype=wp.mat33),
+    pair_colour: wp.array2d(dtype=wp.vec3),
     x: wp.array(dtype=wp.vec3),
     v: wp.array(dtype=wp.vec3),
     material: wp.array(dtype=wp.int32),
@@ -280,6 +293,7 @@ def solid_rates(
     drho_out: wp.array(dtype=float),
     acc_out: wp.array(dtype=wp.vec3),
     dS_out: wp.array(dtype=wp.mat33),
+    colour_grad_out: wp.array(dtype=wp.vec3),
 ):
     """Density rate (eq 1) [kg/(m^3 s)], acceleration (eq 5) [m/s^2] and Jaumann stress rate (eq 9) [Pa/s] of
     each solid particle.
@@ -307,7 +321,10 @@ def solid_rates(
     pulled 1.4 -> 0.14 dx to the wall in 5 ms while its density fell 0.92 -> 0.43 rho0; session 21). Dry nodes act
     through the contact only.
     The particle pairs' terms come from solid_pair_terms (pair_* [k, s]), summed here in the list's order; the wall
-    pairs are evaluated here.
+    pairs are evaluated here. colour_grad_out: the outward colour gradient g_a = -sum_b V_b grad W_ab [1/m] over the
+    particle's own body (Brackbill, Kothe & Zemach 1992), which the contact between bodies takes its direction
+    from (contact.linear_spring_dashpot_contact): up to |g| ~ 0.7 / h along the outward normal on a body's surface,
+    near zero inside it and for a lone particle.
     """
     s = wp.tid()
     i = sp.n_fluid + s
@@ -315,10 +332,12 @@ def solid_rates(
     drho = float(0.0)
     acc = params.gravity
     L = wp.mat33(0.0)
+    g = wp.vec3(0.0)
     for k in range(nbr_count[i]):
         drho += pair_drho[k, s]
         acc += pair_acc[k, s]
         L += pair_L[k, s]
+        g += pair_colour[k, s]
 
     if params.wall_adami != 0:
         xi_ = x[i]
@@ -340,6 +359,7 @@ def solid_rates(
     drho_out[i] = drho
     acc_out[i] = acc
     dS_out[s] = gray2001_stress_rate(L, S[s], mat_G[material[i]])
+    colour_grad_out[s] = g
 
 
 @wp.kernel

@@ -149,8 +149,8 @@ class SolverWCSPH:
             self._body_contacts = wp.zeros(model.body_count, dtype=float, device=dev)
             self._colour_grad = wp.zeros(ns, dtype=wp.vec3, device=dev)
             # per-pair terms of solid.solid_pair_terms, shape (neighbour capacity, solid count), sized at first use
-            self._solid_pair_drho = self._solid_pair_acc = self._solid_pair_L = wp.zeros((0, 0), dtype=float,
-                                                                                        device=dev)
+            self._solid_pair_drho = self._solid_pair_acc = self._solid_pair_L = self._solid_pair_colour = wp.zeros(
+                (0, 0), dtype=float, device=dev)
             sp = solid.SolidParams()
             sp.n_fluid = int(model.fluid_count)
             sp.spacing = model.dx
@@ -406,15 +406,16 @@ class SolverWCSPH:
         return True
 
     def _solid_rates(self, x, v, rho, S, wall_x, wall_v, wall_volume, wall_rho) -> None:
-        """solid.solid_pair_terms, then solid.solid_rates into self._drho, self._acc, self._dS (the solid rows), with
-        the stresses, corrections and wall pressures of this stage already in place (_rates); wall_rho: the wall
-        nodes' mirrored density, 0 where dry."""
+        """solid.solid_pair_terms, then solid.solid_rates into self._drho, self._acc, self._dS (the solid rows) and the
+        bodies' colour gradients self._colour_grad, with the stresses, corrections and wall pressures of this stage
+        already in place (_rates); wall_rho: the wall nodes' mirrored density, 0 where dry."""
         m = self.model
         shape = (self._nbr.shape[0], m.solid_count)
         if self._solid_pair_acc.shape != shape:
             self._solid_pair_drho = wp.zeros(shape, dtype=float, device=m.device)
             self._solid_pair_acc = wp.zeros(shape, dtype=wp.vec3, device=m.device)
             self._solid_pair_L = wp.zeros(shape, dtype=wp.mat33, device=m.device)
+            self._solid_pair_colour = wp.zeros(shape, dtype=wp.vec3, device=m.device)
         wp.launch(
             solid.solid_pair_terms,
             dim=shape,
@@ -423,18 +424,19 @@ class SolverWCSPH:
                 m.particle_body, m.material_c, m.material_mu, m.material_av_alpha, m.material_av_beta,
                 self._sigma_rho2, self._art, self._corr, self.params, self.solid_params,
             ],
-            outputs=[self._solid_pair_drho, self._solid_pair_acc, self._solid_pair_L],
+            outputs=[self._solid_pair_drho, self._solid_pair_acc, self._solid_pair_L, self._solid_pair_colour],
             device=m.device,
         )
         wp.launch(
             solid.solid_rates,
             dim=m.solid_count,
             inputs=[
-                self._nbr_count, self._solid_pair_drho, self._solid_pair_acc, self._solid_pair_L, x, v,
+                self._nbr_count, self._solid_pair_drho, self._solid_pair_acc, self._solid_pair_L,
+                self._solid_pair_colour, x, v,
                 m.particle_material, m.material_G, S, self._sigma_rho2, self._wall_nbr_count, self._wall_nbr, wall_x,
                 wall_v, wall_volume, self._wall_p, wall_rho, self.params, self.solid_params,
             ],
-            outputs=[self._drho, self._acc, self._dS],
+            outputs=[self._drho, self._acc, self._dS, self._colour_grad],
             device=m.device,
         )
 
@@ -518,14 +520,6 @@ class SolverWCSPH:
                 outputs=[self._body_contacts],
                 device=m.device,
             )
-            if m.body_count > 1:
-                wp.launch(
-                    contact.brackbill1992_colour_gradient,
-                    dim=ns,
-                    inputs=[self._nbr_count, self._nbr, x, rho, m.particle_mass, m.particle_body, self.params, sp],
-                    outputs=[self._colour_grad],
-                    device=m.device,
-                )
             if contact_in is None or contact_out is None:
                 raise ValueError("_rates: a model with solids needs the contact history in and out")
             wp.launch(
