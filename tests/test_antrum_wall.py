@@ -6,7 +6,7 @@ import pytest
 import warp as wp
 
 import warpgut as wg
-from warpgut.stomach import AntralMotility, make_antrum
+from warpgut.stomach import AntralMotility, add_antrum_wall, make_antrum
 from warpgut.walls import RingMotion, surface_normals_areas
 
 DX = 4.0e-3
@@ -29,7 +29,7 @@ def antrum(geometry, device):
     plate = wg.sample_plane((0.0, 0.0, 0.05), (1, 0, 0), (0, 1, 0), 4, 4, DX, (0, 0, -1))
     b.add_wall(plate)
     motility = AntralMotility(geometry)
-    group = b.add_wall_antrum(geometry, motility)
+    group = add_antrum_wall(b, geometry, motility)
     model = b.finalize(device)
     solver = wg.SolverWCSPH(model)
     return b, model, solver, group, len(plate)
@@ -91,7 +91,7 @@ def test_wall_at_rest_when_nothing_contracts(geometry, device):
     b = wg.ModelBuilder(DX, reference_speed=0.05, wall_pressure="penalty")
     fluid = b.add_fluid_material(wg.FluidMaterial())
     b.add_fluid_particles(geometry.ring_centres[27][None, :], fluid)
-    b.add_wall_antrum(geometry, Resting(geometry))
+    add_antrum_wall(b, geometry, Resting(geometry))
     model = b.finalize(device)
     x, v = _walls_at(model, wg.SolverWCSPH(model), 0.0)
     np.testing.assert_array_equal(x, model.wall_rest_x.numpy())
@@ -153,7 +153,7 @@ def test_a_step_moves_the_antral_wall(antrum):
 def test_second_antrum_is_refused(antrum, geometry):
     b = antrum[0]
     with pytest.raises(wg.InputError, match="already has an antral wall"):
-        b.add_wall_antrum(geometry, AntralMotility(geometry))
+        add_antrum_wall(b, geometry, AntralMotility(geometry))
 
 
 def test_ring_motion_through_add_wall_is_refused(geometry, device):
@@ -162,7 +162,7 @@ def test_ring_motion_through_add_wall_is_refused(geometry, device):
     b.add_fluid_particles(geometry.ring_centres[27][None, :], fluid)
     plate = wg.sample_plane((0.0, 0.0, 0.05), (1, 0, 0), (0, 1, 0), 2, 2, DX, (0, 0, -1))
     b.add_wall(plate, RingMotion(AntralMotility(geometry)))
-    with pytest.raises(wg.InputError, match="add_wall_antrum"):
+    with pytest.raises(wg.InputError, match="add_wall_moving_mesh"):
         b.finalize(device)
 
 

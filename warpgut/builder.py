@@ -365,34 +365,18 @@ class ModelBuilder:
         samples = sample_mesh(mesh, self.dx, fluid_side=fluid_side, layers=layers, closed=closed)
         return self.add_wall(samples, motion)
 
-    def add_wall_antrum(self, geometry, motility=None, *, layers=None) -> int:
-        """Add the antral wall of a warpgut.stomach.AntrumGeometry, moved by the antral motility (paper §2.2.2).
-
-        The mesh is sampled at dx (walls.sample_mesh, fluid inside, closed, the first layer dx/2 behind the
-        surface), each particle is rigged to the rings (geometry.rig_samples: layers behind the surface move with
-        their surface point), and the group
-        moves as x = rest - c radial with the motility's ring contractions c(t) (walls.RingMotion).
-        motility: a warpgut.stomach.AntralMotility, a MotilityTable, or None for the default pattern.
-        layers: as in add_wall_mesh (default 3 with the "adami" wall pressure, 1 otherwise).
-        One antrum per model. Returns the wall group id.
-        """
-        from warpgut.stomach import AntralMotility, AntrumGeometry, MotilityTable
-
+    def add_wall_moving_mesh(self, samples: WallSamples, motion) -> int:
+        """Add a closed mesh wall, sampled as samples (walls.sample_mesh: its first layer under the nodes of the
+        refined mesh, whose faces it carries), moved by motion: a walls.RingMotion with its rig (the antrum of
+        warpgut.stomach.add_antrum_wall) or a walls.SampledMeshMotion embedded in the samples
+        (add_wall_sampled_mesh). The wall's normals and areas then follow the moved surface at every stage
+        (kernels/walls.py surface_accumulate). One moving mesh wall per model. Returns the wall group id."""
         if self._antrum is not None:
-            raise InputError("the model already has an antral wall: add_wall_antrum takes one antrum per model")
-        if not isinstance(geometry, AntrumGeometry):
-            raise InputError(f"add_wall_antrum needs an AntrumGeometry, got {type(geometry).__name__}")
-        if motility is None or isinstance(motility, MotilityTable):
-            motility = AntralMotility(geometry, motility)
-        if not isinstance(motility, AntralMotility):
-            raise InputError(f"motility must be an AntralMotility or a MotilityTable, got {type(motility).__name__}")
-        if motility.geometry is not geometry:
-            raise InputError("the motility was made for another geometry: pass AntralMotility(geometry, table)")
-        if layers is None:
-            layers = 3 if self.wall_pressure == "adami" else 1
-        samples = sample_mesh(geometry.mesh, self.dx, fluid_side="inside", layers=layers, closed=True,
-                              depth0=0.5 * self.dx)
-        motion = RingMotion(motility, geometry.rig_samples(samples))
+            raise InputError("the model already has an antral wall (a moving mesh wall, ring-rigged or sampled): "
+                             "one per model")
+        if not isinstance(motion, (RingMotion, SampledMeshMotion)):
+            raise InputError(f"add_wall_moving_mesh needs a RingMotion or a SampledMeshMotion, got "
+                             f"{type(motion).__name__}")
         group = self.add_wall(samples, motion)
         self._antrum = (len(self._walls) - 1, motion, _moving_surface(samples))
         return group
@@ -403,19 +387,23 @@ class ModelBuilder:
         The mesh is sampled at dx (fluid inside, closed) and each particle embedded in its rest triangle; one
         sampled or antral wall per model. Returns the wall group id."""
         if self._antrum is not None:
-            raise InputError("the model already has a moving antral wall (ring-rigged or sampled): one per model")
+            raise InputError("the model already has an antral wall (a moving mesh wall, ring-rigged or sampled): "
+                             "one per model")
         motion = SampledMeshMotion(load_mesh(mesh), times, points)
-        if layers is None:
-            layers = 3 if self.wall_pressure == "adami" else 1
-        samples = sample_mesh(motion.rest_mesh, self.dx, fluid_side="inside", layers=layers, closed=True,
-                              depth0=0.5 * self.dx)
+        samples = sample_mesh(motion.rest_mesh, self.dx, fluid_side="inside", layers=self.wall_layers(layers),
+                              closed=True, depth0=0.5 * self.dx)
         motion.embed(samples)
-        group = self.add_wall(samples, motion)
-        self._antrum = (len(self._walls) - 1, motion, _moving_surface(samples))
-        return group
+        return self.add_wall_moving_mesh(samples, motion)
+
+    def wall_layers(self, layers: int | None = None) -> int:
+        """Layers of a sampled wall: layers if given, else 3 with the "adami" wall pressure (its kernel support
+        behind the surface) and 1 with "penalty"."""
+        if layers is None:
+            return 3 if self.wall_pressure == "adami" else 1
+        return int(layers)
 
     def moving_wall_positions(self, t: float) -> np.ndarray:
-        """Host positions [m] at time t [s] of the particles of the model's moving mesh wall (add_wall_antrum or
+        """Host positions [m] at time t [s] of the particles of the model's moving mesh wall (add_wall_moving_mesh or
         add_wall_sampled_mesh), shape [n, 3]: e.g. to keep a fill clear of a wall that is not at rest at t."""
         if self._antrum is None:
             raise InputError("moving_wall_positions: the model has no antral or sampled-mesh wall")
@@ -627,7 +615,8 @@ class ModelBuilder:
         m.wall_group_params = wp.array(params, dtype=float, device=dev)
         rigged = self._antrum[1] if self._antrum is not None else None
         if any(isinstance(mo, RingMotion) and mo is not rigged for mo in self._motions):
-            raise InputError("a RingMotion wall needs its rig: add it with add_wall_antrum, not add_wall")
+            raise InputError("a RingMotion wall needs its rig and surface: add it with add_wall_moving_mesh "
+                             "(warpgut.stomach.add_antrum_wall), not add_wall")
         if any(isinstance(mo, SampledMeshMotion) and mo is not rigged for mo in self._motions):
             raise InputError("a SampledMeshMotion wall needs its embedding: add it with add_wall_sampled_mesh")
         if self._antrum is not None:

@@ -13,6 +13,7 @@ from warpgut.stomach.geometry import (
     rig_points,
 )
 from warpgut.stomach.motility import AntralMotility, MotilityTable, front_age, front_distance, timing_summary
+from warpgut.stomach.wall import add_antrum_wall
 
 __all__ = [
     "RING_COUNT",
@@ -23,6 +24,7 @@ __all__ = [
     "NodeRig",
     "RadiusProfile",
     "Ring",
+    "add_antrum_wall",
     "from_mesh",
     "front_age",
     "front_distance",

@@ -9,6 +9,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from warpgut.stomach.motility import check_min_gap
+from warpgut.stomach.wall import add_antrum_wall
 from warpgut.stomach.scene import MealScene, check_scene
 
 FLOW_SPEED = 0.1
@@ -178,7 +179,7 @@ def build_meal(scene: MealScene, *, dx: float | None = None, device=None, min_ga
     if scene.wall_samples is not None:
         wall_group = b.add_wall_sampled_mesh(geom.mesh, *scene.wall_samples)
     else:
-        wall_group = b.add_wall_antrum(geom, mot)
+        wall_group = add_antrum_wall(b, geom, mot)
     # one lattice for the liquid and the beads, so that they meet with no gap or overlap (as in the rest case)
     pts, dist = lattice(rest0, geom.mesh.faces, dx, below=scene.fill_level, origin_z=scene.fill_level, device=dev)
     cl = geom.centreline
