@@ -207,3 +207,82 @@ def test_usd_frames_and_append(tmp_path):
     assert np.allclose(np.array(b1.GetPointsAttr().Get(10.0)), _frame(7)["points"], atol=1e-7)
     c = UsdGeom.BasisCurves(st.GetPrimAtPath("/Run/Paths/bead1"))
     assert np.allclose(np.array(c.GetPointsAttr().Get(10.0)), [_frame(i)["centroid"] for i in (0, 1, 7)])
+
+
+def test_units_integer_counts_and_their_fill(tmp_path):
+    """Every dataset gets a ``unit`` (the tables of warpgut.output, or the writer's); an integer metric is an int64
+    series whose rows without a value read INT_FILL, as does a NaN given to it; a float series reads NaN there."""
+    from warpgut.output import INT_FILL
+
+    path = str(tmp_path / "run.h5")
+    with RunHDF5(path, {}) as h:
+        h.write_geometry(np.zeros((3, 3)), np.array([[0, 1, 2]]), np.zeros((2, 3)), wall_rest_x=np.zeros((4, 3)))
+        h.write_metrics(0.0, {"flow/peak_speed": 0.1, "beads/b/fragments": 1})
+        h.write_metrics(0.1, {"flow/peak_speed": 0.2, "beads/b/fragments": 2, "flow/leaked_particles": 0,
+                              "flow/odd": 3.0}, units={"flow/odd": "Pa"})
+        h.write_metrics(0.2, {"beads/b/fragments": float("nan"), "flow/leaked_particles": np.int32(4)})
+        with pytest.raises(InputError, match="beads/b/fragments.*integer series.*2.5"):
+            h.write_metrics(0.3, {"beads/b/fragments": 2.5})
+        h.write_snapshot(0.0, {"x": np.zeros((4, 3)), "v": np.ones((4, 3)), "body": np.zeros(2, np.int32),
+                               "extra": np.zeros(4)}, attrs={"n_fluid": 2}, units={"extra": "J"})
+        h.write_checkpoint(0.0, 0, {"particle_x": np.zeros((4, 3)), "solid_stress": np.zeros((2, 3, 3))})
+    with h5py.File(path, "r") as f:
+        m = f["metrics"]
+        assert m["time"].attrs["unit"] == "s" and m["flow/peak_speed"].attrs["unit"] == "m/s"
+        assert m["flow/odd"].attrs["unit"] == "Pa" and m["flow/leaked_particles"].attrs["unit"] == "count"
+        frags = m["beads/b/fragments"]
+        assert frags.dtype == np.int64 and frags.attrs["unit"] == "count" and frags[()].tolist() == [1, 2, INT_FILL]
+        assert m["flow/leaked_particles"].dtype == np.int64 and m["flow/leaked_particles"][()].tolist() == [-1, 0, 4]
+        assert m["flow/peak_speed"].dtype == np.float64 and np.isnan(m["flow/peak_speed"][2])
+        assert np.isnan(m["flow/odd"][()][[0, 2]]).all()
+        s = f["snapshots/000000"]
+        assert s.attrs["n_fluid"] == 2 and s["extra"].attrs["unit"] == "J"
+        assert [s[k].attrs["unit"] for k in ("x", "v", "body")] == ["m", "m/s", "-"]
+        assert all(s[k].shuffle and s[k].compression == "gzip" for k in s)
+        assert [f["geometry"][k].attrs["unit"] for k in ("rest_vertices", "faces", "centreline", "wall_rest_x")] == \
+            ["m", "-", "m", "m"]
+        assert f["checkpoint/particle_x"].attrs["unit"] == "m" and f["checkpoint/solid_stress"].attrs["unit"] == "Pa"
+
+
+def test_provenance_in_the_root_attributes(tmp_path, monkeypatch):
+    import json
+    import sys
+
+    import warp as wp
+
+    import warpgut
+
+    path = str(tmp_path / "run.h5")
+    monkeypatch.setattr(sys, "argv", ["warpgut", "run", "my scene.usda", "--dx", "0.002"])
+    RunHDF5(path, {"version": "x"}).close()
+    monkeypatch.setattr(sys, "argv", ["warpgut", "run", "--resume"])
+    RunHDF5(path, {}, mode="a").close()
+    with h5py.File(path, "r") as f:
+        a = f.attrs
+        assert a["warpgut_version"] == warpgut.__version__ and a["warp_version"] == wp.config.version
+        assert a["command_line"] == "warpgut run 'my scene.usda' --dx 0.002" and a["version"] == "x"
+        assert json.loads(a["resumes"]) == [{"warpgut_version": warpgut.__version__, "warp_version": wp.config.version,
+                                             "command_line": "warpgut run --resume"}]
+
+
+def test_repair_keeps_dtypes_fill_values_and_units(tmp_path):
+    from warpgut.output import repair_run_file
+
+    path = str(tmp_path / "run.h5")
+    with RunHDF5(path, {}) as h:
+        for i in range(3):
+            h.write_metrics(0.1 * i, {"flow/peak_speed": 0.1 * i, "beads/b/fragments": i + 1})
+            h.write_snapshot(0.1 * i, {"x": np.full((3, 3), float(i))})
+            if i == 1:
+                h.write_checkpoint(0.1, 10, {"particle_x": np.zeros((3, 3))}, {})
+    repair_run_file(path)
+    with h5py.File(path, "r") as f:
+        d = f["metrics/beads/b/fragments"]
+        assert d.dtype == np.int64 and d.fillvalue == -1 and d.attrs["unit"] == "count" and d[()].tolist() == [1, 2]
+        assert f["metrics/time"].attrs["unit"] == "s" and f["metrics/flow/peak_speed"].attrs["unit"] == "m/s"
+        assert sorted(f["snapshots"]) == ["000000", "000001"] and f["snapshots/000001/x"].attrs["unit"] == "m"
+        assert f["snapshots/000001/x"].shuffle and f["checkpoint/particle_x"].attrs["unit"] == "m"
+    with RunHDF5(path, {}, mode="a") as h:  # and it goes on as an integer series
+        h.write_metrics(0.2, {"beads/b/fragments": 5})
+    with h5py.File(path, "r") as f:
+        assert f["metrics/beads/b/fragments"][()].tolist() == [1, 2, 5]

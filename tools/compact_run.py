@@ -46,7 +46,10 @@ def compact(src: str, dst: str, slab: float = 2.0, keep_checkpoint: bool = False
             h.attrs["n_fluid"] = int(keep[:nf].sum())
             for k in g:
                 d = g[k][()]
-                h.create_dataset(k, data=d[keep] if len(d) == len(x) else d, compression="gzip")
+                per_particle = len(d) == len(x) and k != "wall_vertices"  # the wall's vertices: all of them
+                c = h.create_dataset(k, data=d[keep] if per_particle else d, compression="gzip", shuffle=True)
+                for name, v in g[k].attrs.items():  # the unit
+                    c.attrs[name] = v
 
 
 def resume_only(src: str, dst: str) -> None:

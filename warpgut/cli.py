@@ -1,4 +1,5 @@
-"""Command line: `warpgut run [SCENE]`, `warpgut author OUT ...`, `warpgut plot OUTDIR`, `warpgut validate CASE ...`.
+"""Command line: `warpgut run [SCENE]`, `warpgut author OUT ...`, `warpgut plot OUTDIR`, `warpgut xdmf RUN.h5 ...`,
+`warpgut validate CASE ...`.
 
 Exit codes: 0 done (a validation case passed); 1 a bug in warpgut (the traceback is printed); 2 bad input, refused
 before any compute, or an output that could not be written (disk full, permissions); 3 the run went unstable;
@@ -188,6 +189,14 @@ def _plot(args) -> int:
     return EXIT_OK
 
 
+def _xdmf(args) -> int:
+    from warpgut.xdmf import write_xdmf
+
+    for h5 in args.h5:
+        print(write_xdmf(h5))
+    return EXIT_OK
+
+
 def _parser():
     from warpgut import __version__
     from warpgut.model import KERNELS
@@ -257,6 +266,11 @@ def _parser():
     pp.add_argument("outdir", help="the run's output folder")
     pp.add_argument("--times", default=None, help="comma-separated snapshot times [s] for shapes and velocity slices")
     pp.add_argument("--dest", default=None, help="folder for the PNGs (default OUTDIR/plots)")
+
+    xp = sub.add_parser("xdmf", help="write the XDMF files (ParaView) beside a run's HDF5 again (a run writes them "
+                                     "itself; docs/outputs.md)")
+    xp.add_argument("h5", nargs="+", help="the run's HDF5 file(s): RUN.h5 gets RUN.xdmf (XDMF 3) and RUN.xdmf2 "
+                                          "(XDMF 2) beside it")
     return parser
 
 
@@ -297,6 +311,8 @@ def _main(argv: list[str], as_json: bool) -> int:
             return _author(args)
         if args.command == "plot":
             return _plot(args)
+        if args.command == "xdmf":
+            return _xdmf(args)
     except InputError as exc:
         return _report("bad_input", str(exc), EXIT_INPUT, as_json)
     except OutputError as exc:

@@ -16,6 +16,62 @@ import numpy as np
 
 from warpgut.errors import InputError, OutputError
 
+UNITS = {
+    # snapshots/<frame> (per particle: fluid first, then the beads; bead-only arrays per bead particle)
+    "x": "m", "v": "m/s", "rho": "kg/m^3", "body": "-", "damage": "1", "plastic_strain": "1", "fragment": "-",
+    "kind": "-", "wall_vertices": "m",
+    # geometry
+    "rest_vertices": "m", "faces": "-", "centreline": "m", "wall_rest_x": "m",
+    # checkpoint (warpgut.state.State's arrays, and the particle masses)
+    "particle_x": "m", "particle_v": "m/s", "particle_rho": "kg/m^3", "particle_rho_residual": "kg/m^3",
+    "particle_pressure": "Pa", "particle_mass": "kg", "solid_stress": "Pa", "solid_plastic_strain": "1",
+    "solid_damage": "1", "solid_yield_stress": "Pa", "contact_partner": "-", "contact_xi": "m", "wall_x": "m",
+    "wall_v": "m/s", "wall_normal": "1", "wall_area": "m^2", "wall_volume": "m^3",
+}
+"""The ``unit`` attribute of each dataset a run writes, by dataset name: SI units as text (``m``, ``m/s``,
+``kg/m^3``, ``Pa``), ``"1"`` for a dimensionless quantity, ``"-"`` for an index or label (not a quantity),
+``"count"`` for a number of things. A name not listed here, nor given to the writer, gets ``"unknown"``."""
+
+METRIC_UNITS = {
+    "time": "s",
+    "peak_speed": "m/s", "duodenal_volume": "m^3", "sphincter_speed": "m/s", "sphincter_flux": "m^3/s",
+    "sphincter_peak_speed": "m/s", "peak_retrograde_speed": "m/s", "peak_forward_speed": "m/s",
+    "sphincter_diameter": "m", "transpyloric_flux": "m^3/s", "fluid_mass": "kg", "leaked_particles": "count",
+    "max_outside_m": "m", "peak_density_ratio": "1",
+    "centroid": "m", "elongation": "1", "fragments": "count", "volume": "m^3", "surface_area": "m^2",
+    "average_damage": "1", "peak_plastic_strain": "1", "debris_particles": "count",
+    "largest_fragment_elongation": "1",
+}
+"""The units of the metric series (``metrics/flow/<name>``, ``metrics/beads/<bead>/<name>``) by their last name
+(as UNITS)."""
+
+INT_FILL = -1
+"""What an integer metric series (a count, stored as int64) reads in the rows that have no value for it (written
+before it first appeared, lacking it, or given NaN); float series read NaN there."""
+
+
+def unit_of(name: str, metric: bool = False) -> str:
+    """The unit of a dataset by its name (a metric's by its key's last part; UNITS, METRIC_UNITS), or "unknown"."""
+    leaf = name.rsplit("/", 1)[-1]
+    return (METRIC_UNITS if metric else UNITS).get(leaf, "unknown")
+
+
+def _provenance() -> dict:
+    """The software and command line that write a run file: versions of warpgut and Warp, ``sys.argv``."""
+    import shlex
+    import sys
+
+    import warpgut
+
+    try:
+        import warp
+
+        warp_version = str(warp.config.version)
+    except Exception:  # noqa: BLE001 (a broken Warp install still gets its file written)
+        warp_version = "unknown"
+    return {"warpgut_version": warpgut.__version__, "warp_version": warp_version,
+            "command_line": shlex.join(str(a) for a in sys.argv)}
+
 
 def _attr(v):
     """An HDF5-storable attribute value: dicts become JSON strings, the rest as given."""
@@ -26,11 +82,17 @@ def _json_default(o):
     return o.tolist() if hasattr(o, "tolist") else str(o)
 
 
-def _gz(group, name: str, a: np.ndarray, store_f32: bool = False):
+def _gz(group, name: str, a: np.ndarray, store_f32: bool = False, unit: str | None = None):
+    """A dataset of ``a`` with the shuffle filter and gzip (shuffle puts the bytes of equal rank together: the
+    float32 positions of a snapshot then compress to about 0.76 of raw instead of 0.90, the densities to 0.58
+    instead of 0.71) and its ``unit`` attribute."""
     a = np.asarray(a)
     if store_f32 and a.dtype.kind == "f":
         a = a.astype(np.float32)
-    return group.create_dataset(name, data=a, compression="gzip" if a.size > 1 else None)
+    big = a.size > 1
+    d = group.create_dataset(name, data=a, compression="gzip" if big else None, shuffle=big)
+    d.attrs["unit"] = unit or unit_of(name)
+    return d
 
 
 def open_h5(path: str, mode: str = "r"):
@@ -132,12 +194,15 @@ def repair_run_file(path: str, frames: int | None = None) -> str:
                         series[k] = o
 
                 src["metrics"].visititems(collect)
-                for k, d in series.items():
-                    data = np.full((n,) + d.shape[1:], np.nan)
+                for k, d in series.items():  # each as it was: its dtype, fill value and unit
+                    fill = d.fillvalue if d.fillvalue is not None else np.nan
+                    data = np.full((n,) + d.shape[1:], fill, dtype=d.dtype)
                     k_rows = min(n, d.shape[0])
                     data[:k_rows] = d[:k_rows]
-                    m.create_dataset(k, data=data, maxshape=(None,) + d.shape[1:], chunks=(1024,) + d.shape[1:],
-                                     dtype="f8", fillvalue=np.nan)
+                    r = m.create_dataset(k, data=data, maxshape=(None,) + d.shape[1:], chunks=(1024,) + d.shape[1:],
+                                         dtype=d.dtype, fillvalue=fill)
+                    for a, v in d.attrs.items():
+                        r.attrs[a] = v
             s = dst.create_group("snapshots")
             for i in range(frames):
                 name = f"{i:06d}"
@@ -160,6 +225,19 @@ def repair_run_file(path: str, frames: int | None = None) -> str:
     return path
 
 
+def _metric_row(key: str, v: np.ndarray, dtype) -> np.ndarray:
+    """One row's value of metric ``key`` as its series stores it: float64, or int64 with NaN as INT_FILL."""
+    if dtype.kind == "f":
+        return v.astype(np.float64)
+    if v.dtype.kind in "iub":
+        return v.astype(np.int64)
+    f = v.astype(np.float64)
+    finite = np.isfinite(f)
+    if np.any(finite & (f != np.round(f))):
+        raise InputError(f"metric {key!r} is an integer series (a count) and got the non-integral value {v.tolist()}")
+    return np.where(finite, np.where(finite, f, 0.0).astype(np.int64), INT_FILL)
+
+
 def _remove_quietly(path: str) -> None:
     try:
         os.remove(path)
@@ -169,15 +247,20 @@ def _remove_quietly(path: str) -> None:
 
 class RunHDF5:
     """One HDF5 file for a run: attributes, ``geometry``, ``beads``, ``metrics/<key>`` time series,
-    ``snapshots/<frame:06d>`` and one ``checkpoint`` (replaced each time). Every write is flushed.
+    ``snapshots/<frame:06d>`` and one ``checkpoint`` (replaced each time). Every write is flushed. Every dataset
+    carries a ``unit`` attribute (UNITS, METRIC_UNITS, or the writer's ``units``); the root attributes hold
+    ``warpgut_version``, ``warp_version`` and ``command_line`` (``sys.argv``, shell-quoted) of the run that made the
+    file, and ``resumes`` (JSON: a list of the same three for each reopening with ``mode="a"``).
 
     ``mode="a"`` reopens an existing file to continue it (resume): metrics append to the existing datasets and
-    snapshot frames continue from the existing count.
+    snapshot frames continue from the existing count. ``xdmf=True`` keeps the file's XDMF sidecars
+    (warpgut.xdmf: ``<name>.xdmf`` and ``<name>.xdmf2`` beside it) up to date: written when the file is made,
+    after :meth:`write_geometry`, after each snapshot, after :meth:`truncate_to` and on :meth:`close`.
     """
 
     read_checkpoint = staticmethod(read_checkpoint)
 
-    def __init__(self, path: str, attrs: dict | None = None, *, mode: str = "w"):
+    def __init__(self, path: str, attrs: dict | None = None, *, mode: str = "w", xdmf: bool = False):
         import h5py
 
         if mode not in ("w", "a"):
@@ -191,6 +274,13 @@ class RunHDF5:
             raise
         except OSError as e:
             raise OutputError(f"{path}: cannot be written ({e})", path) from e
+        made = _provenance()
+        if mode == "w":
+            for k, v in made.items():
+                self.file.attrs[k] = v
+        else:
+            resumes = json.loads(self.file.attrs.get("resumes", "[]"))
+            self.file.attrs["resumes"] = json.dumps(resumes + [made])
         for k, v in (attrs or {}).items():
             if v is not None:
                 self.file.attrs[k] = _attr(v)
@@ -199,6 +289,8 @@ class RunHDF5:
         if "time" not in self.metrics:
             self.metrics.create_dataset("time", shape=(0,), maxshape=(None,), chunks=(1024,), dtype="f8")
         self._time = self.metrics["time"]
+        if "unit" not in self._time.attrs:
+            self._time.attrs["unit"] = "s"
         self._series = {}
 
         def visit(name, obj):
@@ -211,11 +303,23 @@ class RunHDF5:
             d.resize(self.rows, axis=0)
         self.frames = len(self.snapshots)
         self.file.flush()
+        self._xdmf = None
+        if xdmf:
+            from warpgut.xdmf import XdmfSidecar
+
+            self._xdmf = XdmfSidecar(path)
+            if mode == "w":
+                self._xdmf.refresh(self.file)
+
+    def _refresh_xdmf(self) -> None:
+        if self._xdmf is not None:
+            self._xdmf.refresh(self.file)
 
     def write_geometry(self, rest_vertices: np.ndarray, faces: np.ndarray, centreline: np.ndarray,
                        wall_rest_x: np.ndarray | None = None) -> None:
-        """Writes group ``geometry`` once: rest wall mesh vertices [V,3] [m], faces [F,3], centreline [C,3] [m]
-        and optionally the rest wall particle positions [W,3] [m]; skipped if already present."""
+        """Writes group ``geometry`` once: rest wall mesh vertices [V,3] [m], faces [F,3] (vertex indices),
+        centreline [C,3] [m] and optionally the rest wall particle positions [W,3] [m]; skipped if already
+        present."""
         if "geometry" in self.file:
             return
         g = self.file.create_group("geometry")
@@ -225,6 +329,7 @@ class RunHDF5:
         if wall_rest_x is not None:
             _gz(g, "wall_rest_x", wall_rest_x)
         self.file.flush()
+        self._refresh_xdmf()
 
     def write_bead_info(self, names: list[str], diameters, materials: list[dict]) -> None:
         """Writes group ``beads`` (attrs ``names``, ``diameters`` [m]) with a subgroup per bead (attrs ``diameter``
@@ -241,18 +346,30 @@ class RunHDF5:
             b.attrs["body"] = i
         self.file.flush()
 
-    def write_metrics(self, time: float, metrics: dict) -> None:
+    def write_metrics(self, time: float, metrics: dict, units: dict | None = None) -> None:
         """Appends one row at ``time`` [s]: each value (float, int or 1-D array) to ``metrics/<key>`` ([T] or
-        [T,k], float64). Rows before a key first appears, and rows that lack a known key, read NaN."""
+        [T,k]). A series is made at the key's first value: int64 for an integer value (a count), float64 for any
+        other, with attribute ``unit`` (``units[key]``, else METRIC_UNITS by the key's last part). Rows before a
+        key first appears, and rows that lack a known key, read NaN in a float series and INT_FILL (-1) in an
+        integer one, as does a NaN given to an integer series; a non-integral value for one is refused
+        (InputError)."""
         n = self.rows
-        for k, v in metrics.items():
+        row = {}
+        for k, v in metrics.items():  # every value checked before any is written
             if k == "time":
                 raise InputError("metric key 'time' is reserved for metrics/time")
-            v = np.asarray(v, dtype=np.float64)
+            v = np.asarray(v)
+            d = self._series.get(k)
+            dtype = d.dtype if d is not None else np.dtype("i8" if v.dtype.kind in "iub" else "f8")
+            row[k] = _metric_row(k, v, dtype)
+        for k, v in row.items():
             d = self._series.get(k)
             if d is None:
+                integer = v.dtype.kind == "i"
                 d = self.metrics.create_dataset(k, shape=(n,) + v.shape, maxshape=(None,) + v.shape,
-                                                chunks=(1024,) + v.shape, dtype="f8", fillvalue=np.nan)
+                                                chunks=(1024,) + v.shape, dtype=v.dtype,
+                                                fillvalue=INT_FILL if integer else np.nan)
+                d.attrs["unit"] = (units or {}).get(k) or unit_of(k, metric=True)
                 self._series[k] = d
             d.resize(n + 1, axis=0)
             d[n] = v
@@ -264,26 +381,32 @@ class RunHDF5:
         self.rows = n + 1
         self.file.flush()
 
-    def write_snapshot(self, time: float, arrays: dict) -> int:
-        """Writes ``snapshots/<frame:06d>`` (attr ``time`` [s]) with each array gzip-compressed, floats as float32,
-        integers kept; returns the frame index."""
+    def write_snapshot(self, time: float, arrays: dict, attrs: dict | None = None, units: dict | None = None) -> int:
+        """Writes ``snapshots/<frame:06d>`` (attr ``time`` [s], and ``attrs``) with each array shuffled and
+        gzip-compressed, floats as float32, integers kept, each with attribute ``unit`` (``units[name]``, else
+        UNITS); returns the frame index."""
         g = self.snapshots.create_group(f"{self.frames:06d}")
         g.attrs["time"] = float(time)
+        for k, v in (attrs or {}).items():
+            g.attrs[k] = _attr(v)
         for k, a in arrays.items():
-            _gz(g, k, a, store_f32=True)
+            _gz(g, k, a, store_f32=True, unit=(units or {}).get(k))
         self.frames += 1
         self.file.flush()
+        self._refresh_xdmf()
         return self.frames - 1
 
-    def write_checkpoint(self, time: float, step: int, arrays: dict, extra: dict | None = None) -> None:
-        """Replaces group ``checkpoint``: arrays in full precision, attrs ``time`` [s], ``step``, ``frames`` and
-        ``extra`` (JSON). Written under a temporary name first, so a crash leaves the previous one valid."""
+    def write_checkpoint(self, time: float, step: int, arrays: dict, extra: dict | None = None,
+                         units: dict | None = None) -> None:
+        """Replaces group ``checkpoint``: arrays in full precision (each with attribute ``unit``: ``units[name]``,
+        else UNITS), attrs ``time`` [s], ``step``, ``frames`` and ``extra`` (JSON). Written under a temporary name
+        first, so a crash leaves the previous one valid."""
         f = self.file
         if "checkpoint_tmp" in f:
             del f["checkpoint_tmp"]
         g = f.create_group("checkpoint_tmp")
         for k, a in arrays.items():
-            g.create_dataset(k, data=np.asarray(a))
+            g.create_dataset(k, data=np.asarray(a)).attrs["unit"] = (units or {}).get(k) or unit_of(k)
         g.attrs["time"] = float(time)
         g.attrs["step"] = int(step)
         g.attrs["frames"] = self.frames
@@ -320,17 +443,22 @@ class RunHDF5:
             del self.snapshots[name]
         self.frames = max((int(k) + 1 for k in self.snapshots if k.isdigit()), default=0)
         self.file.flush()
+        self._refresh_xdmf()
 
     def close(self, *, quiet: bool = False) -> None:
         """Closes the file (OutputError if its last flush fails); ``quiet`` (after a failed write) swallows the errors
         of closing it instead: the write's error is the one reported, and what reached the disk before it stays."""
         if self.file:
-            f, self.file = self.file, None
             try:
-                f.close()
-            except (OSError, RuntimeError) as e:
                 if not quiet:
-                    raise OutputError(f"{self.path}: closing it failed ({e})", self.path) from e
+                    self._refresh_xdmf()
+            finally:
+                f, self.file = self.file, None
+                try:
+                    f.close()
+                except (OSError, RuntimeError) as e:
+                    if not quiet:
+                        raise OutputError(f"{self.path}: closing it failed ({e})", self.path) from e
 
     def __enter__(self):
         return self

@@ -349,7 +349,8 @@ def run_meal(scene=None, *, out: str = "out", device=None, dx: float | None = No
              kernel: str | None = None, density_tolerance: float = 0.1, solid_density_tolerance: float | None = None,
              log=print) -> dict:
     """Run a meal scene (a path to a USD stage, a MealScene, or None: the elastic-plastic baseline ep_ys100 on the
-    best device, with CPU_PRESET on a CPU) and write <out>/<name>.usd and <out>/<name>.h5; returns a summary.
+    best device, with CPU_PRESET on a CPU) and write <out>/<name>.usd, <out>/<name>.h5 and its XDMF sidecar
+    <out>/<name>.xdmf (ParaView; warpgut.xdmf); returns a summary.
 
     Every output interval: the HDF5 metrics row (per bead: centroid, elongation, fragments, volume, surface area,
     average damage, peak plastic strain; flow: peak speed, sphincter and jet speeds, duodenal volume,
@@ -412,6 +413,7 @@ def _run_checked(scene, scene_text, *, out, h5_path, usd_path, dev, dx, end_time
     from warpgut.stomach.meal import (KERNEL, SOLID_DENSITY_TOLERANCE, build_meal, open_to_min_gap, settle_meal,
                                       settle_time)
     from warpgut.stomach.scene import check_scene, with_overrides
+    from warpgut.xdmf import xdmf_path_of
 
     ckpt = None
     usd_resume = None
@@ -491,7 +493,7 @@ def _run_checked(scene, scene_text, *, out, h5_path, usd_path, dev, dx, end_time
     # the room an output takes on disk, at most (checkpoint in full precision beside the last one, a float32
     # snapshot, the USD frame and the part of the USD its save rewrites, a margin): checked before each output
     state_bytes = sum(a.nbytes for a in sim.state.numpy().values() if isinstance(a, np.ndarray))
-    snapshot_bytes = 28 * model.particle_count + 16 * ns
+    snapshot_bytes = 28 * model.particle_count + 16 * ns + 12 * len(info.geometry.mesh.vertices)
     frame_bytes = 12 * (len(info.geometry.mesh.vertices) + 2 * ns + (nf // fluid_stride if fluid_stride else 0))
     geometry_bytes = 24 * (len(info.geometry.mesh.vertices) + len(info.geometry.mesh.faces) + model.wall_count)
 
@@ -529,7 +531,7 @@ def _run_checked(scene, scene_text, *, out, h5_path, usd_path, dev, dx, end_time
         prev = extra["prev"]
         h5_attrs = {**attrs, "neck_gap_from": json.dumps(neck_history) if neck_history else None}
         try:
-            h5 = RunHDF5(h5_path, h5_attrs, mode="a")
+            h5 = RunHDF5(h5_path, h5_attrs, mode="a", xdmf=True)
             h5.truncate_to(t0, ck_frames)
         except (KeyError, OSError, RuntimeError, ValueError) as e:  # damaged by a failed write or a kill
             with contextlib.suppress(NameError):
@@ -537,7 +539,7 @@ def _run_checked(scene, scene_text, *, out, h5_path, usd_path, dev, dx, end_time
             log(f"warpgut: {h5_path} was damaged ({str(e).splitlines()[0] if str(e) else type(e).__name__}): "
                 f"copying the run up to its checkpoint at t = {t0:.4g} s into a fresh file")
             repair_run_file(h5_path, ck_frames)
-            h5 = RunHDF5(h5_path, h5_attrs, mode="a")
+            h5 = RunHDF5(h5_path, h5_attrs, mode="a", xdmf=True)
             h5.truncate_to(t0, ck_frames)
         t_ckpt = t0
         if usd_resume is not None:
@@ -574,7 +576,7 @@ def _run_checked(scene, scene_text, *, out, h5_path, usd_path, dev, dx, end_time
             log(f"warpgut: settled the start over {ts:.3g} s ({_time.perf_counter() - t_settle:.1f} s wall)")
         room(True, math.nan, start=True)
         with _writing(h5_path):
-            h5 = RunHDF5(h5_path, attrs)
+            h5 = RunHDF5(h5_path, attrs, xdmf=True)  # and <scene>.xdmf beside it (warpgut.xdmf)
             h5.write_geometry(info.geometry.mesh.vertices, info.geometry.mesh.faces, info.geometry.centreline.points,
                               model.wall_rest_x.numpy())
             h5.file["geometry"].attrs["pylorus_point"] = info.pylorus_point
@@ -606,7 +608,8 @@ def _run_checked(scene, scene_text, *, out, h5_path, usd_path, dev, dx, end_time
         leaks, worst = leak(t, st.particle_x, dx)
         metrics.update({"flow/fluid_mass": fluid_mass, "flow/leaked_particles": leaks, "flow/max_outside_m": worst})
         beads_usd = {}
-        snap = {"x": x, "v": v, "rho": st.particle_rho.numpy()}
+        wall_t = info.motility.node_positions(t)  # the wall mesh's vertices now (USD frame; snapshot for XDMF)
+        snap = {"x": x, "v": v, "rho": st.particle_rho.numpy(), "wall_vertices": wall_t}
         ratio = snap["rho"] / rho0  # how far the health check's density bound is (the trapped liquid, a squeezed bead)
         metrics["flow/peak_density_ratio"] = float(ratio[:nf].max()) if nf else math.nan
         if ns:
@@ -638,10 +641,9 @@ def _run_checked(scene, scene_text, *, out, h5_path, usd_path, dev, dx, end_time
             with _writing(h5_path):
                 h5.write_metrics(t, metrics)
                 if frame % int(snapshot_every) == 0:
-                    k = h5.write_snapshot(t, snap)
-                    h5.file["snapshots"][f"{k:06d}"].attrs["n_fluid"] = nf
+                    h5.write_snapshot(t, snap, attrs={"n_fluid": nf})
             with _writing(usd_path):
-                usd.add_frame(t, wall_points=info.motility.node_positions(t), beads=beads_usd,
+                usd.add_frame(t, wall_points=wall_t, beads=beads_usd,
                               fluid_points=x[:nf:fluid_stride] if fluid_stride else None, point_width=dx)
             frame += 1
             # checkpoint: fresh neighbour lists here, in this run and in any run resumed from here
@@ -741,7 +743,7 @@ def _run_checked(scene, scene_text, *, out, h5_path, usd_path, dev, dx, end_time
     summary = {"scene": scene.name, "device": str(dev), "dx": dx, "end_time": sim.time, "steps": steps,
                "wall_s": wall, "particles": model.particle_count, "fluid": nf, "solid": ns, "walls": model.wall_count,
                "particle_steps_per_s": steps * model.particle_count / wall if wall > 0 else 0.0,
-               "outputs": {"usd": usd_path, "hdf5": h5_path},
+               "outputs": {"usd": usd_path, "hdf5": h5_path, "xdmf": xdmf_path_of(h5_path)},
                "last": {k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in last.items()}}
     log(f"done: {steps} steps in {wall:.1f} s ({summary['particle_steps_per_s']:.3g} particle-steps/s); "
         f"outputs {usd_path}, {h5_path}")
