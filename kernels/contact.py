@@ -80,11 +80,11 @@ def count_contacts(
 @wp.func
 def contact_normal(r_ab: wp.vec3, r: float, g_a: wp.vec3, g_b: wp.vec3, h: float) -> wp.vec3:
     """Unit normal of the contact of particle a with particle b of another body, along which b pushes a: the
-    difference of the two bodies' outward colour gradients g_b - g_a (solid.brackbill1992_colour_gradient_pair, summed in solid.solid_rates), blended
-    with the pair direction r_ab / r at weight 0.1 / h, which alone decides between two particles with no
-    surface about them. Along the pair direction alone, a particle that met the other body between its
-    particles had its pushes cancel and could pass into it; along the surfaces' normal every overlapping pair
-    pushes it out."""
+    difference of the two bodies' outward colour gradients g_b - g_a (solid.solid_rates sums them from
+    solid.brackbill1992_colour_gradient_pair), blended with the pair direction r_ab / r at weight 0.1 / h, which
+    alone decides between two particles with no surface about them. Along the pair direction alone, a particle
+    that met the other body between its particles had its pushes cancel and could pass into it; along the
+    surfaces' normal every overlapping pair pushes it out."""
     n = (g_b - g_a) + (0.1 / h) * (r_ab / r)
     nl = wp.length(n)
     if nl > 0.0:

@@ -61,6 +61,15 @@ class SolverWCSPH:
         self._x_built = wp.zeros(n, dtype=wp.vec3, device=dev)
         self._wall_x_built = wp.zeros(nw, dtype=wp.vec3, device=dev)
         self._disp = wp.zeros(1, dtype=float, device=dev)
+        self.rate_hooks: list = []
+        """Kinematic constraints on particles (held or driven ones), applied around every rate evaluation, the
+        predictor's and the corrector's: objects with ``before_rates(solver, x, v)`` and ``after_rates(solver, x,
+        v, acc, drho)`` (either may be absent), called with the stage's positions [m] and velocities [m/s] and,
+        after, the rates into which they may write: accelerations [m/s^2] and density rates [kg/(m^3 s)], shape
+        [particle_count]. A held particle has its acceleration zeroed after; a driven one, its acceleration
+        replaced by the prescribed one, so that the motion holds at the midpoint too (overwriting x and v after
+        the step leaves v(t + dt/2) = v + dt/2 a of the unconstrained forces). The validation cases plate and yield
+        use it (warpgut/validate)."""
         self.material_failure = True
         """False holds the solids' damage (eq 17-19) and plastic flow (eq 12-16) where they are, so that the solids
         stay elastic: Simulation.settle, whose start-up transient is numerical, not a load the meal feels."""
@@ -533,6 +542,16 @@ class SolverWCSPH:
                 device=m.device,
             )
 
+    def _constrained_rates(self, x, v, *args, **kwargs) -> None:
+        """_rates with the rate_hooks around it."""
+        for hook in self.rate_hooks:
+            if hasattr(hook, "before_rates"):
+                hook.before_rates(self, x, v)
+        self._rates(x, v, *args, **kwargs)
+        for hook in self.rate_hooks:
+            if hasattr(hook, "after_rates"):
+                hook.after_rates(self, x, v, self._acc, self._drho)
+
     def _solid_update(self, S_in, S_out, step, yield_stress, plastic_strain):
         """S_out = S_in + step dS, then the radial return (eq 12-16) on it."""
         m = self.model
@@ -555,9 +574,11 @@ class SolverWCSPH:
         # contact history: both evaluations advance state_in's (over dt/2, then dt); the corrector's is the step's
         hist_in = (state_in.contact_partner, state_in.contact_xi)
         # rates at t, predictor to t + dt/2
-        self._rates(state_in.particle_x, state_in.particle_v, state_in.particle_rho, state_in.particle_pressure,
-                    self.wall_arrays(state_in), S_in, state_in.solid_damage, contact_in=hist_in,
-                    contact_out=(self._contact_partner_half, self._contact_xi_half) if ns else None, tau=0.5 * dt)
+        self._constrained_rates(state_in.particle_x, state_in.particle_v, state_in.particle_rho,
+                                state_in.particle_pressure, self.wall_arrays(state_in), S_in, state_in.solid_damage,
+                                contact_in=hist_in,
+                                contact_out=(self._contact_partner_half, self._contact_xi_half) if ns else None,
+                                tau=0.5 * dt)
         wp.launch(
             integrate.midpoint_predict,
             dim=m.particle_count,
@@ -574,9 +595,9 @@ class SolverWCSPH:
         self.update_walls(t + 0.5 * dt, *walls_half)
 
         # rates at t + dt/2, corrector to t + dt
-        self._rates(self._x_half, self._v_half, self._rho_half, self._p_half, walls_half,
-                    self._S_half if ns else S_in, state_in.solid_damage, contact_in=hist_in,
-                    contact_out=(state_out.contact_partner, state_out.contact_xi), tau=dt)
+        self._constrained_rates(self._x_half, self._v_half, self._rho_half, self._p_half, walls_half,
+                                self._S_half if ns else S_in, state_in.solid_damage, contact_in=hist_in,
+                                contact_out=(state_out.contact_partner, state_out.contact_xi), tau=dt)
         wp.launch(
             integrate.midpoint_correct,
             dim=m.particle_count,

@@ -24,7 +24,7 @@ The artificial viscosity (alpha = beta = 1) acts only on approaching pairs and c
 Clamp. The API has no fixed solid particles, walls touch solids only through the repulsive spring-dashpot
 contact (no clamp), and a second body would meet the plate through contact only. The clamp is therefore a
 block of ``clamp_layers`` particle layers of the plate's own body (x in [-clamp_layers dx, 0]) that never
-move: this module runs the Simulation with a subclass of SolverWCSPH (clamped_solver) that zeroes their
+move: this module adds a rate hook to the Simulation's solver (Clamp, SolverWCSPH.rate_hooks) that zeroes their
 acceleration after each rate evaluation, so they stay at x0 (to float32 rounding, ~1e-8 m) with v = 0 at
 the midpoint too. What their neighbours see of them depends on ``clamp``:
 
@@ -157,9 +157,9 @@ def mirror_partners(x0: np.ndarray, held: np.ndarray, dx: float) -> np.ndarray:
         raise ValueError("plate: a clamp particle has no mirror image in the plate") from e
 
 
-def clamped_solver(model, held: np.ndarray, cfl: float, partner: np.ndarray | None = None,
-                   idle: np.ndarray | None = None, neighbor_reuse: bool = True):
-    """A SolverWCSPH whose particles ``held`` (indices) never move: the clamp block.
+class Clamp:
+    """The clamp block as a SolverWCSPH rate hook (SolverWCSPH.rate_hooks): its particles ``held`` (indices) never
+    move.
 
     Their accelerations are zeroed after each rate evaluation (both the predictor's and the corrector's), so
     they keep x0 and v = 0 through the midpoint too, while their density and stress evolve. With ``partner``
@@ -172,31 +172,28 @@ def clamped_solver(model, held: np.ndarray, cfl: float, partner: np.ndarray | No
     v(t + dt/2) = dt/2 a, and dt/2 a ~ sigma / (rho c) is of the order of the plate's own strain-rate
     velocities, an O(1) error that softens the root into a hinge.
     """
-    from warpgut.solver import SolverWCSPH
 
-    dev = model.device
+    def __init__(self, model, held: np.ndarray, partner: np.ndarray | None = None, idle: np.ndarray | None = None):
+        dev = model.device
+        self.device = dev
+        self.held = wp.array(np.asarray(held, np.int32), dtype=wp.int32, device=dev)
+        self.partner = None if partner is None else wp.array(np.asarray(partner, np.int32), dtype=wp.int32,
+                                                             device=dev)
+        self.idle = wp.array(np.asarray([] if idle is None else idle, np.int32), dtype=wp.int32, device=dev)
 
-    class ClampedSolver(SolverWCSPH):
-        def __init__(self):
-            super().__init__(model, cfl=cfl, neighbor_reuse=neighbor_reuse)
-            self._held = wp.array(np.asarray(held, np.int32), dtype=wp.int32, device=dev)
-            self._partner = None if partner is None else wp.array(np.asarray(partner, np.int32), dtype=wp.int32,
-                                                                  device=dev)
-            self._idle = wp.array(np.asarray([] if idle is None else idle, np.int32), dtype=wp.int32, device=dev)
+    def before_rates(self, solver, x, v) -> None:
+        if len(self.held) and self.partner is not None:
+            wp.launch(mirror_velocity, dim=len(self.held), inputs=[self.held, self.partner], outputs=[v],
+                      device=self.device)
 
-        def _rates(self, x, v, *args, **kwargs):
-            n = len(self._held)
-            if n and self._partner is not None:
-                wp.launch(mirror_velocity, dim=n, inputs=[self._held, self._partner], outputs=[v], device=dev)
-            super()._rates(x, v, *args, **kwargs)
-            if n:
-                if self._partner is not None:
-                    wp.launch(zero_velocity, dim=n, inputs=[self._held], outputs=[v], device=dev)
-                wp.launch(zero_acceleration, dim=n, inputs=[self._held], outputs=[self._acc], device=dev)
-            if len(self._idle):
-                wp.launch(zero_rate, dim=len(self._idle), inputs=[self._idle], outputs=[self._drho], device=dev)
-
-    return ClampedSolver()
+    def after_rates(self, solver, x, v, acc, drho) -> None:
+        n = len(self.held)
+        if n:
+            if self.partner is not None:
+                wp.launch(zero_velocity, dim=n, inputs=[self.held], outputs=[v], device=self.device)
+            wp.launch(zero_acceleration, dim=n, inputs=[self.held], outputs=[acc], device=self.device)
+        if len(self.idle):
+            wp.launch(zero_rate, dim=len(self.idle), inputs=[self.idle], outputs=[drho], device=self.device)
 
 
 def mode_shape(x, length: float) -> np.ndarray:
@@ -402,8 +399,7 @@ def build(p: dict):
     held = np.flatnonzero(x0[:, 0] < 0.0).astype(np.int32)
     partner = mirror_partners(x0, held, dx) if p["clamp"] == "mirror" else None
     idle = np.flatnonzero(x0[:, 0] < 0.5 * dx - 2.0 * model.h).astype(np.int32)
-    sim.solver = clamped_solver(model, held, p["cfl"], partner, idle, neighbor_reuse=sim.solver.neighbor_reuse)
-    sim.dt = sim.solver.time_step(sim.state)
+    sim.solver.rate_hooks.append(Clamp(model, held, partner, idle))
 
     info = {"held": held, "tip": x0[:, 0] > L - dx, "T_ref": T_ref, "amplitude": amplitude,
             "material": model.materials[mat], "particles_through_thickness": ny}

@@ -182,21 +182,16 @@ class AxialBar:
         self.K = material.bulk_modulus
         self.volume = dx**3
         # The driven particles' axial acceleration is replaced by the prescribed one inside every rate evaluation
-        # (a wrapper of the solver's rate function), so that the prescribed motion also holds at the predictor's
+        # (after_rates, a SolverWCSPH rate hook), so that the prescribed motion also holds at the predictor's
         # half step: overwriting x and v only after each step leaves v(t + dt/2) = v + dt/2 a with the stress
         # divergence a, which let the driven ends relax (docs/validation.md, yield).
-        solver = self.sim.solver
-        if not (callable(getattr(solver, "_rates", None)) and isinstance(getattr(solver, "_acc", None), wp.array)):
-            raise RuntimeError("the solver has no _rates / _acc to constrain the driven particles")
         self._lam_ddot = 0.0
-        rates = solver._rates
+        self.sim.solver.rate_hooks.append(self)
 
-        def constrained_rates(*args, **kwargs):
-            rates(*args, **kwargs)
-            wp.launch(constrain_axial_acceleration, dim=len(self._idx), inputs=[self._idx, self._zrel, self._lam_ddot],
-                      outputs=[solver._acc], device=model.device)
-
-        solver._rates = constrained_rates
+    def after_rates(self, solver, x, v, acc, drho) -> None:
+        """SolverWCSPH rate hook: the driven particles' axial acceleration set to the prescribed one."""
+        wp.launch(constrain_axial_acceleration, dim=len(self._idx), inputs=[self._idx, self._zrel, self._lam_ddot],
+                  outputs=[acc], device=self.model.device)
 
     def drive(self, eps: float, eps_dot: float) -> None:
         """Impose the grip motion for axial true strain sign * eps (tension positive) and its rate."""
