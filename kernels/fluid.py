@@ -71,6 +71,13 @@ def tait_pressure(rho: float, rho0: float, c: float) -> float:
     return c * c * rho0 / 7.0 * (s7 - 1.0)
 
 
+@wp.func
+def isotropic_pressure_over_rho2(sigma_rho2: wp.mat33) -> float:
+    """P / rho^2 = -tr(sigma / rho^2) / 3 [m^5/(kg s^2)] of a solid particle from its sigma / rho^2: the isotropic
+    part of its stress, which meets a fluid particle's P / rho^2 (and a wet wall node's) in the pressure sums."""
+    return -(sigma_rho2[0, 0] + sigma_rho2[1, 1] + sigma_rho2[2, 2]) / 3.0
+
+
 @wp.kernel
 def tait_eos(
     rho: wp.array(dtype=float),
@@ -309,7 +316,8 @@ def wall_pair_terms(
       penalty, wall_penalty_weight; a solid particle's contact of diameter contact_spacing [m],
       wall_contact_overlap), 1 elsewhere (with params.wall_crowding each node's penalty or contact weight is divided
       by it);
-    - fluid particles only, else 0: volume_acc_out [m/s^2] and volume_drho_out [kg/(m^3 s)], the terms that scale
+    - fluid particles only (a solid particle's entries are left as they are: only wcsph_rates, over the liquid,
+      reads them): volume_acc_out [m/s^2] and volume_drho_out [kg/(m^3 s)], the terms that scale
       with the node's volume V_w: Cleary's viscous term against the wall velocity (no slip, the Morris et al. 1997
       extrapolation; the node carries the particle's density and viscosity) and, with params.wall_adami, the
       pressure and continuity terms of Adami et al. 2012 (adami2012_wall_pair); fill_out [-], V_w W_aw, the node's
@@ -328,10 +336,6 @@ def wall_pair_terms(
         if wall_contact_overlap(r_aw, n, wall_depth[w], wall_area[w], contact_spacing, params.h)[1] > 0.0:
             like = like_normal_surface_weight(xi_, i, n, wall_nbr_count, wall_nbr, wall_x, wall_n, wall_area, params)
         like_out[p] = like
-        volume_acc_out[p] = wp.vec3(0.0)
-        volume_drho_out[p] = 0.0
-        fill_out[p] = 0.0
-        penalty_out[p] = wp.vec3(0.0)
         return
     h = params.h
     vi = v[i]
@@ -464,8 +468,7 @@ def wcsph_rates(
                 # a solid neighbour: its pressure -tr(sigma)/3 against this fluid's, the fluid's viscosity (no slip)
                 grad = f * r_ab
                 sj = j - params.n_fluid
-                sig_j = sigma_rho2[sj]
-                acc -= (gn * mj * (pi - (sig_j[0, 0] + sig_j[1, 1] + sig_j[2, 2]) / 3.0)) * grad
+                acc -= (gn * mj * (pi + isotropic_pressure_over_rho2(sigma_rho2[sj]))) * grad
                 fw = sph_w(r, h, params.kernel) / w_dx
                 fw2 = fw * fw
                 acc += (mj * fw2 * fw2) * (art_stress[sj] * grad)

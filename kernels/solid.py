@@ -9,7 +9,7 @@ s = i - n_fluid of the solid arrays. Arrays are flat struct-of-arrays in SI unit
 
 import warp as wp
 
-from warpgut.kernels.fluid import SPHParams, adami2012_wall_pair
+from warpgut.kernels.fluid import SPHParams, adami2012_wall_pair, isotropic_pressure_over_rho2
 from warpgut.kernels.smoothing import min_image, sph_grad, sph_w
 
 wp.set_module_options({"enable_backward": False})
@@ -205,9 +205,9 @@ def solid_pair_terms(
     """What neighbour k of solid particle s = nf + s' gives it, into [k, s'] of the outputs (solid_rates sums them in
     order; its docstring states the terms): the density rate [kg/(m^3 s)], the acceleration [m/s^2] and the velocity
     gradient [1/s] of the pair, and its share -V_b grad W_ab [1/m] of the body's colour gradient
-    (contact.brackbill1992_colour_gradient_pair), zeros for a pair beyond the support or with another body. One thread a (k, s') slot,
-    launched with dim = (list capacity, solid count): a bead particle's ~80 pairs in parallel instead of one long
-    serial loop per thread (a scene has few solid particles, so the serial loop left the card idle)."""
+    (brackbill1992_colour_gradient_pair), zeros for a pair beyond the support or with another body. One thread a
+    (k, s') slot, launched with dim = (list capacity, solid count): a bead particle's ~80 pairs in parallel instead
+    of one long serial loop per thread (a scene has few solid particles, so the serial loop left the card idle)."""
     k, s = wp.tid()
     i = sp.n_fluid + s
     if k >= nbr_count[i]:
@@ -235,7 +235,7 @@ def solid_pair_terms(
         mj = mass[j]
         if j < sp.n_fluid:
             # fluid neighbour: its pressure against this solid's isotropic stress, and the fluid's viscosity
-            ps_i = -(sig_i[0, 0] + sig_i[1, 1] + sig_i[2, 2]) / 3.0  # the isotropic part, P / rho^2
+            ps_i = isotropic_pressure_over_rho2(sig_i)
             pf = p_over_rho2[j]
             drho = gn * mj * wp.dot(v_ab, grad)
             acc = -(gn * mj * (ps_i + pf)) * grad
@@ -342,8 +342,7 @@ def solid_rates(
     if params.wall_adami != 0:
         xi_ = x[i]
         vi = v[i]
-        sig_i = sigma_rho2[s]
-        ps_i = -(sig_i[0, 0] + sig_i[1, 1] + sig_i[2, 2]) / 3.0  # the isotropic part, P / rho^2, met by the fluid
+        ps_i = isotropic_pressure_over_rho2(sigma_rho2[s])  # met by the fluid
         for k in range(wall_nbr_count[i]):
             w = wall_nbr[k, i]
             if wall_rho[w] > 0.0:

@@ -365,15 +365,20 @@ class ModelBuilder:
         samples = sample_mesh(mesh, self.dx, fluid_side=fluid_side, layers=layers, closed=closed)
         return self.add_wall(samples, motion)
 
+    def check_no_moving_wall(self) -> None:
+        """Refuse (InputError) a second moving mesh wall: a model has at most one (add_wall_moving_mesh). Callers
+        that sample a mesh for one call it first, so that the refusal costs no sampling."""
+        if self._antrum is not None:
+            raise InputError("the model already has an antral wall (a moving mesh wall, ring-rigged or sampled): "
+                             "one per model")
+
     def add_wall_moving_mesh(self, samples: WallSamples, motion) -> int:
         """Add a closed mesh wall, sampled as samples (walls.sample_mesh: its first layer under the nodes of the
         refined mesh, whose faces it carries), moved by motion: a walls.RingMotion with its rig (the antrum of
         warpgut.stomach.add_antrum_wall) or a walls.SampledMeshMotion embedded in the samples
         (add_wall_sampled_mesh). The wall's normals and areas then follow the moved surface at every stage
         (kernels/walls.py surface_accumulate). One moving mesh wall per model. Returns the wall group id."""
-        if self._antrum is not None:
-            raise InputError("the model already has an antral wall (a moving mesh wall, ring-rigged or sampled): "
-                             "one per model")
+        self.check_no_moving_wall()
         if not isinstance(motion, (RingMotion, SampledMeshMotion)):
             raise InputError(f"add_wall_moving_mesh needs a RingMotion or a SampledMeshMotion, got "
                              f"{type(motion).__name__}")
@@ -386,9 +391,7 @@ class ModelBuilder:
         shape [K]; points [m], shape [K, V, 3]): walls.SampledMeshMotion, e.g. a scene's time-sampled stomach.
         The mesh is sampled at dx (fluid inside, closed) and each particle embedded in its rest triangle; one
         sampled or antral wall per model. Returns the wall group id."""
-        if self._antrum is not None:
-            raise InputError("the model already has an antral wall (a moving mesh wall, ring-rigged or sampled): "
-                             "one per model")
+        self.check_no_moving_wall()  # before the sampling
         motion = SampledMeshMotion(load_mesh(mesh), times, points)
         samples = sample_mesh(motion.rest_mesh, self.dx, fluid_side="inside", layers=self.wall_layers(layers),
                               closed=True, depth0=0.5 * self.dx)

@@ -157,9 +157,7 @@ class SolverWCSPH:
             self._eps_half = wp.zeros(ns, dtype=float, device=dev)
             self._body_contacts = wp.zeros(model.body_count, dtype=float, device=dev)
             self._colour_grad = wp.zeros(ns, dtype=wp.vec3, device=dev)
-            # per-pair terms of solid.solid_pair_terms, shape (neighbour capacity, solid count), sized at first use
-            self._solid_pair_drho = self._solid_pair_acc = self._solid_pair_L = self._solid_pair_colour = wp.zeros(
-                (0, 0), dtype=float, device=dev)
+            self._allocate_solid_pairs((0, 0))  # sized at first use (_solid_rates)
             sp = solid.SolidParams()
             sp.n_fluid = int(model.fluid_count)
             sp.spacing = model.dx
@@ -222,7 +220,7 @@ class SolverWCSPH:
         mu = m.material_mu.numpy()[mat].astype(np.float64)
         h, xi = float(m.h), float(m.xi)
         out = {}
-        fluid_ = kind == 0
+        fluid_ = kind == solid.KIND_FLUID
         if fluid_.any():
             out["fluid_sound"] = float(np.min(0.5 * h / c[fluid_]))
             visc = 2.0 * xi * mu[fluid_] / (h * rho[fluid_].astype(np.float64))
@@ -342,9 +340,17 @@ class SolverWCSPH:
         self._pair_fill = wp.zeros(capacity, dtype=float, device=dev)
         self._pair_penalty = wp.zeros(capacity, dtype=wp.vec3, device=dev)
 
+    def _allocate_solid_pairs(self, shape: tuple) -> None:
+        """Per-slot arrays of solid.solid_pair_terms, shape (neighbour list capacity, solid count)."""
+        dev = self.model.device
+        self._solid_pair_drho = wp.zeros(shape, dtype=float, device=dev)
+        self._solid_pair_acc = wp.zeros(shape, dtype=wp.vec3, device=dev)
+        self._solid_pair_L = wp.zeros(shape, dtype=wp.mat33, device=dev)
+        self._solid_pair_colour = wp.zeros(shape, dtype=wp.vec3, device=dev)
+
     def _number_wall_pairs(self) -> None:
         """The wall list's real pairs numbered compactly (wall_start: the exclusive scan of the counts; pair owners),
-        their count into self._wall_pairs (one device read, at a rebuild), the crowding weights' array grown to it."""
+        their count into self._wall_pairs (one device read, at a rebuild), the per-pair arrays grown to it."""
         m = self.model
         n = m.particle_count
         if n == 0:
@@ -421,10 +427,7 @@ class SolverWCSPH:
         m = self.model
         shape = (self._nbr.shape[0], m.solid_count)
         if self._solid_pair_acc.shape != shape:
-            self._solid_pair_drho = wp.zeros(shape, dtype=float, device=m.device)
-            self._solid_pair_acc = wp.zeros(shape, dtype=wp.vec3, device=m.device)
-            self._solid_pair_L = wp.zeros(shape, dtype=wp.mat33, device=m.device)
-            self._solid_pair_colour = wp.zeros(shape, dtype=wp.vec3, device=m.device)
+            self._allocate_solid_pairs(shape)
         wp.launch(
             solid.solid_pair_terms,
             dim=shape,
