@@ -315,11 +315,11 @@ def solid_rates(
     node mirrors from the liquid: a bead particle near a wetted wall then has the whole kernel support the liquid
     beside it has (without it, its own pressure pushed it towards the wall). They do not enter its continuity:
     where wet and dry nodes mix, a bead sliding along the wall gained density from them at a steady distance
-    (the EB baseline's bead 1 in the TAC, to 1.51 rho0; docs/results.md, session 20). And they push only: a
-    particle in tension (P_a < 0) would be drawn into the wall by the pair's (P_a / rho_a^2 + P_w / rho_w^2), with
-    no continuity term to raise its pressure as it closed in (the EP baseline's bead 1 in the TAC, a surface particle
-    pulled 1.4 -> 0.14 dx to the wall in 5 ms while its density fell 0.92 -> 0.43 rho0; session 21). Dry nodes act
-    through the contact only.
+    (the EB baseline's bead 1 in the TAC, to 1.51 rho0; docs/results.md, 2026-12-16, commit 5f09473). And they
+    push only: a particle in tension (P_a < 0) would be drawn into the wall by the pair's
+    (P_a / rho_a^2 + P_w / rho_w^2), with no continuity term to raise its pressure as it closed in (the EP baseline's
+    bead 1 in the TAC, a surface particle pulled 1.4 -> 0.14 dx to the wall in 5 ms while its density fell
+    0.92 -> 0.43 rho0; 2026-12-16, commit afaba2e). Dry nodes act through the contact only.
     The particle pairs' terms come from solid_pair_terms (pair_* [k, s]), summed here in the list's order; the wall
     pairs are evaluated here. colour_grad_out: the outward colour gradient g_a = -sum_b V_b grad W_ab [1/m] over the
     particle's own body (Brackbill, Kothe & Zemach 1992), which the contact between bodies takes its direction

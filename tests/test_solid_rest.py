@@ -51,10 +51,11 @@ def _rest_column_rates():
 
 
 def test_a_bead_sliding_along_a_half_wetted_wall_keeps_its_density_and_feels_the_walls_pressure():
-    # The EB baseline at dx 1.5 mm (docs/results.md, session 20): bead 1's particles sliding along the TAC's wall,
-    # where wet and dry nodes mix, gained 3-13 rho0/s from the wet nodes' continuity term at a steady distance from
-    # the wall, to 1.51 rho0. The wall enters a bead particle's momentum (its pressure), not its continuity: the
-    # whole column translating along a wall wetted on one half only keeps every bead particle's density rate at 0.
+    # The EB baseline at dx 1.5 mm (docs/results.md, 2026-12-16, commit 5f09473): bead 1's particles sliding along
+    # the TAC's wall, where wet and dry nodes mix, gained 3-13 rho0/s from the wet nodes' continuity term at a steady
+    # distance from the wall, to 1.51 rho0. The wall enters a bead particle's momentum (its pressure), not its
+    # continuity: the whole column translating along a wall wetted on one half only keeps every bead particle's
+    # density rate at 0.
     import numpy as np
 
     p, sim, info, walls, rates = _rest_column_rates()
@@ -77,12 +78,12 @@ def test_a_bead_sliding_along_a_half_wetted_wall_keeps_its_density_and_feels_the
 
 
 def test_a_wet_wall_never_draws_a_bead_in_tension_towards_it():
-    # The EP baseline at dx 1.5 mm (docs/results.md, session 21): a surface particle of bead 1 stretched in the
-    # TAC (0.92 rho0) was drawn into the wall, 1.4 -> 0.14 dx in 5 ms, its density falling to 0.43 rho0, by the wet
-    # nodes' (P_a / rho_a^2 + P_w / rho_w^2) with P_a < 0. Every bead particle under an isotropic tension of a tenth
-    # of the bulk modulus (2.1 kPa): the wet wall's share of each one's acceleration is not towards the wall (it was
-    # down to -58.7 m/s^2 before the wall pushed only), and under the same compression it still pushes every near
-    # particle away.
+    # The EP baseline at dx 1.5 mm (docs/results.md, 2026-12-16, commit d8e6660): a surface particle of bead 1
+    # stretched in the TAC (0.92 rho0) was drawn into the wall, 1.4 -> 0.14 dx in 5 ms, its density falling to
+    # 0.43 rho0, by the wet nodes' (P_a / rho_a^2 + P_w / rho_w^2) with P_a < 0. Every bead particle under an
+    # isotropic tension of a tenth of the bulk modulus (2.1 kPa): the wet wall's share of each one's acceleration is
+    # not towards the wall (it was down to -58.7 m/s^2 before the wall pushed only), and under the same compression
+    # it still pushes every near particle away.
     import numpy as np
 
     p, sim, info, walls, rates = _rest_column_rates()

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# The GPU runs of one session, started together on one GPU machine that holds them for a fixed time.
+# The GPU runs of one lease of the device, started together on one GPU machine that holds them for a fixed time.
 #
 #   [JOBS='liquid peri*'] tools/gpu_campaign.sh start SECONDS   # from the repo root: the jobs in the background (setsid), each
 #                                         # stopped after SECONDS; then the collector packs the results
@@ -93,14 +93,15 @@ start)
   stomach_job liquid_c liquid_only --dx 0.0012 --kernel cubic
   # the EP and EB baselines at dx 1.5 mm, the TAC's neck held at 3 dx (4.5 mm; the table's closes to 2.8 mm at
   # 10.9 s, and at one spacing the liquid between it and the closed sphincter was shut in and compressed by 28-70 %,
-  # docs/results.md session 19; opened at a checkpoint instead, the shut-in liquid's release blew up, session 20);
-  # the EB beads' density bound at 0.5 (bead 1's particles against the TAC's wall reached 1.26-1.51 rho0 over
-  # 9.49-9.63 s while the wet wall entered their continuity; without it 1.15 at 9.5 s, CPU, session 20). Both
-  # from t = 0 (session 22, with the fix of session 21: both reached 12 s, EP alone 217 steps/s, EB alone 213 on
-  # an H200)
+  # docs/results.md, 2026-12-15, commit decf0f2; opened at a checkpoint instead, the shut-in liquid's release blew
+  # up, commit 5f09473); the EB beads' density bound at 0.5 (bead 1's particles against the TAC's wall reached
+  # 1.26-1.51 rho0 over 9.49-9.63 s while the wet wall entered their continuity; without it 1.15 at 9.5 s, CPU,
+  # commit 5f09473). Both from t = 0 (2026-12-16, commit 5dfb47a, with the fix of commit afaba2e: both reached
+  # 12 s, EP alone 217 steps/s, EB alone 213 on an H200)
   stomach_job ep ep_ys100 --dx 0.0015 --neck-gap 0.0045
   stomach_job eb eb_ts0025 --dx 0.0015 --neck-gap 0.0045 --solid-density-tolerance 0.5
-  # the EP and EB baselines at dx 2 mm, begun on the CPU (sessions 16-17): resumed from their checkpoints under $RUNS
+  # the EP and EB baselines at dx 2 mm, begun on the CPU (2026-12-15, commits dfc8efb-710c284): resumed from their
+  # checkpoints under $RUNS
   stomach_job ep2 ep_ys100 --dx 0.002
   stomach_job eb2 eb_ts0025 --dx 0.002
   # peristalsis (issue 5): the finer points of the convergence, all three occlusions at a / dx = 13, phi 0.2 also at 10
@@ -109,7 +110,7 @@ start)
   for phi in 0.4 0.6; do
     job "peri_$phi" "$secs" $peri --set occlusion=$phi --grid dx=0.00038461538461538462 --out "$RUNS/peri_$phi.json"
   done
-  # plate (issue 3), with the density's compensated sum: the plates of session 13 that came out 15-20 % slow
+  # plate (issue 3), with the density's compensated sum: the plates of commit a6f3e06 that came out 15-20 % slow
   # (L = 0.3 m at H / dx 16, H = 10 mm at H / dx 12), H = 10 mm at 16, and L = 0.2 m at H / dx 12
   # and 16, L = 0.15 m at 16 over the default 1.5 periods
   plate="python3 $repo/tools/sweep.py plate --set device=$DEV"

@@ -8,7 +8,8 @@ through the wall and the fluid mass. Beads: bead 1's elongation at 9.5, 9.75, 10
 area change, average damage and debris (fully damaged particles, in no fragment: the paper's one-particle fragments
 would be among them) at the end; all beads' total area. From the particle snapshots: the elongation of bead 1's
 largest fragment (a particle or two that came loose stretch the elongation of the whole body), against the same
-particles in the first snapshot, where the run's metrics do not have it (runs before session 18)."""
+particles in the first snapshot, where the run's metrics do not have it (runs written before commit 1b2d133,
+2026-12-15)."""
 
 import argparse
 import json
@@ -73,7 +74,7 @@ def summarize(path: str) -> dict:
         if np.any(win):
             out["sphincter_speed_mm_s_2.5_3.5s"] = 1e3 * float(np.mean(flow["sphincter_speed"][()][win]))
             out["sphincter_speed_mm_s_max_2.5_3.5s"] = 1e3 * float(np.max(flow["sphincter_speed"][()][win]))
-            if "sphincter_flux" in flow:  # runs since session 8
+            if "sphincter_flux" in flow:  # runs written since commit 3f5671a (2026-12-14)
                 out["sphincter_flux_mL_s_2.5_3.5s"] = 1e6 * float(np.mean(flow["sphincter_flux"][()][win]))
                 v = flow["sphincter_peak_speed"][()][win]
                 out["sphincter_peak_speed_mm_s_max_2.5_3.5s"] = 1e3 * float(v[np.argmax(np.abs(v))])
@@ -103,7 +104,7 @@ def summarize(path: str) -> dict:
             k = int(np.argmax(el))
             out["bead1_elongation_peak"] = [float(el[k]), float(t[k])]
             es = b1["largest_fragment_elongation"][()] if "largest_fragment_elongation" in b1 else None
-            if es is not None and np.all(np.isfinite(es)):  # in the metrics since session 18
+            if es is not None and np.all(np.isfinite(es)):  # in the metrics since commit 1b2d133 (2026-12-15)
                 ts = t
             else:  # older runs: from the snapshots
                 pairs = largest_fragment_elongation(f)

@@ -356,8 +356,8 @@ class AntralMotility:
     start"; docs/stomach.md §3).
     neck_gap: the same for every ring but the sphincter's [m] (None: min_gap), so that the TAC's neck can stay
     wide enough to pass the liquid it squeezes back (at dx 1.5 mm a neck one or two spacings wide shut the liquid
-    between it and the closed sphincter in, which the TAC then compressed by 28 %; docs/results.md session 19)
-    while the closed sphincter keeps min_gap.
+    between it and the closed sphincter in, which the TAC then compressed by 28 %; docs/results.md, 2026-12-15,
+    commit decf0f2) while the closed sphincter keeps min_gap.
     """
 
     def __init__(self, geometry, table: MotilityTable | None = None, *, rig=None, min_gap: float = 0.0,

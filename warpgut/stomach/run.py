@@ -718,7 +718,8 @@ def _run_checked(scene, scene_text, *, out, h5_path, usd_path, dev, dx, end_time
         what = f"simulation unstable at t = {e.time:.6g} s (step {e.step}): {_health_text(e, sim)}"
         if rep.get("fluid_density_error", 0.0) > sim.density_tolerance:
             # in the stomach the liquid's bound trips where liquid is trapped between walls that close to the
-            # narrowest passage (the TAC's neck beside the closed sphincter, docs/results.md session 18)
+            # narrowest passage (the TAC's neck beside the closed sphincter, docs/results.md, 2026-12-15,
+            # commit 1c9bb70)
             raise InstabilityError(
                 f"{what}. In a meal run this is most often liquid trapped where the wall closes to its narrowest passage "
                 f"(a TAC neck beside the closed sphincter): {kept()}; {go_on('--density-tolerance 0.2')} (the "
