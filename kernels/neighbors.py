@@ -42,17 +42,30 @@ def build_neighbor_list(
     wp.atomic_max(max_count_out, 0, c)
 
 
+DISPLACEMENT_THREADS = 16384
+"""Threads of a max_displacement launch (at most): each takes every DISPLACEMENT_THREADS-th point and makes one
+atomic, so that a million points do not queue a million atomics on one address."""
+
+
 @wp.kernel
 def max_displacement(
     x: wp.array(dtype=wp.vec3),
     x_ref: wp.array(dtype=wp.vec3),
     period: wp.vec3,
+    stride: int,
     # outputs
     out: wp.array(dtype=float),
 ):
-    """out[0] = max_i |x_i - x_ref_i| [m] (atomic maximum; zero it before launch)."""
-    i = wp.tid()
-    wp.atomic_max(out, 0, wp.length(min_image(x[i] - x_ref[i], period)))
+    """out[0] = max_i |x_i - x_ref_i| [m] (atomic maximum; zero it before launch). Launched with ``stride``
+    threads (min(n, DISPLACEMENT_THREADS)), thread t taking points t, t + stride, ..."""
+    t = wp.tid()
+    n = x.shape[0]
+    m = float(0.0)
+    i = t
+    while i < n:
+        m = wp.max(m, wp.length(min_image(x[i] - x_ref[i], period)))
+        i += stride
+    wp.atomic_max(out, 0, m)
 
 
 @wp.kernel

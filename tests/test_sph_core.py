@@ -116,6 +116,22 @@ def test_neighbor_list_matches_brute_force_anywhere(device, offset):
         assert set(l[: c[i], i]) == expect
 
 
+@pytest.mark.parametrize("n", [5, neighbors.DISPLACEMENT_THREADS + 7, 3 * neighbors.DISPLACEMENT_THREADS + 1])
+def test_max_displacement_matches_numpy(device, n):
+    # fewer points than threads, and more (each thread striding over several), the largest anywhere in the array
+    rng = np.random.default_rng(n)
+    ref = rng.uniform(-0.1, 0.1, size=(n, 3))
+    moved = ref + rng.normal(0.0, 1e-4, size=(n, 3))
+    moved[n // 2] += 3e-3
+    x, x_ref = wp.array(moved, dtype=wp.vec3, device=device), wp.array(ref, dtype=wp.vec3, device=device)
+    out = wp.zeros(1, dtype=float, device=device)
+    threads = min(n, neighbors.DISPLACEMENT_THREADS)
+    wp.launch(neighbors.max_displacement, dim=threads, inputs=[x, x_ref, wp.vec3(0.0), threads], outputs=[out],
+              device=device)
+    expect = np.max(np.linalg.norm(x.numpy().astype(np.float64) - x_ref.numpy(), axis=1))
+    assert out.numpy()[0] == pytest.approx(expect, rel=1e-5)
+
+
 def test_neighbor_list_periodic_minimum_image(device):
     # along a periodic axis whose length is dims x cell, neighbours across the boundary are found
     length, cells = 0.03, 5

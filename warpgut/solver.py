@@ -372,7 +372,8 @@ class SolverWCSPH:
         self._disp.zero_()
         for x, x_ref in ((state.particle_x, self._x_built), (state.wall_x, self._wall_x_built)):
             if len(x):
-                wp.launch(neighbors.max_displacement, dim=len(x), inputs=[x, x_ref, wp.vec3(*m.period)],
+                threads = min(len(x), neighbors.DISPLACEMENT_THREADS)
+                wp.launch(neighbors.max_displacement, dim=threads, inputs=[x, x_ref, wp.vec3(*m.period), threads],
                           outputs=[self._disp], device=m.device)
 
     def _displacement(self, state: State) -> float:
