@@ -36,6 +36,12 @@ def test_paper_scenes_round_trip_through_usd(tmp_path, eb_scene):
     assert mat.HasAPI(UsdPhysics.MaterialAPI) and mat.GetAttribute("warpgut:thresholdStrain").Get() == 0.025
     # the geometry rebuilt from the scene is the procedural one: same volume to rounding
     assert back.geometry().antral_volume == pytest.approx(eb_scene.geometry().antral_volume, rel=1e-12)
+    # the looks: each bead's colour and the stomach's opacity come back (the writer's palette where unset)
+    assert back.beads[0].color == pytest.approx((0.5, 0.2, 0.7)) and back.wall_opacity == pytest.approx(0.3)
+    looks = with_overrides(back, wall_opacity=0.6)
+    looks.beads = [BeadSpec(b.name, b.center, b.diameter, b.material, (1.0, 0.0, 0.25)) for b in back.beads]
+    again = read_scene(write_scene(looks, tmp_path / "looks.usda"))
+    assert again.wall_opacity == pytest.approx(0.6) and again.beads[3].color == pytest.approx((1.0, 0.0, 0.25))
     assert set(PAPER_SCENES) == {"liquid_only", "ep_ys100", "ep_ys250", "ep_ys500", "eb_ts0025", "eb_ts001", "eb_ts005"}
 
 
@@ -46,6 +52,7 @@ def test_paper_scenes_round_trip_through_usd(tmp_path, eb_scene):
     (lambda s: s.beads.__setitem__(1, BeadSpec("bead2", tuple(np.add(s.beads[0].center, (0.005, 0, 0))), 0.0127,
                                                s.beads[1].material)), "overlap"),
     (lambda s: s.beads.__setitem__(0, BeadSpec("bead1", s.beads[0].center, 0.0127, "jelly")), "not defined"),
+    (lambda s: setattr(s, "wall_opacity", 1.5), "opacity must lie in"),
 ])
 def test_bad_scene_is_refused_before_compute(eb_scene, change, words):
     scene = with_overrides(eb_scene)
@@ -152,7 +159,22 @@ def test_run_outputs_open_with_time_samples_at_the_output_interval(tiny_runs, eb
     with h5py.File(full["outputs"]["hdf5"], "r") as f:
         t = f["metrics/time"][()]
         assert len(t) == 4 and np.allclose(np.diff(t), 0.002, atol=3e-4)  # outputs at the first step past each
-        assert np.allclose(np.array(wall) / tps, t, atol=1e-9) and np.allclose(np.array(bead) / tps, t, atol=1e-9)
+        # the frames on the output times' codes (integers), the state's time beside them
+        assert wall == bead == [0.0, 1.0, 2.0, 3.0]
+        clock = stage.GetPrimAtPath("/Run").GetAttribute("warpgut:time")
+        assert np.allclose([clock.Get(c) for c in wall], t, rtol=1e-12)
+        # the bead's surface, the area measure's, at every frame (a closed mesh: area within 1e-4 of the metric's);
+        # its points coloured by damage (a brittle bead)
+        surf = UsdGeom.Mesh(stage.GetPrimAtPath("/Run/BeadSurfaces/bead1"))
+        assert surf.GetPointsAttr().GetTimeSamples() == wall
+        import trimesh
+
+        last = trimesh.Trimesh(np.array(surf.GetPointsAttr().Get(3.0)),
+                               np.array(surf.GetFaceVertexIndicesAttr().Get(3.0)).reshape(-1, 3), process=False)
+        assert last.is_watertight
+        assert last.area == pytest.approx(f["metrics/beads/bead1/surface_area"][3], rel=1e-4)
+        points = stage.GetPrimAtPath("/Run/Beads/bead1")
+        assert points.GetAttribute("warpgut:colourField").Get() == "damage"
         assert f["metrics/beads/bead1/fragments"][()].tolist() == [1.0] * 4
         # one fragment and no debris: the largest fragment's elongation is the whole bead's
         b1 = f["metrics/beads/bead1"]
@@ -271,9 +293,11 @@ def test_a_resume_without_its_usd_writes_a_new_one_from_the_checkpoint(tiny_runs
         assert len(t) == 6 and t[-1] >= 0.010 - 1e-4
     stage = Usd.Stage.Open(res["outputs"]["usd"])
     tps = stage.GetTimeCodesPerSecond()
-    wall = np.array(UsdGeom.Mesh(stage.GetPrimAtPath("/Run/Stomach")).GetPointsAttr().GetTimeSamples()) / tps
-    np.testing.assert_allclose(wall, t[4:], atol=1e-9)  # the frames after the checkpoint
-    assert wall[0] > t0
+    codes = UsdGeom.Mesh(stage.GetPrimAtPath("/Run/Stomach")).GetPointsAttr().GetTimeSamples()
+    assert codes == [4.0, 5.0] and tps == pytest.approx(500.0)  # the frames after the checkpoint, at 8 and 10 ms
+    clock = stage.GetPrimAtPath("/Run").GetAttribute("warpgut:time")
+    np.testing.assert_allclose([clock.Get(c) for c in codes], t[4:], rtol=1e-12)
+    assert clock.Get(codes[0]) > t0
 
 
 def test_a_run_carried_as_its_resume_only_file_goes_on_as_the_whole_one(tiny_runs, eb_scene, tmp_path):

@@ -209,6 +209,59 @@ def test_usd_frames_and_append(tmp_path):
     assert np.allclose(np.array(c.GetPointsAttr().Get(10.0)), [_frame(i)["centroid"] for i in (0, 1, 7)])
 
 
+def test_usd_looks_surfaces_exact_frame_codes_and_validators(tmp_path):
+    """What a viewer needs: the stomach semi-transparent and a collider, the beads' points coloured by their field
+    (damage for a brittle bead, plastic strain otherwise) on COLOUR_RAMP, their surfaces as meshes whose topology
+    is sampled with them, the frames on the output times' codes with the state's time beside, kilograms per
+    unit, and every validator of usd-core clean."""
+    from pxr import Usd, UsdGeom, UsdPhysics, UsdValidation
+
+    from warpgut.output import COLOUR_RAMP, colour_ramp
+
+    path = str(tmp_path / "run.usdc")
+    faces = np.array([[0, 1, 2], [0, 2, 3]])
+    wall = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]], float) * 0.01
+    u = RunUSD(path, time_codes_per_second=20, wall_faces=faces, bead_names=["bead1", "bead2"],
+               bead_colours={"bead1": (0.5, 0.2, 0.7)}, bead_fields={"bead2": "damage"}, wall_opacity=0.25)
+    tet = (np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]], float) * 1e-3, np.array([[0, 2, 1], [0, 1, 3]]))
+    for i in range(3):
+        beads = {"bead1": {**_frame(i), "surface": tet if i else None}, "bead2": _frame(i + 5)}
+        u.add_frame(0.05 * i + 3e-4, wall_points=wall, beads=beads, point_width=5e-4, frame_time=0.05 * i)
+    u.close()
+
+    st = Usd.Stage.Open(path)
+    assert UsdPhysics.GetStageKilogramsPerUnit(st) == 1.0 and UsdGeom.GetStageMetersPerUnit(st) == 1.0
+    stomach = UsdGeom.Mesh(st.GetPrimAtPath("/Run/Stomach"))
+    assert list(stomach.GetDisplayOpacityAttr().Get()) == [pytest.approx(0.25)]
+    assert stomach.GetPrim().HasAPI(UsdPhysics.CollisionAPI)
+    assert stomach.GetPointsAttr().GetTimeSamples() == [0.0, 1.0, 2.0]  # 0.05 s apart at 20 codes/s: integers
+    clock = st.GetPrimAtPath("/Run").GetAttribute("warpgut:time")
+    assert [clock.Get(c) for c in (0.0, 1.0, 2.0)] == pytest.approx([3e-4, 0.0503, 0.1003])
+    for name, field, off in (("bead1", "plasticStrain", 0), ("bead2", "damage", 5)):
+        p = UsdGeom.Points(st.GetPrimAtPath(f"/Run/Beads/{name}"))
+        assert p.GetPrim().GetAttribute("warpgut:colourField").Get() == field
+        colour = np.array(p.GetDisplayColorPrimvar().Get(2.0))
+        value = _frame(2 + off)["damage" if field == "damage" else "plastic_strain"]
+        assert p.GetDisplayColorPrimvar().GetInterpolation() == UsdGeom.Tokens.vertex
+        np.testing.assert_allclose(colour, colour_ramp(value, 1.0), atol=1e-6)
+    np.testing.assert_allclose(colour_ramp(np.array([0.0, 1.0, 7.0]), 1.0), COLOUR_RAMP[[0, -1, -1]])
+    surf = UsdGeom.Mesh(st.GetPrimAtPath("/Run/BeadSurfaces/bead1"))
+    assert surf.GetPointsAttr().GetTimeSamples() == [1.0, 2.0]  # none at the frame without a surface
+    assert list(surf.GetFaceVertexIndicesAttr().Get(2.0)) == [0, 2, 1, 0, 1, 3]
+    assert list(surf.GetFaceVertexCountsAttr().Get(1.0)) == [3, 3]
+    assert np.allclose(np.array(surf.GetExtentAttr().Get(2.0)), [[0, 0, 0], [1e-3, 1e-3, 1e-3]])
+    assert [tuple(c) for c in surf.GetDisplayColorAttr().Get()] == [pytest.approx((0.5, 0.2, 0.7))]
+    assert surf.GetPrim().HasAPI(UsdPhysics.CollisionAPI)
+    reg = UsdValidation.ValidationRegistry()
+    validators = [reg.GetOrLoadValidatorByName(m.name) for m in reg.GetAllValidatorMetadata() if not m.isSuite]
+    assert len(validators) >= 20
+    errors = UsdValidation.ValidationContext(validators).Validate(st)
+    assert not errors, [e.GetMessage() for e in errors]
+    with pytest.raises(InputError, match="opacity"):
+        RunUSD(str(tmp_path / "bad.usdc"), time_codes_per_second=20, wall_faces=faces, bead_names=[],
+               wall_opacity=1.5)
+
+
 def test_units_integer_counts_and_their_fill(tmp_path):
     """Every dataset gets a ``unit`` (the tables of warpgut.output, or the writer's); an integer metric is an int64
     series whose rows without a value read INT_FILL, as does a NaN given to it; a float series reads NaN there."""

@@ -580,6 +580,18 @@ def surface_area(
     return float(mesh.area), float(abs(mesh.volume))
 
 
+def _merged_mesh(parts: list) -> tuple[np.ndarray, np.ndarray]:
+    """One (vertices [V, 3] float32, triangles [F, 3] int32) of several trimesh meshes."""
+    verts, tris, base = [], [], 0
+    for m in parts:
+        verts.append(np.asarray(m.vertices, np.float32))
+        tris.append(np.asarray(m.faces, np.int64) + base)
+        base += len(m.vertices)
+    if not verts:
+        return np.zeros((0, 3), np.float32), np.zeros((0, 3), np.int32)
+    return np.concatenate(verts), np.concatenate(tris).astype(np.int32)
+
+
 # --------------------------------------------------------------------------------------------------
 # everything per body
 # --------------------------------------------------------------------------------------------------
@@ -608,8 +620,9 @@ def bead_metrics(
     min_surface_fraction: float = 0.5,
     device="cpu",
     precomputed_fragments=None,
+    meshes: bool = False,
 ) -> dict[int, dict]:
-    """All bead measures, per body, as a JSON-serialisable dict ``{body_id: {...}}``.
+    """All bead measures, per body, as a dict ``{body_id: {...}}`` (JSON-serialisable but for ``surface_mesh``).
 
     Per body:
 
@@ -643,6 +656,9 @@ def bead_metrics(
         min_surface_fraction: see ``fragment_areas`` above.
         precomputed_fragments: the :func:`fragments` result of the same particles and options, if the caller
             has it (it is not computed again).
+        meshes: with surface, also ``surface_mesh``: the surfaces of the body's fragments as one triangle mesh,
+            (vertices [V, 3] float32 [m], triangles [F, 3] int32), outward normals, fragments drawn as spheres in the
+            area (``sphere_fallback_fragments``) left out.
     """
     x = _positions(x)
     n = x.shape[0]
@@ -683,6 +699,7 @@ def bead_metrics(
             "surface_area": None,
             "surface_volume": None,
             "sphere_fallback_fragments": None,
+            "surface_mesh": None,
             "elongation": None,
             "largest_fragment_elongation": None,
             "centroid": None,
@@ -699,9 +716,9 @@ def bead_metrics(
                     entry["largest_fragment_elongation"] = float(
                         elongation(x[idx], d0, dx=dx, reference=None if ref is None else ref[idx]))
         if surface:
-            areas, svols, fallback = [], [], 0
+            areas, svols, fallback, parts = [], [], 0, []
             for f in fl:
-                a, v = surface_area(
+                mesh = surface_mesh(
                     x[f.indices],
                     dx,
                     h=h,
@@ -711,11 +728,16 @@ def bead_metrics(
                     smoothing=smoothing,
                     device=device,
                 )
+                a, v = (float(mesh.area), float(abs(mesh.volume))) if len(mesh.faces) else (0.0, 0.0)
                 if v < min_surface_fraction * f.volume:
                     a, v = equivalent_sphere_area(f.volume), f.volume
                     fallback += 1
+                elif meshes:
+                    parts.append(mesh)
                 areas.append(float(a))
                 svols.append(float(v))
+            if meshes:
+                entry["surface_mesh"] = _merged_mesh(parts)
             entry["fragment_areas"] = areas
             entry["fragment_surface_volumes"] = svols
             entry["surface_area"] = float(sum(areas))

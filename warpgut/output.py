@@ -467,11 +467,38 @@ class RunHDF5:
         self.close(quiet=exc[0] is not None)
 
 
+COLOUR_RAMP = np.array([[0.267, 0.005, 0.329], [0.230, 0.322, 0.546], [0.128, 0.567, 0.551],
+                        [0.369, 0.789, 0.383], [0.993, 0.906, 0.144]], np.float32)
+"""The bead points' displayColor ramp (viridis at 0, 1/4, 1/2, 3/4, 1; linear between): dark purple at 0 to yellow
+at the field's top of scale (COLOUR_SCALE)."""
+
+COLOUR_SCALE = {"damage": 1.0, "plasticStrain": 1.0}
+"""The value of each colour field drawn at the ramp's top [-]: damage 1 (fully damaged), plastic strain 1 (and
+above). docs/outputs.md has the legend."""
+
+WALL_OPACITY = 0.3
+"""The stomach mesh's displayOpacity in a run's USD where the scene sets none: the beads inside stay visible."""
+
+
+def colour_ramp(value: np.ndarray, top: float) -> np.ndarray:
+    """RGB [n, 3] float32 of COLOUR_RAMP for ``value`` [n] over [0, top] (clamped)."""
+    q = np.clip(np.nan_to_num(np.asarray(value, np.float64) / top), 0.0, 1.0) * (len(COLOUR_RAMP) - 1)
+    k = np.minimum(q.astype(np.int64), len(COLOUR_RAMP) - 2)
+    f = (q - k)[:, None].astype(np.float32)
+    return (1.0 - f) * COLOUR_RAMP[k] + f * COLOUR_RAMP[k + 1]
+
+
 class RunUSD:
-    """Time-sampled USD of a run for playback: ``/Run/Stomach`` (wall mesh), ``/Run/Beads/<name>`` (points with
-    primvars ``damage``, ``plasticStrain``, ``fragment``), ``/Run/Paths/<name>`` (centroid path so far, linear
-    curve) and ``/Run/Fluid`` (points). A frame at ``time`` [s] gets time code ``time * time_codes_per_second``
-    (rounded to 1e-6); only changing attributes are sampled, and the stage is saved after each frame.
+    """Time-sampled USD of a run for playback: ``/Run/Stomach`` (wall mesh, semi-transparent, with
+    ``PhysicsCollisionAPI``), ``/Run/Beads/<name>`` (points with primvars ``damage``, ``plasticStrain``, ``fragment``
+    and a vertex ``displayColor`` of the bead's colour field, ``warpgut:colourField``: damage for a brittle bead,
+    plastic strain otherwise, on COLOUR_RAMP), ``/Run/BeadSurfaces/<name>`` (the surfaces the area measure computes,
+    a ``UsdGeom.Mesh`` whose topology is sampled with its points, in the bead's scene colour, with
+    ``PhysicsCollisionAPI``), ``/Run/Paths/<name>`` (centroid path so far, linear curve) and ``/Run/Fluid``
+    (points). A frame for the output time ``frame_time`` [s] gets time code ``frame_time * time_codes_per_second``
+    (rounded to 1e-6), so that the frames of a run at a fixed output interval fall on integer codes, and ``/Run``'s
+    ``warpgut:time`` holds the simulated time of its state (at most one step later); only changing attributes are
+    sampled, and the stage is saved after each frame. The stage states metres and kilograms per unit (1).
 
     ``RunUSD.reopen(path)`` opens an existing file to continue it (resume; see :meth:`truncate_after`). A save that
     fails (disk full) is undone on the file, which then holds the frames before it, and raises OutputError; the
@@ -479,8 +506,13 @@ class RunUSD:
     """
 
     def __init__(self, path: str, *, time_codes_per_second: float, wall_faces: np.ndarray, bead_names: list[str],
-                 fluid: bool = True, up_axis: str = "Z", meters_per_unit: float = 1.0):
-        from pxr import Sdf, Usd, UsdGeom, Vt
+                 fluid: bool = True, up_axis: str = "Z", meters_per_unit: float = 1.0,
+                 bead_colours: dict | None = None, bead_fields: dict | None = None,
+                 wall_opacity: float = WALL_OPACITY):
+        """bead_colours: per bead name its RGB in [0, 1] (the scene's displayColor; default grey); bead_fields: per
+        bead name the colour field of its points, "damage" or "plasticStrain" (default plasticStrain);
+        wall_opacity: the stomach's displayOpacity in [0, 1]."""
+        from pxr import Gf, Sdf, Usd, UsdGeom, UsdPhysics, Vt
 
         try:
             os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
@@ -491,11 +523,16 @@ class RunUSD:
             raise OutputError(f"{path}: cannot be created ({_first_line(e)})", path) from e
         UsdGeom.SetStageUpAxis(stage, UsdGeom.Tokens.z if up_axis.upper() == "Z" else UsdGeom.Tokens.y)
         UsdGeom.SetStageMetersPerUnit(stage, meters_per_unit)
+        UsdPhysics.SetStageKilogramsPerUnit(stage, 1.0)
         stage.SetTimeCodesPerSecond(time_codes_per_second)
         stage.SetFramesPerSecond(time_codes_per_second)
         stage.SetStartTimeCode(0.0)
         stage.SetEndTimeCode(0.0)
-        stage.SetDefaultPrim(UsdGeom.Xform.Define(stage, "/Run").GetPrim())
+        if not 0.0 <= float(wall_opacity) <= 1.0:
+            raise InputError(f"the stomach's opacity must lie in [0, 1], got {wall_opacity!r}")
+        run = UsdGeom.Xform.Define(stage, "/Run").GetPrim()
+        stage.SetDefaultPrim(run)
+        run.CreateAttribute("warpgut:time", Sdf.ValueTypeNames.Double).SetCustom(True)
         faces = np.ascontiguousarray(wall_faces, dtype=np.int32)
         mesh = UsdGeom.Mesh.Define(stage, "/Run/Stomach")
         mesh.CreateFaceVertexCountsAttr(Vt.IntArray.FromNumpy(np.full(faces.shape[0], faces.shape[1], np.int32)))
@@ -503,15 +540,31 @@ class RunUSD:
         mesh.CreateSubdivisionSchemeAttr(UsdGeom.Tokens.none)
         mesh.CreateDoubleSidedAttr(True)
         mesh.CreatePointsAttr()
+        mesh.CreateDisplayColorAttr([Gf.Vec3f(0.85, 0.55, 0.5)])
+        mesh.CreateDisplayOpacityAttr([float(wall_opacity)])
+        UsdPhysics.CollisionAPI.Apply(mesh.GetPrim())
         UsdGeom.Scope.Define(stage, "/Run/Beads")
+        UsdGeom.Scope.Define(stage, "/Run/BeadSurfaces")
         UsdGeom.Scope.Define(stage, "/Run/Paths")
         for name in bead_names:
+            field = (bead_fields or {}).get(name, "plasticStrain")
+            if field not in COLOUR_SCALE:
+                raise InputError(f"bead {name!r}: the colour field must be one of {sorted(COLOUR_SCALE)}, got {field!r}")
             p = UsdGeom.Points.Define(stage, f"/Run/Beads/{name}")
             p.CreatePointsAttr()
             pv = UsdGeom.PrimvarsAPI(p.GetPrim())
             pv.CreatePrimvar("damage", Sdf.ValueTypeNames.FloatArray, UsdGeom.Tokens.vertex)
             pv.CreatePrimvar("plasticStrain", Sdf.ValueTypeNames.FloatArray, UsdGeom.Tokens.vertex)
             pv.CreatePrimvar("fragment", Sdf.ValueTypeNames.IntArray, UsdGeom.Tokens.vertex)
+            p.CreateDisplayColorPrimvar(UsdGeom.Tokens.vertex)
+            p.GetPrim().CreateAttribute("warpgut:colourField", Sdf.ValueTypeNames.Token).Set(field)
+            surf = UsdGeom.Mesh.Define(stage, f"/Run/BeadSurfaces/{name}")
+            surf.CreatePointsAttr()
+            surf.CreateFaceVertexCountsAttr()
+            surf.CreateFaceVertexIndicesAttr()
+            surf.CreateSubdivisionSchemeAttr(UsdGeom.Tokens.none)
+            surf.CreateDisplayColorAttr([Gf.Vec3f(*(float(c) for c in (bead_colours or {}).get(name, (0.6,) * 3)))])
+            UsdPhysics.CollisionAPI.Apply(surf.GetPrim())
             c = UsdGeom.BasisCurves.Define(stage, f"/Run/Paths/{name}")
             c.CreateTypeAttr(UsdGeom.Tokens.linear)
             c.CreatePointsAttr()
@@ -551,6 +604,9 @@ class RunUSD:
         self.time_codes_per_second = stage.GetTimeCodesPerSecond()
         self.mesh = UsdGeom.Mesh(stage.GetPrimAtPath("/Run/Stomach"))
         self.beads = {p.GetName(): UsdGeom.Points(p) for p in stage.GetPrimAtPath("/Run/Beads").GetChildren()}
+        surfaces = stage.GetPrimAtPath("/Run/BeadSurfaces")  # absent in a run written before they were
+        self.surfaces = {p.GetName(): UsdGeom.Mesh(p) for p in surfaces.GetChildren()} if surfaces else {}
+        self.run_time = stage.GetPrimAtPath("/Run").GetAttribute("warpgut:time")
         self.paths = {n: UsdGeom.BasisCurves(stage.GetPrimAtPath(f"/Run/Paths/{n}")) for n in self.beads}
         fluid = stage.GetPrimAtPath("/Run/Fluid")
         self.fluid = UsdGeom.Points(fluid) if fluid else None
@@ -572,24 +628,40 @@ class RunUSD:
         return round(time * self.time_codes_per_second, 6)
 
     def add_frame(self, time: float, *, wall_points: np.ndarray, beads: dict, fluid_points: np.ndarray | None = None,
-                  point_width: float) -> None:
-        """Writes one frame at ``time`` [s]: wall vertices [V,3] [m]; per bead name a dict of ``points`` [n,3] [m],
-        ``damage`` [n], ``plastic_strain`` [n], ``fragment`` [n] (int) and ``centroid`` [3] [m]; fluid particle
-        positions [m,3] [m]; ``point_width`` [m] (set once, not sampled). Saves the stage."""
+                  point_width: float, frame_time: float | None = None) -> None:
+        """Writes one frame of the state at ``time`` [s] for the output time ``frame_time`` [s] (default ``time``):
+        wall vertices [V,3] [m]; per bead name a dict of ``points`` [n,3] [m], ``damage`` [n], ``plastic_strain``
+        [n], ``fragment`` [n] (int), ``centroid`` [3] [m] and optionally ``surface``, (vertices [V,3] [m],
+        triangles [F,3]); fluid particle positions [m,3] [m]; ``point_width`` [m] (set once, not sampled). Saves
+        the stage."""
         from pxr import Sdf, Usd, UsdGeom, Vt
 
-        tc = Usd.TimeCode(self.time_code(time))
+        tc = Usd.TimeCode(self.time_code(time if frame_time is None else frame_time))
         first = self.frames == 0
         with Sdf.ChangeBlock():
+            if self.run_time:
+                self.run_time.Set(float(time), tc)
             _set_points(self.mesh, wall_points, tc)
             for name, b in beads.items():
                 p = self.beads[name]
                 _set_points(p, b["points"], tc)
                 pv = UsdGeom.PrimvarsAPI(p.GetPrim())
-                pv.GetPrimvar("damage").Set(Vt.FloatArray.FromNumpy(np.asarray(b["damage"], np.float32)), tc)
-                pv.GetPrimvar("plasticStrain").Set(
-                    Vt.FloatArray.FromNumpy(np.asarray(b["plastic_strain"], np.float32)), tc)
+                fields = {"damage": np.asarray(b["damage"], np.float32),
+                          "plasticStrain": np.asarray(b["plastic_strain"], np.float32)}
+                for key, val in fields.items():
+                    pv.GetPrimvar(key).Set(Vt.FloatArray.FromNumpy(val), tc)
                 pv.GetPrimvar("fragment").Set(Vt.IntArray.FromNumpy(np.asarray(b["fragment"], np.int32)), tc)
+                field = p.GetPrim().GetAttribute("warpgut:colourField").Get()
+                if field in COLOUR_SCALE:
+                    p.GetDisplayColorPrimvar().Set(
+                        Vt.Vec3fArray.FromNumpy(colour_ramp(fields[field], COLOUR_SCALE[field])), tc)
+                if b.get("surface") is not None and name in self.surfaces:
+                    verts, tris = b["surface"]
+                    tris = np.ascontiguousarray(tris, np.int32).reshape(-1, 3)
+                    m = self.surfaces[name]
+                    _set_points(m, verts, tc)
+                    m.GetFaceVertexCountsAttr().Set(Vt.IntArray.FromNumpy(np.full(len(tris), 3, np.int32)), tc)
+                    m.GetFaceVertexIndicesAttr().Set(Vt.IntArray.FromNumpy(tris.reshape(-1)), tc)
                 hist = self._history[name]
                 hist.append(tuple(float(x) for x in b["centroid"]))
                 c = self.paths[name]

@@ -94,6 +94,15 @@ def _state_arrays(state) -> dict:
     return {k: v for k, v in state.numpy().items() if k != "time"}
 
 
+def _usd_looks(scene) -> dict:
+    """RunUSD's look arguments from a scene: the beads' colours, the colour field of their points (damage for a
+    brittle bead, plastic strain otherwise) and the stomach's opacity."""
+    kinds = {b.name: scene.materials[b.material].kind for b in scene.beads}
+    return {"bead_colours": {b.name: b.color for b in scene.beads if b.color is not None},
+            "bead_fields": {n: "damage" if k == "brittle" else "plasticStrain" for n, k in kinds.items()},
+            "wall_opacity": scene.wall_opacity}
+
+
 def _or_nan(value) -> float:
     """A metric that analysis.bead_metrics may leave None (nothing to measure) as NaN."""
     return math.nan if value is None else float(value)
@@ -548,7 +557,7 @@ def _run_checked(scene, scene_text, *, out, h5_path, usd_path, dev, dx, end_time
                 usd.truncate_after(t0)
         else:  # the HDF5 alone (e.g. brought back from a GPU machine): the playback from here on
             usd = RunUSD(usd_path, time_codes_per_second=1.0 / interval, wall_faces=info.geometry.mesh.faces,
-                         bead_names=names, fluid=fluid_stride > 0)
+                         bead_names=names, fluid=fluid_stride > 0, **_usd_looks(scene))
             log(f"warpgut: no {usd_path}: a new one from t = {t0:.4g} s (the HDF5 keeps the run from t = 0)")
         log(f"warpgut: resuming {scene.name} at t = {t0:.4g} s (step {step0})")
     else:
@@ -585,7 +594,7 @@ def _run_checked(scene, scene_text, *, out, h5_path, usd_path, dev, dx, end_time
             h5.write_bead_info(names, info.bead_diameters, mats)
         try:
             usd = RunUSD(usd_path, time_codes_per_second=1.0 / interval, wall_faces=info.geometry.mesh.faces,
-                         bead_names=names, fluid=fluid_stride > 0)
+                         bead_names=names, fluid=fluid_stride > 0, **_usd_looks(scene))
         except BaseException:
             h5.close(quiet=True)
             raise
@@ -618,7 +627,7 @@ def _run_checked(scene, scene_text, *, out, h5_path, usd_path, dev, dx, end_time
             frags = analysis.fragments(xs, body_solid, dx, damage=dmg, volume=solid_volume)
             bm = analysis.bead_metrics(xs, body_solid, dx, damage=dmg, plastic_strain=eps, initial_diameter=d0,
                                        volume=solid_volume, reference=model.particle_q0[nf:], surface=surface,
-                                       device=str(dev), precomputed_fragments=frags)
+                                       device=str(dev), precomputed_fragments=frags, meshes=surface)
             for name, b in zip(names, info.bead_bodies):
                 e = bm[b]
                 key = f"beads/{name}/"
@@ -633,7 +642,8 @@ def _run_checked(scene, scene_text, *, out, h5_path, usd_path, dev, dx, end_time
                                 key + "largest_fragment_elongation": _or_nan(e["largest_fragment_elongation"])})
                 sel = body_solid == b
                 beads_usd[name] = {"points": xs[sel], "damage": dmg[sel], "plastic_strain": eps[sel],
-                                   "fragment": frags.labels[sel].astype(np.int32), "centroid": np.asarray(e["centroid"])}
+                                   "fragment": frags.labels[sel].astype(np.int32), "centroid": np.asarray(e["centroid"]),
+                                   "surface": e["surface_mesh"]}
             snap.update({"body": body_solid.astype(np.int32), "damage": dmg, "plastic_strain": eps,
                          "fragment": frags.labels.astype(np.int32)})
         with _whole_output():  # Ctrl-C waits for the output and its checkpoint
@@ -644,7 +654,8 @@ def _run_checked(scene, scene_text, *, out, h5_path, usd_path, dev, dx, end_time
                     h5.write_snapshot(t, snap, attrs={"n_fluid": nf})
             with _writing(usd_path):
                 usd.add_frame(t, wall_points=wall_t, beads=beads_usd,
-                              fluid_points=x[:nf:fluid_stride] if fluid_stride else None, point_width=dx)
+                              fluid_points=x[:nf:fluid_stride] if fluid_stride else None, point_width=dx,
+                              frame_time=min(frame * interval, float(scene.end_time)))
             frame += 1
             # checkpoint: fresh neighbour lists here, in this run and in any run resumed from here
             sim.solver.update_neighbors(sim.state, force=True)

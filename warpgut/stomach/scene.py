@@ -72,6 +72,9 @@ class BeadSpec:
     """Diameter [m]."""
     material: str
     """Key into MealScene.materials."""
+    color: tuple | None = field(default=None, compare=False)
+    """Display colour, RGB in [0, 1] (the sphere's displayColor; None: the writer's palette); a look, not part of
+    the bead's equality."""
 
 
 @dataclass
@@ -109,6 +112,8 @@ class MealScene:
     """Simulated time [s]."""
     output_interval: float = 0.05
     """Time between outputs [s]."""
+    wall_opacity: float = 0.3
+    """The stomach's displayOpacity in [0, 1] (in the scene and in a run's USD)."""
     _geometry: object = field(default=None, init=False, repr=False, compare=False)
 
     # derived ---------------------------------------------------------------------------------------------
@@ -167,6 +172,8 @@ def check_scene(scene: MealScene, *, dx: float | None = None, device=None) -> di
     dx = _finite_positive(dx if dx is not None else scene.dx, f"scene {scene.name!r}: dx [m]")
     _finite_positive(scene.end_time, f"scene {scene.name!r}: end time [s]")
     _finite_positive(scene.output_interval, f"scene {scene.name!r}: output interval [s]")
+    if not 0.0 <= float(scene.wall_opacity) <= 1.0:
+        raise InputError(f"scene {scene.name!r}: the stomach's opacity must lie in [0, 1], got {scene.wall_opacity!r}")
     _ = scene.contact  # validates friction, restitution, stiffness
     g = np.asarray(scene.gravity, dtype=np.float64)
     if g.shape != (3,) or not np.all(np.isfinite(g)):
@@ -327,6 +334,11 @@ def read_scene(path) -> MealScene:
         if asset and not os.path.exists(os.path.join(os.path.dirname(os.path.abspath(path)), asset)):
             raise InputError(f"scene {path}: /World/Stomach references a missing file {asset!r}")
     mesh = UsdGeom.Mesh(st)
+    opacity = mesh.GetDisplayOpacityAttr().Get()
+    if opacity is not None and len(opacity):
+        if not 0.0 <= float(opacity[0]) <= 1.0:
+            raise InputError(f"scene {path}: /World/Stomach displayOpacity must lie in [0, 1], got {opacity[0]}")
+        kw["wall_opacity"] = float(opacity[0])
     pa = mesh.GetPointsAttr()
     codes = pa.GetTimeSamples()
     pts = pa.Get(Usd.TimeCode.Default())
@@ -437,7 +449,12 @@ def read_scene(path) -> MealScene:
             raise InputError(f"{prim.GetPath()}: the sphere's radius must be a finite number [m], got {radius!r}")
         if not all(math.isfinite(float(c)) for c in centre_):
             raise InputError(f"{prim.GetPath()}: the bead's position must be finite, got {tuple(centre_)}")
-        beads.append(BeadSpec(prim.GetName(), tuple(float(c) for c in centre_), 2.0 * float(radius) * scale, rel.name))
+        colour = sph.GetDisplayColorAttr().Get()
+        colour = tuple(float(c) for c in colour[0]) if colour is not None and len(colour) else None
+        if colour is not None and not all(0.0 <= c <= 1.0 for c in colour):
+            raise InputError(f"{prim.GetPath()}: displayColor must lie in [0, 1], got {colour}")
+        beads.append(BeadSpec(prim.GetName(), tuple(float(c) for c in centre_), 2.0 * float(radius) * scale, rel.name,
+                              colour))
     kw["beads"] = beads
     return MealScene(**kw)
 
@@ -507,6 +524,7 @@ def write_scene(scene: MealScene, path, *, stomach_file=None) -> str:
         sp = UsdGeom.Mesh.Define(stage, "/World/Stomach").GetPrim()
         rel = os.path.relpath(stomach_file, os.path.dirname(os.path.abspath(path)))
         sp.GetReferences().AddReference(rel if rel.startswith(".") else "./" + rel, "/Stomach")
+    UsdGeom.Mesh(sp).CreateDisplayOpacityAttr([float(scene.wall_opacity)])
     sp.CreateAttribute("warpgut:motility", Sdf.ValueTypeNames.String).Set(json.dumps(scene.motility_table().to_dict()))
     if scene.wall_samples is not None:
         times, samples = scene.wall_samples
@@ -547,7 +565,7 @@ def write_scene(scene: MealScene, path, *, stomach_file=None) -> str:
         s = UsdGeom.Sphere.Define(stage, f"/World/Beads/{b.name}")
         s.CreateRadiusAttr(0.5 * float(b.diameter))
         s.AddTranslateOp().Set(Gf.Vec3d(*[float(c) for c in b.center]))
-        s.CreateDisplayColorAttr([Gf.Vec3f(*colours[k % len(colours)])])
+        s.CreateDisplayColorAttr([Gf.Vec3f(*(b.color or colours[k % len(colours)]))])
         if b.material not in mat_prims:
             raise InputError(f"bead {b.name!r}: material {b.material!r} is not defined (known: {sorted(mat_prims)})")
         UsdShade.MaterialBindingAPI.Apply(s.GetPrim()).Bind(mat_prims[b.material], UsdShade.Tokens.weakerThanDescendants,
