@@ -456,3 +456,19 @@ def test_duodenal_lumen_is_the_volume_beyond_the_cut():
     assert duodenal_lumen(box.vertices, box.faces, (0.5, 0.0, 0.0), (1.0, 0.0, 0.0)) == pytest.approx(2.0, rel=1e-12)
     tilted = np.array([1.0, 2.0, 0.5]) / np.linalg.norm([1.0, 2.0, 0.5])
     assert duodenal_lumen(box.vertices, box.faces, (0.0, 0.0, 0.0), tilted) == pytest.approx(4.0, rel=1e-12)
+
+
+def test_build_reports_its_stages_and_the_settle_shows_a_bar(eb_scene, capsys):
+    """build_meal names each of BUILD_STAGES once, in order, as it begins (the run's build bar), and
+    Simulation.settle(progress=True) draws a bar over the settling time on stderr."""
+    from warpgut.stomach.meal import BUILD_STAGES, build_meal
+
+    seen = []
+    model, _ = build_meal(eb_scene, dx=4.0e-3, device="cpu", stage=seen.append)
+    assert seen == list(BUILD_STAGES) and model.solid_count > 0
+    b = wg.ModelBuilder(1.0e-3, gravity=(0.0, 0.0, -9.81), reference_speed=1.0)
+    b.add_fluid_block((0, 0, 0), (3e-3, 3e-3, 3e-3), b.add_fluid_material(wg.FluidMaterial(1000.0, 1e-3)))
+    sim = wg.Simulation(b.finalize("cpu"))
+    sim.settle(2.0e-3, progress=True)
+    err = capsys.readouterr().err
+    assert "settle" in err and "s before t = 0" in err and sim.time == 0.0

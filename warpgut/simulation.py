@@ -167,25 +167,37 @@ class Simulation:
             self.solver.solid_params.max_damping_rate = 0.5 / self.dt
         self.solver.update_neighbors(self.state, force=True)
 
-    def settle(self, duration: float, *, relaxation_time: float | None = None) -> None:
+    def settle(self, duration: float, *, relaxation_time: float | None = None, progress: bool = False) -> None:
         """Let the particles come to rest for ``duration`` [s] of simulated time, damping velocities by
         exp(-dt / relaxation_time) each step (default: a quarter of duration). Time is reset to 0 after,
         so the physical run starts from the settled state. Solids stay elastic meanwhile
         (SolverWCSPH.material_failure): the start-up transient of a lattice-filled liquid (in the stomach at dx 3
         mm, liquid speeds to 1 m/s in the first steps, pressure swings of +-400 Pa at the beads) is not a load of
-        the meal, and it fully damaged five particles of a brittle bead within 0.003 s."""
+        the meal, and it fully damaged five particles of a brittle bead within 0.003 s. progress: a tqdm bar over
+        the settling time (closed when done)."""
         from warpgut.kernels import integrate
 
         tau = relaxation_time or duration / 4.0
         start = self.time
         self.solver.material_failure = False
+        bar = None
+        if progress:
+            from tqdm import tqdm
+
+            bar = tqdm(total=duration, desc="settle", unit="s", leave=False,
+                       bar_format="{l_bar}{bar}| {n:.3g}/{total:.3g} s before t = 0 [{elapsed}<{remaining}]")
         try:
             while self.time < start + duration:
                 self.step()
                 wp.launch(integrate.damp_velocity, dim=self.model.particle_count,
                           inputs=[math.exp(-self.dt / tau)], outputs=[self.state.particle_v], device=self.model.device)
+                if bar is not None and self.steps % 20 == 0:
+                    bar.n = min(self.time - start, duration)
+                    bar.refresh()
         finally:
             self.solver.material_failure = True
+            if bar is not None:
+                bar.close()
         self.state.time = 0.0
         self.steps = 0
 

@@ -140,8 +140,12 @@ def lattice_inside(mesh_vertices, faces, dx: float, *, margin: float, **kw) -> n
     return pts[d <= -margin]
 
 
+BUILD_STAGES = ("the wall", "the lattice", "the liquid", "the beads", "the model")
+"""build_meal's stages, in order, as its ``stage`` callback names them when each begins."""
+
+
 def build_meal(scene: MealScene, *, dx: float | None = None, device=None, min_gap: float | None = None,
-               neck_gap: float | None = None, kernel: str = KERNEL):
+               neck_gap: float | None = None, kernel: str = KERNEL, stage=None):
     """The Model of a meal scene and its MealInfo. The scene is checked first (check_scene); the fluid fills the
     lumen of the wall at t = 0 (the default wave train is already under way) up to the fill level, out of every
     wall node's penalty reach (ModelBuilder.in_penalty_reach: no liquid particle starts with a penalty force; the
@@ -157,10 +161,16 @@ def build_meal(scene: MealScene, *, dx: float | None = None, device=None, min_ga
     says), kept in the MealInfo: the model is built, filled and settled with the wall as the table has it (the
     sphincter closed at t = 0, so that the duodenum's pressure is held until equalize_duodenum sets it), and
     open_to_min_gap then widens it for the run. neck_gap: the same for every ring but the sphincter's (the TAC's
-    neck; default min_gap). kernel: the smoothing kernel (ModelBuilder; default KERNEL)."""
+    neck; default min_gap). kernel: the smoothing kernel (ModelBuilder; default KERNEL). stage: called with each
+    of BUILD_STAGES as it begins (a progress bar's hook)."""
     import warp as wp
 
     import warpgut as wg
+
+    def begin(name):
+        if stage is not None:
+            stage(name)
+
     dx = float(dx if dx is not None else scene.dx)
     gap = check_min_gap(MIN_GAP * dx if min_gap is None else min_gap)  # before any compute
     neck = gap if neck_gap is None else check_min_gap(neck_gap, "neck_gap")
@@ -176,11 +186,13 @@ def build_meal(scene: MealScene, *, dx: float | None = None, device=None, min_ga
     b = wg.ModelBuilder(dx, gravity=scene.gravity, reference_speed=reference_speed(scene.gravity, depth),
                         wall_stretch=False, kernel=kernel)
     fluid = b.add_fluid_material(scene.fluid)
+    begin("the wall")
     if scene.wall_samples is not None:
         wall_group = b.add_wall_sampled_mesh(geom.mesh, *scene.wall_samples)
     else:
         wall_group = add_antrum_wall(b, geom, mot)
     # one lattice for the liquid and the beads, so that they meet with no gap or overlap (as in the rest case)
+    begin("the lattice")
     pts, dist = lattice(rest0, geom.mesh.faces, dx, below=scene.fill_level, origin_z=scene.fill_level, device=dev)
     cl = geom.centreline
     p_pt, p_t = (np.asarray(a, np.float64) for a in cl.evaluate(cl.pylorus_s)[:2])
@@ -203,6 +215,7 @@ def build_meal(scene: MealScene, *, dx: float | None = None, device=None, min_ga
     # than dx/2 (the duodenum's moved ones)
     from scipy.spatial import cKDTree
 
+    begin("the liquid")
     fill = free & (dist <= -0.5 * dx)
     fill[fill] = ~b.in_penalty_reach(pts[fill], 0.0)
     ids = np.flatnonzero(fill)
@@ -219,6 +232,7 @@ def build_meal(scene: MealScene, *, dx: float | None = None, device=None, min_ga
         fill_ratio = duodenal_lumen(rest0, geom.mesh.faces, p_pt, p_t) / (np.count_nonzero(duo) * dx**3)
         rho[duo] *= min(DUODENUM_OVERFILL * fill_ratio, DUODENUM_MAX_COMPRESSION)
     n_fluid = b.add_fluid_particles(pts, fluid, density=rho)
+    begin("the beads")
     mats = {name: b.add_solid_material(m) for name, m in scene.materials.items() if any(x.material == name for x in scene.beads)}
     g = float(np.linalg.norm(scene.gravity))
     g_dir = np.asarray(scene.gravity, np.float64) / g if g > 0 else np.zeros(3)
@@ -237,6 +251,7 @@ def build_meal(scene: MealScene, *, dx: float | None = None, device=None, min_ga
     v = geom.mesh.vertices
     pad = 8.0 * dx
     b.set_bounds(v.min(0) - pad, v.max(0) + pad)
+    begin("the model")
     model = b.finalize(dev)
     info = MealInfo(scene, geom, mot, [x.name for x in scene.beads], bodies, [x.diameter for x in scene.beads], n_fluid,
                     wall_group, p_pt, p_t, gap, neck)
@@ -257,20 +272,21 @@ at dx 0.7 and 0.65 mm (1.10 rho0; H200, tools/resolution_sweep.py). The settled 
 run's bounds."""
 
 
-def settle_meal(sim, dx: float, gravity, info: MealInfo | None = None) -> float:
+def settle_meal(sim, dx: float, gravity, info: MealInfo | None = None, *, progress: bool = False) -> float:
     """Let the liquid and beads come to rest in the wall at t = 0 (Simulation.settle over settle_time, velocities
     damped with a quarter of it as relaxation time, the health check's density bounds widened to
     SETTLE_DENSITY_TOLERANCE); the clock then restarts at 0 and the wall is put back at its t = 0 place (it moved
     on during the settling by < 0.1 dx at the default pattern's ~2 mm/s). With the meal's info, the duodenum then
     takes the antrum's hydrostatic pressure (equalize_duodenum). The settled state then passes the simulation's
-    own bounds (Simulation.check; InstabilityError otherwise). Returns the settling time [s]."""
+    own bounds (Simulation.check; InstabilityError otherwise). progress: a bar over the settle (Simulation.settle).
+    Returns the settling time [s]."""
     t = settle_time(dx, gravity)
     if t > 0:
         bounds = sim.density_tolerance, sim.solid_density_tolerance
         sim.density_tolerance = max(bounds[0], SETTLE_DENSITY_TOLERANCE)
         sim.solid_density_tolerance = max(sim.solid_tolerance, SETTLE_DENSITY_TOLERANCE)
         try:
-            sim.settle(t)
+            sim.settle(t, progress=progress)
         finally:
             sim.density_tolerance, sim.solid_density_tolerance = bounds
         sim.solver.update_walls(0.0, *sim.solver.wall_arrays(sim.state))

@@ -478,10 +478,25 @@ def _run_checked(scene, scene_text, *, out, h5_path, usd_path, dev, dx, end_time
     _check_dx_fits(scene, dx)
     _check_gaps(scene, *asked_gaps)
     t_build = _time.perf_counter()
+    build_bar = None
+    if progress:
+        from tqdm import tqdm
+
+        from warpgut.stomach.meal import BUILD_STAGES
+
+        build_bar = tqdm(total=len(BUILD_STAGES), desc="build", leave=False, bar_format="{desc}: {n}/{total}{postfix}")
+
+        def stage(name):
+            build_bar.n = BUILD_STAGES.index(name)
+            build_bar.set_postfix_str(name)
     try:
-        model, info = build_meal(scene, dx=dx, device=dev, min_gap=min_gap, neck_gap=neck_gap, kernel=kernel)
+        model, info = build_meal(scene, dx=dx, device=dev, min_gap=min_gap, neck_gap=neck_gap, kernel=kernel,
+                                 stage=stage if progress else None)
     except KeyboardInterrupt:
         raise RunInterrupted("interrupted while building the model, before any output: nothing was written") from None
+    finally:
+        if build_bar is not None:
+            build_bar.close()
     sim = wg.Simulation(model, density_tolerance=density_tolerance,
                         solid_density_tolerance=float(solid_density_tolerance))
     nf, ns = model.fluid_count, model.solid_count
@@ -568,7 +583,7 @@ def _run_checked(scene, scene_text, *, out, h5_path, usd_path, dev, dx, end_time
             t_settle = _time.perf_counter()
             span = settle_time(dx, scene.gravity)
             try:
-                ts = settle_meal(sim, dx, scene.gravity, info)
+                ts = settle_meal(sim, dx, scene.gravity, info, progress=progress)
             except KeyboardInterrupt:
                 raise RunInterrupted("interrupted in the settle before t = 0: nothing was written") from None
             except InstabilityError as e:
