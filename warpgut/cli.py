@@ -197,6 +197,31 @@ def _xdmf(args) -> int:
     return EXIT_OK
 
 
+def _sweep(args) -> int:
+    from warpgut.errors import InputError
+    from warpgut.sweep import read_study, run_study
+
+    try:
+        import distributed  # noqa: F401
+    except ImportError:
+        raise InputError("sweep needs Dask distributed: pip install 'warpgut[sweep]' (or dask[distributed])") from None
+    study = read_study(args.study)
+    out = args.out or os.path.splitext(args.study)[0] + "_runs"
+    if args.workers is not None and args.workers < 1:
+        raise InputError(f"--workers must be at least 1, got {args.workers}")
+    log = (lambda *a: print(*a, file=sys.stderr)) if args.json else print
+    summaries = run_study(study, out, scheduler=args.scheduler, workers=args.workers, log=log)
+    unstable = [s for s in summaries if s["status"] != "done"]
+    if args.json:
+        print(json.dumps({"status": "ok" if not unstable else "unstable", "study": study.name, "out": out,
+                          "runs": len(summaries), "unstable": [s["name"] for s in unstable],
+                          "table": os.path.join(out, "study.csv")}))
+    else:
+        print(f"done: {len(summaries) - len(unstable)} of {len(summaries)} runs; table {os.path.join(out, 'study.csv')}"
+              + (f"; unstable: {', '.join(s['name'] for s in unstable)}" if unstable else ""))
+    return EXIT_UNSTABLE if unstable else EXIT_OK
+
+
 def _parser():
     from warpgut import __version__
     from warpgut.model import KERNELS
@@ -271,6 +296,16 @@ def _parser():
                                      "itself; docs/outputs.md)")
     xp.add_argument("h5", nargs="+", help="the run's HDF5 file(s): RUN.h5 gets RUN.xdmf (XDMF 3) and RUN.xdmf2 "
                                           "(XDMF 2) beside it")
+
+    sp = sub.add_parser("sweep", help="run a study of many meals (a TOML study file) on Dask distributed "
+                                      "(docs/sweeps.md)")
+    sp.add_argument("study", help="the study file (TOML: [study] scenes, [settings], [grid] and/or [[runs]])")
+    sp.add_argument("--out", default=None, help="the study's folder, a subfolder a run (default: STUDY_runs beside "
+                                                "the study file); a study run again finishes only what is unfinished")
+    sp.add_argument("--scheduler", default=None, help="address of a running Dask scheduler (default: a LocalCluster)")
+    sp.add_argument("--workers", type=int, default=None,
+                    help="LocalCluster worker processes (default: one per GPU present, else one per CPU core)")
+    sp.add_argument("--json", action="store_true", help="print the outcome as JSON")
     return parser
 
 
@@ -313,6 +348,8 @@ def _main(argv: list[str], as_json: bool) -> int:
             return _plot(args)
         if args.command == "xdmf":
             return _xdmf(args)
+        if args.command == "sweep":
+            return _sweep(args)
     except InputError as exc:
         return _report("bad_input", str(exc), EXIT_INPUT, as_json)
     except OutputError as exc:

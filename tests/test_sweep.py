@@ -1,0 +1,162 @@
+"""warpgut sweep (issue 32): a study file read and checked, its runs on a Dask LocalCluster of 2 worker processes,
+one worker killed with SIGKILL mid-run, the study complete with the killed run's final state that of an
+uninterrupted run (bitwise, CPU), and the study run again doing nothing."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+
+import numpy as np
+import pytest
+
+pytest.importorskip("distributed")
+
+import warpgut as wg  # noqa: E402
+from warpgut import sweep  # noqa: E402
+
+SETTINGS = """[settings]
+device = "cpu"
+dx = 0.003
+end_time = {end}
+output_interval = 0.002
+settle = false
+density_tolerance = 0.2
+surface = false
+"""
+
+
+def _study(tmp_path, eb_scene, end=0.012, grid='"materials.eb_ts0025.threshold_strain" = [0.01, 0.025]\n'
+                                             'friction = [0.2, 0.3]\n'):
+    from warpgut.stomach.scene import write_scene
+
+    write_scene(eb_scene, tmp_path / "eb.usda")
+    path = tmp_path / "study.toml"
+    path.write_text('[study]\nname = "tiny"\nscenes = ["eb.usda"]\n' + SETTINGS.format(end=end) + "[grid]\n" + grid)
+    return str(path)
+
+
+def test_study_file_grid_names_and_edits(tmp_path, eb_scene):
+    study = sweep.read_study(_study(tmp_path, eb_scene))
+    assert [r.name for r in study.runs] == [f"eb__threshold_strain={t}__friction={f}"
+                                            for t in ("0.01", "0.025") for f in ("0.2", "0.3")]
+    scene, kw = sweep.apply_params(eb_scene, {**study.settings, **study.runs[1].params})
+    assert scene.materials["eb_ts0025"].threshold_strain == 0.01 and scene.friction == 0.3
+    assert eb_scene.friction == 0.25 and eb_scene.materials["eb_ts0025"].threshold_strain == 0.025  # a copy
+    assert kw == {"device": "cpu", "dx": 0.003, "end_time": 0.012, "output_interval": 0.002, "settle": False,
+                  "density_tolerance": 0.2, "surface": False}
+    scene, _ = sweep.apply_params(eb_scene, {"motility.birth_period_s": 25.0, "motility.sphincter.open_m": 0.001,
+                                             "fluid.viscosity": 0.5})
+    table = scene.motility_table().to_dict()
+    assert table["birth_period_s"] == 25.0 and table["sphincter"]["open_m"] == 0.001 and scene.fluid.viscosity == 0.5
+    assert eb_scene.motility_table().to_dict()["birth_period_s"] != 25.0
+    for bad, words in (({"motility.acw_speed": 1.0}, "no 'acw_speed'"), ({"materials.jelly.yield_stress": 1.0},
+                       "no material 'jelly'"), ({"materials.eb_ts0025.yeild": 1.0}, "no field 'yeild'")):
+        with pytest.raises(wg.InputError, match=words):
+            sweep.apply_params(eb_scene, bad)
+
+
+@pytest.mark.parametrize("body, words", [
+    ('[study]\nscenes = ["eb.usda"]\n[grid]\nyield = [1, 2]\n', "unknown parameter 'yield'"),
+    ('[study]\nscenes = ["nothing*.usda"]\n', "no scene file matches"),
+    ('[study]\nscenes = ["eb.usda"]\n[grid]\nfriction = []\n', "non-empty list"),
+    ('[study]\nscenes = ["eb.usda"]\n[grids]\n', "unknown table"),
+    ('[study\n', "not a TOML file"),
+])
+def test_bad_study_files_are_refused(tmp_path, eb_scene, body, words):
+    from warpgut.stomach.scene import write_scene
+
+    write_scene(eb_scene, tmp_path / "eb.usda")
+    (tmp_path / "s.toml").write_text(body)
+    with pytest.raises(wg.InputError, match=words):
+        sweep.read_study(str(tmp_path / "s.toml"))
+
+
+def test_a_bad_edit_is_refused_before_any_run(tmp_path, eb_scene):
+    path = _study(tmp_path, eb_scene, grid='"materials.eb_ts0025.threshold_strain" = [-0.01]\n')
+    res = subprocess.run([sys.executable, "-m", "warpgut.cli", "sweep", path, "--workers", "1"], capture_output=True,
+                         text=True, timeout=300, check=False)
+    assert res.returncode == 2 and "threshold" in res.stderr, res.stderr
+    assert not os.path.exists(tmp_path / "study_runs" / "eb__threshold_strain=-0.01")
+
+
+def test_a_killed_worker_loses_nothing_and_a_second_sweep_does_nothing(tmp_path, eb_scene):
+    from distributed import LocalCluster
+
+    from warpgut.output import read_checkpoint
+
+    study = sweep.read_study(_study(tmp_path, eb_scene))
+    out = str(tmp_path / "runs")
+    killed = {}
+
+    def kill_one_mid_run():  # the first run with a checkpoint and no summary: its worker, SIGKILL
+        deadline = time.time() + 240
+        while time.time() < deadline and not killed:
+            for r in study.runs:
+                folder = os.path.join(out, r.name)
+                h5 = os.path.join(folder, "eb.h5")
+                if os.path.isfile(os.path.join(folder, sweep.SUMMARY)) or not os.path.isfile(h5):
+                    continue
+                try:
+                    t = read_checkpoint(h5)[0]
+                except Exception:  # noqa: BLE001 (being written)
+                    continue
+                if 0.0 < t < 0.008:
+                    with open(os.path.join(folder, sweep.WORKER)) as f:
+                        pid = json.load(f)["pid"]
+                    os.kill(pid, signal.SIGKILL)
+                    killed.update(run=r.name, pid=pid, t=t)
+                    return
+            time.sleep(0.05)
+
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
+        killer = threading.Thread(target=kill_one_mid_run)
+        killer.start()
+        summaries = sweep.run_study(study, out, scheduler=cluster.scheduler_address, log=lambda *a: None)
+        killer.join()
+    assert killed, "no run was caught mid-way"
+    assert [s["status"] for s in summaries] == ["done"] * 4
+    victim = next(s for s in summaries if s["name"] == killed["run"])
+    assert victim["resumed"]  # it went on from its checkpoint on a worker, after the kill
+    with open(os.path.join(out, killed["run"], sweep.WORKER)) as f:
+        assert json.load(f)["pid"] != killed["pid"]
+    # the killed run ends where an uninterrupted run of the same parameters ends, bit for bit
+    spec = next(r for r in study.runs if r.name == killed["run"])
+    ref = sweep.run_one(spec, str(tmp_path / "ref"), study.settings)
+    assert ref["status"] == "done" and not ref["resumed"]
+    t1, s1, a1, _, _ = read_checkpoint(os.path.join(out, spec.name, "eb.h5"))
+    t2, s2, a2, _, _ = read_checkpoint(os.path.join(str(tmp_path / "ref"), spec.name, "eb.h5"))
+    assert (t1, s1) == (t2, s2) and set(a1) == set(a2)
+    for k in a1:
+        assert np.array_equal(a1[k], a2[k]), k
+    assert victim["metrics"] == ref["metrics"]
+    # the table: a row a run, the parameters and the measures
+    with open(os.path.join(out, "study.csv")) as f:
+        rows = f.read().splitlines()
+    assert len(rows) == 5 and "friction" in rows[0] and "beads/bead1/average_damage" in rows[0]
+    # a second sweep finds every run done and runs nothing: no run file changes
+    stamp = {r.name: os.path.getmtime(os.path.join(out, r.name, "eb.h5")) for r in study.runs}
+    again = sweep.run_study(study, out, workers=1, log=lambda *a: None)
+    assert all(s.get("skipped") for s in again)
+    assert stamp == {r.name: os.path.getmtime(os.path.join(out, r.name, "eb.h5")) for r in study.runs}
+
+
+def test_an_unstable_run_is_reported_once_and_not_run_again(tmp_path, eb_scene):
+    # the unsettled tiny start goes past the 20 % bound at 14 ms: a result of the study (exit 3, its message in the
+    # run's summary), and a second sweep reports it again without running it
+    path = _study(tmp_path, eb_scene, end=0.016, grid="friction = [0.25]\n")
+    cmd = [sys.executable, "-m", "warpgut.cli", "sweep", path, "--workers", "1", "--json"]
+    first = subprocess.run(cmd, capture_output=True, text=True, timeout=300, check=False)
+    assert first.returncode == 3, first.stderr
+    out = json.loads(first.stdout.strip().splitlines()[-1])
+    assert out["status"] == "unstable" and out["unstable"] == ["eb__friction=0.25"]
+    folder = tmp_path / "study_runs" / "eb__friction=0.25"
+    summary = json.loads((folder / sweep.SUMMARY).read_text())
+    assert summary["status"] == "unstable" and "density departs" in summary["message"]
+    stamp = os.path.getmtime(folder / sweep.SUMMARY)
+    second = subprocess.run(cmd, capture_output=True, text=True, timeout=300, check=False)
+    assert second.returncode == 3 and "1 runs, 1 already ended" in second.stderr
+    assert os.path.getmtime(folder / sweep.SUMMARY) == stamp

@@ -1,0 +1,373 @@
+"""Studies of many meals: a grid or a list of runs, each a scene with some of its attributes and run settings
+changed, run through `run_meal` (the same path as `warpgut run`) as tasks on Dask distributed.
+
+A study file (TOML)::
+
+    [study]
+    name = "yield_stress"
+    scenes = ["scenes/ep_ys100.usda"]       # files or globs, relative to the study file
+    [settings]                              # run settings of every run (run_meal's keywords)
+    dx = 0.0025
+    end_time = 1.0
+    [grid]                                  # every combination of these values (a cartesian product)
+    "materials.ep_ys100.yield_stress" = [100.0, 250.0, 500.0]
+    # or [[runs]] tables, one run each, instead of (or besides) the grid
+
+A parameter is a run setting (SETTINGS: dx, end_time, output_interval, kernel, min_gap, neck_gap, density
+tolerances, settle, surface, fluid_stride, snapshot_every), a scene field (fill_level, friction, restitution,
+contact_stiffness, wall_opacity), ``fluid.<field>`` of the liquid, ``materials.<name>.<field>`` of a bead
+material (warpgut.materials.SolidMaterial's fields) or ``motility.<key>`` of the motility table
+(MotilityTable.to_dict()'s keys, e.g. ``motility.birth_period_s``, ``motility.sphincter.open_diameter_m``). Every
+run is checked (its scene edits applied, check_scene) before any starts.
+
+Each run writes into ``<out>/<run name>/`` (the name made of the scene's and the parameters' values) its run's
+files and ``summary.json`` (status "done" with the final measures, or "unstable" with the message); a run whose
+summary exists is not run again, a run with a checkpoint and no summary goes on from it (a worker killed
+mid-run loses only the steps since its last output), so that running a study again finishes only what is
+unfinished. ``<out>/study.csv`` and ``<out>/study.json`` hold the table of every run.
+
+dask and distributed are imported inside the functions that need them (optional extra ``warpgut[sweep]``).
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import glob
+import itertools
+import json
+import math
+import os
+import re
+import time
+
+from warpgut.errors import InputError, InstabilityError
+
+SETTINGS = {"dx": float, "end_time": float, "output_interval": float, "kernel": str, "min_gap": float,
+            "neck_gap": float, "density_tolerance": float, "solid_density_tolerance": float, "settle": bool,
+            "surface": bool, "fluid_stride": int, "snapshot_every": int}
+"""The run settings a study may set or vary (run_meal's keywords) and their types."""
+
+SCENE_FIELDS = {"fill_level": float, "friction": float, "restitution": float, "contact_stiffness": float,
+                "wall_opacity": float}
+"""The scene fields a study may vary by name (warpgut.stomach.scene.MealScene)."""
+
+SUMMARY = "summary.json"
+"""A run's result file in its folder: written when the run ends (done or unstable)."""
+WORKER = "worker.json"
+"""The process that runs (or last ran) a run, in its folder: pid, host, start time."""
+
+
+@dataclasses.dataclass
+class RunSpec:
+    """One run of a study: its folder name, scene file and parameters (names as in the study file)."""
+
+    name: str
+    scene: str
+    params: dict
+
+
+@dataclasses.dataclass
+class Study:
+    """A study read from its file (read_study)."""
+
+    name: str
+    runs: list
+    """RunSpec list."""
+    settings: dict
+    """Run settings shared by every run (a run's own parameters override them)."""
+    path: str = ""
+
+
+def _value_text(v) -> str:
+    if isinstance(v, float):
+        return f"{v:g}"
+    return str(v)
+
+
+def run_name(scene_path: str, params: dict) -> str:
+    """The folder name of a run: the scene file's stem, then each parameter's last name and value."""
+    parts = [os.path.splitext(os.path.basename(scene_path))[0]]
+    parts += [f"{k.split('.')[-1]}={_value_text(v)}" for k, v in params.items()]
+    return re.sub(r"[^A-Za-z0-9_.=+-]", "_", "__".join(parts))
+
+
+def read_study(path: str) -> Study:
+    """The study of a TOML file (module docstring), every run listed and checked for unknown parameters; InputError
+    naming the file and the problem otherwise."""
+    try:
+        import tomllib
+    except ImportError:  # Python 3.10
+        import tomli as tomllib
+
+    if not os.path.isfile(path):
+        raise InputError(f"study {path}: no such file")
+    try:
+        with open(path, "rb") as f:
+            data = tomllib.load(f)
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
+        raise InputError(f"study {path}: not a TOML file ({e})") from None
+    unknown = set(data) - {"study", "settings", "grid", "runs"}
+    if unknown:
+        raise InputError(f"study {path}: unknown table(s) {sorted(unknown)} (known: study, settings, grid, runs)")
+    head = data.get("study", {})
+    base = os.path.dirname(os.path.abspath(path))
+    scenes = []
+    for pattern in head.get("scenes", []):
+        found = sorted(glob.glob(os.path.join(base, pattern)))
+        if not found:
+            raise InputError(f"study {path}: no scene file matches {pattern!r}")
+        scenes += found
+    if not scenes:
+        raise InputError(f"study {path}: [study] scenes lists no scene file")
+    settings = dict(data.get("settings", {}))
+    for k in settings:
+        _check_param(path, k)
+    grid = data.get("grid", {})
+    for k, values in grid.items():
+        _check_param(path, k)
+        if not isinstance(values, list) or not values:
+            raise InputError(f"study {path}: grid parameter {k!r} needs a non-empty list of values, got {values!r}")
+    combos = [dict(zip(grid, vals)) for vals in itertools.product(*grid.values())] if grid else []
+    for r in data.get("runs", []):
+        for k in r:
+            _check_param(path, k)
+        combos.append(dict(r))
+    combos = combos or [{}]
+    runs = [RunSpec(run_name(s, p), s, p) for s in scenes for p in combos]
+    names = [r.name for r in runs]
+    if len(set(names)) != len(names):
+        raise InputError(f"study {path}: two runs have the same parameters ({sorted(n for n in names if names.count(n) > 1)[0]})")
+    return Study(head.get("name", os.path.splitext(os.path.basename(path))[0]), runs, settings, path)
+
+
+def _check_param(path: str, key: str) -> None:
+    if key in SETTINGS or key in SCENE_FIELDS or key == "device":
+        return
+    head = key.split(".")[0]
+    if head in ("materials", "fluid", "motility") and len(key.split(".")) >= 2:
+        return
+    raise InputError(f"study {path}: unknown parameter {key!r} (a run setting {sorted(SETTINGS)}, a scene field "
+                     f"{sorted(SCENE_FIELDS)}, fluid.<field>, materials.<name>.<field> or motility.<key>)")
+
+
+def apply_params(scene, params: dict) -> tuple:
+    """(the scene with the parameters' edits, run_meal keywords of the run settings among them); InputError for
+    an edit the scene does not have (a material it lacks, a field a material has not, a wrong type)."""
+    from warpgut.stomach.scene import with_overrides
+
+    run_kw, edits, mats, fluid = {}, {}, dict(scene.materials), scene.fluid
+    motility = json.loads(json.dumps(scene.motility_table().to_dict()))  # a deep copy of the whole table
+    table = json.dumps(motility)
+    for key, value in params.items():
+        parts = key.split(".")
+        if key == "device":
+            run_kw["device"] = value
+        elif key in SETTINGS:
+            run_kw[key] = SETTINGS[key](value)
+        elif key in SCENE_FIELDS:
+            edits[key] = SCENE_FIELDS[key](value)
+        elif parts[0] == "materials" and len(parts) == 3:
+            name, field = parts[1], parts[2]
+            if name not in mats:
+                raise InputError(f"scene {scene.name!r} has no material {name!r} (known: {sorted(mats)})")
+            mats[name] = _replace(mats[name], field, value, f"material {name!r}")
+        elif parts[0] == "fluid" and len(parts) == 2:
+            fluid = _replace(fluid, parts[1], value, "the liquid")
+        elif parts[0] == "motility" and len(parts) >= 2:
+            d = motility
+            for p in parts[1:-1]:
+                if not isinstance(d.get(p), dict):
+                    raise InputError(f"the motility table has no {'.'.join(parts[1:])!r} (its keys: {sorted(motility)})")
+                d = d[p]
+            if parts[-1] not in d:
+                raise InputError(f"the motility table has no {'.'.join(parts[1:])!r} (known here: {sorted(d)})")
+            d[parts[-1]] = value
+        else:
+            raise InputError(f"unknown parameter {key!r}")
+    out = with_overrides(scene)
+    out.beads = list(scene.beads)
+    for k, v in edits.items():
+        setattr(out, k, v)
+    out.materials, out.fluid = mats, fluid
+    if json.dumps(motility) != table:
+        out.motility = motility
+    return out, run_kw
+
+
+def _replace(obj, field: str, value, owner: str):
+    names = {f.name: f for f in dataclasses.fields(obj)}
+    if field not in names:
+        raise InputError(f"{owner} has no field {field!r} (known: {sorted(names)})")
+    current = getattr(obj, field)
+    try:
+        value = type(current)(value) if current is not None and not isinstance(current, bool) else value
+    except (TypeError, ValueError):
+        raise InputError(f"{owner}: {field} must be a {type(current).__name__}, got {value!r}") from None
+    return dataclasses.replace(obj, **{field: value})
+
+
+def _last_row(h5_path: str) -> dict:
+    """The final metrics row of a run's HDF5: {"time": t, "<group>/<name>": value} (lists for vectors)."""
+    import h5py
+    import numpy as np
+
+    out = {}
+    with h5py.File(h5_path, "r") as f:
+        m = f["metrics"]
+        out["time"] = float(m["time"][-1])
+
+        def visit(name, obj):
+            if isinstance(obj, h5py.Dataset) and name != "time" and len(obj):
+                v = obj[-1]
+                out[name] = np.asarray(v).tolist() if np.ndim(v) else (float(v) if np.isfinite(v) else None)
+
+        m.visititems(visit)
+    return out
+
+
+def run_one(spec: RunSpec, out_root: str, settings: dict) -> dict:
+    """Run (or go on with, or skip) one run of a study in ``<out_root>/<spec.name>``: skipped where its summary
+    exists; resumed from its checkpoint where its HDF5 has one; otherwise started (over a partial first output).
+    Writes and returns the summary: name, params, status ("done", "unstable"), message, wall_s, and for a done run
+    its end time and final metrics row. A task of run_study; on a GPU worker the device is the worker's card."""
+    import warp as wp
+
+    from warpgut.output import read_checkpoint
+    from warpgut.stomach.run import run_meal
+    from warpgut.stomach.scene import read_scene
+
+    wp.config.quiet = True
+    folder = os.path.join(out_root, spec.name)
+    summary_path = os.path.join(folder, SUMMARY)
+    if os.path.isfile(summary_path):
+        with open(summary_path) as f:
+            return {**json.load(f), "skipped": True}
+    os.makedirs(folder, exist_ok=True)
+    with open(os.path.join(folder, WORKER), "w") as f:  # who runs it (a study's log, and the kill test)
+        json.dump({"pid": os.getpid(), "host": os.uname().nodename, "started": time.time()}, f)
+    scene, run_kw = apply_params(read_scene(spec.scene), {**settings, **spec.params})
+    run_kw.setdefault("device", _worker_device())
+    h5 = os.path.join(folder, f"{scene.name}.h5")
+    t_ckpt = None
+    if os.path.isfile(h5):
+        try:
+            t_ckpt = read_checkpoint(h5)[0]
+        except (InputError, OSError):  # a file killed before its first checkpoint: started again over it
+            t_ckpt = None
+    end = float(run_kw.get("end_time", scene.end_time))
+    t0 = time.perf_counter()
+    lines = []
+    out = {"name": spec.name, "scene": spec.scene, "params": spec.params, "resumed": t_ckpt is not None}
+    try:
+        if t_ckpt is None or t_ckpt < end - 1e-9:  # else: killed between its last checkpoint and its summary
+            run_meal(scene, out=folder, resume=t_ckpt is not None, overwrite=t_ckpt is None, progress=False,
+                     log=lines.append, **run_kw)
+        out.update(status="done", message="", metrics=_last_row(h5))
+    except InstabilityError as e:
+        out.update(status="unstable", message=str(e))
+    out["wall_s"] = time.perf_counter() - t0
+    out["log"] = lines[-5:]
+    tmp = summary_path + ".tmp"
+    with open(tmp, "w") as f:
+        json.dump(out, f, indent=1, default=str)
+    os.replace(tmp, summary_path)
+    return out
+
+
+def _worker_device():
+    """The device of this process's run: on a machine with GPUs the card numbered by the digits that end this Dask
+    worker's name (run_study's LocalCluster names its workers 0, 1, ...; "node7-2" takes card 2; no digits: card
+    0), modulo the cards present; else the CPU."""
+    import warp as wp
+
+    wp.init()
+    n = wp.get_cuda_device_count()
+    if not n:
+        return "cpu"
+    try:
+        from distributed import get_worker
+
+        digits = re.search(r"(\d+)$", str(get_worker().name))
+        k = int(digits.group(1)) if digits else 0
+    except (ImportError, ValueError):  # not in a Dask worker
+        k = 0
+    return f"cuda:{k % n}"
+
+
+def default_workers() -> int:
+    """One worker per GPU present, else one per CPU core."""
+    import warp as wp
+
+    wp.init()
+    return wp.get_cuda_device_count() or (os.cpu_count() or 1)
+
+
+def check_runs(study: Study) -> None:
+    """Every run's scene read and its edits applied and checked (check_scene) before any run starts."""
+    from warpgut.stomach.scene import check_scene, read_scene
+
+    scenes = {}
+    for r in study.runs:
+        if r.scene not in scenes:
+            scenes[r.scene] = read_scene(r.scene)
+        params = {**study.settings, **r.params}
+        scene, kw = apply_params(scenes[r.scene], params)
+        check_scene(scene, dx=kw.get("dx"))
+
+
+def run_study(study: Study, out: str, *, scheduler: str | None = None, workers: int | None = None,
+              log=print) -> list:
+    """Every run of the study as a task on Dask distributed: a LocalCluster of ``workers`` processes (default
+    default_workers(), one thread each) or the cluster at ``scheduler``; a worker that dies has its run started
+    again on another, which goes on from the run's checkpoint. Returns the summaries (run_one's) in the study's
+    order and writes ``<out>/study.csv`` and ``<out>/study.json``."""
+    from distributed import Client, LocalCluster, as_completed
+
+    check_runs(study)
+    os.makedirs(out, exist_ok=True)
+    todo = [r for r in study.runs if not os.path.isfile(os.path.join(out, r.name, SUMMARY))]
+    log(f"warpgut sweep: {study.name}: {len(study.runs)} runs, {len(study.runs) - len(todo)} already ended "
+        "(their summary.json: done or unstable)")
+    results = {}
+    if todo:
+        cluster = None
+        if scheduler is None:
+            cluster = LocalCluster(n_workers=workers or default_workers(), threads_per_worker=1, processes=True,
+                                   dashboard_address=None)
+        client = Client(scheduler or cluster)
+        try:
+            futures = {client.submit(run_one, r, os.path.abspath(out), study.settings, key=f"run-{r.name}",
+                                     pure=False): r for r in todo}
+            for k, fut in enumerate(as_completed(futures), 1):
+                s = fut.result()
+                results[s["name"]] = s
+                log(f"warpgut sweep: [{k}/{len(todo)}] {s['name']}: {s['status']}"
+                    + (f" ({s['message'][:120]})" if s["message"] else f", {s['wall_s']:.1f} s"))
+        finally:
+            client.close()
+            if cluster is not None:
+                cluster.close()
+    summaries = [results.get(r.name) or run_one(r, out, study.settings) for r in study.runs]
+    write_table(study, summaries, out)
+    return summaries
+
+
+def write_table(study: Study, summaries: list, out: str) -> None:
+    """``<out>/study.json`` (the summaries) and ``<out>/study.csv``: a row a run, its parameters, status, end time
+    and every final metric (``beads/<bead>/<measure>``, ``flow/<measure>``; vectors left out)."""
+    rows, keys = [], []
+    for s in summaries:
+        row = {"name": s["name"], "scene": os.path.basename(s["scene"]), **s["params"], "status": s["status"],
+               "end_time": (s.get("metrics") or {}).get("time")}
+        row.update({k: v for k, v in (s.get("metrics") or {}).items() if not isinstance(v, list) and k != "time"})
+        rows.append(row)
+        keys += [k for k in row if k not in keys]
+    with open(os.path.join(out, "study.csv"), "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=keys)
+        w.writeheader()
+        for r in rows:
+            w.writerow({k: ("" if r.get(k) is None or (isinstance(r.get(k), float) and math.isnan(r[k])) else r[k])
+                        for k in keys})
+    with open(os.path.join(out, "study.json"), "w") as f:
+        json.dump({"study": study.name, "file": study.path, "runs": summaries}, f, indent=1, default=str)
