@@ -137,6 +137,10 @@ def test_a_killed_worker_loses_nothing_and_a_second_sweep_does_nothing(tmp_path,
     with open(os.path.join(out, "study.csv")) as f:
         rows = f.read().splitlines()
     assert len(rows) == 5 and "friction" in rows[0] and "beads/bead1/average_damage" in rows[0]
+    png = sweep.plot_study(out, "beads/bead1/average_damage")  # against the first parameter that varies
+    assert png.endswith("beads_bead1_average_damage.png") and os.path.getsize(png) > 10_000
+    with pytest.raises(wg.InputError, match="no measure"):
+        sweep.plot_study(out, "beads/bead1/nothing")
     # a second sweep finds every run done and runs nothing: no run file changes
     stamp = {r.name: os.path.getmtime(os.path.join(out, r.name, "eb.h5")) for r in study.runs}
     again = sweep.run_study(study, out, workers=1, log=lambda *a: None)

@@ -207,6 +207,11 @@ def _sweep(args) -> int:
         raise InputError("sweep needs Dask distributed: pip install 'warpgut[sweep]' (or dask[distributed])") from None
     study = read_study(args.study)
     out = args.out or os.path.splitext(args.study)[0] + "_runs"
+    if args.plot:  # the table of a study run before: a measure against a parameter, no run
+        from warpgut.sweep import plot_study
+
+        print(plot_study(out, args.plot, args.against))
+        return EXIT_OK
     if args.workers is not None and args.workers < 1:
         raise InputError(f"--workers must be at least 1, got {args.workers}")
     log = (lambda *a: print(*a, file=sys.stderr)) if args.json else print
@@ -305,6 +310,11 @@ def _parser():
     sp.add_argument("--scheduler", default=None, help="address of a running Dask scheduler (default: a LocalCluster)")
     sp.add_argument("--workers", type=int, default=None,
                     help="LocalCluster worker processes (default: one per GPU present, else one per CPU core)")
+    sp.add_argument("--plot", default=None, metavar="MEASURE",
+                    help="draw a final measure of the study's table (e.g. beads/bead1/peak_plastic_strain) against a "
+                         "parameter into OUT/MEASURE.png, running nothing")
+    sp.add_argument("--against", default=None, help="with --plot: the parameter on the x axis (default: the first "
+                                                    "that varies)")
     sp.add_argument("--json", action="store_true", help="print the outcome as JSON")
     return parser
 

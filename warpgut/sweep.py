@@ -371,3 +371,55 @@ def write_table(study: Study, summaries: list, out: str) -> None:
                         for k in keys})
     with open(os.path.join(out, "study.json"), "w") as f:
         json.dump({"study": study.name, "file": study.path, "runs": summaries}, f, indent=1, default=str)
+
+
+def plot_study(out: str, measure: str, against: str | None = None, dest: str | None = None) -> str:
+    """A PNG of a final ``measure`` (a study.csv column, e.g. ``beads/bead1/peak_plastic_strain``) against a
+    parameter (default: the first column that varies; with several scenes and no varying parameter, the scene), a
+    line for each combination of the other varying parameters; runs not done left out. Returns the PNG's path
+    (default ``<out>/<measure with / as _>.png``)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    path = os.path.join(out, "study.csv")
+    if not os.path.isfile(path):
+        raise InputError(f"{path}: no study table here (run the sweep first, with this --out)")
+    with open(path, newline="") as f:
+        rows = [r for r in csv.DictReader(f)]
+    if not rows or measure not in rows[0]:
+        known = [k for k in (rows[0] if rows else {}) if "/" in k]
+        raise InputError(f"{path}: no measure {measure!r} (known: {', '.join(known[:12])}, ...)")
+    fixed = {"name", "status", "end_time"} | {k for k in rows[0] if "/" in k}
+    params = [k for k in rows[0] if k not in fixed and len({r[k] for r in rows}) > 1]
+    against = against or (params[0] if params else "scene")
+    if against not in rows[0]:
+        raise InputError(f"{path}: no parameter {against!r} (varying: {params or ['scene']})")
+    others = [p for p in params if p != against]
+
+    def num(v):
+        try:
+            return float(v)
+        except ValueError:
+            return v
+
+    fig, ax = plt.subplots(figsize=(5.0, 3.6))
+    groups = {}
+    for r in rows:
+        if r["status"] == "done" and r[measure] != "":
+            groups.setdefault(tuple(r[p] for p in others), []).append((num(r[against]), float(r[measure])))
+    for key, pts in sorted(groups.items()):
+        pts.sort(key=lambda p: (isinstance(p[0], str), p[0]))
+        label = ", ".join(f"{p.split('.')[-1]}={v}" for p, v in zip(others, key)) or None
+        ax.plot([str(p[0]) if isinstance(p[0], str) else p[0] for p in pts], [p[1] for p in pts], "o-", label=label)
+    ax.set_xlabel(against)
+    ax.set_ylabel(measure)
+    ax.grid(True, alpha=0.3)
+    if others:
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    dest = dest or os.path.join(out, measure.replace("/", "_") + ".png")
+    fig.savefig(dest, dpi=130)
+    plt.close(fig)
+    return dest
