@@ -63,10 +63,12 @@ def test_ring_fill_follows_the_tube():
 
 
 def test_time_mean_flow_near_shapiro_at_coarse_resolution(device):
-    """a / dx = 4, phi = 0.4, Re = 0.5, a / lambda = 0.1, 1.2 periods, the ring fill and the evenly sampled wall:
-    within issue 5's 5 % of the theory (measured +1.3 % on the CPU; the material-ring wall -0.6 %, +6.8 % with its
-    rest areas; the cubic-lattice fill -11.4 %; docs/validation.md)."""
-    res = run_case("peristalsis", {"device": str(device), "periods": 1.2, "tolerance": 0.05})
+    """a / dx = 3, phi = 0.4, Re = 0.5, a / lambda = 0.1, 1.2 periods, the ring fill and the evenly sampled wall:
+    within issue 5's 5 % of the theory (measured +1.2 % on the CPU, 74 s; at the case's default a / dx = 4, +1.3 %
+    in 224 s, the material-ring wall -0.6 %, +6.8 % with its rest areas, the cubic-lattice fill -11.4 %;
+    docs/validation.md)."""
+    res = run_case("peristalsis", {"device": str(device), "periods": 1.2, "tolerance": 0.05, "dx": 0.005 / 3})
+    assert res["params"]["radius"] / res["params"]["dx"] == pytest.approx(3.0)
     assert res["passed"] and 0.0 < res["measured"]["theta"], res["error"]
     assert res["measured"]["density_error_end"] < 0.02
     with pytest.raises(wg.InputError, match="occlusion"):
