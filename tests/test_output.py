@@ -257,9 +257,10 @@ def test_usd_looks_surfaces_exact_frame_codes_and_validators(tmp_path):
     assert len(validators) >= 20
     errors = UsdValidation.ValidationContext(validators).Validate(st)
     assert not errors, [e.GetMessage() for e in errors]
-    with pytest.raises(InputError, match="opacity"):
-        RunUSD(str(tmp_path / "bad.usdc"), time_codes_per_second=20, wall_faces=faces, bead_names=[],
-               wall_opacity=1.5)
+    for bad, words in (({"wall_opacity": 1.5}, "opacity"), ({"bead_fields": {"bead1": "speed"}}, "colour field")):
+        with pytest.raises(InputError, match=words):  # before the file is touched: the run's USD stays
+            RunUSD(path, time_codes_per_second=20, wall_faces=faces, bead_names=["bead1"], **bad)
+        assert Usd.Stage.Open(path).GetPrimAtPath("/Run/BeadSurfaces/bead1")
 
 
 def test_units_integer_counts_and_their_fill(tmp_path):

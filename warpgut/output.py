@@ -514,6 +514,11 @@ class RunUSD:
         wall_opacity: the stomach's displayOpacity in [0, 1]."""
         from pxr import Gf, Sdf, Usd, UsdGeom, UsdPhysics, Vt
 
+        if not 0.0 <= float(wall_opacity) <= 1.0:  # the arguments before the file is touched
+            raise InputError(f"the stomach's opacity must lie in [0, 1], got {wall_opacity!r}")
+        for name, field in (bead_fields or {}).items():
+            if field not in COLOUR_SCALE:
+                raise InputError(f"bead {name!r}: the colour field must be one of {sorted(COLOUR_SCALE)}, got {field!r}")
         try:
             os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
             if os.path.exists(path):
@@ -528,8 +533,6 @@ class RunUSD:
         stage.SetFramesPerSecond(time_codes_per_second)
         stage.SetStartTimeCode(0.0)
         stage.SetEndTimeCode(0.0)
-        if not 0.0 <= float(wall_opacity) <= 1.0:
-            raise InputError(f"the stomach's opacity must lie in [0, 1], got {wall_opacity!r}")
         run = UsdGeom.Xform.Define(stage, "/Run").GetPrim()
         stage.SetDefaultPrim(run)
         run.CreateAttribute("warpgut:time", Sdf.ValueTypeNames.Double).SetCustom(True)
@@ -548,8 +551,6 @@ class RunUSD:
         UsdGeom.Scope.Define(stage, "/Run/Paths")
         for name in bead_names:
             field = (bead_fields or {}).get(name, "plasticStrain")
-            if field not in COLOUR_SCALE:
-                raise InputError(f"bead {name!r}: the colour field must be one of {sorted(COLOUR_SCALE)}, got {field!r}")
             p = UsdGeom.Points.Define(stage, f"/Run/Beads/{name}")
             p.CreatePointsAttr()
             pv = UsdGeom.PrimvarsAPI(p.GetPrim())
