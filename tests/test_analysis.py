@@ -428,3 +428,25 @@ def test_module_imports_with_numpy_alone():
     assert out.returncode == 0, out.stderr
     assert float(out.stdout.strip()) == pytest.approx(2.0)
     assert importlib.util.find_spec("warpgut.analysis") is not None
+
+
+def test_the_papers_counts_pieces_off_the_bead_each_fully_damaged_particle_one():
+    """A 4 x 4 x 4 block with a 2-particle piece 5 dx off it and two fully damaged particles inside: three pieces
+    separated from the largest fragment, 4 / 66 of the volume, and the area plus two particle spheres."""
+    from warpgut import analysis as an
+
+    dx = 1.0e-3
+    g = np.arange(4) * dx
+    block = np.stack(np.meshgrid(g, g, g, indexing="ij"), -1).reshape(-1, 3)
+    piece = np.array([[9 * dx, 0.0, 0.0], [10 * dx, 0.0, 0.0]])
+    x = np.concatenate([block, piece])
+    damage = np.zeros(len(x))
+    damage[[21, 42]] = 1.0  # inside the block: the rest stays one fragment
+    m = an.bead_metrics(x, np.zeros(len(x), int), dx, damage=damage, surface=True)[0]
+    assert m["fragment_count"] == 2 and m["debris_particles"] == 2
+    assert m["detached_fragments"] == 3
+    assert m["detached_volume_fraction"] == pytest.approx(4.0 / 66.0)
+    assert m["surface_area_with_debris"] == pytest.approx(m["surface_area"] + 2 * an.equivalent_sphere_area(dx**3))
+    whole = an.bead_metrics(block, np.zeros(len(block), int), dx, surface=False)[0]
+    assert whole["detached_fragments"] == 0 and whole["detached_volume_fraction"] == 0.0
+    assert whole["surface_area_with_debris"] is None

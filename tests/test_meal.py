@@ -181,6 +181,10 @@ def test_run_outputs_open_with_time_samples_at_the_output_interval(tiny_runs, eb
         whole = b1["debris_particles"][()] == 0
         assert whole[0] and np.allclose(b1["largest_fragment_elongation"][whole], b1["elongation"][whole], rtol=1e-12)
         assert np.all(np.isfinite(b1["largest_fragment_elongation"][()]))
+        # the paper's counts: the pieces off the bead, each fully damaged particle one of them
+        assert np.array_equal(b1["detached_fragments"][()], b1["fragments"][()] - 1 + b1["debris_particles"][()])
+        assert b1["detached_fragments"].attrs["unit"] == "count" and b1["surface_area_with_debris"].attrs["unit"] == "m^2"
+        assert np.all(b1["surface_area_with_debris"][()] >= b1["surface_area"][()])
         assert np.all(f["metrics/flow/leaked_particles"][()] == 0)
         # how near the health check's density bounds the run came: the largest rho / rho0 of the liquid and of each
         # bead at each output, those of the snapshot's particles

@@ -580,6 +580,21 @@ def surface_area(
     return float(mesh.area), float(abs(mesh.volume))
 
 
+def _detached(sel: np.ndarray, fl: list, dmg, damage_threshold: float, vol, dx: float, area) -> dict:
+    """The paper's counts of one body (docs/analysis.md, "The paper's counts"): the pieces separated from its
+    largest fragment, each fully damaged particle one of them; their share of the body's volume; the surface area
+    with each such particle's sphere added (None without the surface)."""
+    broken = sel[np.asarray(dmg)[sel] >= float(damage_threshold)] if dmg is not None else sel[:0]
+    pv = (lambda i: np.asarray(vol)[i]) if vol is not None else (lambda i: np.full(len(i), dx**3))
+    body_volume = float(pv(sel).sum())
+    detached_volume = float(sum(f.volume for f in fl[1:]) + pv(broken).sum())
+    out = {"detached_fragments": max(len(fl) - 1, 0) + int(broken.size),
+           "detached_volume_fraction": detached_volume / body_volume if body_volume > 0 else None}
+    if area is not None:
+        out["surface_area_with_debris"] = float(area + sum(equivalent_sphere_area(v) for v in pv(broken)))
+    return out
+
+
 def _merged_mesh(parts: list) -> tuple[np.ndarray, np.ndarray]:
     """One (vertices [V, 3] float32, triangles [F, 3] int32) of several trimesh meshes."""
     verts, tris, base = [], [], 0
@@ -656,6 +671,10 @@ def bead_metrics(
         min_surface_fraction: see ``fragment_areas`` above.
         precomputed_fragments: the :func:`fragments` result of the same particles and options, if the caller
             has it (it is not computed again).
+        (the paper's counts, docs/analysis.md) ``detached_fragments``: the pieces separated from the body's largest
+            fragment, each fully damaged particle one of them; ``detached_volume_fraction``: their share of the
+            body's volume; ``surface_area_with_debris`` [m^2]: ``surface_area`` plus the sphere area of each fully
+            damaged particle's volume (None without ``surface``).
         meshes: with surface, also ``surface_mesh``: the surfaces of the body's fragments as one triangle mesh,
             (vertices [V, 3] float32 [m], triangles [F, 3] int32), outward normals, fragments drawn as spheres in the
             area (``sphere_fallback_fragments``) left out.
@@ -700,6 +719,9 @@ def bead_metrics(
             "surface_volume": None,
             "sphere_fallback_fragments": None,
             "surface_mesh": None,
+            "detached_fragments": None,
+            "detached_volume_fraction": None,
+            "surface_area_with_debris": None,
             "elongation": None,
             "largest_fragment_elongation": None,
             "centroid": None,
@@ -743,5 +765,7 @@ def bead_metrics(
             entry["surface_area"] = float(sum(areas))
             entry["surface_volume"] = float(sum(svols))
             entry["sphere_fallback_fragments"] = fallback
+        if sel.size:
+            entry.update(_detached(sel, fl, dmg, damage_threshold, vol, dx, entry["surface_area"]))
         result[int(b)] = entry
     return result

@@ -40,7 +40,8 @@ METRIC_UNITS = {
     "max_outside_m": "m", "peak_density_ratio": "1",
     "centroid": "m", "elongation": "1", "fragments": "count", "volume": "m^3", "surface_area": "m^2",
     "average_damage": "1", "peak_plastic_strain": "1", "debris_particles": "count",
-    "largest_fragment_elongation": "1",
+    "largest_fragment_elongation": "1", "detached_fragments": "count", "detached_volume_fraction": "1",
+    "surface_area_with_debris": "m^2",
 }
 """The units of the metric series (``metrics/flow/<name>``, ``metrics/beads/<bead>/<name>``) by their last name
 (as UNITS)."""

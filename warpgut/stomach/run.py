@@ -652,6 +652,10 @@ def _run_checked(scene, scene_text, *, out, h5_path, usd_path, dev, dx, end_time
                                 key + "average_damage": e["average_damage"],
                                 key + "peak_plastic_strain": e["peak_plastic_strain"],
                                 key + "debris_particles": e["debris_particles"],
+                                # the paper's counts: the pieces off the bead, a fully damaged particle one of them
+                                key + "detached_fragments": e["detached_fragments"],
+                                key + "detached_volume_fraction": _or_nan(e["detached_volume_fraction"]),
+                                key + "surface_area_with_debris": _or_nan(e["surface_area_with_debris"]),
                                 key + "peak_density_ratio": float(ratio[nf:][body_solid == b].max()),
                                 # the largest fragment's: a loose particle or two stretch the whole body's elongation
                                 key + "largest_fragment_elongation": _or_nan(e["largest_fragment_elongation"])})
