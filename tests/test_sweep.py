@@ -137,6 +137,8 @@ def test_a_killed_worker_loses_nothing_and_a_second_sweep_does_nothing(tmp_path,
     with open(os.path.join(out, "study.csv")) as f:
         rows = f.read().splitlines()
     assert len(rows) == 5 and "friction" in rows[0] and "beads/bead1/average_damage" in rows[0]
+    assert all(s["device"] == "cpu" and s["particle_steps_per_s"] > 0 for s in summaries)
+    assert "particle_steps_per_s" in rows[0] and "device" in rows[0]
     png = sweep.plot_study(out, "beads/bead1/average_damage")  # against the first parameter that varies
     assert png.endswith("beads_bead1_average_damage.png") and os.path.getsize(png) > 10_000
     with pytest.raises(wg.InputError, match="no measure"):
@@ -151,8 +153,8 @@ def test_a_killed_worker_loses_nothing_and_a_second_sweep_does_nothing(tmp_path,
 def test_an_unstable_run_is_reported_once_and_not_run_again(tmp_path, eb_scene):
     # the unsettled tiny start goes past the 20 % bound at 14 ms: a result of the study (exit 3, its message in the
     # run's summary), and a second sweep reports it again without running it
-    path = _study(tmp_path, eb_scene, end=0.016, grid="friction = [0.25]\n")
-    cmd = [sys.executable, "-m", "warpgut.cli", "sweep", path, "--workers", "1", "--json"]
+    path = _study(tmp_path, eb_scene, end=0.012, grid="friction = [0.25]\n")  # --set makes it 16 ms
+    cmd = [sys.executable, "-m", "warpgut.cli", "sweep", path, "--workers", "1", "--json", "--set", "end_time=0.016"]
     first = subprocess.run(cmd, capture_output=True, text=True, timeout=300, check=False)
     assert first.returncode == 3, first.stderr
     out = json.loads(first.stdout.strip().splitlines()[-1])

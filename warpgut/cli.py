@@ -197,6 +197,18 @@ def _xdmf(args) -> int:
     return EXIT_OK
 
 
+def _setting_value(text: str):
+    """A --set value: true/false, an integer, a number, else the text."""
+    if text.lower() in ("true", "false"):
+        return text.lower() == "true"
+    for kind in (int, float):
+        try:
+            return kind(text)
+        except ValueError:
+            pass
+    return text
+
+
 def _sweep(args) -> int:
     from warpgut.errors import InputError
     from warpgut.sweep import read_study, run_study
@@ -206,6 +218,12 @@ def _sweep(args) -> int:
     except ImportError:
         raise InputError("sweep needs Dask distributed: pip install 'warpgut[sweep]' (or dask[distributed])") from None
     study = read_study(args.study)
+    for item in args.set or []:  # --set KEY=VALUE over the study's [settings]
+        key, sep, text = item.partition("=")
+        if not sep:
+            raise InputError(f"--set {item!r}: give KEY=VALUE (e.g. --set dx=0.004)")
+        study.settings[key.strip()] = _setting_value(text.strip())
+    study = read_study(args.study, settings=study.settings)
     out = args.out or os.path.splitext(args.study)[0] + "_runs"
     if args.plot:  # the table of a study run before: a measure against a parameter, no run
         from warpgut.sweep import plot_study
@@ -315,6 +333,8 @@ def _parser():
                          "parameter into OUT/MEASURE.png, running nothing")
     sp.add_argument("--against", default=None, help="with --plot: the parameter on the x axis (default: the first "
                                                     "that varies)")
+    sp.add_argument("--set", action="append", default=None, metavar="KEY=VALUE",
+                    help="a run setting over the study file's [settings] (repeat), e.g. --set dx=0.004")
     sp.add_argument("--json", action="store_true", help="print the outcome as JSON")
     return parser
 

@@ -92,9 +92,10 @@ def run_name(scene_path: str, params: dict) -> str:
     return re.sub(r"[^A-Za-z0-9_.=+-]", "_", "__".join(parts))
 
 
-def read_study(path: str) -> Study:
+def read_study(path: str, settings: dict | None = None) -> Study:
     """The study of a TOML file (module docstring), every run listed and checked for unknown parameters; InputError
-    naming the file and the problem otherwise."""
+    naming the file and the problem otherwise. settings: the run settings in place of the file's [settings] (the
+    CLI's --set over them)."""
     try:
         import tomllib
     except ImportError:  # Python 3.10
@@ -120,7 +121,7 @@ def read_study(path: str) -> Study:
         scenes += found
     if not scenes:
         raise InputError(f"study {path}: [study] scenes lists no scene file")
-    settings = dict(data.get("settings", {}))
+    settings = dict(data.get("settings", {}) if settings is None else settings)
     for k in settings:
         _check_param(path, k)
     grid = data.get("grid", {})
@@ -230,7 +231,8 @@ def run_one(spec: RunSpec, out_root: str, settings: dict) -> dict:
     """Run (or go on with, or skip) one run of a study in ``<out_root>/<spec.name>``: skipped where its summary
     exists; resumed from its checkpoint where its HDF5 has one; otherwise started (over a partial first output).
     Writes and returns the summary: name, params, status ("done", "unstable"), message, wall_s, and for a done run
-    its end time and final metrics row. A task of run_study; on a GPU worker the device is the worker's card."""
+    its final metrics row and the device, particles, steps and particle-steps/s of its stepping (since the
+    checkpoint for a resumed run). A task of run_study; on a GPU worker the device is the worker's card."""
     import warp as wp
 
     from warpgut.output import read_checkpoint
@@ -261,8 +263,10 @@ def run_one(spec: RunSpec, out_root: str, settings: dict) -> dict:
     out = {"name": spec.name, "scene": spec.scene, "params": spec.params, "resumed": t_ckpt is not None}
     try:
         if t_ckpt is None or t_ckpt < end - 1e-9:  # else: killed between its last checkpoint and its summary
-            run_meal(scene, out=folder, resume=t_ckpt is not None, overwrite=t_ckpt is None, progress=False,
-                     log=lines.append, **run_kw)
+            res = run_meal(scene, out=folder, resume=t_ckpt is not None, overwrite=t_ckpt is None, progress=False,
+                           log=lines.append, **run_kw)
+            # the stepping of this call (a resumed run's: since its checkpoint)
+            out.update({k: res[k] for k in ("device", "particles", "steps", "particle_steps_per_s")})
         out.update(status="done", message="", metrics=_last_row(h5))
     except InstabilityError as e:
         out.update(status="unstable", message=str(e))
@@ -354,12 +358,14 @@ def run_study(study: Study, out: str, *, scheduler: str | None = None, workers: 
 
 
 def write_table(study: Study, summaries: list, out: str) -> None:
-    """``<out>/study.json`` (the summaries) and ``<out>/study.csv``: a row a run, its parameters, status, end time
-    and every final metric (``beads/<bead>/<measure>``, ``flow/<measure>``; vectors left out)."""
+    """``<out>/study.json`` (the summaries) and ``<out>/study.csv``: a row a run, its parameters, status, end time,
+    device, wall time [s], particle-steps/s and every final metric (``beads/<bead>/<measure>``, ``flow/<measure>``;
+    vectors left out)."""
     rows, keys = [], []
     for s in summaries:
         row = {"name": s["name"], "scene": os.path.basename(s["scene"]), **s["params"], "status": s["status"],
-               "end_time": (s.get("metrics") or {}).get("time")}
+               "end_time": (s.get("metrics") or {}).get("time"), "device": s.get("device"),
+               "wall_s": s.get("wall_s"), "particle_steps_per_s": s.get("particle_steps_per_s")}
         row.update({k: v for k, v in (s.get("metrics") or {}).items() if not isinstance(v, list) and k != "time"})
         rows.append(row)
         keys += [k for k in row if k not in keys]
@@ -391,7 +397,7 @@ def plot_study(out: str, measure: str, against: str | None = None, dest: str | N
     if not rows or measure not in rows[0]:
         known = [k for k in (rows[0] if rows else {}) if "/" in k]
         raise InputError(f"{path}: no measure {measure!r} (known: {', '.join(known[:12])}, ...)")
-    fixed = {"name", "status", "end_time"} | {k for k in rows[0] if "/" in k}
+    fixed = {"name", "status", "end_time", "device", "wall_s", "particle_steps_per_s"} | {k for k in rows[0] if "/" in k}
     params = [k for k in rows[0] if k not in fixed and len({r[k] for r in rows}) > 1]
     against = against or (params[0] if params else "scene")
     if against not in rows[0]:
