@@ -15,16 +15,8 @@ import sys
 import time
 
 
-def _value(text: str):
-    for kind in (int, float):
-        try:
-            return kind(text)
-        except ValueError:
-            pass
-    return text
-
-
 def main(argv=None) -> int:
+    from warpgut.sweep import setting_value as _value
     from warpgut.validate import CASES, run_case
 
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)

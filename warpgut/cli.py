@@ -197,21 +197,9 @@ def _xdmf(args) -> int:
     return EXIT_OK
 
 
-def _setting_value(text: str):
-    """A --set value: true/false, an integer, a number, else the text."""
-    if text.lower() in ("true", "false"):
-        return text.lower() == "true"
-    for kind in (int, float):
-        try:
-            return kind(text)
-        except ValueError:
-            pass
-    return text
-
-
 def _sweep(args) -> int:
     from warpgut.errors import InputError
-    from warpgut.sweep import read_study, run_study
+    from warpgut.sweep import read_study, run_study, setting_value
 
     try:
         import distributed  # noqa: F401
@@ -222,7 +210,7 @@ def _sweep(args) -> int:
         key, sep, text = item.partition("=")
         if not sep:
             raise InputError(f"--set {item!r}: give KEY=VALUE (e.g. --set dx=0.004)")
-        study.settings[key.strip()] = _setting_value(text.strip())
+        study.settings[key.strip()] = setting_value(text.strip())
     study = read_study(args.study, settings=study.settings)
     out = args.out or os.path.splitext(args.study)[0] + "_runs"
     if args.plot:  # the table of a study run before: a measure against a parameter, no run

@@ -79,6 +79,19 @@ class Study:
     path: str = ""
 
 
+def setting_value(text: str):
+    """A value given as text on a command line (``--set KEY=VALUE``): true/false, an integer, a number, else the
+    text itself."""
+    if text.lower() in ("true", "false"):
+        return text.lower() == "true"
+    for kind in (int, float):
+        try:
+            return kind(text)
+        except ValueError:
+            pass
+    return text
+
+
 def _value_text(v) -> str:
     if isinstance(v, float):
         return f"{v:g}"
