@@ -51,3 +51,21 @@ def test_largest_fragment_elongation_reads_the_stretch_not_the_loose_particle(tm
     assert abs(got[1][1] / ((stretch * e0 + DX) / (e0 + DX)) - 1.0) < 1e-3, got
     whole = np.ptp(b1_t[:, 0]) + DX
     assert whole / D > stretch + 0.5  # what the loose particle does to the whole body's extent
+
+
+def test_scene_files_carry_the_papers_counts_at_the_papers_times(tiny_runs, tmp_path):
+    # the tiny EB run (to 6 ms): its end-of-run counts as the run's metrics have them, one JSON file a run
+    table = load_tool("results_table")
+    full, _ = tiny_runs
+    row = table.summarize(full["outputs"]["hdf5"])
+    with h5py.File(full["outputs"]["hdf5"], "r") as f:
+        beads = f["metrics/beads"]
+        assert row["bead1_detached_fragments_end"] == int(beads["bead1/detached_fragments"][-1])
+        assert row["detached_fragments_end"] == sum(int(beads[b]["detached_fragments"][-1]) for b in beads)
+        area = 1e4 * sum(float(beads[b]["surface_area_with_debris"][-1]) for b in beads)
+    assert row["total_area_with_debris_cm2"][1] == area
+    assert "bead1_detached_fragments_10" not in row  # the run ends long before 10 s
+    (path,) = table.write_scene_files([row], str(tmp_path / "results"))
+    data = json.loads(open(path).read())
+    assert path.endswith("eb_ts0025.json") and data["end_time_s"] == row["t_end_s"] and data["dx_m"] == 0.003
+    assert data["paper"]["fragments_bead1"] == 235 and data["measures"] == json.loads(json.dumps(row))

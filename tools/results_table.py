@@ -1,6 +1,7 @@
 """The paper's measures from run outputs, beside the paper's figures (REFERENCE §6), as JSON and a Markdown table.
 
     python tools/results_table.py runs/liquid_only/liquid_only.h5 runs/ep_ys100/ep_ys100.h5 runs/eb_ts0025/eb_ts0025.h5
+    python tools/results_table.py runs/*/*.h5 --out-dir docs/results      # one <scene>.json a run as well
 
 Liquid: the mean axial speed through the sphincter section around 3 s (paper 10-20 mm/s), the peak retrograde
 and forward axial speeds in the terminal 30 mm during the TAC, 9-12 s (paper ~70 and ~25 mm/s), the leaks
@@ -9,7 +10,8 @@ area change, average damage and debris (fully damaged particles, in no fragment:
 would be among them) at the end; all beads' total area. From the particle snapshots: the elongation of bead 1's
 largest fragment (a particle or two that came loose stretch the elongation of the whole body), against the same
 particles in the first snapshot, where the run's metrics do not have it (runs written before commit 1b2d133,
-2026-12-15)."""
+2026-12-15). The paper's counts (docs/analysis.md: the pieces off the beads, each fully damaged particle one of
+them; their volume share; the area with them) at 10, 20, 40 and 60 s where the run reached them."""
 
 import argparse
 import json
@@ -128,15 +130,51 @@ def summarize(path: str) -> dict:
             if "debris_particles" in b1:  # fully damaged particles, in no fragment (analysis.py): one-particle pieces
                 out["bead1_debris_particles_end"] = int(b1["debris_particles"][-1])
                 out["debris_particles_end"] = {b: int(beads[b]["debris_particles"][-1]) for b in beads}
+            if "detached_fragments" in b1:  # the paper's counts (docs/analysis.md), in runs since commit f2541aa
+                for when in (10.0, 20.0, 40.0, 60.0):
+                    if t[-1] >= when - 0.05:
+                        out[f"bead1_detached_fragments_{when:g}"] = int(_at(t, b1["detached_fragments"][()], when)[0])
+                        out[f"bead1_detached_volume_fraction_{when:g}"] = _at(
+                            t, b1["detached_volume_fraction"][()], when)[0]
+                        out[f"total_area_with_debris_cm2_{when:g}"] = 1e4 * sum(
+                            _at(t, beads[b]["surface_area_with_debris"][()], when)[0] for b in beads)
+                        out[f"detached_fragments_{when:g}"] = sum(
+                            int(_at(t, beads[b]["detached_fragments"][()], when)[0]) for b in beads)
+                out["bead1_detached_fragments_end"] = int(b1["detached_fragments"][-1])
+                out["detached_fragments_end"] = sum(int(beads[b]["detached_fragments"][-1]) for b in beads)
+                out["total_area_with_debris_cm2"] = [1e4 * sum(float(beads[b]["surface_area_with_debris"][k])
+                                                               for b in beads) for k in (0, -1)]
     return out
+
+
+def write_scene_files(rows: list, folder: str) -> list:
+    """One JSON file a run, ``<folder>/<scene>.json``: its summary (summarize), the file it came from, its end time
+    and dx, and the paper's figures of its kind (PAPER) beside them, for tables and checks to read. Returns the
+    paths."""
+    import os
+
+    os.makedirs(folder, exist_ok=True)
+    paths = []
+    for r in rows:
+        kind = "liquid" if "bead1_elongation_peak" not in r else ("eb" if r["scene"].startswith("eb") else "ep")
+        path = os.path.join(folder, f"{r['scene']}.json")
+        with open(path, "w") as f:
+            json.dump({"scene": r["scene"], "dx_m": 1e-3 * r["dx_mm"], "device": r["device"],
+                       "end_time_s": r["t_end_s"], "measures": r, "paper": PAPER[kind]}, f, indent=1)
+        paths.append(path)
+    return paths
 
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("files", nargs="+")
     ap.add_argument("--json", default="", help="also write the summaries here")
+    ap.add_argument("--out-dir", default="", help="also write one <scene>.json a run here (e.g. docs/results)")
     args = ap.parse_args(argv)
     rows = [summarize(p) for p in args.files]
+    if args.out_dir:
+        for path in write_scene_files(rows, args.out_dir):
+            print(path)
     for r in rows:
         print(f"\n### {r['scene']} (dx {r['dx_mm']:.2f} mm, {r['device']}, to t = {r['t_end_s']:.2f} s)")
         for k, v in r.items():
