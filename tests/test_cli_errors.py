@@ -301,7 +301,7 @@ def test_version_and_a_negative_number_list_reach_their_checks(capsys, tmp_path)
 def test_a_bug_exits_1_with_its_traceback_and_json(monkeypatch, capsys, tmp_path):
     import warpgut.stomach.run as run
 
-    monkeypatch.setattr(run, "run_meal", lambda *a, **k: 1 / 0)
+    monkeypatch.setattr(run.MealRun, "run", lambda self: 1 / 0)
     assert main(["run", "--out", str(tmp_path), "--json"]) == 1
     out, err = capsys.readouterr()
     assert "Traceback" in err and "ZeroDivisionError" in err

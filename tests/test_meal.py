@@ -396,7 +396,7 @@ def test_sphincter_flux_of_a_uniform_stream_is_its_speed_times_the_section():
     the 4 % by which a lattice disc 8 dx in radius misses the disc's area)."""
     from types import SimpleNamespace
 
-    from warpgut.stomach.run import _flow_metrics
+    from warpgut.stomach.probes import flow_metrics
 
     dx, R, u = 5.0e-4, 4.0e-3, 0.015
     tangent = np.array([0.6, 0.0, -0.8])
@@ -411,7 +411,7 @@ def test_sphincter_flux_of_a_uniform_stream_is_its_speed_times_the_section():
     v = np.tile(u * tangent, (len(x), 1))
     info = SimpleNamespace(pylorus_point=origin, pylorus_tangent=tangent, motility=None,
                            geometry=SimpleNamespace(rings=[SimpleNamespace(rest_radius=2.0 * R)]))
-    m = _flow_metrics(SimpleNamespace(fluid_count=len(x)), info, x, v, dx, {"t": 0.0, "t_prev": 0.0, "duo": 0.0})
+    m = flow_metrics(SimpleNamespace(fluid_count=len(x)), info, x, v, dx, {"t": 0.0, "t_prev": 0.0, "duo": 0.0})
     assert m["flow/sphincter_speed"] == pytest.approx(u, rel=1e-6)
     assert m["flow/sphincter_peak_speed"] == pytest.approx(u, rel=1e-6)
     disc = np.count_nonzero(p[:, 2] == 0.0)  # the lattice's particles in one section

@@ -73,7 +73,7 @@ def run_case(scene_path: str, dx: float, *, hold: float, device, check_every: in
     import warpgut as wg
     from warpgut.errors import InputError, InstabilityError
     from warpgut.stomach.meal import SOLID_DENSITY_TOLERANCE, build_meal, open_to_min_gap, settle_meal
-    from warpgut.stomach.run import _LeakMeter
+    from warpgut.stomach.probes import LeakMeter
     from warpgut.stomach.scene import read_scene
 
     row = {"scene": os.path.splitext(os.path.basename(scene_path))[0], "dx_m": dx, "hold_s": hold,
@@ -91,7 +91,7 @@ def run_case(scene_path: str, dx: float, *, hold: float, device, check_every: in
                         solid_density_tolerance=SOLID_DENSITY_TOLERANCE)
     row["start_peak_fluid_ratio"], row["start_peak_solid_ratio"] = _peak_ratios(sim)
     peak_f = peak_s = math.nan  # over the run after the settle
-    leak = _LeakMeter(model, info)
+    leak = LeakMeter(model, info)
     try:
         row["phase"] = "settle"
         t1 = time.perf_counter()

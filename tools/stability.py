@@ -23,7 +23,7 @@ would (Simulation.run: health checks every 50 steps and at the end) and records 
   fragments at the end (tests/test_solid_rings.py asserts both).
 - soft-wall: a still liquid column on a flat wall of the paper's penalty alone (wall_pressure "penalty", one layer),
   its lattice over the middle of the wall cells, the strength scaled down (and the Adami wall at the softest):
-  fluid particles more than warpgut.stomach.run.LEAK_TOLERANCE dx behind the wall surface are leaks, reported with
+  fluid particles more than warpgut.stomach.probes.LEAK_TOLERANCE dx behind the wall surface are leaks, reported with
   the message `warpgut run` gives for leaks through the stomach wall, next to what the Simulation itself reports
   (the leaked liquid falls out of the domain).
 - mach: the dam break with the reference speed (sound speed = 10 x reference speed) cut below the rule
@@ -351,8 +351,8 @@ def rings_probe(correction: float, *, dx: float = 3.0e-3, device=None) -> dict:
 
 def plane_leaks(sim, surface_z: float, dx: float):
     """Leak meter of a horizontal wall whose surface is at z = surface_z [m]: fluid particles farther than
-    warpgut.stomach.run.LEAK_TOLERANCE dx below it; returns (count, farthest depth [m])."""
-    from warpgut.stomach.run import LEAK_TOLERANCE
+    warpgut.stomach.probes.LEAK_TOLERANCE dx below it; returns (count, farthest depth [m])."""
+    from warpgut.stomach.probes import LEAK_TOLERANCE
 
     z = sim.state.particle_x.numpy()[: sim.model.fluid_count, 2]
     depth = surface_z - z

@@ -92,14 +92,15 @@ def _validate(args) -> int:
 
 
 def _run(args) -> int:
-    from warpgut.stomach.run import run_meal
+    from warpgut.stomach import run
 
-    res = run_meal(args.scene, out=args.out, device=args.device, dx=args.dx, end_time=args.end_time,
-                   output_interval=args.output_interval, resume=args.resume, overwrite=args.overwrite,
-                   fluid_stride=args.fluid_stride, snapshot_every=args.snapshot_every, surface=not args.no_surface,
-                   progress=not args.json, min_gap=args.min_gap, neck_gap=args.neck_gap, kernel=args.kernel,
-                   density_tolerance=args.density_tolerance, solid_density_tolerance=args.solid_density_tolerance,
-                   log=(lambda *a: print(*a, file=sys.stderr)) if args.json else print)
+    config = run.RunConfig(scene=args.scene, out=args.out, device=args.device, dx=args.dx, end_time=args.end_time,
+                           output_interval=args.output_interval, resume=args.resume, overwrite=args.overwrite,
+                           fluid_stride=args.fluid_stride, snapshot_every=args.snapshot_every,
+                           surface=not args.no_surface, progress=not args.json, min_gap=args.min_gap,
+                           neck_gap=args.neck_gap, kernel=args.kernel, density_tolerance=args.density_tolerance,
+                           solid_density_tolerance=args.solid_density_tolerance)
+    res = run.MealRun(config, log=(lambda *a: print(*a, file=sys.stderr)) if args.json else print).run()
     if args.json:
         print(json.dumps({"status": "ok", "message": f"{res['scene']} ran to t = {res['end_time']:.6g} s; outputs "
                                                      f"{res['outputs']['usd']}, {res['outputs']['hdf5']}", **res}))

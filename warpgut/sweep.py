@@ -1,12 +1,12 @@
 """Studies of many meals: a grid or a list of runs, each a scene with some of its attributes and run settings
-changed, run through `run_meal` (the same path as `warpgut run`) as tasks on Dask distributed.
+changed, run through `MealRun` (the same run object as `warpgut run`) as tasks on Dask distributed.
 
 A study file (TOML)::
 
     [study]
     name = "yield_stress"
     scenes = ["scenes/ep_ys100.usda"]       # files or globs, relative to the study file
-    [settings]                              # run settings of every run (run_meal's keywords)
+    [settings]                              # run settings of every run (RunConfig fields)
     dx = 0.0025
     end_time = 1.0
     [grid]                                  # every combination of these values (a cartesian product)
@@ -42,11 +42,7 @@ import re
 import time
 
 from warpgut.errors import InputError, InstabilityError
-
-SETTINGS = {"dx": float, "end_time": float, "output_interval": float, "kernel": str, "min_gap": float,
-            "neck_gap": float, "density_tolerance": float, "solid_density_tolerance": float, "settle": bool,
-            "surface": bool, "fluid_stride": int, "snapshot_every": int}
-"""The run settings a study may set or vary (run_meal's keywords) and their types."""
+from warpgut.stomach.run import SETTINGS  # the run settings a study may set or vary (RunConfig's fields)
 
 SCENE_FIELDS = {"fill_level": float, "friction": float, "restitution": float, "contact_stiffness": float,
                 "wall_opacity": float}
@@ -166,7 +162,7 @@ def _check_param(path: str, key: str) -> None:
 
 
 def apply_params(scene, params: dict) -> tuple:
-    """(the scene with the parameters' edits, run_meal keywords of the run settings among them); InputError for
+    """(the scene with the parameters' edits, RunConfig keywords of the run settings among them); InputError for
     an edit the scene does not have (a material it lacks, a field a material has not, a wrong type)."""
     from warpgut.stomach.scene import with_overrides
 
@@ -249,7 +245,7 @@ def run_one(spec: RunSpec, out_root: str, settings: dict) -> dict:
     import warp as wp
 
     from warpgut.output import read_checkpoint
-    from warpgut.stomach.run import run_meal
+    from warpgut.stomach.run import MealRun, RunConfig
     from warpgut.stomach.scene import read_scene
 
     wp.config.quiet = True
@@ -276,8 +272,9 @@ def run_one(spec: RunSpec, out_root: str, settings: dict) -> dict:
     out = {"name": spec.name, "scene": spec.scene, "params": spec.params, "resumed": t_ckpt is not None}
     try:
         if t_ckpt is None or t_ckpt < end - 1e-9:  # else: killed between its last checkpoint and its summary
-            res = run_meal(scene, out=folder, resume=t_ckpt is not None, overwrite=t_ckpt is None, progress=False,
-                           log=lines.append, **run_kw)
+            config = RunConfig(scene, out=folder, resume=t_ckpt is not None, overwrite=t_ckpt is None,
+                               progress=False, **run_kw)
+            res = MealRun(config, log=lines.append).run()
             # the stepping of this call (a resumed run's: since its checkpoint)
             out.update({k: res[k] for k in ("device", "particles", "steps", "particle_steps_per_s")})
         out.update(status="done", message="", metrics=_last_row(h5))

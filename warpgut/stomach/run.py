@@ -1,128 +1,79 @@
 """`warpgut run`: a meal scene in the moving antrum, with time-sampled USD for playback and HDF5 for numbers
 (metrics over time, particle snapshots, a checkpoint that --resume continues from).
 
-Every input is checked before any compute (the settings, the device, the scene, the output folder, the files a
-resume continues), and a run never replaces another's files unless told to (``overwrite``). An output is written
-whole or not at all as far as a resume is concerned: Ctrl-C waits for the output being written, a disk that lacks
-the room for the next output stops the run before it is begun, and a write that fails anyway leaves the files as
-the last complete output left them (warpgut.output)."""
+One run is a ``MealRun`` of a ``RunConfig`` (the settings that `warpgut run`, `warpgut sweep`, tools and Python
+callers share): it checks every input before any compute (the settings, the device, the scene, the output folder,
+the files a resume continues), builds or resumes, steps, measures (warpgut.stomach.probes) and records
+(warpgut.stomach.recorder) each output. A run never replaces another's files unless told to (``overwrite``); an
+output is written whole or not at all as far as a resume is concerned (see the recorder)."""
 
 from __future__ import annotations
 
-import contextlib
-import json
+import dataclasses
 import math
 import os
-import shutil
-import signal
 import tempfile
-import threading
 import time as _time
 
 import numpy as np
 
 from warpgut.errors import InputError, InstabilityError, OutputError, RunInterrupted
+from warpgut.stomach.recorder import whole_output
 
 CPU_PRESET = {"dx": 2.5e-3, "end_time": 0.05, "output_interval": 0.01}
 """The default scene on a CPU: coarse (beads 5 particles across) and short, to show the pipeline in ~2 minutes."""
 
-LEAK_TOLERANCE = 0.5
-"""A fluid particle farther than this many dx outside the moving wall surface has gone through it."""
+SETTINGS = {"dx": float, "end_time": float, "output_interval": float, "kernel": str, "min_gap": float,
+            "neck_gap": float, "density_tolerance": float, "solid_density_tolerance": float, "settle": bool,
+            "surface": bool, "fluid_stride": int, "snapshot_every": int}
+"""The RunConfig fields that a study (warpgut sweep) may set or vary, and their types."""
 
 
-def _flow_metrics(model, info, x, v, dx, prev):
-    """Peak speed, sphincter speeds (mean and largest axial velocity in the throat, + toward the duodenum) and
-    volume flux, terminal-antrum jet speeds, duodenal volume and transpyloric flux [SI]."""
-    nf = model.fluid_count
-    xf, vf = x[:nf], v[:nf]
-    speed = np.linalg.norm(vf, axis=1)
-    rel = xf - info.pylorus_point
-    along = rel @ info.pylorus_tangent
-    radial = np.linalg.norm(rel - along[:, None] * info.pylorus_tangent, axis=1)
-    vt = vf @ info.pylorus_tangent
-    vol = dx**3  # fluid particle volume at rho0
-    duo = float(np.count_nonzero(along > 0.0)) * vol
-    throat = (np.abs(along) < 1.5 * dx) & (radial < info.geometry.rings[-1].rest_radius)
-    terminal = (along < 0.0) & (along > -0.030) & (radial < 0.02)
-    out = {
-        "flow/peak_speed": float(speed.max()) if nf else 0.0,
-        "flow/duodenal_volume": duo,
-        "flow/sphincter_speed": float(vt[throat].mean()) if np.any(throat) else 0.0,
-        # volume rate through the pylorus section: the throat slab's volume flux over its length 3 dx
-        "flow/sphincter_flux": float(vt[throat].sum()) * vol / (3.0 * dx),
-        "flow/sphincter_peak_speed": float(vt[throat][np.argmax(np.abs(vt[throat]))]) if np.any(throat) else 0.0,
-        "flow/peak_retrograde_speed": float(max(0.0, -vt[terminal].min())) if np.any(terminal) else 0.0,
-        "flow/peak_forward_speed": float(max(0.0, vt[terminal].max())) if np.any(terminal) else 0.0,
-        # the table's opening, held at min_gap or wider as the run's wall is (AntralMotility.min_gap)
-        "flow/sphincter_diameter": (max(float(info.motility.sphincter_diameter(prev["t"])), info.min_gap)
-                                    if hasattr(info.motility, "sphincter_diameter") else math.nan),
-    }
-    out["flow/transpyloric_flux"] = (duo - prev["duo"]) / (prev["t"] - prev["t_prev"]) if prev["t"] > prev["t_prev"] else 0.0
-    return out
+@dataclasses.dataclass
+class RunConfig:
+    """The settings of one meal run.
 
+    scene: a path to a USD stage, a MealScene, or None (the elastic-plastic baseline ep_ys100 on the best device,
+    with CPU_PRESET on a CPU); out: the output folder, which gets <name>.usd, <name>.h5 and its XDMF sidecar
+    <name>.xdmf (ParaView; warpgut.xdmf); device: a Warp device or its name (None: the best present). dx [m],
+    end_time [s], output_interval [s]: the scene's unless given. resume: continue from the checkpoint in
+    <out>/<name>.h5 (same scene; dx, min_gap, neck_gap, kernel and the output interval default to the run's, and
+    another dx, min_gap, kernel or interval is refused), truncating what was written after it; overwrite: replace
+    a run in ``out`` once the new one writes its first output. fluid_stride: every n-th fluid particle in the USD
+    (0: none); snapshot_every: a particle snapshot every n outputs; surface: measure the beads' surface areas and
+    write their meshes; settle: damp the start before t = 0 (meal.settle_meal; False starts from the lattice as
+    built); progress: tqdm bars (else a ``log`` line each output). min_gap: the narrowest the wall closes [m]
+    (default meal.MIN_GAP spacings; build_meal); neck_gap: the same for every ring but the sphincter's (the TAC's
+    neck; default min_gap), the one setting of the wall a resume may change, where no ring is then narrower than
+    the old or the new neck_gap (the wall does not move at the resume). kernel: the smoothing kernel
+    (ModelBuilder; default meal.KERNEL). density_tolerance: the largest |rho / rho0 - 1| of a liquid particle
+    before the run stops as unstable (Simulation.density_tolerance); solid_density_tolerance: the same for a bead
+    particle (default meal.SOLID_DENSITY_TOLERANCE)."""
 
-class _LeakMeter:
-    """Fluid particles outside the moving wall (wp.Mesh of the wall at the output time, signed distance)."""
+    scene: object = None
+    out: str = "out"
+    device: object = None
+    dx: float | None = None
+    end_time: float | None = None
+    output_interval: float | None = None
+    resume: bool = False
+    overwrite: bool = False
+    fluid_stride: int = 4
+    snapshot_every: int = 1
+    surface: bool = True
+    settle: bool = True
+    progress: bool = True
+    min_gap: float | None = None
+    neck_gap: float | None = None
+    kernel: str | None = None
+    density_tolerance: float = 0.1
+    solid_density_tolerance: float | None = None
 
-    def __init__(self, model, info):
-        import warp as wp
-
-        from warpgut.walls import warp_mesh
-
-        self.wp = wp
-        self.info = info
-        self.dev = model.device
-        self.nf = model.fluid_count
-        self.mesh, _ = warp_mesh(info.geometry.mesh.vertices, info.geometry.mesh.faces, self.dev)
-        self.d = wp.zeros(self.nf, dtype=float, device=self.dev)
-
-    def __call__(self, t, particle_x, dx):
-        from warpgut.kernels import geometry as gk
-
-        wp = self.wp
-        self.mesh.points.assign(np.asarray(self.info.motility.node_positions(t), np.float32))
-        self.mesh.refit()
-        if self.nf == 0:
-            return 0, 0.0
-        wp.launch(gk.mesh_signed_distance, dim=self.nf, inputs=[self.mesh.id, particle_x[: self.nf], 0.05],
-                  outputs=[self.d], device=self.dev)
-        d = self.d.numpy()
-        return int(np.count_nonzero(d > LEAK_TOLERANCE * dx)), float(d.max())
-
-
-def _state_arrays(state) -> dict:
-    return {k: v for k, v in state.numpy().items() if k != "time"}
-
-
-def _usd_looks(scene) -> dict:
-    """RunUSD's look arguments from a scene: the beads' colours, the colour field of their points (damage for a
-    brittle bead, plastic strain otherwise) and the stomach's opacity."""
-    kinds = {b.name: scene.materials[b.material].kind for b in scene.beads}
-    return {"bead_colours": {b.name: b.color for b in scene.beads if b.color is not None},
-            "bead_fields": {n: "damage" if k == "brittle" else "plasticStrain" for n, k in kinds.items()},
-            "wall_opacity": scene.wall_opacity}
-
-
-def _or_nan(value) -> float:
-    """A metric that analysis.bead_metrics may leave None (nothing to measure) as NaN."""
-    return math.nan if value is None else float(value)
-
-
-def _check_neck_change(info, t0: float, old: float, new: float, dx: float, h5_path: str) -> None:
-    """InputError unless a resume at t0 [s] from neck_gap old to new [m] leaves every ring where it is (no ring
-    then narrower than either gap): a wall that jumps at the resume would push or open the liquid at once."""
-    mot = info.motility
-    if not hasattr(mot, "with_min_gap"):
-        raise InputError(f"{h5_path}: neck_gap applies to a wall moved by the motility table; this scene's is not")
-    r_old = mot.with_min_gap(info.min_gap, old).ring_radii(t0)
-    r_new = mot.with_min_gap(info.min_gap, new).ring_radii(t0)
-    k = int(np.argmax(np.abs(r_new - r_old)))
-    if abs(r_new[k] - r_old[k]) > 1e-3 * dx:
-        raise InputError(
-            f"{h5_path}: a neck_gap of {new * 1e3:.3g} mm instead of the run's {old * 1e3:.3g} mm would move the wall "
-            f"at the resume (t = {t0:.4g} s): the ring {mot.ring_distance[k] * 1e3:.1f} mm before the pylorus is "
-            f"{2 * r_old[k] * 1e3:.3g} mm across and would be {2 * r_new[k] * 1e3:.3g}; resume with the run's "
-            f"neck_gap, or change it from a checkpoint where every ring is wider than both")
+    def check(self) -> None:
+        """InputError naming the first bad setting (before anything is read or built)."""
+        _check_settings(self.dx, self.end_time, self.output_interval, self.min_gap, self.neck_gap,
+                        self.fluid_stride, self.snapshot_every, self.kernel, self.density_tolerance,
+                        self.solid_density_tolerance)
 
 
 def _positive(value, name: str, flag: str, unit: str) -> float:
@@ -295,38 +246,21 @@ def _check_dx_fits(scene, dx: float) -> None:
                          f"({narrowest * 1e3:.3g} mm across): give --dx at most {0.5 * narrowest:.4g} m")
 
 
-@contextlib.contextmanager
-def _whole_output():
-    """Holds Ctrl-C (SIGINT) back while an output is written, then raises KeyboardInterrupt after it: the files then
-    end with a complete output and its checkpoint. Outside the main thread (where no signal arrives) a no-op."""
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-    old = signal.getsignal(signal.SIGINT)
-    if old is None:  # a handler installed outside Python: leave it alone
-        yield
-        return
-    hit = []
-    signal.signal(signal.SIGINT, lambda signum, frame: hit.append(signum))
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGINT, old)
-    if hit:
-        raise KeyboardInterrupt
-
-
-@contextlib.contextmanager
-def _writing(path: str):
-    """Turns the errors of a write to ``path`` (OSError, h5py's and pxr's RuntimeErrors) into OutputError."""
-    try:
-        yield
-    except (OutputError, InstabilityError, InputError):
-        raise
-    except (OSError, RuntimeError) as e:
-        from warpgut.output import _first_line
-
-        raise OutputError(f"{path}: writing the output failed ({_first_line(e)})", path) from e
+def _check_neck_change(info, t0: float, old: float, new: float, dx: float, h5_path: str) -> None:
+    """InputError unless a resume at t0 [s] from neck_gap old to new [m] leaves every ring where it is (no ring
+    then narrower than either gap): a wall that jumps at the resume would push or open the liquid at once."""
+    mot = info.motility
+    if not hasattr(mot, "with_min_gap"):
+        raise InputError(f"{h5_path}: neck_gap applies to a wall moved by the motility table; this scene's is not")
+    r_old = mot.with_min_gap(info.min_gap, old).ring_radii(t0)
+    r_new = mot.with_min_gap(info.min_gap, new).ring_radii(t0)
+    k = int(np.argmax(np.abs(r_new - r_old)))
+    if abs(r_new[k] - r_old[k]) > 1e-3 * dx:
+        raise InputError(
+            f"{h5_path}: a neck_gap of {new * 1e3:.3g} mm instead of the run's {old * 1e3:.3g} mm would move the wall "
+            f"at the resume (t = {t0:.4g} s): the ring {mot.ring_distance[k] * 1e3:.1f} mm before the pylorus is "
+            f"{2 * r_old[k] * 1e3:.3g} mm across and would be {2 * r_new[k] * 1e3:.3g}; resume with the run's "
+            f"neck_gap, or change it from a checkpoint where every ring is wider than both")
 
 
 def _health_text(e: InstabilityError, sim) -> str:
@@ -351,431 +285,371 @@ def _health_text(e: InstabilityError, sim) -> str:
     return "; ".join(parts)
 
 
-def run_meal(scene=None, *, out: str = "out", device=None, dx: float | None = None, end_time: float | None = None,
-             output_interval: float | None = None, resume: bool = False, overwrite: bool = False,
-             fluid_stride: int = 4, snapshot_every: int = 1, surface: bool = True, settle: bool = True,
-             progress: bool = True, min_gap: float | None = None, neck_gap: float | None = None,
-             kernel: str | None = None, density_tolerance: float = 0.1, solid_density_tolerance: float | None = None,
-             log=print) -> dict:
-    """Run a meal scene (a path to a USD stage, a MealScene, or None: the elastic-plastic baseline ep_ys100 on the
-    best device, with CPU_PRESET on a CPU) and write <out>/<name>.usd, <out>/<name>.h5 and its XDMF sidecar
-    <out>/<name>.xdmf (ParaView; warpgut.xdmf); returns a summary.
+class MealRun:
+    """One meal run of a RunConfig: ``run()`` builds (or resumes), steps to the end time, measures and records
+    every output interval, and returns a summary (scene, device, dx, end time, steps, wall seconds, particles,
+    particle-steps/s, output paths, the last metrics row).
 
     Every output interval: the HDF5 metrics row (per bead: centroid, elongation, fragments, volume, surface area,
-    average damage, peak plastic strain; flow: peak speed, sphincter and jet speeds, duodenal volume,
-    transpyloric flux, fluid mass, leaks through the wall), a particle snapshot every ``snapshot_every`` outputs,
-    a USD frame (wall, beads with damage / plastic strain / fragment primvars, centroid paths, every
-    ``fluid_stride``-th fluid particle; 0 = no fluid), and the checkpoint. resume=True continues from the
-    checkpoint in <out>/<name>.h5 (same scene; dx, min_gap, neck_gap, kernel and the output interval default to the
-    run's, and another dx, min_gap, kernel or interval is refused), truncating what was written after it; the
-    neighbour lists are rebuilt at every checkpoint so that a resumed run repeats an uninterrupted one. progress: a
-    tqdm bar; without it, a ``log`` line each output (simulated time, step, steps/s). settle: damp the start
-    before t = 0 (meal.settle_meal; False starts from the lattice as built). min_gap: the narrowest the wall
-    closes [m] (default meal.MIN_GAP spacings; build_meal); neck_gap: the same for every ring but the sphincter's
-    (the TAC's neck; default min_gap), the one setting of the wall a resume may change, where no ring is then
-    narrower than the old or the new neck_gap (the wall does not move at the resume). kernel: the smoothing
-    kernel (ModelBuilder; default meal.KERNEL). density_tolerance: the largest |rho / rho0 - 1| of a liquid
-    particle before the run stops as unstable (Simulation.density_tolerance); solid_density_tolerance: the same for
-    a bead particle (default meal.SOLID_DENSITY_TOLERANCE).
+    average damage, peak plastic strain; flow: peak speed, sphincter and jet speeds, duodenal volume, transpyloric
+    flux, fluid mass, leaks through the wall; warpgut.stomach.probes), a particle snapshot every
+    ``snapshot_every`` outputs, a USD frame (wall, beads with damage / plastic strain / fragment primvars, centroid
+    paths, fluid points), and the checkpoint; the neighbour lists are rebuilt at every checkpoint so that a
+    resumed run repeats an uninterrupted one.
 
-    Refused before any compute, with InputError naming the input and the remedy: a bad setting, a device that is
-    not present, a scene that cannot be read or run, an output folder that is a file or cannot be written, a folder
-    that already holds a run of this scene (unless ``resume`` or ``overwrite``: then it is replaced once the new
-    run writes its first output), a resume without a readable checkpoint or USD, or to an end time not after its
-    checkpoint. A refused run leaves nothing behind (a folder it made is removed). Raises InstabilityError (phase
-    "settle" for the settle before t = 0) for a run gone unstable, OutputError where the outputs cannot be written
-    (disk full: checked before each output, which is then not begun) and RunInterrupted for Ctrl-C; in each case
-    the files keep every complete output, and a resume goes on from the last one.
-    """
-    # the settings, the device, the scene, the output folder: before anything is built or written
-    _check_settings(dx, end_time, output_interval, min_gap, neck_gap, fluid_stride, snapshot_every, kernel,
-                    density_tolerance, solid_density_tolerance)
-    dev = _device(device)
-    scene, scene_text = _load_scene(scene, dev)
-    h5_path, usd_path = os.path.join(out, f"{scene.name}.h5"), os.path.join(out, f"{scene.name}.usd")
-    made = _prepare_out(out, h5_path, usd_path, resume=resume, overwrite=overwrite)
-    try:
-        return _run_checked(scene, scene_text, out=out, h5_path=h5_path, usd_path=usd_path, dev=dev, dx=dx,
-                            end_time=end_time, output_interval=output_interval, resume=resume,
-                            fluid_stride=fluid_stride, snapshot_every=snapshot_every, surface=surface, settle=settle,
-                            progress=progress, min_gap=min_gap, neck_gap=neck_gap, kernel=kernel,
-                            density_tolerance=density_tolerance, solid_density_tolerance=solid_density_tolerance,
-                            log=log)
-    except KeyboardInterrupt as e:
-        _remove_empty(made)
-        if isinstance(e, RunInterrupted):
-            raise
-        raise RunInterrupted("interrupted before the first output was complete: start the run again (with "
-                             "--overwrite if it wrote files)") from None
-    except BaseException:
-        _remove_empty(made)
-        raise
+    Refused at construction, before any compute, with InputError naming the input and the remedy: a bad setting, a
+    device that is not present, a scene that cannot be read, an output folder that is a file or cannot be written,
+    a folder that already holds a run of this scene (unless resume or overwrite); and in ``run`` before the build:
+    a scene that cannot run at its dx, a resume without a readable checkpoint or USD, or to an end time not after
+    its checkpoint. A refused run leaves nothing behind (a folder it made is removed). ``run`` raises
+    InstabilityError (phase "settle" for the settle before t = 0) for a run gone unstable, OutputError where the
+    outputs cannot be written (disk full: checked before each output, which is then not begun) and RunInterrupted
+    for Ctrl-C; in each case the files keep every complete output, and a resume goes on from the last one."""
 
+    def __init__(self, config: RunConfig | None = None, log=print):
+        self.config = cfg = config if config is not None else RunConfig()
+        self.log = log
+        cfg.check()
+        self.device = _device(cfg.device)
+        self.scene, self.scene_text = _load_scene(cfg.scene, self.device)
+        self.h5_path = os.path.join(cfg.out, f"{self.scene.name}.h5")
+        self.usd_path = os.path.join(cfg.out, f"{self.scene.name}.usd")
+        self._made = _prepare_out(cfg.out, self.h5_path, self.usd_path, resume=cfg.resume, overwrite=cfg.overwrite)
+        self.ckpt = self.model = self.info = self.sim = self.recorder = self.probes = None
 
-def _run_checked(scene, scene_text, *, out, h5_path, usd_path, dev, dx, end_time, output_interval, resume,
-                 fluid_stride, snapshot_every, surface, settle, progress, min_gap, neck_gap, kernel, density_tolerance,
-                 solid_density_tolerance, log) -> dict:
-    """run_meal once its settings, device, scene and output folder are checked (see there)."""
-    import warpgut as wg
-    from warpgut import analysis
-    from warpgut.output import RunHDF5, RunUSD, open_h5, read_checkpoint, recover_truncated, repair_run_file
-    from warpgut.stomach.meal import (KERNEL, SOLID_DENSITY_TOLERANCE, build_meal, open_to_min_gap, settle_meal,
-                                      settle_time)
-    from warpgut.stomach.scene import check_scene, with_overrides
-    from warpgut.xdmf import xdmf_path_of
-
-    ckpt = None
-    usd_resume = None
-    asked_gaps = (min_gap, neck_gap)  # as given (a resume fills in the run's)
-    if resume:
-        recover_truncated(h5_path)  # a disk-full write can leave the file shorter than its own end address
+    def run(self) -> dict:
+        """The run to its end time (see the class); its summary."""
         try:
-            ckpt = read_checkpoint(h5_path)
-        except InputError as e:
-            if "cannot open as HDF5" not in str(e):
+            self._prepare()
+            self._build()
+            if self.ckpt is None:
+                self._start()
+            else:
+                self._resume()
+            return self._loop()
+        except KeyboardInterrupt as e:
+            _remove_empty(self._made)
+            if isinstance(e, RunInterrupted):
                 raise
-            raise InputError(f"{e}: this run cannot be resumed; start it again with --overwrite, or give another "
-                             f"--out") from None
-        t0, extra = ckpt[0], ckpt[3]
-        # the output frames go on where they stopped (frame * interval): a resumed run keeps its run's interval
-        with open_h5(h5_path, "r") as f:
-            run_interval = float(f.attrs.get("output_interval", 0.0)) or None
-            neck_history = json.loads(f.attrs.get("neck_gap_from", "[]"))
-        if output_interval is None:
-            output_interval = run_interval
-        elif run_interval is not None and abs(float(output_interval) - run_interval) > 1e-9 * run_interval:
-            raise InputError(f"{h5_path}: this run writes an output every {run_interval:g} s; resume it with that "
-                             f"interval (leave --output-interval out) or start a new run in another folder")
-        # a resume keeps the run's spacing, gaps and kernel unless told otherwise (and refuses another dx, gap, kernel)
+            raise RunInterrupted("interrupted before the first output was complete: start the run again (with "
+                                 "--overwrite if it wrote files)") from None
+        except BaseException:
+            _remove_empty(self._made)
+            raise
+
+    # --- before the build: the settings a resume keeps, the scene's checks --------------------------------------
+
+    def _prepare(self) -> None:
+        """The run's settings (a resume's from its checkpoint) and scene, checked against each other."""
+        from warpgut.stomach.meal import KERNEL, SOLID_DENSITY_TOLERANCE
+        from warpgut.stomach.scene import check_scene, with_overrides
+
+        cfg = self.config
+        dx, interval = cfg.dx, cfg.output_interval
+        self.min_gap, self.neck_gap, kernel = cfg.min_gap, cfg.neck_gap, cfg.kernel
+        self.usd_resume, self.neck_history = None, []
+        if cfg.resume:
+            dx, interval, kernel = self._resume_settings()
+        self.kernel = KERNEL if kernel is None else kernel
+        self.scene = scene = with_overrides(self.scene, dx=dx, end_time=cfg.end_time, output_interval=interval)
+        self.dx, self.interval, self.end_time = float(scene.dx), float(scene.output_interval), float(scene.end_time)
+        if self.ckpt is not None and self.end_time <= self.ckpt[0] + 1e-9:
+            raise InputError(f"{self.h5_path}: its checkpoint is at t = {self.ckpt[0]:.6g} s and the end time is "
+                             f"{self.end_time:.6g} s: give --end-time after the checkpoint to go on from it")
+        self.solid_tolerance = float(SOLID_DENSITY_TOLERANCE if cfg.solid_density_tolerance is None
+                                     else cfg.solid_density_tolerance)
+        check_scene(scene, dx=self.dx, device=self.device)
+        _check_dx_fits(scene, self.dx)
+        _check_gaps(scene, cfg.min_gap, cfg.neck_gap)  # as given (a resume fills in the run's)
+
+    def _resume_settings(self) -> tuple:
+        """(dx, output interval, kernel) of a resume: the run's where not given, InputError where another is; sets
+        the checkpoint, the gaps, the neck-gap history and the reopened USD."""
+        from warpgut.output import RunUSD
+        from warpgut.stomach.recorder import read_resume
+
+        cfg = self.config
+        self.ckpt, run_interval, self.neck_history = read_resume(self.h5_path)
+        interval = cfg.output_interval
+        if interval is None:
+            interval = run_interval
+        elif run_interval is not None and abs(float(interval) - run_interval) > 1e-9 * run_interval:
+            raise InputError(f"{self.h5_path}: this run writes an output every {run_interval:g} s; resume it with "
+                             f"that interval (leave --output-interval out) or start a new run in another folder")
+        extra = self.ckpt[3]
         run_dx = extra.get("dx")
-        dx = run_dx if dx is None and run_dx is not None else dx
-        given = {"dx": dx, "min_gap": min_gap, "kernel": kernel}
-        for key, run_value in (("dx", run_dx), ("min_gap", extra.get("min_gap")), ("kernel", extra.get("kernel"))):
-            value = given[key]
+        dx = run_dx if cfg.dx is None and run_dx is not None else cfg.dx
+        given = {"dx": dx, "min_gap": cfg.min_gap, "kernel": cfg.kernel}
+        for key in ("dx", "min_gap", "kernel"):
+            value, run_value = given[key], extra.get(key)
             if value is None or run_value is None:
                 continue
-            if key == "kernel":
-                same = value == run_value
-            else:
-                same = abs(float(value) - float(run_value)) <= 1e-12 * float(run_dx or 1.0)
+            same = value == run_value if key == "kernel" else \
+                abs(float(value) - float(run_value)) <= 1e-12 * float(run_dx or 1.0)
             if not same:
-                raise InputError(f"{h5_path}: this run has {key} {run_value!r} and the resume asks for {value!r}; a "
-                                 f"resume keeps the run's dx, min_gap or kernel: leave --{key.replace('_', '-')} out, "
-                                 f"or start a new run in another folder")
-        min_gap = extra.get("min_gap") if min_gap is None else min_gap
-        neck_gap = extra.get("neck_gap") if neck_gap is None else neck_gap
-        kernel = extra.get("kernel", "cubic") if kernel is None else kernel
-        if os.path.isfile(usd_path):
-            usd_resume = RunUSD.reopen(usd_path)  # InputError for a damaged USD, before the HDF5 is touched
-    kernel = KERNEL if kernel is None else kernel
-    scene = with_overrides(scene, dx=dx, end_time=end_time, output_interval=output_interval)
-    dx, interval = float(scene.dx), float(scene.output_interval)
-    if ckpt is not None and float(scene.end_time) <= ckpt[0] + 1e-9:
-        raise InputError(f"{h5_path}: its checkpoint is at t = {ckpt[0]:.6g} s and the end time is "
-                         f"{float(scene.end_time):.6g} s: give --end-time after the checkpoint to go on from it")
-    solid_density_tolerance = SOLID_DENSITY_TOLERANCE if solid_density_tolerance is None else solid_density_tolerance
-    check_scene(scene, dx=dx, device=dev)
-    _check_dx_fits(scene, dx)
-    _check_gaps(scene, *asked_gaps)
-    t_build = _time.perf_counter()
-    build_bar = None
-    if progress:
-        from tqdm import tqdm
+                raise InputError(f"{self.h5_path}: this run has {key} {run_value!r} and the resume asks for {value!r}; "
+                                 f"a resume keeps the run's dx, min_gap or kernel: leave --{key.replace('_', '-')} "
+                                 f"out, or start a new run in another folder")
+        self.min_gap = extra.get("min_gap") if cfg.min_gap is None else cfg.min_gap
+        self.neck_gap = extra.get("neck_gap") if cfg.neck_gap is None else cfg.neck_gap
+        if os.path.isfile(self.usd_path):
+            self.usd_resume = RunUSD.reopen(self.usd_path)  # InputError for a damaged USD, before the HDF5 is touched
+        return dx, interval, extra.get("kernel", "cubic") if cfg.kernel is None else cfg.kernel
 
-        from warpgut.stomach.meal import BUILD_STAGES
+    # --- the build, the start or the resume ----------------------------------------------------------------------
 
-        build_bar = tqdm(total=len(BUILD_STAGES), desc="build", leave=False, bar_format="{desc}: {n}/{total}{postfix}")
+    def _build(self) -> None:
+        """The model (build_meal, with a progress bar of its stages), the Simulation and the recorder."""
+        import warpgut as wg
+        from warpgut.stomach.meal import BUILD_STAGES, build_meal
+        from warpgut.stomach.recorder import Recorder, state_bytes
 
-        def stage(name):
-            build_bar.n = BUILD_STAGES.index(name)
-            build_bar.set_postfix_str(name)
-    try:
-        model, info = build_meal(scene, dx=dx, device=dev, min_gap=min_gap, neck_gap=neck_gap, kernel=kernel,
-                                 stage=stage if progress else None)
-    except KeyboardInterrupt:
-        raise RunInterrupted("interrupted while building the model, before any output: nothing was written") from None
-    finally:
-        if build_bar is not None:
-            build_bar.close()
-    sim = wg.Simulation(model, density_tolerance=density_tolerance,
-                        solid_density_tolerance=float(solid_density_tolerance))
-    nf, ns = model.fluid_count, model.solid_count
-    body_solid = model.particle_body_np[nf:]
-    names = info.bead_names
-    d0 = {b: d for b, d in zip(info.bead_bodies, info.bead_diameters)}
-    solid_volume = model.particle_mass.numpy()[nf:] / model.particle_rho0[nf:]
-    rho0 = model.material_rho0.numpy()[model.particle_material.numpy()]  # each particle's reference density
-    leak = _LeakMeter(model, info)
-    gap, neck = info.min_gap, info.neck_gap
-    attrs = {"scene_name": scene.name, "version": wg.__version__, "dx": dx, "device": str(dev),
-             "output_interval": interval, "end_time": float(scene.end_time), "particles": model.particle_count,
-             "min_gap": gap, "neck_gap": neck, "kernel": kernel, "wall_crowding": bool(model.wall_crowding),
-             "fluid_particles": nf, "solid_particles": ns, "wall_particles": model.wall_count, "scene_usda": scene_text,
-             "scene": json.dumps({"name": scene.name, "fill_level": scene.fill_level, "beads": [
-                 {"name": b.name, "center": list(b.center), "diameter": b.diameter, "material": b.material}
-                 for b in scene.beads], "motility": scene.motility_table().to_dict()})}
-    # the room an output takes on disk, at most (checkpoint in full precision beside the last one, a float32
-    # snapshot, the USD frame and the part of the USD its save rewrites, a margin): checked before each output
-    state_bytes = sum(a.nbytes for a in sim.state.numpy().values() if isinstance(a, np.ndarray))
-    snapshot_bytes = 28 * model.particle_count + 16 * ns + 12 * len(info.geometry.mesh.vertices)
-    frame_bytes = 12 * (len(info.geometry.mesh.vertices) + 2 * ns + (nf // fluid_stride if fluid_stride else 0))
-    geometry_bytes = 24 * (len(info.geometry.mesh.vertices) + len(info.geometry.mesh.faces) + model.wall_count)
+        self._t_build = _time.perf_counter()
+        bar = stage = None
+        if self.config.progress:
+            from tqdm import tqdm
 
-    def room(snapshot: bool, t_last: float, start: bool = False) -> None:
-        usd_bytes = os.path.getsize(usd_path) if os.path.isfile(usd_path) else 0
-        need = int(1.1 * (state_bytes + 4 * nf + (snapshot_bytes if snapshot else 0) + frame_bytes
-                          + (geometry_bytes if start else 0) + min(usd_bytes, 16 << 20) + (1 << 20)))
-        free = shutil.disk_usage(out).free
-        if free < need:
-            if math.isfinite(t_last):
-                kept = f"the outputs up to t = {t_last:.6g} s are kept: free some space and continue with --resume"
-            elif os.path.exists(h5_path):
-                kept = "no output was complete: free some space and run again with --overwrite"
-            else:
-                kept = "nothing was written: free some space and run again"
-            raise OutputError(f"the disk holding {out} has {free / 1e6:.3g} MB free and the next output needs about "
-                              f"{need / 1e6:.3g} MB; {kept}", out, t_last)
+            bar = tqdm(total=len(BUILD_STAGES), desc="build", leave=False, bar_format="{desc}: {n}/{total}{postfix}")
 
-    t_ckpt = math.nan  # the time of the last complete output (its checkpoint)
-    if ckpt is not None:
-        t0, step0, arrays, extra, ck_frames = ckpt
+            def stage(name):
+                bar.n = BUILD_STAGES.index(name)
+                bar.set_postfix_str(name)
+        try:
+            self.model, self.info = build_meal(self.scene, dx=self.dx, device=self.device, min_gap=self.min_gap,
+                                               neck_gap=self.neck_gap, kernel=self.kernel, stage=stage)
+        except KeyboardInterrupt:
+            raise RunInterrupted("interrupted while building the model, before any output: nothing was written") \
+                from None
+        finally:
+            if bar is not None:
+                bar.close()
+        self.sim = wg.Simulation(self.model, density_tolerance=self.config.density_tolerance,
+                                 solid_density_tolerance=self.solid_tolerance)
+        self.recorder = Recorder(self.config.out, self.scene.name, model=self.model, info=self.info,
+                                 scene=self.scene, fluid_stride=self.config.fluid_stride,
+                                 snapshot_every=self.config.snapshot_every, state_bytes=state_bytes(self.sim.state),
+                                 log=self.log)
+
+    def _attrs(self) -> dict:
+        """The HDF5 root attributes of the run."""
+        import json
+
+        import warpgut as wg
+
+        model, scene, info = self.model, self.scene, self.info
+        return {"scene_name": scene.name, "version": wg.__version__, "dx": self.dx, "device": str(self.device),
+                "output_interval": self.interval, "end_time": self.end_time, "particles": model.particle_count,
+                "min_gap": info.min_gap, "neck_gap": info.neck_gap, "kernel": self.kernel,
+                "wall_crowding": bool(model.wall_crowding), "fluid_particles": model.fluid_count,
+                "solid_particles": model.solid_count, "wall_particles": model.wall_count,
+                "scene_usda": self.scene_text,
+                "scene": json.dumps({"name": scene.name, "fill_level": scene.fill_level, "beads": [
+                    {"name": b.name, "center": list(b.center), "diameter": b.diameter, "material": b.material}
+                    for b in scene.beads], "motility": scene.motility_table().to_dict()})}
+
+    def _start(self) -> None:
+        """A new run: the settle before t = 0 (unless config.settle is off), then the files."""
+        self.recorder.room(True, start=True)  # before the settle: a full disk is found before the compute
+        if self.config.settle:
+            self._settle()
+        self.recorder.start(self._attrs())
+        self._ready({"t": 0.0, "t_prev": 0.0, "duo": 0.0})
+
+    def _settle(self) -> None:
+        """meal.settle_meal, its instability told in run's words (InstabilityError, phase "settle")."""
+        from warpgut.stomach.meal import settle_meal, settle_time
+
+        sim, dx = self.sim, self.dx
+        t_settle = _time.perf_counter()
+        span = settle_time(dx, self.scene.gravity)
+        try:
+            ts = settle_meal(sim, dx, self.scene.gravity, self.info, progress=self.config.progress)
+        except KeyboardInterrupt:
+            raise RunInterrupted("interrupted in the settle before t = 0: nothing was written") from None
+        except InstabilityError as e:
+            tol = ", or a larger --density-tolerance" if (e.report or {}).get("fluid_density_error", 0.0) > \
+                sim.density_tolerance else ""
+            # step 0: the settle ran its course and its end state fails the run's own bounds (the clock restarted
+            # at 0); otherwise it stopped part-way
+            when = (": its settled state is outside the run's bounds" if e.step == 0 and sim.steps == 0 else
+                    f", {e.time:.3g} s into its {span:.3g} s (step {e.step})")
+            raise InstabilityError(
+                f"unstable in the settle before t = 0{when}: {_health_text(e, sim)}. Nothing was written: the start "
+                f"did not hold at dx = {dx * 1e3:.3g} mm; try another --dx{tol}", e.time, e.step, e.report,
+                phase="settle") from e
+        self.log(f"warpgut: settled the start over {ts:.3g} s ({_time.perf_counter() - t_settle:.1f} s wall)")
+
+    def _resume(self) -> None:
+        """The state and the files of a resume from its checkpoint (InputError for a checkpoint of another build)."""
+        import json
+
+        t0, step0, arrays, extra, ck_frames = self.ckpt
+        model, dx = self.model, self.dx
         if extra.get("particles") != model.particle_count:
-            raise InputError(f"{h5_path}: its checkpoint holds {extra.get('particles')} particles and this scene at "
-                             f"dx {dx:g} m builds {model.particle_count}: the checkpoint is of another scene, dx, "
+            raise InputError(f"{self.h5_path}: its checkpoint holds {extra.get('particles')} particles and this scene "
+                             f"at dx {dx:g} m builds {model.particle_count}: the checkpoint is of another scene, dx, "
                              f"min_gap or kernel; resume needs the same")
         if "particle_mass" in arrays:  # the masses as the run's start left them (equalize_duodenum)
             model.particle_mass.assign(arrays.pop("particle_mass"))
-        old_neck = extra.get("neck_gap", gap)
+        history, neck = self.neck_history, self.info.neck_gap
+        old_neck = extra.get("neck_gap", self.info.min_gap)
         if abs(old_neck - neck) > 1e-12 * dx:
-            _check_neck_change(info, t0, old_neck, neck, dx, h5_path)
-            neck_history = (neck_history or [[0.0, old_neck]]) + [[t0, neck]]
-        room(True, t0)
-        sim.restore(arrays, t0, step0, extra["dt"])
-        frame = int(extra["frame"])
-        prev = extra["prev"]
-        h5_attrs = {**attrs, "neck_gap_from": json.dumps(neck_history) if neck_history else None}
-        try:
-            h5 = RunHDF5(h5_path, h5_attrs, mode="a", xdmf=True)
-            h5.truncate_to(t0, ck_frames)
-        except (KeyError, OSError, RuntimeError, ValueError) as e:  # damaged by a failed write or a kill
-            with contextlib.suppress(NameError):
-                h5.close(quiet=True)
-            log(f"warpgut: {h5_path} was damaged ({str(e).splitlines()[0] if str(e) else type(e).__name__}): "
-                f"copying the run up to its checkpoint at t = {t0:.4g} s into a fresh file")
-            repair_run_file(h5_path, ck_frames)
-            h5 = RunHDF5(h5_path, h5_attrs, mode="a", xdmf=True)
-            h5.truncate_to(t0, ck_frames)
-        t_ckpt = t0
-        if usd_resume is not None:
-            usd = usd_resume
-            with _writing(usd_path):
-                usd.truncate_after(t0)
-        else:  # the HDF5 alone (e.g. brought back from a GPU machine): the playback from here on
-            usd = RunUSD(usd_path, time_codes_per_second=1.0 / interval, wall_faces=info.geometry.mesh.faces,
-                         bead_names=names, fluid=fluid_stride > 0, **_usd_looks(scene))
-            log(f"warpgut: no {usd_path}: a new one from t = {t0:.4g} s (the HDF5 keeps the run from t = 0)")
-        log(f"warpgut: resuming {scene.name} at t = {t0:.4g} s (step {step0})")
-    else:
-        frame = 0
-        prev = {"t": 0.0, "t_prev": 0.0, "duo": 0.0}
-        room(True, math.nan, start=True)  # before the settle: a full disk is found before the compute
-        if settle:
-            t_settle = _time.perf_counter()
-            span = settle_time(dx, scene.gravity)
-            try:
-                ts = settle_meal(sim, dx, scene.gravity, info, progress=progress)
-            except KeyboardInterrupt:
-                raise RunInterrupted("interrupted in the settle before t = 0: nothing was written") from None
-            except InstabilityError as e:
-                tol = ", or a larger --density-tolerance" if (e.report or {}).get("fluid_density_error", 0.0) > \
-                    sim.density_tolerance else ""
-                # step 0: the settle ran its course and its end state fails the run's own bounds (the clock
-                # restarted at 0); otherwise it stopped part-way
-                when = (": its settled state is outside the run's bounds" if e.step == 0 and sim.steps == 0 else
-                        f", {e.time:.3g} s into its {span:.3g} s (step {e.step})")
-                raise InstabilityError(
-                    f"unstable in the settle before t = 0{when}: {_health_text(e, sim)}. Nothing was written: the "
-                    f"start did not hold at dx = {dx * 1e3:.3g} mm; try another --dx{tol}", e.time, e.step, e.report,
-                    phase="settle") from e
-            log(f"warpgut: settled the start over {ts:.3g} s ({_time.perf_counter() - t_settle:.1f} s wall)")
-        room(True, math.nan, start=True)
-        with _writing(h5_path):
-            h5 = RunHDF5(h5_path, attrs, xdmf=True)  # and <scene>.xdmf beside it (warpgut.xdmf)
-            h5.write_geometry(info.geometry.mesh.vertices, info.geometry.mesh.faces, info.geometry.centreline.points,
-                              model.wall_rest_x.numpy())
-            h5.file["geometry"].attrs["pylorus_point"] = info.pylorus_point
-            h5.file["geometry"].attrs["pylorus_tangent"] = info.pylorus_tangent
-            mats = [{**vars(scene.materials[b.material]), "name": b.material} for b in scene.beads]
-            h5.write_bead_info(names, info.bead_diameters, mats)
-        try:
-            usd = RunUSD(usd_path, time_codes_per_second=1.0 / interval, wall_faces=info.geometry.mesh.faces,
-                         bead_names=names, fluid=fluid_stride > 0, **_usd_looks(scene))
-        except BaseException:
-            h5.close(quiet=True)
-            raise
-    open_to_min_gap(sim, info)  # the run's wall: no ring closed below min_gap (built and settled without it)
-    masses = model.particle_mass.numpy().copy()  # fixed from t = 0 (after the settle's equalize_duodenum)
-    fluid_mass = float(masses[:nf].astype(np.float64).sum())
-    log(f"warpgut {wg.__version__}: {scene.name} on {dev}: {nf} fluid + {ns} solid + {model.wall_count} wall particles, "
-        f"dx = {dx * 1e3:.2f} mm, dt = {sim.dt:.3g} s, to t = {scene.end_time} s (built in "
-        f"{_time.perf_counter() - t_build:.1f} s)")
+            _check_neck_change(self.info, t0, old_neck, neck, dx, self.h5_path)
+            history = (history or [[0.0, old_neck]]) + [[t0, neck]]
+        self.sim.restore(arrays, t0, step0, extra["dt"])
+        attrs = {**self._attrs(), "neck_gap_from": json.dumps(history) if history else None}
+        self.recorder.reopen(attrs, t0, int(extra["frame"]), ck_frames, self.usd_resume)
+        self.log(f"warpgut: resuming {self.scene.name} at t = {t0:.4g} s (step {step0})")
+        self._ready(extra["prev"])
 
-    def output():
-        nonlocal frame, t_ckpt
-        sim.check()  # an unstable state (non-finite, escaped, density) stops the run before it is written
-        t = sim.time
-        st = sim.state
-        x, v = st.particle_x.numpy(), st.particle_v.numpy()
-        prev["t_prev"], prev["t"] = prev["t"], t
-        metrics = _flow_metrics(model, info, x, v, dx, prev)
-        prev["duo"] = metrics["flow/duodenal_volume"]
-        leaks, worst = leak(t, st.particle_x, dx)
-        metrics.update({"flow/fluid_mass": fluid_mass, "flow/leaked_particles": leaks, "flow/max_outside_m": worst})
-        beads_usd = {}
-        wall_t = info.motility.node_positions(t)  # the wall mesh's vertices now (USD frame; snapshot for XDMF)
-        snap = {"x": x, "v": v, "rho": st.particle_rho.numpy(), "wall_vertices": wall_t}
-        ratio = snap["rho"] / rho0  # how far the health check's density bound is (the trapped liquid, a squeezed bead)
-        metrics["flow/peak_density_ratio"] = float(ratio[:nf].max()) if nf else math.nan
-        if ns:
-            xs = x[nf:]
-            dmg, eps = st.solid_damage.numpy(), st.solid_plastic_strain.numpy()
-            frags = analysis.fragments(xs, body_solid, dx, damage=dmg, volume=solid_volume)
-            bm = analysis.bead_metrics(xs, body_solid, dx, damage=dmg, plastic_strain=eps, initial_diameter=d0,
-                                       volume=solid_volume, reference=model.particle_q0[nf:], surface=surface,
-                                       device=str(dev), precomputed_fragments=frags, meshes=surface)
-            for name, b in zip(names, info.bead_bodies):
-                e = bm[b]
-                key = f"beads/{name}/"
-                metrics.update({key + "centroid": np.asarray(e["centroid"]), key + "elongation": e["elongation"],
-                                key + "fragments": e["fragment_count"], key + "volume": e["volume"],
-                                key + "surface_area": e["surface_area"] if surface else math.nan,
-                                key + "average_damage": e["average_damage"],
-                                key + "peak_plastic_strain": e["peak_plastic_strain"],
-                                key + "debris_particles": e["debris_particles"],
-                                # the paper's counts: the pieces off the bead, a fully damaged particle one of them
-                                key + "detached_fragments": e["detached_fragments"],
-                                key + "detached_volume_fraction": _or_nan(e["detached_volume_fraction"]),
-                                key + "surface_area_with_debris": _or_nan(e["surface_area_with_debris"]),
-                                key + "peak_density_ratio": float(ratio[nf:][body_solid == b].max()),
-                                # the largest fragment's: a loose particle or two stretch the whole body's elongation
-                                key + "largest_fragment_elongation": _or_nan(e["largest_fragment_elongation"])})
-                sel = body_solid == b
-                beads_usd[name] = {"points": xs[sel], "damage": dmg[sel], "plastic_strain": eps[sel],
-                                   "fragment": frags.labels[sel].astype(np.int32), "centroid": np.asarray(e["centroid"]),
-                                   "surface": e["surface_mesh"]}
-            snap.update({"body": body_solid.astype(np.int32), "damage": dmg, "plastic_strain": eps,
-                         "fragment": frags.labels.astype(np.int32)})
-        with _whole_output():  # Ctrl-C waits for the output and its checkpoint
-            room(frame % int(snapshot_every) == 0, t_ckpt)
-            with _writing(h5_path):
-                h5.write_metrics(t, metrics)
-                if frame % int(snapshot_every) == 0:
-                    h5.write_snapshot(t, snap, attrs={"n_fluid": nf})
-            with _writing(usd_path):
-                usd.add_frame(t, wall_points=wall_t, beads=beads_usd,
-                              fluid_points=x[:nf:fluid_stride] if fluid_stride else None, point_width=dx,
-                              frame_time=min(frame * interval, float(scene.end_time)))
-            frame += 1
-            # checkpoint: fresh neighbour lists here, in this run and in any run resumed from here
+    def _ready(self, prev: dict) -> None:
+        """The run's wall (no ring closed below min_gap) and probes, once the start or the resume is in place."""
+        import warpgut as wg
+        from warpgut.stomach.meal import open_to_min_gap
+        from warpgut.stomach.probes import MealProbes
+
+        open_to_min_gap(self.sim, self.info)  # built and settled without it
+        self.masses = self.model.particle_mass.numpy().copy()  # fixed from t = 0 (after equalize_duodenum)
+        self.probes = MealProbes(self.model, self.info, self.dx, surface=self.config.surface, prev=prev)
+        m = self.model
+        self.log(f"warpgut {wg.__version__}: {self.scene.name} on {self.device}: {m.fluid_count} fluid + "
+                 f"{m.solid_count} solid + {m.wall_count} wall particles, dx = {self.dx * 1e3:.2f} mm, dt = "
+                 f"{self.sim.dt:.3g} s, to t = {self.scene.end_time} s (built in "
+                 f"{_time.perf_counter() - self._t_build:.1f} s)")
+
+    # --- stepping and outputs ------------------------------------------------------------------------------------
+
+    def output(self) -> dict:
+        """Measures and records the state now: the metrics row, snapshot and USD frame, then the checkpoint (with
+        fresh neighbour lists, here and in any run resumed from here); InstabilityError for an unstable state
+        (before it is written) or fluid through the wall (after). Returns the metrics row."""
+        sim, rec = self.sim, self.recorder
+        sim.check()
+        m = self.probes.measure(sim.time, sim.state)
+        with whole_output():  # Ctrl-C waits for the output and its checkpoint
+            rec.write(m, point_width=self.dx)
             sim.solver.update_neighbors(sim.state, force=True)
-            with _writing(h5_path):
-                h5.write_checkpoint(t, sim.steps, {**_state_arrays(sim.state), "particle_mass": masses},
-                                    {"dt": sim.dt, "frame": frame, "prev": prev, "particles": model.particle_count,
-                                     "dx": dx, "min_gap": gap, "neck_gap": neck, "kernel": kernel})
-            t_ckpt = t
-        if leaks:
-            raise InstabilityError(f"{leaks} fluid particles went through the wall by t = {t:.4g} s (farthest "
-                                   f"{worst * 1e3:.2f} mm outside); outputs kept in {out}", t, sim.steps)
-        return metrics
+            rec.checkpoint(m.time, sim.steps, {**_state_arrays(sim.state), "particle_mass": self.masses},
+                           {"dt": sim.dt, "prev": self.probes.prev, "particles": self.model.particle_count,
+                            "dx": self.dx, "min_gap": self.info.min_gap, "neck_gap": self.info.neck_gap,
+                            "kernel": self.kernel})
+        if m.leaks:
+            raise InstabilityError(f"{m.leaks} fluid particles went through the wall by t = {m.time:.4g} s "
+                                   f"(farthest {m.farthest_leak * 1e3:.2f} mm outside); outputs kept in "
+                                   f"{self.config.out}", m.time, sim.steps)
+        return m.metrics
 
-    bar = None
-    if progress:
-        from tqdm import tqdm
+    def _rates(self) -> tuple:
+        """(wall seconds, steps/s, particle-steps/s) of this call's stepping."""
+        wall = max(_time.perf_counter() - self._wall0, 1e-9)
+        steps = self.sim.steps - self._steps0
+        return wall, steps / wall, steps * self.model.particle_count / wall
 
-        bar = tqdm(total=float(scene.end_time), initial=sim.time, unit="s", bar_format=
-                   "{l_bar}{bar}| {n:.3f}/{total:.3g} s [{elapsed}<{remaining}{postfix}]")
-    wall0, steps0, last = _time.perf_counter(), sim.steps, {}
+    def _loop(self) -> dict:
+        """Steps to the end time with an output every interval; the summary (see the class)."""
+        sim, bar, last, failed = self.sim, None, {}, True
+        if self.config.progress:
+            from tqdm import tqdm
 
-    def rates():  # wall seconds so far, steps/s and particle-steps/s of this call
-        wall_now = max(_time.perf_counter() - wall0, 1e-9)
-        return wall_now, (sim.steps - steps0) / wall_now, (sim.steps - steps0) * model.particle_count / wall_now
+            bar = tqdm(total=self.end_time, initial=sim.time, unit="s", bar_format=
+                       "{l_bar}{bar}| {n:.3f}/{total:.3g} s [{elapsed}<{remaining}{postfix}]")
+        self._wall0, self._steps0 = _time.perf_counter(), sim.steps
+        try:
+            if self.ckpt is None:
+                last = self.output()
+            while sim.time < self.end_time - 1e-9:
+                t_next = min(self.recorder.frame * self.interval, self.end_time)
+                while sim.time < t_next - 1e-9:
+                    sim.step()
+                    if bar is not None and sim.steps % 50 == 0:
+                        bar.n = min(sim.time, bar.total)
+                        bar.set_postfix_str(f"dt {sim.dt:.2g} s, {self._rates()[2]:.3g} particle-steps/s")
+                last = self.output()
+                if bar is None:  # a line an output instead of the bar (logs of unattended runs show how far they got)
+                    wall, steps_s, psteps_s = self._rates()
+                    self.log(f"warpgut: t = {sim.time:.4f} s, step {sim.steps}, {steps_s:.4g} steps/s "
+                             f"({psteps_s:.3g} particle-steps/s), {wall:.1f} s wall")
+            failed = False
+        except KeyboardInterrupt:
+            hint = ": continue with --resume" if math.isfinite(self.recorder.t_ckpt) else ""
+            raise RunInterrupted(f"interrupted at t = {sim.time:.6g} s (step {sim.steps}); {self._kept()}{hint}",
+                                 self.recorder.t_ckpt) from None
+        except (OutputError, InstabilityError) as e:
+            told = self._output_failed(e) if isinstance(e, OutputError) else self._unstable(e)
+            if told is e:
+                raise
+            raise told from e
+        finally:
+            if bar is not None:
+                bar.n = min(sim.time, bar.total)
+                bar.close()
+            self.recorder.close(failed)
+        return self._summary(last)
 
-    def go_on(flags: str) -> str:  # how to continue with other flags: from the checkpoint, or from the start
-        if math.isfinite(t_ckpt):
+    def _summary(self, last: dict) -> dict:
+        wall, _, psteps_s = self._rates()
+        model, steps = self.model, self.sim.steps - self._steps0
+        summary = {"scene": self.scene.name, "device": str(self.device), "dx": self.dx, "end_time": self.sim.time,
+                   "steps": steps, "wall_s": wall, "particles": model.particle_count, "fluid": model.fluid_count,
+                   "solid": model.solid_count, "walls": model.wall_count, "particle_steps_per_s": psteps_s,
+                   "outputs": self.recorder.paths,
+                   "last": {k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in last.items()}}
+        self.log(f"done: {steps} steps in {wall:.1f} s ({psteps_s:.3g} particle-steps/s); outputs {self.usd_path}, "
+                 f"{self.h5_path}")
+        return summary
+
+    # --- what a failed run says ----------------------------------------------------------------------------------
+
+    def _kept(self) -> str:
+        t = self.recorder.t_ckpt
+        return (f"the outputs up to t = {t:.6g} s are kept in {self.config.out}" if math.isfinite(t)
+                else f"no output was complete ({self.config.out} holds a partial one)")
+
+    def _go_on(self, flags: str) -> str:
+        """How to continue with other flags: from the checkpoint, or from the start."""
+        if math.isfinite(self.recorder.t_ckpt):
             return f"go on from its checkpoint with --resume {flags}"
         return f"start again with --overwrite {flags}"
 
-    def kept() -> str:
-        return (f"the outputs up to t = {t_ckpt:.6g} s are kept in {out}" if math.isfinite(t_ckpt)
-                else f"no output was complete ({out} holds a partial one)")
-
-    failed = True
-    try:
-        if ckpt is None:
-            last = output()
-        while sim.time < scene.end_time - 1e-9:
-            t_next = min(frame * interval, float(scene.end_time))
-            while sim.time < t_next - 1e-9:
-                sim.step()
-                if bar is not None and sim.steps % 50 == 0:
-                    bar.n = min(sim.time, bar.total)
-                    bar.set_postfix_str(f"dt {sim.dt:.2g} s, {rates()[2]:.3g} particle-steps/s")
-            last = output()
-            if bar is None:  # a line an output instead of the bar (logs of unattended runs show how far they got)
-                wall_now, steps_s, psteps_s = rates()
-                log(f"warpgut: t = {sim.time:.4f} s, step {sim.steps}, {steps_s:.4g} steps/s "
-                    f"({psteps_s:.3g} particle-steps/s), {wall_now:.1f} s wall")
-        failed = False
-    except KeyboardInterrupt:
-        resume_hint = ": continue with --resume" if math.isfinite(t_ckpt) else ""
-        raise RunInterrupted(f"interrupted at t = {sim.time:.6g} s (step {sim.steps}); {kept()}{resume_hint}",
-                             t_ckpt) from None
-    except OutputError as e:
-        if e.path == out:
-            raise  # room(): the output was not begun, and its message says what is kept
+    def _output_failed(self, e: OutputError) -> OutputError:
+        if e.path == self.config.out:
+            return e  # Recorder.room: the output was not begun, and its message says what is kept
         hint = (": free some space (or make the folder writable) and continue with --resume"
-                if math.isfinite(t_ckpt) else ": free some space (or make the folder writable) and start again with "
-                                              "--overwrite")
-        raise OutputError(f"{e}; {kept()}{hint}", e.path, t_ckpt) from e
-    except InstabilityError as e:
-        rep = e.report or {}
-        if not rep:
-            if "time step" not in str(e):
-                raise  # the run's own (leaks through the wall)
-            raise InstabilityError(f"simulation unstable at t = {e.time:.6g} s (step {e.step}): {_health_text(e, sim)}; "
-                                   f"{kept()}: refine --dx (a new run: --overwrite or another --out)", e.time, e.step,
-                                   e.report) from e
+                if math.isfinite(self.recorder.t_ckpt) else
+                ": free some space (or make the folder writable) and start again with --overwrite")
+        return OutputError(f"{e}; {self._kept()}{hint}", e.path, self.recorder.t_ckpt)
+
+    def _unstable(self, e: InstabilityError) -> InstabilityError:
+        """The run's message for an instability in the stepping: what it was, what is kept, what to try."""
+        sim, rep = self.sim, e.report or {}
         what = f"simulation unstable at t = {e.time:.6g} s (step {e.step}): {_health_text(e, sim)}"
+        refine = f"{self._kept()}: refine --dx (a new run: --overwrite or another --out)"
+        if not rep:
+            return e if "time step" not in str(e) else \
+                InstabilityError(f"{what}; {refine}", e.time, e.step, e.report)  # else: leaks through the wall
         if rep.get("fluid_density_error", 0.0) > sim.density_tolerance:
             # in the stomach the liquid's bound trips where liquid is trapped between walls that close to the
             # narrowest passage (the TAC's neck beside the closed sphincter, docs/results.md, 2026-12-15,
             # commit 1c9bb70)
-            raise InstabilityError(
-                f"{what}. In a meal run this is most often liquid trapped where the wall closes to its narrowest passage "
-                f"(a TAC neck beside the closed sphincter): {kept()}; {go_on('--density-tolerance 0.2')} (the "
-                f"excursion is then in the snapshots), or refine --dx", e.time, e.step, e.report) from e
+            return InstabilityError(
+                f"{what}. In a meal run this is most often liquid trapped where the wall closes to its narrowest "
+                f"passage (a TAC neck beside the closed sphincter): {self._kept()}; "
+                f"{self._go_on('--density-tolerance 0.2')} (the excursion is then in the snapshots), or refine --dx",
+                e.time, e.step, e.report)
         if rep.get("solid_density_error", 0.0) > sim.solid_tolerance:
             # a bead squeezed in the TAC's neck (the EB baseline at dx 1.5 mm: one particle at 1.26 rho0, 9.49 s)
-            raise InstabilityError(
-                f"{what}. In a meal run this is most often a bead squeezed where the wall closes on it: {kept()}; "
-                f"{go_on('--solid-density-tolerance 0.5')}, or refine --dx", e.time, e.step, e.report) from e
-        raise InstabilityError(f"{what}; {kept()}: refine --dx (a new run: --overwrite or another --out)", e.time,
-                               e.step, e.report) from e
-    finally:
-        if bar is not None:
-            bar.n = min(sim.time, bar.total)
-            bar.close()
-        try:
-            usd.close(save=not failed)
-        finally:
-            h5.close(quiet=failed)
-    wall = _time.perf_counter() - wall0
-    steps = sim.steps - steps0
-    summary = {"scene": scene.name, "device": str(dev), "dx": dx, "end_time": sim.time, "steps": steps,
-               "wall_s": wall, "particles": model.particle_count, "fluid": nf, "solid": ns, "walls": model.wall_count,
-               "particle_steps_per_s": steps * model.particle_count / wall if wall > 0 else 0.0,
-               "outputs": {"usd": usd_path, "hdf5": h5_path, "xdmf": xdmf_path_of(h5_path)},
-               "last": {k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in last.items()}}
-    log(f"done: {steps} steps in {wall:.1f} s ({summary['particle_steps_per_s']:.3g} particle-steps/s); "
-        f"outputs {usd_path}, {h5_path}")
-    return summary
+            return InstabilityError(
+                f"{what}. In a meal run this is most often a bead squeezed where the wall closes on it: "
+                f"{self._kept()}; {self._go_on('--solid-density-tolerance 0.5')}, or refine --dx", e.time, e.step,
+                e.report)
+        return InstabilityError(f"{what}; {refine}", e.time, e.step, e.report)
+
+
+def _state_arrays(state) -> dict:
+    return {k: v for k, v in state.numpy().items() if k != "time"}
+
+
+def run_meal(scene=None, *, log=print, **settings) -> dict:
+    """A meal run of ``scene`` with the RunConfig ``settings`` (keywords as its fields), as `warpgut run` makes it:
+    ``MealRun(RunConfig(scene, **settings), log).run()``; its summary. See RunConfig and MealRun."""
+    return MealRun(RunConfig(scene=scene, **settings), log=log).run()
