@@ -273,9 +273,21 @@ def read_scene(path) -> MealScene:
     prim, an unknown warpgut attribute or a bad value. Unauthored values take the defaults of MealScene and the
     materials (UsdPhysics' own: an unauthored gravity magnitude is Earth's, 9.81 m/s^2, and an unauthored
     direction is down the Z axis); authored ones are used as they are, or refused."""
-    from pxr import Usd, UsdGeom, UsdPhysics, UsdShade
-
     path = os.fspath(path)
+    stage = _open_stage(path)
+    kw = {"name": os.path.splitext(os.path.basename(path))[0], **_read_world(stage, path)}
+    kw.update(_read_stomach(stage, path))
+    kw.update(_read_digesta(stage, path))
+    kw.update(_read_materials(stage, path))
+    kw["beads"] = _read_beads(stage)
+    return MealScene(**kw)
+
+
+def _open_stage(path: str):
+    """The Usd.Stage of a scene file, in metres and Z up; InputError for a missing file, a folder, a file that is not
+    a USD stage, or other units or up axis."""
+    from pxr import Usd, UsdGeom
+
     if not os.path.exists(path):
         raise InputError(f"scene file not found: {path}")
     if os.path.isdir(path):
@@ -294,19 +306,32 @@ def read_scene(path) -> MealScene:
                          f"are in metres (metersPerUnit = 1): scale the stage")
     if stage.HasAuthoredMetadata("upAxis") and UsdGeom.GetStageUpAxis(stage) != UsdGeom.Tokens.z:
         raise InputError(f"scene {path}: upAxis is {UsdGeom.GetStageUpAxis(stage)!r}; warpgut scenes are Z up")
-    name = os.path.splitext(os.path.basename(path))[0]
+    return stage
+
+
+def _read_world(stage, path: str) -> dict:
+    """MealScene fields of /World (the run settings) and of the UsdPhysics.Scene (gravity [m/s^2])."""
     world = stage.GetPrimAtPath("/World")
     if not world:
         raise InputError(f"scene {path}: no /World prim")
     _check_attrs(world, WORLD_ATTRS)
-    kw = {"name": name}
+    kw = {}
     for attr, key in (("warpgut:dx", "dx"), ("warpgut:endTime", "end_time"), ("warpgut:outputInterval", "output_interval"),
                       ("warpgut:contactStiffness", "contact_stiffness")):
         v = _number(world, attr)
         if v is not None:
             kw[key] = v
-    # gravity (UsdPhysics: magnitude -inf, its fallback, is Earth's gravity; direction (0, 0, 0), its fallback, is
-    # down the up axis, Z here)
+    gravity = _read_gravity(stage)
+    if gravity is not None:
+        kw["gravity"] = gravity
+    return kw
+
+
+def _read_gravity(stage):
+    """The gravity vector [m/s^2] of the stage's first UsdPhysics.Scene, or None without one (UsdPhysics: magnitude
+    -inf, its fallback, is Earth's gravity; direction (0, 0, 0), its fallback, is down the up axis, Z here)."""
+    from pxr import UsdPhysics
+
     for prim in stage.Traverse():
         if prim.IsA(UsdPhysics.Scene):
             ps = UsdPhysics.Scene(prim)
@@ -321,9 +346,15 @@ def read_scene(path) -> MealScene:
                 raise InputError(f"{prim.GetPath()}: gravity direction must be finite, got {g_dir.tolist()}")
             if np.linalg.norm(g_dir) == 0.0:
                 g_dir = np.array([0.0, 0.0, -1.0])
-            kw["gravity"] = tuple((float(g_mag) * g_dir / np.linalg.norm(g_dir)).tolist())
-            break
-    # stomach
+            return tuple((float(g_mag) * g_dir / np.linalg.norm(g_dir)).tolist())
+    return None
+
+
+def _read_stomach(stage, path: str) -> dict:
+    """MealScene fields of /World/Stomach: its opacity, time-sampled points, the motility table, and the procedural
+    arguments (where the mesh is still the procedural one) or the user's mesh, centreline and pylorus."""
+    from pxr import UsdGeom
+
     st = stage.GetPrimAtPath("/World/Stomach")
     if not st or not st.IsA(UsdGeom.Mesh):
         raise InputError(f"scene {path}: no stomach mesh (a UsdGeom.Mesh at /World/Stomach)")
@@ -334,28 +365,15 @@ def read_scene(path) -> MealScene:
         if asset and not os.path.exists(os.path.join(os.path.dirname(os.path.abspath(path)), asset)):
             raise InputError(f"scene {path}: /World/Stomach references a missing file {asset!r}")
     mesh = UsdGeom.Mesh(st)
+    kw = {}
     opacity = mesh.GetDisplayOpacityAttr().Get()
     if opacity is not None and len(opacity):
         if not 0.0 <= float(opacity[0]) <= 1.0:
             raise InputError(f"scene {path}: /World/Stomach displayOpacity must lie in [0, 1], got {opacity[0]}")
         kw["wall_opacity"] = float(opacity[0])
-    pa = mesh.GetPointsAttr()
-    codes = pa.GetTimeSamples()
-    pts = pa.Get(Usd.TimeCode.Default())
-    if codes:
-        tps = stage.GetTimeCodesPerSecond()
-        samples = np.array([np.array(pa.Get(c), dtype=np.float64) for c in codes])
-        if pts is None:
-            pts = samples[0]
-        if samples.shape[1:] != np.asarray(pts).shape:
-            raise InputError(f"scene {path}: the stomach's time-sampled points change the vertex count")
-        kw["wall_samples"] = (np.array(codes, dtype=np.float64) / tps, samples)
-    pts = np.array(pts if pts is not None else [], dtype=np.float64)
-    counts = np.array(mesh.GetFaceVertexCountsAttr().Get())
-    idx = np.array(mesh.GetFaceVertexIndicesAttr().Get(), dtype=np.int64)
-    if len(pts) == 0 or len(counts) == 0 or np.any(counts != 3):
-        raise InputError(f"scene {path}: the stomach mesh must be a non-empty triangle mesh")
-    faces = idx.reshape(-1, 3)
+    pts, faces, samples = _read_wall_mesh(stage, mesh, path)
+    if samples is not None:
+        kw["wall_samples"] = samples
     proc = _attr(st, "warpgut:procedural")
     mot = _attr(st, "warpgut:motility")
     try:
@@ -363,7 +381,6 @@ def read_scene(path) -> MealScene:
         procedural = json.loads(proc) if proc else None
     except json.JSONDecodeError as exc:
         raise InputError(f"scene {path}: /World/Stomach JSON attribute is not valid JSON: {exc}") from exc
-    centre = _attr(st, "warpgut:centreline")
     if procedural is not None:
         from warpgut.stomach.geometry import make_antrum
 
@@ -375,49 +392,62 @@ def read_scene(path) -> MealScene:
                 and np.array_equal(np.asarray(geom.mesh.faces), faces))
         if not same:
             procedural = None  # the user moved the vertices or changed the faces: rig (and check) the authored mesh
-    if procedural is None:
-        if centre is None:
-            raise InputError(f"scene {path}: a user mesh needs warpgut:centreline on /World/Stomach")
-        kw.update(procedural=None, mesh_points=pts, mesh_faces=faces, centreline=np.array(centre, dtype=np.float64),
-                  pylorus_s=_attr(st, "warpgut:pylorusArcLength"))
-    else:
-        kw["procedural"] = procedural
-    # digesta
+    if procedural is not None:
+        return {**kw, "procedural": procedural}
+    centre = _attr(st, "warpgut:centreline")
+    if centre is None:
+        raise InputError(f"scene {path}: a user mesh needs warpgut:centreline on /World/Stomach")
+    return {**kw, "procedural": None, "mesh_points": pts, "mesh_faces": faces,
+            "centreline": np.array(centre, dtype=np.float64), "pylorus_s": _attr(st, "warpgut:pylorusArcLength")}
+
+
+def _read_wall_mesh(stage, mesh, path: str) -> tuple:
+    """(rest vertices [m] shape [V, 3], triangles shape [F, 3], (times [s], vertices [m] shape [K, V, 3]) of
+    time-sampled points or None) of the stomach's UsdGeom.Mesh; InputError for an empty or non-triangle mesh."""
+    from pxr import Usd
+
+    pa = mesh.GetPointsAttr()
+    codes = pa.GetTimeSamples()
+    pts = pa.Get(Usd.TimeCode.Default())
+    samples = None
+    if codes:
+        tps = stage.GetTimeCodesPerSecond()
+        points = np.array([np.array(pa.Get(c), dtype=np.float64) for c in codes])
+        if pts is None:
+            pts = points[0]
+        if points.shape[1:] != np.asarray(pts).shape:
+            raise InputError(f"scene {path}: the stomach's time-sampled points change the vertex count")
+        samples = (np.array(codes, dtype=np.float64) / tps, points)
+    pts = np.array(pts if pts is not None else [], dtype=np.float64)
+    counts = np.array(mesh.GetFaceVertexCountsAttr().Get())
+    idx = np.array(mesh.GetFaceVertexIndicesAttr().Get(), dtype=np.int64)
+    if len(pts) == 0 or len(counts) == 0 or np.any(counts != 3):
+        raise InputError(f"scene {path}: the stomach mesh must be a non-empty triangle mesh")
+    return pts, idx.reshape(-1, 3), samples
+
+
+def _read_digesta(stage, path: str) -> dict:
+    """MealScene fields of /World/Digesta: the liquid (density [kg/m^3], viscosity [Pa s]) and its fill level [m]."""
     dg = stage.GetPrimAtPath("/World/Digesta")
     if not dg:
         raise InputError(f"scene {path}: no /World/Digesta prim")
     _check_attrs(dg, DIGESTA_ATTRS)
-    kw["fluid"] = FluidMaterial(_number(dg, "warpgut:density", 1000.0), _number(dg, "warpgut:viscosity", 0.2),
-                                name="digesta")
-    kw["fill_level"] = _number(dg, "warpgut:fillLevel", 0.0)
-    # materials
+    return {"fluid": FluidMaterial(_number(dg, "warpgut:density", 1000.0), _number(dg, "warpgut:viscosity", 0.2),
+                                   name="digesta"),
+            "fill_level": _number(dg, "warpgut:fillLevel", 0.0)}
+
+
+def _read_materials(stage, path: str) -> dict:
+    """MealScene fields of /World/Materials: the SolidMaterial of each child and the scene's one friction and
+    restitution (InputError where the materials disagree on them)."""
     materials, frictions, restitutions = {}, set(), set()
     mats = stage.GetPrimAtPath("/World/Materials")
     for prim in (mats.GetChildren() if mats else []):
-        _check_attrs(prim, set(SOLID_ATTRS))
-        fields = {"name": prim.GetName()}
-        for attr, (fname, kind) in SOLID_ATTRS.items():
-            v = _attr(prim, attr)
-            if v is not None:
-                try:
-                    fields[fname] = kind(v) if kind is not bool or isinstance(v, bool) else _bool(v)
-                except (TypeError, ValueError):
-                    raise InputError(f"{prim.GetPath()}: {attr} must be a {kind.__name__}, got {v!r}") from None
-        if prim.HasAPI(UsdPhysics.MaterialAPI):
-            pm = UsdPhysics.MaterialAPI(prim)
-
-            def authored(a):  # UsdPhysics' fallbacks (density 0: none given) are not values of the scene
-                return _f32(a.Get()) if a and a.HasAuthoredValue() else None
-
-            dens = authored(pm.GetDensityAttr())
-            if dens is not None:
-                fields["density"] = dens  # SolidMaterial refuses 0 or less
-            mu = authored(pm.GetDynamicFrictionAttr())
-            e = authored(pm.GetRestitutionAttr())
-            if mu is not None:
-                frictions.add(mu)
-            if e is not None:
-                restitutions.add(e)
+        fields, mu, e = _read_material(prim)
+        if mu is not None:
+            frictions.add(mu)
+        if e is not None:
+            restitutions.add(e)
         try:
             materials[prim.GetName()] = SolidMaterial(**fields)
         except TypeError as exc:
@@ -425,12 +455,46 @@ def read_scene(path) -> MealScene:
     if len(frictions) > 1 or len(restitutions) > 1:
         raise InputError(f"scene {path}: bead materials disagree on friction {sorted(frictions)} or restitution "
                          f"{sorted(restitutions)}; warpgut uses one contact law per scene")
+    kw = {"materials": materials}
     if frictions:
         kw["friction"] = frictions.pop()
     if restitutions:
         kw["restitution"] = restitutions.pop()
-    kw["materials"] = materials
-    # beads
+    return kw
+
+
+def _read_material(prim) -> tuple:
+    """(SolidMaterial keyword arguments, dynamic friction or None, restitution or None) of one material prim: its
+    warpgut: attributes (SOLID_ATTRS) and its UsdPhysics.MaterialAPI values where authored."""
+    from pxr import UsdPhysics
+
+    _check_attrs(prim, set(SOLID_ATTRS))
+    fields = {"name": prim.GetName()}
+    for attr, (fname, kind) in SOLID_ATTRS.items():
+        v = _attr(prim, attr)
+        if v is not None:
+            try:
+                fields[fname] = kind(v) if kind is not bool or isinstance(v, bool) else _bool(v)
+            except (TypeError, ValueError):
+                raise InputError(f"{prim.GetPath()}: {attr} must be a {kind.__name__}, got {v!r}") from None
+    if not prim.HasAPI(UsdPhysics.MaterialAPI):
+        return fields, None, None
+    pm = UsdPhysics.MaterialAPI(prim)
+
+    def authored(a):  # UsdPhysics' fallbacks (density 0: none given) are not values of the scene
+        return _f32(a.Get()) if a and a.HasAuthoredValue() else None
+
+    dens = authored(pm.GetDensityAttr())
+    if dens is not None:
+        fields["density"] = dens  # SolidMaterial refuses 0 or less
+    return fields, authored(pm.GetDynamicFrictionAttr()), authored(pm.GetRestitutionAttr())
+
+
+def _read_beads(stage) -> list:
+    """BeadSpec of each UsdGeom.Sphere under /World/Beads (centre and diameter [m] in world space, the material of
+    its physics binding, its displayColor)."""
+    from pxr import Usd, UsdGeom, UsdShade
+
     beads = []
     bp = stage.GetPrimAtPath("/World/Beads")
     for prim in (bp.GetChildren() if bp else []):
@@ -455,8 +519,7 @@ def read_scene(path) -> MealScene:
             raise InputError(f"{prim.GetPath()}: displayColor must lie in [0, 1], got {colour}")
         beads.append(BeadSpec(prim.GetName(), tuple(float(c) for c in centre_), 2.0 * float(radius) * scale, rel.name,
                               colour))
-    kw["beads"] = beads
-    return MealScene(**kw)
+    return beads
 
 
 def _write_stomach(stage, prim_path, scene):
@@ -485,7 +548,7 @@ def write_scene(scene: MealScene, path, *, stomach_file=None) -> str:
     stomach_file: write the wall mesh into this USD file instead (once; an existing one is reused when it holds the
     same mesh) and reference it from /World/Stomach, so that scenes sharing one antrum share one file; the path is
     stored relative to the scene."""
-    from pxr import Gf, Sdf, Usd, UsdGeom, UsdPhysics, UsdShade, Vt
+    from pxr import Usd, UsdGeom
 
     path = os.fspath(path)
     os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
@@ -494,6 +557,18 @@ def write_scene(scene: MealScene, path, *, stomach_file=None) -> str:
     stage = Usd.Stage.CreateNew(path)
     UsdGeom.SetStageUpAxis(stage, UsdGeom.Tokens.z)
     UsdGeom.SetStageMetersPerUnit(stage, 1.0)
+    _write_world(stage, scene)
+    _write_scene_stomach(stage, scene, path, stomach_file)
+    _write_digesta(stage, scene)
+    _write_beads(stage, scene, _write_materials(stage, scene))
+    stage.GetRootLayer().Save()
+    return path
+
+
+def _write_world(stage, scene: MealScene) -> None:
+    """/World (the default prim) with the run settings, and /World/PhysicsScene with the gravity [m/s^2]."""
+    from pxr import Gf, Sdf, UsdGeom, UsdPhysics
+
     world = UsdGeom.Xform.Define(stage, "/World").GetPrim()
     stage.SetDefaultPrim(world)
     world.SetDocumentation(f"warpgut meal scene {scene.name!r}")
@@ -508,7 +583,13 @@ def write_scene(scene: MealScene, path, *, stomach_file=None) -> str:
     gm = float(np.linalg.norm(g))
     ps.CreateGravityDirectionAttr(Gf.Vec3f(*(g / gm if gm > 0 else np.array([0.0, 0.0, -1.0])).tolist()))
     ps.CreateGravityMagnitudeAttr(gm)
-    # stomach (the motility is the scene's; the mesh may live in a shared file)
+
+
+def _write_scene_stomach(stage, scene: MealScene, path: str, stomach_file) -> None:
+    """/World/Stomach: the wall mesh (here, or a reference to the shared stomach_file, written where it is missing or
+    holds another mesh), its opacity, the motility table and any time-sampled points (1000 time codes a second)."""
+    from pxr import Sdf, Usd, UsdGeom, Vt
+
     if stomach_file is None:
         sp = _write_stomach(stage, "/World/Stomach", scene)
     else:
@@ -536,12 +617,23 @@ def write_scene(scene: MealScene, path, *, stomach_file=None) -> str:
         pa.Set(Vt.Vec3fArray.FromNumpy(np.asarray(scene.geometry().mesh.vertices, np.float32)))  # the rest shape
         for t, p in zip(times, samples):
             pa.Set(Vt.Vec3fArray.FromNumpy(np.asarray(p, np.float32)), float(t) * tps)
-    # digesta
+
+
+def _write_digesta(stage, scene: MealScene) -> None:
+    """/World/Digesta: fill level [m], density [kg/m^3] and viscosity [Pa s] of the liquid."""
+    from pxr import Sdf, UsdGeom
+
     dg = UsdGeom.Scope.Define(stage, "/World/Digesta").GetPrim()
     for attr, val in (("warpgut:fillLevel", scene.fill_level), ("warpgut:density", scene.fluid.density),
                       ("warpgut:viscosity", scene.fluid.viscosity)):
         dg.CreateAttribute(attr, Sdf.ValueTypeNames.Double).Set(float(val))
-    # materials
+
+
+def _write_materials(stage, scene: MealScene) -> dict:
+    """/World/Materials: a UsdShade.Material a solid, with UsdPhysics.MaterialAPI (density, the scene's friction and
+    restitution) and its warpgut: attributes; returns {material key: UsdShade.Material}."""
+    from pxr import Sdf, UsdGeom, UsdPhysics, UsdShade
+
     UsdGeom.Scope.Define(stage, "/World/Materials")
     mat_prims = {}
     for key, mt in scene.materials.items():
@@ -558,7 +650,14 @@ def write_scene(scene: MealScene, path, *, stomach_file=None) -> str:
             typ = {str: Sdf.ValueTypeNames.Token, float: Sdf.ValueTypeNames.Double, bool: Sdf.ValueTypeNames.Bool}[kind]
             m.GetPrim().CreateAttribute(attr, typ).Set(kind(v))
         mat_prims[key] = m
-    # beads
+    return mat_prims
+
+
+def _write_beads(stage, scene: MealScene, mat_prims: dict) -> None:
+    """/World/Beads: a UsdGeom.Sphere a bead (radius [m], translate [m], displayColor), bound to its material for the
+    physics purpose; InputError for a bead whose material is not among mat_prims."""
+    from pxr import Gf, UsdGeom, UsdShade
+
     UsdGeom.Scope.Define(stage, "/World/Beads")
     colours = [(0.5, 0.2, 0.7), (0.2, 0.6, 0.3), (0.9, 0.5, 0.1), (0.1, 0.2, 0.6), (0.8, 0.2, 0.3), (0.9, 0.8, 0.1)]
     for k, b in enumerate(scene.beads):
@@ -570,8 +669,6 @@ def write_scene(scene: MealScene, path, *, stomach_file=None) -> str:
             raise InputError(f"bead {b.name!r}: material {b.material!r} is not defined (known: {sorted(mat_prims)})")
         UsdShade.MaterialBindingAPI.Apply(s.GetPrim()).Bind(mat_prims[b.material], UsdShade.Tokens.weakerThanDescendants,
                                                             "physics")
-    stage.GetRootLayer().Save()
-    return path
 
 
 def with_overrides(scene: MealScene, **kw) -> MealScene:
