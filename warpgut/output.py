@@ -515,6 +515,9 @@ class RunUSD:
         wall_opacity: the stomach's displayOpacity in [0, 1]."""
         from pxr import Gf, Sdf, Usd, UsdGeom, UsdPhysics, Vt
 
+        from warpgut import schema
+
+        schema.register()
         if not 0.0 <= float(wall_opacity) <= 1.0:  # the arguments before the file is touched
             raise InputError(f"the stomach's opacity must lie in [0, 1], got {wall_opacity!r}")
         for name, field in (bead_fields or {}).items():
@@ -536,7 +539,8 @@ class RunUSD:
         stage.SetEndTimeCode(0.0)
         run = UsdGeom.Xform.Define(stage, "/Run").GetPrim()
         stage.SetDefaultPrim(run)
-        run.CreateAttribute("warpgut:time", Sdf.ValueTypeNames.Double).SetCustom(True)
+        run.ApplyAPI("WarpgutRunAPI")
+        run.CreateAttribute("warpgut:time", Sdf.ValueTypeNames.Double, False)
         faces = np.ascontiguousarray(wall_faces, dtype=np.int32)
         mesh = UsdGeom.Mesh.Define(stage, "/Run/Stomach")
         mesh.CreateFaceVertexCountsAttr(Vt.IntArray.FromNumpy(np.full(faces.shape[0], faces.shape[1], np.int32)))
@@ -559,7 +563,8 @@ class RunUSD:
             pv.CreatePrimvar("plasticStrain", Sdf.ValueTypeNames.FloatArray, UsdGeom.Tokens.vertex)
             pv.CreatePrimvar("fragment", Sdf.ValueTypeNames.IntArray, UsdGeom.Tokens.vertex)
             p.CreateDisplayColorPrimvar(UsdGeom.Tokens.vertex)
-            p.GetPrim().CreateAttribute("warpgut:colourField", Sdf.ValueTypeNames.Token).Set(field)
+            p.GetPrim().ApplyAPI("WarpgutColourFieldAPI")
+            p.GetPrim().CreateAttribute("warpgut:colourField", Sdf.ValueTypeNames.Token, False).Set(field)
             surf = UsdGeom.Mesh.Define(stage, f"/Run/BeadSurfaces/{name}")
             surf.CreatePointsAttr()
             surf.CreateFaceVertexCountsAttr()

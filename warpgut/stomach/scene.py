@@ -5,11 +5,13 @@ inside the functions).
 Stage layout (SI units, Z up, metersPerUnit 1):
 
 - ``/World``: run settings ``warpgut:dx`` [m], ``warpgut:endTime`` [s], ``warpgut:outputInterval`` [s],
-  ``warpgut:contactStiffness`` [N/m], ``warpgut:schema`` (1).
+  ``warpgut:contactStiffness`` [N/m], ``warpgut:schema`` (2).
 - ``/World/PhysicsScene``: ``UsdPhysics.Scene`` (gravity direction and magnitude).
 - ``/World/Stomach``: ``UsdGeom.Mesh`` of the closed antral wall at rest; ``warpgut:centreline`` (points from
   the proximal cut through the pylorus into the duodenum), ``warpgut:pylorusArcLength`` [m],
-  ``warpgut:motility`` (JSON of MotilityTable.to_dict), ``warpgut:procedural`` (JSON of the make_antrum
+  the motility table (MOTILITY_ATTRS: ``warpgut:motility:distance`` [m], ``...:speed`` [m/s], ``...:amplitude``,
+  ``...:width`` [m] rows, ``warpgut:motility:birthPeriod`` [s], ``warpgut:sphincter:*`` ...; a schema-1 scene's
+  ``warpgut:motility``, JSON of MotilityTable.to_dict, is read too), ``warpgut:procedural`` (JSON of the make_antrum
   arguments, when the mesh is the procedural one: the builder then rebuilds it exactly). Time-sampled points,
   where present, drive the wall instead of the motility model (walls.SampledMeshMotion; the default value,
   or else the first sample, is the rest shape).
@@ -20,7 +22,9 @@ Stage layout (SI units, Z up, metersPerUnit 1):
 - ``/World/Beads/<name>``: ``UsdGeom.Sphere`` (radius, translate), bound to its material with the
   "physics" purpose.
 
-Any ``warpgut:`` attribute a prim does not know is an error naming it, as is a bead outside the wall, above
+The ``warpgut:`` attributes are declared by the codeless USD schema of warpgut.schema (applied API schemas
+WarpgutSceneAPI, WarpgutStomachAPI, WarpgutDigestaAPI, WarpgutSolidMaterialAPI). Any ``warpgut:`` attribute a
+prim does not know is an error naming it, as is a bead outside the wall, above
 the fill level, or overlapping another (check_scene), before any compute.
 """
 
@@ -34,10 +38,12 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from warpgut import schema
 from warpgut.errors import InputError
 from warpgut.materials import ContactParams, FluidMaterial, SolidMaterial
 
-SCHEMA = 1
+SCHEMA = 2
+"""Version of the stage layout written (2: the motility table as typed attributes; 1, still read: as JSON)."""
 
 SOLID_ATTRS = {
     "warpgut:kind": ("kind", str),
@@ -56,7 +62,24 @@ SOLID_ATTRS = {
 
 WORLD_ATTRS = {"warpgut:dx", "warpgut:endTime", "warpgut:outputInterval", "warpgut:contactStiffness",
                "warpgut:schema"}
-STOMACH_ATTRS = {"warpgut:centreline", "warpgut:pylorusArcLength", "warpgut:motility", "warpgut:procedural"}
+MOTILITY_ATTRS = {
+    "warpgut:motility:name": ("name",),
+    "warpgut:motility:distance": ("rows", "distance_m"),
+    "warpgut:motility:speed": ("rows", "speed_m_s"),
+    "warpgut:motility:amplitude": ("rows", "amplitude"),
+    "warpgut:motility:width": ("rows", "width_m"),
+    "warpgut:motility:birthPeriod": ("birth_period_s",),
+    "warpgut:motility:birthPhase": ("birth_phase_s",),
+    "warpgut:sphincter:openDiameter": ("sphincter", "open_diameter_m"),
+    "warpgut:sphincter:closedDiameter": ("sphincter", "closed_diameter_m"),
+    "warpgut:sphincter:closingStartDistance": ("sphincter", "closing_start_m"),
+    "warpgut:sphincter:closedDistance": ("sphincter", "closed_m"),
+    "warpgut:sphincter:openingStartDistance": ("sphincter", "opening_start_m"),
+    "warpgut:sphincter:openDistance": ("sphincter", "open_m"),
+}
+"""``warpgut:`` attribute of the stomach -> its key path in MotilityTable.to_dict (SI units, as the keys say)."""
+STOMACH_ATTRS = {"warpgut:centreline", "warpgut:pylorusArcLength", "warpgut:motility", "warpgut:procedural",
+                 *MOTILITY_ATTRS}
 DIGESTA_ATTRS = {"warpgut:fillLevel", "warpgut:density", "warpgut:viscosity"}
 BEAD_ATTRS: set = set()
 
@@ -288,6 +311,7 @@ def _open_stage(path: str):
     a USD stage, or other units or up axis."""
     from pxr import Usd, UsdGeom
 
+    schema.register()
     if not os.path.exists(path):
         raise InputError(f"scene file not found: {path}")
     if os.path.isdir(path):
@@ -376,8 +400,13 @@ def _read_stomach(stage, path: str) -> dict:
         kw["wall_samples"] = samples
     proc = _attr(st, "warpgut:procedural")
     mot = _attr(st, "warpgut:motility")
+    typed = _read_motility(st)
+    if mot and typed:
+        raise InputError(f"scene {path}: /World/Stomach gives its motility both as warpgut:motility (JSON) and as "
+                         f"typed attributes ({', '.join(sorted(a for a in MOTILITY_ATTRS if _attr(st, a) is not None))})"
+                         f"; keep one")
     try:
-        kw["motility"] = json.loads(mot) if mot else {}
+        kw["motility"] = json.loads(mot) if mot else typed
         procedural = json.loads(proc) if proc else None
     except json.JSONDecodeError as exc:
         raise InputError(f"scene {path}: /World/Stomach JSON attribute is not valid JSON: {exc}") from exc
@@ -399,6 +428,39 @@ def _read_stomach(stage, path: str) -> dict:
         raise InputError(f"scene {path}: a user mesh needs warpgut:centreline on /World/Stomach")
     return {**kw, "procedural": None, "mesh_points": pts, "mesh_faces": faces,
             "centreline": np.array(centre, dtype=np.float64), "pylorus_s": _attr(st, "warpgut:pylorusArcLength")}
+
+
+def _read_motility(prim) -> dict:
+    """The MotilityTable.to_dict form of the typed motility attributes authored on prim (MOTILITY_ATTRS; {} where
+    none is): arrays as lists, numbers as floats, the name as a string."""
+    out: dict = {}
+    for attr, keys in MOTILITY_ATTRS.items():
+        v = _attr(prim, attr)
+        if v is None:
+            continue
+        value = str(v) if keys == ("name",) else list(v) if keys[0] == "rows" else v
+        node = out
+        for k in keys[:-1]:
+            node = node.setdefault(k, {})
+        node[keys[-1]] = value
+    return out
+
+
+def _write_motility(prim, table: dict) -> None:
+    """Author MotilityTable.to_dict's table on prim as the typed MOTILITY_ATTRS (double, double[], string)."""
+    from pxr import Sdf, Vt
+
+    for attr, keys in MOTILITY_ATTRS.items():
+        v = table
+        for k in keys:
+            v = v[k]
+        if keys == ("name",):
+            prim.CreateAttribute(attr, Sdf.ValueTypeNames.String, False).Set(str(v))
+        elif keys[0] == "rows":
+            prim.CreateAttribute(attr, Sdf.ValueTypeNames.DoubleArray, False).Set(Vt.DoubleArray([float(x)
+                                                                                                   for x in v]))
+        else:
+            prim.CreateAttribute(attr, Sdf.ValueTypeNames.Double, False).Set(float(v))
 
 
 def _read_wall_mesh(stage, mesh, path: str) -> tuple:
@@ -534,11 +596,12 @@ def _write_stomach(stage, prim_path, scene):
     mesh.CreateDisplayColorAttr([Gf.Vec3f(0.85, 0.55, 0.55)])
     mesh.CreateDisplayOpacityAttr([0.3])
     sp = mesh.GetPrim()
-    sp.CreateAttribute("warpgut:centreline", Sdf.ValueTypeNames.Point3fArray).Set(
+    sp.ApplyAPI("WarpgutStomachAPI")
+    sp.CreateAttribute("warpgut:centreline", Sdf.ValueTypeNames.Point3fArray, False).Set(
         Vt.Vec3fArray.FromNumpy(np.asarray(geom.centreline.points, np.float32)))
-    sp.CreateAttribute("warpgut:pylorusArcLength", Sdf.ValueTypeNames.Double).Set(float(geom.centreline.pylorus_s))
+    sp.CreateAttribute("warpgut:pylorusArcLength", Sdf.ValueTypeNames.Double, False).Set(float(geom.centreline.pylorus_s))
     if scene.procedural is not None:
-        sp.CreateAttribute("warpgut:procedural", Sdf.ValueTypeNames.String).Set(json.dumps(scene.procedural))
+        sp.CreateAttribute("warpgut:procedural", Sdf.ValueTypeNames.String, False).Set(json.dumps(scene.procedural))
     return sp
 
 
@@ -550,6 +613,7 @@ def write_scene(scene: MealScene, path, *, stomach_file=None) -> str:
     stored relative to the scene."""
     from pxr import Usd, UsdGeom
 
+    schema.register()
     path = os.fspath(path)
     os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
     if os.path.exists(path):
@@ -572,12 +636,13 @@ def _write_world(stage, scene: MealScene) -> None:
     world = UsdGeom.Xform.Define(stage, "/World").GetPrim()
     stage.SetDefaultPrim(world)
     world.SetDocumentation(f"warpgut meal scene {scene.name!r}")
+    world.ApplyAPI("WarpgutSceneAPI")
     for attr, val, typ in (("warpgut:dx", scene.dx, Sdf.ValueTypeNames.Double),
                            ("warpgut:endTime", scene.end_time, Sdf.ValueTypeNames.Double),
                            ("warpgut:outputInterval", scene.output_interval, Sdf.ValueTypeNames.Double),
                            ("warpgut:contactStiffness", scene.contact_stiffness, Sdf.ValueTypeNames.Double),
                            ("warpgut:schema", SCHEMA, Sdf.ValueTypeNames.Int)):
-        world.CreateAttribute(attr, typ).Set(val)
+        world.CreateAttribute(attr, typ, False).Set(val)
     g = np.asarray(scene.gravity, dtype=np.float64)
     ps = UsdPhysics.Scene.Define(stage, "/World/PhysicsScene")
     gm = float(np.linalg.norm(g))
@@ -588,7 +653,7 @@ def _write_world(stage, scene: MealScene) -> None:
 def _write_scene_stomach(stage, scene: MealScene, path: str, stomach_file) -> None:
     """/World/Stomach: the wall mesh (here, or a reference to the shared stomach_file, written where it is missing or
     holds another mesh), its opacity, the motility table and any time-sampled points (1000 time codes a second)."""
-    from pxr import Sdf, Usd, UsdGeom, Vt
+    from pxr import Usd, UsdGeom, Vt
 
     if stomach_file is None:
         sp = _write_stomach(stage, "/World/Stomach", scene)
@@ -606,7 +671,8 @@ def _write_scene_stomach(stage, scene: MealScene, path: str, stomach_file) -> No
         rel = os.path.relpath(stomach_file, os.path.dirname(os.path.abspath(path)))
         sp.GetReferences().AddReference(rel if rel.startswith(".") else "./" + rel, "/Stomach")
     UsdGeom.Mesh(sp).CreateDisplayOpacityAttr([float(scene.wall_opacity)])
-    sp.CreateAttribute("warpgut:motility", Sdf.ValueTypeNames.String).Set(json.dumps(scene.motility_table().to_dict()))
+    sp.ApplyAPI("WarpgutStomachAPI")
+    _write_motility(sp, scene.motility_table().to_dict())
     if scene.wall_samples is not None:
         times, samples = scene.wall_samples
         tps = 1000.0  # time codes per second: samples may be ms apart
@@ -624,9 +690,10 @@ def _write_digesta(stage, scene: MealScene) -> None:
     from pxr import Sdf, UsdGeom
 
     dg = UsdGeom.Scope.Define(stage, "/World/Digesta").GetPrim()
+    dg.ApplyAPI("WarpgutDigestaAPI")
     for attr, val in (("warpgut:fillLevel", scene.fill_level), ("warpgut:density", scene.fluid.density),
                       ("warpgut:viscosity", scene.fluid.viscosity)):
-        dg.CreateAttribute(attr, Sdf.ValueTypeNames.Double).Set(float(val))
+        dg.CreateAttribute(attr, Sdf.ValueTypeNames.Double, False).Set(float(val))
 
 
 def _write_materials(stage, scene: MealScene) -> dict:
@@ -639,6 +706,7 @@ def _write_materials(stage, scene: MealScene) -> dict:
     for key, mt in scene.materials.items():
         m = UsdShade.Material.Define(stage, f"/World/Materials/{key}")
         pm = UsdPhysics.MaterialAPI.Apply(m.GetPrim())
+        m.GetPrim().ApplyAPI("WarpgutSolidMaterialAPI")
         pm.CreateDensityAttr(float(mt.density))
         pm.CreateDynamicFrictionAttr(float(scene.friction))
         pm.CreateStaticFrictionAttr(float(scene.friction))
@@ -648,7 +716,7 @@ def _write_materials(stage, scene: MealScene) -> dict:
             if v is None:
                 continue
             typ = {str: Sdf.ValueTypeNames.Token, float: Sdf.ValueTypeNames.Double, bool: Sdf.ValueTypeNames.Bool}[kind]
-            m.GetPrim().CreateAttribute(attr, typ).Set(kind(v))
+            m.GetPrim().CreateAttribute(attr, typ, False).Set(kind(v))
         mat_prims[key] = m
     return mat_prims
 
