@@ -234,16 +234,10 @@ def _sweep(args) -> int:
     return EXIT_UNSTABLE if unstable else EXIT_OK
 
 
-def _parser():
-    from warpgut import __version__
+def _add_run_parser(sub):
+    """Adds `warpgut run [SCENE]` and its options (the RunConfig settings) to the subparsers ``sub``."""
     from warpgut.model import KERNELS
 
-    parser = _Parser(prog="warpgut", description=__doc__.split("\n\n")[0],
-                     epilog="exit codes: 0 done, 1 a bug, 2 bad input or an output that cannot be written, "
-                            "3 unstable, 4 a validation case failed, 130 interrupted")
-    parser.add_argument("--version", action="version", version=f"warpgut {__version__}")
-    sub = parser.add_subparsers(dest="command", required=True)
-    _add_case_parsers(sub)
     rp = sub.add_parser("run", help="run a meal scene in the moving antrum (default: the elastic-plastic baseline)")
     rp.add_argument("scene", nargs="?", default=None,
                     help="USD scene (default: ep_ys100 on the best device; a short coarse preset on CPU)")
@@ -272,6 +266,10 @@ def _parser():
     rp.add_argument("--no-surface", action="store_true", help="skip the bead surface areas (marching cubes)")
     rp.add_argument("--json", action="store_true", help="print the run summary (or the error) as JSON")
 
+
+def _add_author_parser(sub):
+    """Adds `warpgut author OUT` and its options (the scene, its beads' material and the run settings it keeps)
+    to the subparsers ``sub``."""
     ap = sub.add_parser("author", help="write a meal scene (USD) from arguments, checked")
     ap.add_argument("out", help="scene file to write (.usda or .usd)")
     ap.add_argument("--overwrite", action="store_true", help="replace an existing scene file")
@@ -299,16 +297,25 @@ def _parser():
     ap.add_argument("--end-time", type=float, default=None, help="run end time [s] (default 12)")
     ap.add_argument("--output-interval", type=float, default=None, help="output interval [s] (default 0.05)")
 
+
+def _add_plot_parser(sub):
+    """Adds `warpgut plot OUTDIR` and its options to the subparsers ``sub``."""
     pp = sub.add_parser("plot", help="paper-style PNG pictures of a run's HDF5 output")
     pp.add_argument("outdir", help="the run's output folder")
     pp.add_argument("--times", default=None, help="comma-separated snapshot times [s] for shapes and velocity slices")
     pp.add_argument("--dest", default=None, help="folder for the PNGs (default OUTDIR/plots)")
 
+
+def _add_xdmf_parser(sub):
+    """Adds `warpgut xdmf RUN.h5 ...` to the subparsers ``sub``."""
     xp = sub.add_parser("xdmf", help="write the XDMF files (ParaView) beside a run's HDF5 again (a run writes them "
                                      "itself; docs/outputs.md)")
     xp.add_argument("h5", nargs="+", help="the run's HDF5 file(s): RUN.h5 gets RUN.xdmf (XDMF 3) and RUN.xdmf2 "
                                           "(XDMF 2) beside it")
 
+
+def _add_sweep_parser(sub):
+    """Adds `warpgut sweep STUDY` and its options to the subparsers ``sub``."""
     sp = sub.add_parser("sweep", help="run a study of many meals (a TOML study file) on Dask distributed "
                                       "(docs/sweeps.md)")
     sp.add_argument("study", help="the study file (TOML: [study] scenes, [settings], [grid] and/or [[runs]])")
@@ -325,6 +332,22 @@ def _parser():
     sp.add_argument("--set", action="append", default=None, metavar="KEY=VALUE",
                     help="a run setting over the study file's [settings] (repeat), e.g. --set dx=0.004")
     sp.add_argument("--json", action="store_true", help="print the outcome as JSON")
+
+
+def _parser():
+    from warpgut import __version__
+
+    parser = _Parser(prog="warpgut", description=__doc__.split("\n\n")[0],
+                     epilog="exit codes: 0 done, 1 a bug, 2 bad input or an output that cannot be written, "
+                            "3 unstable, 4 a validation case failed, 130 interrupted")
+    parser.add_argument("--version", action="version", version=f"warpgut {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True)
+    _add_case_parsers(sub)
+    _add_run_parser(sub)
+    _add_author_parser(sub)
+    _add_plot_parser(sub)
+    _add_xdmf_parser(sub)
+    _add_sweep_parser(sub)
     return parser
 
 

@@ -403,33 +403,14 @@ def _cap(centre, ring_idx, a, b, nrm, binrm, outward, n_levels, vertices, faces)
     return np.dot(nrm0, outward) < 0.0  # True: this cap's faces need flipping
 
 
-def make_antrum(
-    *,
-    antral_length: float = ANTRAL_LENGTH,
-    duodenum_length: float = DUODENUM_LENGTH,
-    sections=SECTIONS,
-    bend_angle_deg: float = 95.0,
-    bend_radius: float = 0.0375,
-    bend_end_distance: float = 0.040,
-    bend_ramp: float = 0.016,
-    ring_count: int = RING_COUNT,
-    sections_per_ring: int = 3,
-    around: int = 72,
-    smoothing: float = NODE_SMOOTHING,
-) -> AntrumGeometry:
-    """The procedural J-shaped antrum -> pyloric canal -> sphincter -> duodenum (REFERENCE §4).
+def _check_antrum_args(antral_length, duodenum_length, sections, bend_angle_deg, bend_radius, bend_end_distance,
+                       bend_ramp, ring_count, sections_per_ring, around):
+    """make_antrum's arguments checked (InputError naming the first bad one; lengths [m], angle [degrees]).
 
-    antral_length: centreline length from the proximal cut to the sphincter [m] (paper: 142 mm).
-    duodenum_length: centreline length beyond the sphincter to the closed end [m] (design: 45 mm).
-    sections: stations (distance to the pylorus [m], semi-axis in the bend plane [m], across it [m]).
-    bend_angle_deg, bend_radius [m]: total turn of the centreline and its tightest radius (REFERENCE §4:
-    ~95 degrees, 35-40 mm); bend_end_distance [m]: distance to the pylorus where the bend ends (design);
-    bend_ramp [m]: length over which the curvature ramps up and down (design).
-    ring_count rings evenly spaced from the proximal cut to the sphincter; sections_per_ring mesh sections
-    per ring spacing (one lies on each ring); around: vertices per section.
+    Returns (stations, bend_angle, bend_start): the sections as rows (distance to the pylorus [m], semi-axis in
+    the bend plane [m], across it [m]) ordered proximal first, shape [m, 3], the bend's total turn [rad] and the
+    arc length where its curvature begins to ramp up [m].
     """
-    from scipy.interpolate import PchipInterpolator
-
     for name, value in (("antral_length", antral_length), ("duodenum_length", duodenum_length),
                         ("bend_radius", bend_radius), ("bend_ramp", bend_ramp)):
         if not (math.isfinite(float(value)) and float(value) > 0.0):
@@ -457,17 +438,28 @@ def make_antrum(
             f"antrum: a {bend_angle_deg} degree bend of radius {bend_radius} m needs {bend_len:.4f} m of centreline "
             f"before {bend_end_distance} m from the pylorus; only {antral_length - bend_end_distance:.4f} m are there"
         )
+    return st, bend_angle, bend_start
 
-    # sections along s: one on every ring, sections_per_ring per spacing, the same spacing in the duodenum
+
+def _antrum_sections(st, antral_length, duodenum_length, bend_start, bend_radius, bend_angle, bend_ramp, ring_count,
+                     sections_per_ring):
+    """The mesh sections of the procedural antrum along its centreline: one on every ring, sections_per_ring per
+    ring spacing, the same spacing in the duodenum; semi-axes interpolated (monotone cubic) between the stations
+    st (rows of _check_antrum_args) [m]; the bend as _planar_centreline.
+
+    Returns (s, pts, tan, nrm, a, b): arc lengths [m] shape [n], centreline points [m], unit tangents and
+    in-plane normals, shapes [n, 3], and the semi-axes in the bend plane and across it [m], shapes [n].
+    InputError where the bend is too tight for the lumen (the inner wall would fold).
+    """
+    from scipy.interpolate import PchipInterpolator
+
     spacing = antral_length / (ring_count - 1)
     h = spacing / sections_per_ring
     n_ap = (ring_count - 1) * sections_per_ring
     n_du = max(1, int(np.rint(duodenum_length / h)))
     s = np.concatenate([np.arange(n_ap + 1) * h, antral_length + np.arange(1, n_du + 1) * (duodenum_length / n_du)])
     s[n_ap] = antral_length
-    dist = antral_length - s
     pts, tan, nrm, kap = _planar_centreline(s, bend_start, bend_radius, bend_angle, bend_ramp)
-    binrm = np.array([0.0, 1.0, 0.0])
     x_st = antral_length - st[:, 0]
     a = PchipInterpolator(x_st, st[:, 1])(s)
     b = PchipInterpolator(x_st, st[:, 2])(s)
@@ -476,13 +468,27 @@ def make_antrum(
             f"antrum: the bend radius {bend_radius} m is too tight for the lumen (in-plane radius up to "
             f"{np.max(a[kap > 0]) if np.any(kap > 0) else 0:.4f} m): the inner wall would fold"
         )
+    return s, pts, tan, nrm, a, b
 
-    # tube vertices
+
+def _section_angles(around):
+    """cos and sin of the angles of a section's ``around`` vertices, evenly spaced from 0, shapes [around]."""
     phi = 2.0 * math.pi * np.arange(around) / around
-    cph, sph = np.cos(phi), np.sin(phi)
+    return np.cos(phi), np.sin(phi)
+
+
+def _tube_mesh(pts, tan, nrm, a, b, around):
+    """The closed wall of elliptical sections: at each centreline point pts [m] (shape [n, 3], unit tangents tan
+    and in-plane normals nrm) an ellipse of semi-axes a (along nrm) and b (across the bend plane, along +y) [m]
+    of ``around`` vertices, neighbouring sections joined by triangles, and both ends closed by flat caps (_cap).
+
+    Returns the watertight trimesh.Trimesh with outward normals (_check_closed).
+    """
+    cph, sph = _section_angles(around)
+    binrm = np.array([0.0, 1.0, 0.0])
     tube = (pts[:, None, :] + (a[:, None] * cph[None, :])[..., None] * nrm[:, None, :]
             + (b[:, None] * sph[None, :])[..., None] * binrm[None, None, :])
-    n_sec = len(s)
+    n_sec = len(pts)
     vertices = [tube.reshape(-1, 3)]
     idx = np.arange(n_sec * around).reshape(n_sec, around)
     i0, j0 = np.meshgrid(np.arange(n_sec - 1), np.arange(around), indexing="ij")
@@ -503,9 +509,45 @@ def make_antrum(
     if mesh.volume < 0.0:
         mesh.invert()
     _check_closed(mesh, "procedural antrum")
+    return mesh
+
+
+def make_antrum(
+    *,
+    antral_length: float = ANTRAL_LENGTH,
+    duodenum_length: float = DUODENUM_LENGTH,
+    sections=SECTIONS,
+    bend_angle_deg: float = 95.0,
+    bend_radius: float = 0.0375,
+    bend_end_distance: float = 0.040,
+    bend_ramp: float = 0.016,
+    ring_count: int = RING_COUNT,
+    sections_per_ring: int = 3,
+    around: int = 72,
+    smoothing: float = NODE_SMOOTHING,
+) -> AntrumGeometry:
+    """The procedural J-shaped antrum -> pyloric canal -> sphincter -> duodenum (REFERENCE §4).
+
+    antral_length: centreline length from the proximal cut to the sphincter [m] (paper: 142 mm).
+    duodenum_length: centreline length beyond the sphincter to the closed end [m] (design: 45 mm).
+    sections: stations (distance to the pylorus [m], semi-axis in the bend plane [m], across it [m]).
+    bend_angle_deg, bend_radius [m]: total turn of the centreline and its tightest radius (REFERENCE §4:
+    ~95 degrees, 35-40 mm); bend_end_distance [m]: distance to the pylorus where the bend ends (design);
+    bend_ramp [m]: length over which the curvature ramps up and down (design).
+    ring_count rings evenly spaced from the proximal cut to the sphincter; sections_per_ring mesh sections
+    per ring spacing (one lies on each ring); around: vertices per section.
+    """
+    st, bend_angle, bend_start = _check_antrum_args(antral_length, duodenum_length, sections, bend_angle_deg,
+                                                    bend_radius, bend_end_distance, bend_ramp, ring_count,
+                                                    sections_per_ring, around)
+    s, pts, tan, nrm, a, b = _antrum_sections(st, antral_length, duodenum_length, bend_start, bend_radius,
+                                              bend_angle, bend_ramp, ring_count, sections_per_ring)
+    dist = antral_length - s
+    mesh = _tube_mesh(pts, tan, nrm, a, b, around)
 
     centreline = Centreline(points=pts, tangents=tan, s=s, pylorus_s=float(antral_length))
     ring_sec = np.arange(ring_count) * sections_per_ring
+    cph, sph = _section_angles(around)
     radius_mean = np.mean(np.hypot(a[:, None] * cph[None, :], b[:, None] * sph[None, :]), axis=1)
     profile = RadiusProfile(distance=dist, radius=radius_mean, semi_axes=np.stack([a, b], axis=1))
     ring_s = s[ring_sec]
@@ -563,6 +605,18 @@ def from_mesh(mesh, centreline_points, *, pylorus_s: float | None = None, ring_c
     centreline = Centreline(points=p, tangents=tan, s=s, pylorus_s=float(pylorus_s))
     ring_s = np.linspace(0.0, float(pylorus_s), int(ring_count))
     rig = rig_points(centreline, ring_s, mesh.vertices, smoothing=smoothing)
+    rest = _ring_rest_radii(mesh, centreline, ring_s, rig)
+    rings = _rings(centreline, ring_s, rig, rest)
+    v_antral, v_total = _split_volume(mesh, rig.s, centreline)
+    profile = RadiusProfile(distance=float(pylorus_s) - ring_s, radius=rest)
+    return AntrumGeometry(mesh=mesh, centreline=centreline, radius=profile, rings=rings, antral_volume=v_antral,
+                          total_volume=v_total, vertex_rig=rig, smoothing=smoothing)
+
+
+def _ring_rest_radii(mesh, centreline, ring_s, rig):
+    """Rest radius of each ring of a user's mesh [m], shape [R]: the mean distance from the centreline of the
+    side-wall vertices (rig: the mesh's vertices rigged, NodeRig) whose nearest ring it is, within half a ring
+    spacing of it, at evenly spaced arc lengths ring_s [m]. InputError for a ring with fewer than 3 of them."""
     spacing = ring_s[1] - ring_s[0]
     near = np.rint((rig.s - ring_s[0]) / spacing).astype(np.int64)
     rad = np.linalg.norm(rig.radial, axis=1)
@@ -579,11 +633,7 @@ def from_mesh(mesh, centreline_points, *, pylorus_s: float | None = None, ring_c
                 "(e.g. trimesh.remesh.subdivide_to_size)"
             )
         rest[k] = float(np.mean(rad[sel]))
-    rings = _rings(centreline, ring_s, rig, rest)
-    v_antral, v_total = _split_volume(mesh, rig.s, centreline)
-    profile = RadiusProfile(distance=float(pylorus_s) - ring_s, radius=rest)
-    return AntrumGeometry(mesh=mesh, centreline=centreline, radius=profile, rings=rings, antral_volume=v_antral,
-                          total_volume=v_total, vertex_rig=rig, smoothing=smoothing)
+    return rest
 
 
 # --------------------------------------------------------------------------------------------------------------

@@ -144,6 +144,118 @@ BUILD_STAGES = ("the wall", "the lattice", "the liquid", "the beads", "the model
 """build_meal's stages, in order, as its ``stage`` callback names them when each begins."""
 
 
+def _meal_builder(scene: MealScene, rest0, dx: float, kernel: str):
+    """The ModelBuilder of a meal at spacing dx [m] with the scene's gravity [m/s^2] and the given smoothing
+    kernel, its sound speed set by reference_speed over the depth from the fill level down to the lowest rest
+    wall node (rest0 [m], shape [n, 3]), and the scene's fluid added as its material. Returns (builder, fluid
+    material id)."""
+    import warpgut as wg
+
+    depth = scene.fill_level - float(np.min(rest0[:, 2]))
+    # the wall's areas keep their rest values (wall_stretch=False): with the stretch the closed sphincter's neck,
+    # one or two spacings long at coarse dx, lets liquid in during the settle and shoots it through (docs/stomach.md)
+    b = wg.ModelBuilder(dx, gravity=scene.gravity, reference_speed=reference_speed(scene.gravity, depth),
+                        wall_stretch=False, kernel=kernel)
+    return b, b.add_fluid_material(scene.fluid)
+
+
+def _meal_lattice(scene: MealScene, geom, rest0, dx: float, device):
+    """The lattice of a meal's liquid and beads (lattice() at or below the fill level, z levels from it) in the
+    wall mesh geom.mesh at its rest vertices rest0 [m] (shape [n, 3]), with the duodenum's outer points moved
+    onto the surface offset by dx/2 [m].
+
+    Returns (pts, dist, p_pt, p_t): the points [m] shape [m, 3], their signed distances to the mesh [m] shape [m]
+    (-dx/2 for a moved point; inf for one that could not be moved, its point NaN), the centre of the sphincter
+    [m] and the unit centreline tangent there (into the duodenum), shapes [3].
+    """
+    pts, dist = lattice(rest0, geom.mesh.faces, dx, below=scene.fill_level, origin_z=scene.fill_level, device=device)
+    cl = geom.centreline
+    p_pt, p_t = (np.asarray(a, np.float64) for a in cl.evaluate(cl.pylorus_s)[:2])
+    # the duodenum is full (paper §2.4; it is closed while the sphincter is): its lattice points within dx/2 of the
+    # surface (beyond 2 dx of the pylorus section: not into the closed sphincter's neck, where at dx 4 mm they blew the
+    # settle up) move onto the surface offset by dx/2, where the liquid rests against the wall, so that its particles
+    # fill its lumen (a cubic lattice kept dx/2 inside it leaves ~0.26 dx of the wall's area empty: 26 % of the
+    # duodenum at dx 3 mm, 12 % at 1.2 mm, which the opening sphincter filled with a spurious jet)
+    shell = ((pts - p_pt) @ p_t > 2.0 * dx) & (dist > -0.5 * dx) & (dist <= 0.0)
+    pts[shell] = onto_offset_surface(rest0, geom.mesh.faces, pts[shell], 0.5 * dx, device=device)
+    dist[shell] = np.where(np.isfinite(pts[shell, 0]), -0.5 * dx, np.inf)
+    return pts, dist, p_pt, p_t
+
+
+def _bead_points(beads, pts):
+    """The lattice points pts [m] (shape [m, 3]) within each bead's sphere (centre [m], diameter [m]) and which
+    points no bead holds. Returns (a list of shapes [k, 3], one a bead in order; a bool mask, shape [m])."""
+    bead_pts, free = [], np.ones(len(pts), bool)
+    for bead in beads:
+        inside = np.linalg.norm(pts - np.asarray(bead.center), axis=1) < 0.5 * bead.diameter
+        bead_pts.append(pts[inside])
+        free &= ~inside
+    return bead_pts, free
+
+
+def _liquid_points(builder, pts, dist, free, dx: float) -> np.ndarray:
+    """The lattice points pts [m] (shape [m, 3], signed distances dist [m] to the wall mesh) the liquid fills:
+    those ``free`` of the beads at least dx/2 [m] inside the mesh, out of every wall node's penalty reach
+    (ModelBuilder.in_penalty_reach of ``builder``), and of any pair closer than dx/2 the one later in the
+    lattice's order dropped. Returns their positions [m], shape [k, 3]."""
+    # out of every wall node's penalty reach (ModelBuilder.in_penalty_reach), so that no liquid particle starts
+    # with a penalty force, at any dx (where the wall's nodes crowd, the closed sphincter's ring pulled onto the
+    # centreline, the distance to the degenerate mesh does not hold them off); and no two liquid points closer
+    # than dx/2 (the duodenum's moved ones)
+    from scipy.spatial import cKDTree
+
+    fill = free & (dist <= -0.5 * dx)
+    fill[fill] = ~builder.in_penalty_reach(pts[fill], 0.0)
+    ids = np.flatnonzero(fill)
+    for i, j in sorted(cKDTree(pts[ids]).query_pairs(0.5 * dx)):
+        if fill[ids[i]] and fill[ids[j]]:
+            fill[ids[j]] = False
+    return pts[fill]
+
+
+def _liquid_density(builder, fluid: int, scene: MealScene, rest0, faces, pts, p_pt, p_t, dx: float) -> np.ndarray:
+    """The start density [kg/m^3] of the liquid particles at pts [m] (shape [k, 3]; material ``fluid`` of
+    ``builder``): hydrostatic below the fill level (ModelBuilder.hydrostatic_density), and beyond the pylorus
+    section (through p_pt [m] with unit normal p_t) compressed by the closed duodenum's lumen in the wall mesh
+    (rest vertices rest0 [m], faces) over its particles' volume dx^3 each, times DUODENUM_OVERFILL and at most
+    DUODENUM_MAX_COMPRESSION. Returns the densities, shape [k]."""
+    rho = builder.hydrostatic_density(pts, (0.0, 0.0, scene.fill_level), fluid)
+    # the closed duodenum starts compressed by the ratio of its lumen to its particles' volume (times
+    # DUODENUM_OVERFILL, at most DUODENUM_MAX_COMPRESSION), so that the settle leaves no void in it: a closed lumen
+    # of this stiff liquid holds a pressure set by how exactly it is filled; equalize_duodenum then gives it the
+    # antrum's hydrostatic pressure
+    duo = (pts - p_pt) @ p_t > 0.0
+    if np.any(duo):
+        fill_ratio = duodenal_lumen(rest0, faces, p_pt, p_t) / (np.count_nonzero(duo) * dx**3)
+        rho[duo] *= min(DUODENUM_OVERFILL * fill_ratio, DUODENUM_MAX_COMPRESSION)
+    return rho
+
+
+def _add_beads(builder, scene: MealScene, bead_pts) -> list:
+    """Adds the scene's beads to ``builder``: each of scene.beads as the solid particles bead_pts [m] (a list of
+    shapes [k, 3], one a bead) of its material, each used material added once, at the density of a bead
+    compressed by the liquid's hydrostatic pressure, and the scene's contact where there are beads. Returns the
+    body id of each bead."""
+    mats = {name: builder.add_solid_material(m) for name, m in scene.materials.items()
+            if any(x.material == name for x in scene.beads)}
+    g = float(np.linalg.norm(scene.gravity))
+    g_dir = np.asarray(scene.gravity, np.float64) / g if g > 0 else np.zeros(3)
+
+    def prestressed(material):
+        # a bead starts compressed by the liquid's hydrostatic pressure P: rho = rho0 + P / c^2 (eq 6), in balance
+        def density(points):
+            depth = np.maximum(0.0, (points - np.array([0.0, 0.0, scene.fill_level])) @ g_dir)
+            return material.density + scene.fluid.density * g * depth / material.sound_speed**2
+        return density
+
+    bodies = [builder.add_solid_particles(bp, mats[bead.material],
+                                          density=prestressed(scene.materials[bead.material])(bp))
+              for bead, bp in zip(scene.beads, bead_pts)]
+    if scene.beads:
+        builder.set_contact(scene.contact)
+    return bodies
+
+
 def build_meal(scene: MealScene, *, dx: float | None = None, device=None, min_gap: float | None = None,
                neck_gap: float | None = None, kernel: str = KERNEL, stage=None):
     """The Model of a meal scene and its MealInfo. The scene is checked first (check_scene); the fluid fills the
@@ -165,8 +277,6 @@ def build_meal(scene: MealScene, *, dx: float | None = None, device=None, min_ga
     of BUILD_STAGES as it begins (a progress bar's hook)."""
     import warp as wp
 
-    import warpgut as wg
-
     def begin(name):
         if stage is not None:
             stage(name)
@@ -180,12 +290,7 @@ def build_meal(scene: MealScene, *, dx: float | None = None, device=None, min_ga
     mot = scene.wall_driver()
 
     rest0 = mot.node_positions(0.0)
-    depth = scene.fill_level - float(np.min(rest0[:, 2]))
-    # the wall's areas keep their rest values (wall_stretch=False): with the stretch the closed sphincter's neck,
-    # one or two spacings long at coarse dx, lets liquid in during the settle and shoots it through (docs/stomach.md)
-    b = wg.ModelBuilder(dx, gravity=scene.gravity, reference_speed=reference_speed(scene.gravity, depth),
-                        wall_stretch=False, kernel=kernel)
-    fluid = b.add_fluid_material(scene.fluid)
+    b, fluid = _meal_builder(scene, rest0, dx, kernel)
     begin("the wall")
     if scene.wall_samples is not None:
         wall_group = b.add_wall_sampled_mesh(geom.mesh, *scene.wall_samples)
@@ -193,61 +298,14 @@ def build_meal(scene: MealScene, *, dx: float | None = None, device=None, min_ga
         wall_group = add_antrum_wall(b, geom, mot)
     # one lattice for the liquid and the beads, so that they meet with no gap or overlap (as in the rest case)
     begin("the lattice")
-    pts, dist = lattice(rest0, geom.mesh.faces, dx, below=scene.fill_level, origin_z=scene.fill_level, device=dev)
-    cl = geom.centreline
-    p_pt, p_t = (np.asarray(a, np.float64) for a in cl.evaluate(cl.pylorus_s)[:2])
-    # the duodenum is full (paper §2.4; it is closed while the sphincter is): its lattice points within dx/2 of the
-    # surface (beyond 2 dx of the pylorus section: not into the closed sphincter's neck, where at dx 4 mm they blew the
-    # settle up) move onto the surface offset by dx/2, where the liquid rests against the wall, so that its particles
-    # fill its lumen (a cubic lattice kept dx/2 inside it leaves ~0.26 dx of the wall's area empty: 26 % of the
-    # duodenum at dx 3 mm, 12 % at 1.2 mm, which the opening sphincter filled with a spurious jet)
-    shell = ((pts - p_pt) @ p_t > 2.0 * dx) & (dist > -0.5 * dx) & (dist <= 0.0)
-    pts[shell] = onto_offset_surface(rest0, geom.mesh.faces, pts[shell], 0.5 * dx, device=dev)
-    dist[shell] = np.where(np.isfinite(pts[shell, 0]), -0.5 * dx, np.inf)
-    bead_pts, free = [], np.ones(len(pts), bool)
-    for bead in scene.beads:
-        inside = np.linalg.norm(pts - np.asarray(bead.center), axis=1) < 0.5 * bead.diameter
-        bead_pts.append(pts[inside])
-        free &= ~inside
-    # out of every wall node's penalty reach (ModelBuilder.in_penalty_reach), so that no liquid particle starts
-    # with a penalty force, at any dx (where the wall's nodes crowd, the closed sphincter's ring pulled onto the
-    # centreline, the distance to the degenerate mesh does not hold them off); and no two liquid points closer
-    # than dx/2 (the duodenum's moved ones)
-    from scipy.spatial import cKDTree
-
+    pts, dist, p_pt, p_t = _meal_lattice(scene, geom, rest0, dx, dev)
+    bead_pts, free = _bead_points(scene.beads, pts)
     begin("the liquid")
-    fill = free & (dist <= -0.5 * dx)
-    fill[fill] = ~b.in_penalty_reach(pts[fill], 0.0)
-    ids = np.flatnonzero(fill)
-    for i, j in sorted(cKDTree(pts[ids]).query_pairs(0.5 * dx)):
-        if fill[ids[i]] and fill[ids[j]]:
-            fill[ids[j]] = False
-    pts = pts[fill]
-    rho = b.hydrostatic_density(pts, (0.0, 0.0, scene.fill_level), fluid)
-    # the closed duodenum starts compressed by the ratio of its lumen to its particles' volume (times
-    # DUODENUM_OVERFILL, at most DUODENUM_MAX_COMPRESSION), so that the settle leaves no void in it: a closed lumen of this stiff liquid holds a pressure set by how
-    # exactly it is filled; equalize_duodenum then gives it the antrum's hydrostatic pressure
-    duo = (pts - p_pt) @ p_t > 0.0
-    if np.any(duo):
-        fill_ratio = duodenal_lumen(rest0, geom.mesh.faces, p_pt, p_t) / (np.count_nonzero(duo) * dx**3)
-        rho[duo] *= min(DUODENUM_OVERFILL * fill_ratio, DUODENUM_MAX_COMPRESSION)
+    pts = _liquid_points(b, pts, dist, free, dx)
+    rho = _liquid_density(b, fluid, scene, rest0, geom.mesh.faces, pts, p_pt, p_t, dx)
     n_fluid = b.add_fluid_particles(pts, fluid, density=rho)
     begin("the beads")
-    mats = {name: b.add_solid_material(m) for name, m in scene.materials.items() if any(x.material == name for x in scene.beads)}
-    g = float(np.linalg.norm(scene.gravity))
-    g_dir = np.asarray(scene.gravity, np.float64) / g if g > 0 else np.zeros(3)
-
-    def prestressed(material):
-        # a bead starts compressed by the liquid's hydrostatic pressure P: rho = rho0 + P / c^2 (eq 6), in balance
-        def density(points):
-            depth = np.maximum(0.0, (points - np.array([0.0, 0.0, scene.fill_level])) @ g_dir)
-            return material.density + scene.fluid.density * g * depth / material.sound_speed**2
-        return density
-
-    bodies = [b.add_solid_particles(bp, mats[bead.material], density=prestressed(scene.materials[bead.material])(bp))
-              for bead, bp in zip(scene.beads, bead_pts)]
-    if scene.beads:
-        b.set_contact(scene.contact)
+    bodies = _add_beads(b, scene, bead_pts)
     v = geom.mesh.vertices
     pad = 8.0 * dx
     b.set_bounds(v.min(0) - pad, v.max(0) + pad)
