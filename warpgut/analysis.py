@@ -287,6 +287,74 @@ class Fragments:
         }
 
 
+def _bonded_components(x: np.ndarray, radius: float) -> list[np.ndarray]:
+    """Connected components of particles bonded when at most ``radius`` [m] apart.
+
+    Args:
+        x: positions [m], shape ``[k, 3]`` (k >= 1), of the particles that may bond (one body's intact ones).
+        radius: bond length [m].
+
+    Returns:
+        One index array (into ``x``, ascending) per component, largest component first, components of the same
+        size ordered by their first particle, so the order is deterministic.
+    """
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+    from scipy.spatial import cKDTree
+
+    k = x.shape[0]
+    pairs = cKDTree(x).query_pairs(radius, output_type="ndarray")
+    graph = coo_matrix((np.ones(pairs.shape[0], dtype=np.int8), (pairs[:, 0], pairs[:, 1])), shape=(k, k))
+    ncomp, comp = connected_components(graph, directed=False)
+    sizes = np.bincount(comp, minlength=ncomp)
+    first = np.full(ncomp, k, dtype=np.int64)
+    np.minimum.at(first, comp, np.arange(k))
+    order = np.lexsort((first, -sizes))  # largest first, ties by first particle: deterministic
+    members = np.argsort(comp, kind="stable")
+    starts = np.concatenate(([0], np.cumsum(sizes)))
+    return [members[starts[c] : starts[c + 1]] for c in order]
+
+
+def _body_fragments(
+    x: np.ndarray, idx: np.ndarray, b: int, radius: float, dx: float, vol, min_particles: int, labels: np.ndarray
+) -> tuple[list[Fragment], int]:
+    """The fragments of one body: the components (:func:`_bonded_components`) of its intact particles.
+
+    Args:
+        x: positions [m] of all particles, shape ``[n, 3]``.
+        idx: indices (into ``x``) of the body's intact particles, non-empty.
+        b: body id.
+        radius: bond length [m].
+        dx: particle spacing [m]; a fragment's volume is ``count dx^3`` when ``vol`` is None.
+        vol: optional per-particle volume [m^3], length ``n``.
+        min_particles: smallest fragment counted.
+        labels: per-particle labels, length ``n``; each counted fragment's particles are set to its label
+            (0 the largest), the others are left untouched.
+
+    Returns:
+        ``(fragments, small)``: the counted fragments, largest first, and the number of particles in fragments
+        smaller than ``min_particles``.
+    """
+    out: list[Fragment] = []
+    small = 0
+    label = 0
+    for members in _bonded_components(x[idx], radius):
+        part = idx[members]
+        if part.size < min_particles:
+            small += int(part.size)
+            continue
+        labels[part] = label
+        if vol is None:
+            fvol = part.size * dx**3
+            cen = x[part].mean(axis=0)
+        else:
+            fvol = float(vol[part].sum())
+            cen = centroid(x[part], vol[part])
+        out.append(Fragment(b, label, int(part.size), float(fvol), cen, part))
+        label += 1
+    return out, small
+
+
 def fragments(
     x,
     body,
@@ -322,10 +390,6 @@ def fragments(
     Returns:
         :class:`Fragments`.
     """
-    from scipy.sparse import coo_matrix
-    from scipy.sparse.csgraph import connected_components
-    from scipy.spatial import cKDTree
-
     x = _positions(x)
     n = x.shape[0]
     dx = _positive(dx, "dx")
@@ -349,34 +413,9 @@ def fragments(
         debris[b] = int(np.count_nonzero(in_body & broken))
         small[b] = 0
         idx = np.flatnonzero(in_body & ~broken)
-        if idx.size == 0:
-            continue
-        pairs = cKDTree(x[idx]).query_pairs(radius, output_type="ndarray")
-        graph = coo_matrix(
-            (np.ones(pairs.shape[0], dtype=np.int8), (pairs[:, 0], pairs[:, 1])), shape=(idx.size, idx.size)
-        )
-        ncomp, comp = connected_components(graph, directed=False)
-        sizes = np.bincount(comp, minlength=ncomp)
-        first = np.full(ncomp, idx.size, dtype=np.int64)
-        np.minimum.at(first, comp, np.arange(idx.size))
-        order = np.lexsort((first, -sizes))  # largest first, ties by first particle: deterministic
-        members = np.argsort(comp, kind="stable")
-        starts = np.concatenate(([0], np.cumsum(sizes)))
-        label = 0
-        for c in order:
-            part = idx[members[starts[c] : starts[c + 1]]]
-            if part.size < min_particles:
-                small[b] += int(part.size)
-                continue
-            labels[part] = label
-            if vol is None:
-                fvol = part.size * dx**3
-                cen = x[part].mean(axis=0)
-            else:
-                fvol = float(vol[part].sum())
-                cen = centroid(x[part], vol[part])
-            out.append(Fragment(b, label, int(part.size), float(fvol), cen, part))
-            label += 1
+        if idx.size:
+            body_fragments, small[b] = _body_fragments(x, idx, b, radius, dx, vol, min_particles, labels)
+            out.extend(body_fragments)
     return Fragments(labels, [int(b) for b in ids], out, debris, small)
 
 
@@ -413,6 +452,75 @@ def _laplacian(f: np.ndarray, spacing: float) -> np.ndarray:
     for ax in range(3):
         lap += np.roll(f, 1, ax) + np.roll(f, -1, ax)
     return lap / (spacing * spacing)
+
+
+def _indicator_grid(x: np.ndarray, margin: float, gs: float) -> tuple[np.ndarray, np.ndarray]:
+    """The regular grid of :func:`indicator_field`: the particles' bounding box grown by ``margin`` on every side.
+
+    Args:
+        x: positions [m], shape ``[n, 3]`` (n >= 1).
+        margin: room [m] left around the particle centres.
+        gs: grid spacing [m].
+
+    Returns:
+        ``(lower, shape)``: the position [m] of node ``(0, 0, 0)``, shape ``(3,)``, and the number of nodes
+        along each axis (int64, shape ``(3,)``).  Raises ``ValueError`` past ``_MAX_GRID_NODES`` nodes.
+    """
+    lower = x.min(axis=0) - margin
+    shape = np.ceil((x.max(axis=0) + margin - lower) / gs).astype(np.int64) + 1
+    nodes = int(np.prod(shape))
+    if nodes > _MAX_GRID_NODES:
+        raise ValueError(
+            f"surface grid of {shape.tolist()} nodes is too large; compute the surface per fragment "
+            "(bead_metrics does) or pass a coarser resolution"
+        )
+    return lower, shape
+
+
+def _kernel_sum(
+    x: np.ndarray, weights: np.ndarray, h: float, lower: np.ndarray, shape: np.ndarray, gs: float
+) -> np.ndarray:
+    """Step 1 of :func:`indicator_field`: ``c(g) = sum_j V_j W(|g - x_j|, h)`` on the grid nodes ``g``.
+
+    Each particle adds its kernel to the nodes within the support ``2 h`` of it (the stencil of node offsets
+    that can lie within ``2 h`` of a particle anywhere in its cell), in chunks of about 4 million
+    particle-node pairs.
+
+    Args:
+        x: positions [m], shape ``[n, 3]`` (n >= 1), inside the grid with at least ``2 h`` to spare.
+        weights: per-particle volume ``V_j`` [m^3], length ``n``.
+        h: smoothing length [m] of the cubic-spline kernel (:func:`cubic_spline_kernel`).
+        lower: position [m] of node ``(0, 0, 0)``, shape ``(3,)``.
+        shape: number of nodes along each axis, shape ``(3,)``.
+        gs: grid spacing [m].
+
+    Returns:
+        ``c``, float64 array of the grid's ``shape`` (dimensionless, 1 inside the body).
+    """
+    support = 2.0 * h
+    nodes = int(np.prod(shape))
+    rel = (x - lower) / gs
+    base = np.floor(rel).astype(np.int64)
+    frac = rel - base
+    strides = np.array([shape[1] * shape[2], shape[2], 1], dtype=np.int64)
+    base_flat = base @ strides
+
+    m = int(math.ceil(support / gs))
+    o = np.arange(-m + 1, m + 1)
+    offs = np.stack(np.meshgrid(o, o, o, indexing="ij"), axis=-1).reshape(-1, 3)
+    nearest = np.maximum(0, np.maximum(offs - 1, -offs))  # closest approach of a node over frac in [0, 1)
+    offs = offs[(nearest**2).sum(axis=1) * gs * gs < support * support]
+    offs_flat = offs @ strides
+
+    c = np.zeros(nodes)
+    chunk = max(1, 4_000_000 // x.shape[0])
+    for s in range(0, offs.shape[0], chunk):
+        oc = offs[s : s + chunk]
+        d = (oc[None, :, :] - frac[:, None, :]) * gs
+        w = cubic_spline_kernel(np.sqrt((d * d).sum(axis=2)), h) * weights[:, None]
+        flat = base_flat[:, None] + offs_flat[None, s : s + chunk]
+        c += np.bincount(flat.ravel(), weights=w.ravel(), minlength=nodes)
+    return c.reshape(tuple(shape))
 
 
 def indicator_field(
@@ -469,37 +577,8 @@ def indicator_field(
     # margin: kernel support, the binomial passes (one node each) and the Laplacian stencil, plus two nodes
     # so the boundary nodes are empty and the surface closes
     margin = support + (passes + 3) * gs
-    lower = x.min(axis=0) - margin
-    shape = np.ceil((x.max(axis=0) + margin - lower) / gs).astype(np.int64) + 1
-    nodes = int(np.prod(shape))
-    if nodes > _MAX_GRID_NODES:
-        raise ValueError(
-            f"surface grid of {shape.tolist()} nodes is too large; compute the surface per fragment "
-            "(bead_metrics does) or pass a coarser resolution"
-        )
-
-    rel = (x - lower) / gs
-    base = np.floor(rel).astype(np.int64)
-    frac = rel - base
-    strides = np.array([shape[1] * shape[2], shape[2], 1], dtype=np.int64)
-    base_flat = base @ strides
-
-    m = int(math.ceil(support / gs))
-    o = np.arange(-m + 1, m + 1)
-    offs = np.stack(np.meshgrid(o, o, o, indexing="ij"), axis=-1).reshape(-1, 3)
-    nearest = np.maximum(0, np.maximum(offs - 1, -offs))  # closest approach of a node over frac in [0, 1)
-    offs = offs[(nearest**2).sum(axis=1) * gs * gs < support * support]
-    offs_flat = offs @ strides
-
-    c = np.zeros(nodes)
-    chunk = max(1, 4_000_000 // x.shape[0])
-    for s in range(0, offs.shape[0], chunk):
-        oc = offs[s : s + chunk]
-        d = (oc[None, :, :] - frac[:, None, :]) * gs
-        w = cubic_spline_kernel(np.sqrt((d * d).sum(axis=2)), h) * weights[:, None]
-        flat = base_flat[:, None] + offs_flat[None, s : s + chunk]
-        c += np.bincount(flat.ravel(), weights=w.ravel(), minlength=nodes)
-    c = c.reshape(tuple(shape))
+    lower, shape = _indicator_grid(x, margin, gs)
+    c = _kernel_sum(x, weights, h, lower, shape, gs)
 
     s_field = _binomial_smooth(c, passes)
     beta = CUBIC_SPLINE_PLANAR_MOMENT * h * h + passes * gs * gs / 2.0
@@ -612,31 +691,108 @@ def _merged_mesh(parts: list) -> tuple[np.ndarray, np.ndarray]:
 # --------------------------------------------------------------------------------------------------
 
 
-def bead_metrics(
-    x,
-    body,
-    dx: float,
-    *,
-    damage=None,
-    plastic_strain=None,
-    initial_diameter=None,
-    volume=None,
-    mass=None,
-    reference=None,
-    bond_distance: float = 1.5,
-    damage_threshold: float = 1.0,
-    min_particles: int = 1,
-    bodies=None,
-    surface: bool = True,
-    h: float | None = None,
-    level: float = 0.5,
-    resolution: float | None = None,
-    smoothing: float = 0.5,
-    min_surface_fraction: float = 0.5,
-    device="cpu",
-    precomputed_fragments=None,
-    meshes: bool = False,
-) -> dict[int, dict]:
+def _bead_inputs(x, body, damage, plastic_strain, volume, mass, reference) -> tuple:
+    """The arrays of :func:`bead_metrics`, checked: ``(x, body, damage, plastic_strain, volume, mass, reference)``.
+
+    ``x`` [m] as float64 ``[n, 3]``, ``body`` as int64 length ``n``, the optional per-particle arrays (damage,
+    plastic strain, volume [m^3], mass [kg]) as float64 length ``n`` or None, and the optional ``reference``
+    positions [m] as float64 of the shape of ``x`` or None; raises ``ValueError`` on a wrong shape.
+    """
+    x = _positions(x)
+    n = x.shape[0]
+    body = _per_particle(body, n, "body", dtype=np.int64)
+    dmg = None if damage is None else _per_particle(damage, n, "damage")
+    eps = None if plastic_strain is None else _per_particle(plastic_strain, n, "plastic_strain")
+    vol = None if volume is None else _per_particle(volume, n, "volume")
+    mas = None if mass is None else _per_particle(mass, n, "mass")
+    ref = None if reference is None else _positions(reference)
+    if ref is not None and ref.shape != x.shape:
+        raise ValueError(f"reference has shape {ref.shape}, the positions {x.shape}")
+    return x, body, dmg, eps, vol, mas, ref
+
+
+def _body_entry(frags: Fragments, b: int, sel: np.ndarray, fl: list[Fragment], dmg, eps) -> dict:
+    """The entry of one body in :func:`bead_metrics`, with every key in its order: the particle and fragment
+    counts, the fragment volumes [m^3], the average damage and peak plastic strain of the body's particles
+    ``sel`` (None without ``dmg`` / ``eps`` or particles), and None for the measures filled in afterwards
+    (:func:`_shape_measures`, :func:`_fragment_surfaces`, :func:`_detached`)."""
+    return {
+        "particles": int(sel.size),
+        "debris_particles": int(frags.debris[b]),
+        "small_fragment_particles": int(frags.small[b]),
+        "fragment_count": len(fl),
+        "fragment_volumes": [float(f.volume) for f in fl],
+        "volume": float(sum(f.volume for f in fl)),
+        "fragment_areas": None,
+        "fragment_surface_volumes": None,
+        "surface_area": None,
+        "surface_volume": None,
+        "sphere_fallback_fragments": None,
+        "surface_mesh": None,
+        "detached_fragments": None,
+        "detached_volume_fraction": None,
+        "surface_area_with_debris": None,
+        "elongation": None,
+        "largest_fragment_elongation": None,
+        "centroid": None,
+        "average_damage": None if dmg is None or sel.size == 0 else float(dmg[sel].mean()),
+        "peak_plastic_strain": None if eps is None or sel.size == 0 else float(eps[sel].max()),
+    }
+
+
+def _shape_measures(x: np.ndarray, sel: np.ndarray, fl: list[Fragment], d0, dx: float, mas, ref) -> dict:
+    """The centroid [m] (weighted by the per-particle mass ``mas`` [kg] if given) of one body's particles ``sel``
+    (non-empty), and with an initial diameter ``d0`` [m] their :func:`elongation` (with ``dx``, against the
+    reference positions ``ref`` [m] if given) and that of the largest fragment (``fl[0]``, if any); returns the
+    ``centroid`` (a list of 3 floats), ``elongation`` and ``largest_fragment_elongation`` keys it computed."""
+    out: dict = {"centroid": [float(v) for v in centroid(x[sel], None if mas is None else mas[sel])]}
+    if d0 is not None:
+        out["elongation"] = float(elongation(x[sel], d0, dx=dx, reference=None if ref is None else ref[sel]))
+        if fl:
+            idx = fl[0].indices
+            out["largest_fragment_elongation"] = float(
+                elongation(x[idx], d0, dx=dx, reference=None if ref is None else ref[idx]))
+    return out
+
+
+def _fragment_surfaces(x: np.ndarray, fl: list[Fragment], dx: float, vol, min_surface_fraction: float,
+                       meshes: bool, options: dict) -> dict:
+    """The surface measures of one body in :func:`bead_metrics`, each fragment of ``fl`` on its own.
+
+    Each fragment's :func:`surface_mesh` (with ``options``: h, level, resolution, smoothing, device; its
+    particles' volumes from ``vol`` [m^3] if given) gives its area [m^2] and enclosed volume [m^3]; a fragment
+    whose surface encloses less than ``min_surface_fraction`` of its particle volume is given the sphere of that
+    volume instead (:func:`equivalent_sphere_area`).  Returns ``fragment_areas``, ``fragment_surface_volumes``,
+    their sums ``surface_area`` and ``surface_volume``, the count ``sphere_fallback_fragments`` and, with
+    ``meshes``, ``surface_mesh``: the other fragments' meshes as one (:func:`_merged_mesh`).
+    """
+    out: dict = {}
+    areas, svols, fallback, parts = [], [], 0, []
+    for f in fl:
+        mesh = surface_mesh(x[f.indices], dx, volume=None if vol is None else vol[f.indices], **options)
+        a, v = (float(mesh.area), float(abs(mesh.volume))) if len(mesh.faces) else (0.0, 0.0)
+        if v < min_surface_fraction * f.volume:
+            a, v = equivalent_sphere_area(f.volume), f.volume
+            fallback += 1
+        elif meshes:
+            parts.append(mesh)
+        areas.append(float(a))
+        svols.append(float(v))
+    if meshes:
+        out["surface_mesh"] = _merged_mesh(parts)
+    out["fragment_areas"] = areas
+    out["fragment_surface_volumes"] = svols
+    out["surface_area"] = float(sum(areas))
+    out["surface_volume"] = float(sum(svols))
+    out["sphere_fallback_fragments"] = fallback
+    return out
+
+
+def bead_metrics(x, body, dx: float, *, damage=None, plastic_strain=None, initial_diameter=None, volume=None,
+                 mass=None, reference=None, bond_distance: float = 1.5, damage_threshold: float = 1.0,
+                 min_particles: int = 1, bodies=None, surface: bool = True, h: float | None = None, level: float = 0.5,
+                 resolution: float | None = None, smoothing: float = 0.5, min_surface_fraction: float = 0.5,
+                 device="cpu", precomputed_fragments=None, meshes: bool = False) -> dict[int, dict]:
     """All bead measures, per body, as a dict ``{body_id: {...}}`` (JSON-serialisable but for ``surface_mesh``).
 
     Per body:
@@ -679,92 +835,21 @@ def bead_metrics(
             (vertices [V, 3] float32 [m], triangles [F, 3] int32), outward normals, fragments drawn as spheres in the
             area (``sphere_fallback_fragments``) left out.
     """
-    x = _positions(x)
-    n = x.shape[0]
-    body = _per_particle(body, n, "body", dtype=np.int64)
-    dmg = None if damage is None else _per_particle(damage, n, "damage")
-    eps = None if plastic_strain is None else _per_particle(plastic_strain, n, "plastic_strain")
-    vol = None if volume is None else _per_particle(volume, n, "volume")
-    mas = None if mass is None else _per_particle(mass, n, "mass")
-    ref = None if reference is None else _positions(reference)
-    if ref is not None and ref.shape != x.shape:
-        raise ValueError(f"reference has shape {ref.shape}, the positions {x.shape}")
+    x, body, dmg, eps, vol, mas, ref = _bead_inputs(x, body, damage, plastic_strain, volume, mass, reference)
     frags = precomputed_fragments if precomputed_fragments is not None else fragments(
-        x,
-        body,
-        dx,
-        bond_distance=bond_distance,
-        damage=dmg,
-        damage_threshold=damage_threshold,
-        volume=vol,
-        min_particles=min_particles,
-        bodies=bodies,
-    )
+        x, body, dx, bond_distance=bond_distance, damage=dmg, damage_threshold=damage_threshold, volume=vol,
+        min_particles=min_particles, bodies=bodies)
+    surface_options = {"h": h, "level": level, "resolution": resolution, "smoothing": smoothing, "device": device}
 
     result: dict[int, dict] = {}
     for b in frags.bodies:
-        sel = np.flatnonzero(body == b)
-        fl = frags.of_body(b)
+        sel, fl = np.flatnonzero(body == b), frags.of_body(b)
         d0 = initial_diameter.get(b) if isinstance(initial_diameter, dict) else initial_diameter
-        entry: dict = {
-            "particles": int(sel.size),
-            "debris_particles": int(frags.debris[b]),
-            "small_fragment_particles": int(frags.small[b]),
-            "fragment_count": len(fl),
-            "fragment_volumes": [float(f.volume) for f in fl],
-            "volume": float(sum(f.volume for f in fl)),
-            "fragment_areas": None,
-            "fragment_surface_volumes": None,
-            "surface_area": None,
-            "surface_volume": None,
-            "sphere_fallback_fragments": None,
-            "surface_mesh": None,
-            "detached_fragments": None,
-            "detached_volume_fraction": None,
-            "surface_area_with_debris": None,
-            "elongation": None,
-            "largest_fragment_elongation": None,
-            "centroid": None,
-            "average_damage": None if dmg is None or sel.size == 0 else float(dmg[sel].mean()),
-            "peak_plastic_strain": None if eps is None or sel.size == 0 else float(eps[sel].max()),
-        }
+        entry = _body_entry(frags, b, sel, fl, dmg, eps)
         if sel.size:
-            entry["centroid"] = [float(v) for v in centroid(x[sel], None if mas is None else mas[sel])]
-            if d0 is not None:
-                entry["elongation"] = float(elongation(x[sel], d0, dx=dx,
-                                                       reference=None if ref is None else ref[sel]))
-                if fl:
-                    idx = fl[0].indices
-                    entry["largest_fragment_elongation"] = float(
-                        elongation(x[idx], d0, dx=dx, reference=None if ref is None else ref[idx]))
+            entry.update(_shape_measures(x, sel, fl, d0, dx, mas, ref))
         if surface:
-            areas, svols, fallback, parts = [], [], 0, []
-            for f in fl:
-                mesh = surface_mesh(
-                    x[f.indices],
-                    dx,
-                    h=h,
-                    level=level,
-                    resolution=resolution,
-                    volume=None if vol is None else vol[f.indices],
-                    smoothing=smoothing,
-                    device=device,
-                )
-                a, v = (float(mesh.area), float(abs(mesh.volume))) if len(mesh.faces) else (0.0, 0.0)
-                if v < min_surface_fraction * f.volume:
-                    a, v = equivalent_sphere_area(f.volume), f.volume
-                    fallback += 1
-                elif meshes:
-                    parts.append(mesh)
-                areas.append(float(a))
-                svols.append(float(v))
-            if meshes:
-                entry["surface_mesh"] = _merged_mesh(parts)
-            entry["fragment_areas"] = areas
-            entry["fragment_surface_volumes"] = svols
-            entry["surface_area"] = float(sum(areas))
-            entry["surface_volume"] = float(sum(svols))
-            entry["sphere_fallback_fragments"] = fallback
+            entry.update(_fragment_surfaces(x, fl, dx, vol, min_surface_fraction, meshes, surface_options))
         if sel.size:
             entry.update(_detached(sel, fl, dmg, damage_threshold, vol, dx, entry["surface_area"]))
         result[int(b)] = entry
