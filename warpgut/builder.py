@@ -506,8 +506,10 @@ class ModelBuilder:
                 dims.append(int(min(256, max(1, math.ceil((hi[k] - lo[k]) / cell) + 1))))
         return cell, tuple(dims)
 
-    def finalize(self, device=None) -> Model:
-        """Check everything and build the Model on ``device`` (default: Warp's default device)."""
+    def _particle_order(self):
+        """Check that the model has particles and, where it has fluid, a reference speed; returns (order, n_fluid,
+        body_all): the permutation [n] of the concatenated particles that puts the fluid (body -1) first and the
+        solids after it, each in the order added, the fluid count, and the body ids [n] in the order added."""
         if not self._x:
             raise InputError("the model has no particles")
         body_all = np.concatenate(self._body)
@@ -516,12 +518,13 @@ class ModelBuilder:
         has_fluid_material = any(isinstance(mt, FluidMaterial) for mt in self.materials)
         if self.reference_speed is None and (n_fluid > 0 or has_fluid_material):
             raise InputError("reference_speed is needed to set the sound speed (c = reference_speed / mach)")
-        x = np.concatenate(self._x)[order]
-        h = self.smoothing_ratio * self.dx
-        c = (self.reference_speed or 0.0) / self.mach
-        walls = [w for w, _ in self._walls]
-        wall_x = np.concatenate([w.points for w in walls]) if walls else np.zeros((0, 3))
+        return order, n_fluid, body_all
 
+    def _domain_box(self, x: np.ndarray, wall_x: np.ndarray, h: float):
+        """Domain box (lo, hi) [m], shapes [3]: set_bounds's box, else the particles' x [n, 3] and wall particles'
+        wall_x [n_w, 3] bounding box grown by 10 % of its size, 4 h [m] and the walls' largest motion (capped at the
+        box's size); a periodic axis spans its period and 2 h beyond each end. A particle outside the box is an
+        InputError."""
         if self._bounds is None:
             pts = np.concatenate([x, wall_x])
             lo, hi = pts.min(0), pts.max(0)
@@ -537,11 +540,12 @@ class ModelBuilder:
         outside = np.any((x < lo) | (x > hi), axis=1)
         if np.any(outside):
             raise InputError(f"{int(outside.sum())} particles lie outside the domain bounds")
+        return lo, hi
 
-        radius = (2.0 + SEARCH_SKIN) * h
-        cell, dims = self._grid(radius, lo, hi)
-
-        m = Model(device)
+    def _set_numerics(self, m: Model, h: float, c: float) -> None:
+        """Set the Model m's numerical constants: dx and the smoothing length h [m], the kernel, Cleary's xi (eq 2),
+        the gradient normalisation, the regulariser eta^2 = 0.01 h^2 [m^2], gravity [m/s^2], and the Mach number,
+        reference speed and sound speed c [m/s] (eq 3)."""
         m.dx, m.h = self.dx, h
         m.kernel = self.kernel
         m.xi = cleary_xi(self.smoothing_ratio, self.kernel)
@@ -549,6 +553,11 @@ class ModelBuilder:
         m.eta2 = 0.01 * h * h
         m.gravity = tuple(self.gravity.tolist())
         m.mach, m.reference_speed, m.sound_speed = self.mach, (self.reference_speed or 0.0), c
+
+    def _set_particles(self, m: Model, x: np.ndarray, order: np.ndarray, n_fluid: int, body_all: np.ndarray):
+        """Set the Model m's particles, fluid first (_particle_order's order [n]): their counts, positions x [m]
+        [n, 3], velocities [m/s], densities [kg/m^3], and the device arrays of their masses [kg], material ids and
+        body ids (-1 for fluid); returns the host (mass, mats, body), each [n] in the Model's order."""
         m.particle_count = len(x)
         m.fluid_count = n_fluid
         m.solid_count = len(x) - n_fluid
@@ -563,6 +572,14 @@ class ModelBuilder:
         m.particle_material = wp.array(mats, dtype=wp.int32, device=dev)
         m.particle_body = wp.array(body, dtype=wp.int32, device=dev)
         m.particle_body_np = body
+        return mass, mats, body
+
+    def _set_materials(self, m: Model, c: float, mats: np.ndarray, n_fluid: int) -> None:
+        """Set the Model m's material tables, one entry per material id: a fluid's rest density, sound speed c [m/s]
+        and viscosity, a solid's density, wave speeds, moduli, plasticity, fracture (Weibull), tensile and
+        artificial-viscosity constants (zero where they do not apply); and each solid particle's initial yield
+        stress [Pa], from the material ids mats [n] of the particles, fluid (the first n_fluid) first."""
+        dev = m.device
         m.materials = list(self.materials)
         solid = [isinstance(mt, SolidMaterial) for mt in self.materials]
 
@@ -589,10 +606,16 @@ class ModelBuilder:
         m.material_av_alpha = table(lambda mt: 0.0, lambda mt: mt.av_alpha)
         m.material_av_beta = table(lambda mt: 0.0, lambda mt: mt.av_beta)
         m.solid_yield0 = np.array([self.materials[k].yield_stress for k in mats[n_fluid:]], dtype=np.float64)
+
+    def _set_solids(self, m: Model, mass: np.ndarray, mats: np.ndarray, body: np.ndarray, n_fluid: int) -> None:
+        """Set the Model m's solid bodies from the particles' masses [kg], material ids and body ids, each [n] with
+        the fluid (the first n_fluid) first: the body count, each body's mass [kg] and material id, and where there
+        are solids the contact parameters (paper §2.1.5), the contact step 0.2 sqrt(m_min / k_max) [s] and the
+        contact history slots."""
         m.body_count = self._body_count
         bmass = np.zeros(max(1, self._body_count))
         np.add.at(bmass, body[n_fluid:], mass[n_fluid:])
-        m.body_mass = wp.array(bmass, dtype=float, device=dev)
+        m.body_mass = wp.array(bmass, dtype=float, device=m.device)
         m.body_material = [int(mats[n_fluid:][np.flatnonzero(body[n_fluid:] == b)[0]]) for b in range(self._body_count)]
         if m.solid_count:
             m.contact = self.contact
@@ -600,6 +623,13 @@ class ModelBuilder:
             m.contact_time_step = 0.2 * math.sqrt(float(mass[n_fluid:].min()) / k_max)
             m.contact_history_slots = 1 + int(self.contact.history_slots)
 
+    def _set_walls(self, m: Model, walls: list, wall_x: np.ndarray) -> None:
+        """Set the Model m's wall particles from the WallSamples walls (rest positions wall_x [m], [n_w, 3], in the
+        order added): their rest positions, normals, areas [m^2], volumes [m^3], depths [m] and motion groups, the
+        groups' motions (a StaticMotion where none was added) with their kinds and parameters, and the moving mesh
+        wall's arrays (_set_moving_wall). A RingMotion or SampledMeshMotion not added with its surface is an
+        InputError."""
+        dev = m.device
         m.wall_count = len(wall_x)
         groups = np.concatenate([np.full(len(w), g, np.int32) for w, g in self._walls]) if walls else np.zeros(0, np.int32)
         cat = (lambda attr: np.concatenate([getattr(w, attr) for w in walls])) if walls else (lambda attr: np.zeros(0))
@@ -623,29 +653,41 @@ class ModelBuilder:
         if any(isinstance(mo, SampledMeshMotion) and mo is not rigged for mo in self._motions):
             raise InputError("a SampledMeshMotion wall needs its embedding: add it with add_wall_sampled_mesh")
         if self._antrum is not None:
-            # the moving mesh wall (one per model): its range, its surface, and its motion's arrays
-            index, motion, (faces, surface, vertex_area, sign) = self._antrum
-            start, count = int(sum(len(w) for w, _ in self._walls[:index])), len(self._walls[index][0])
-            m.wall_surface_start, m.wall_surface_count = start, count
-            m.wall_surface_nodes = len(vertex_area)
-            m.wall_surface_faces = wp.array(faces, dtype=wp.vec3i, device=dev)
-            m.wall_surface_rest_points = wp.array(surface, dtype=wp.vec3, device=dev)
-            m.wall_surface_rest_area = wp.array(vertex_area, dtype=float, device=dev)
-            m.wall_surface_sign = float(sign)
-            if isinstance(motion, SampledMeshMotion):
-                tri, bary, _ = motion.embedding
-                m.wall_sampled_start, m.wall_sampled_count = start, count
-                m.wall_sampled_face = wp.array(tri, dtype=wp.vec3i, device=dev)
-                m.wall_sampled_bary = wp.array(bary, dtype=wp.vec3, device=dev)
-                m.wall_sampled_rest = wp.array(motion.rest_mesh.vertices, dtype=wp.vec3, device=dev)
-                m.wall_sampled_motion = motion
-            else:
-                rig = motion.rig
-                m.wall_rig_start, m.wall_rig_count = start, count
-                m.wall_rig_lower = wp.array(rig.lower.astype(np.int32), dtype=wp.int32, device=dev)
-                m.wall_rig_weight = wp.array(rig.weight, dtype=float, device=dev)
-                m.wall_rig_radial = wp.array(rig.radial, dtype=wp.vec3, device=dev)
-                m.wall_ring_motion = motion
+            self._set_moving_wall(m)
+
+    def _set_moving_wall(self, m: Model) -> None:
+        """Set the Model m's arrays of the moving mesh wall (one per model, self._antrum): its range of wall
+        particles, its surface (faces, rest surface points [m], rest node areas [m^2], sign: _moving_surface), and
+        its motion's arrays: a SampledMeshMotion's embedding (faces, barycentric weights) and rest mesh [m], or a
+        RingMotion's rig (lower ring, weights, radial directions)."""
+        dev = m.device
+        index, motion, (faces, surface, vertex_area, sign) = self._antrum
+        start, count = int(sum(len(w) for w, _ in self._walls[:index])), len(self._walls[index][0])
+        m.wall_surface_start, m.wall_surface_count = start, count
+        m.wall_surface_nodes = len(vertex_area)
+        m.wall_surface_faces = wp.array(faces, dtype=wp.vec3i, device=dev)
+        m.wall_surface_rest_points = wp.array(surface, dtype=wp.vec3, device=dev)
+        m.wall_surface_rest_area = wp.array(vertex_area, dtype=float, device=dev)
+        m.wall_surface_sign = float(sign)
+        if isinstance(motion, SampledMeshMotion):
+            tri, bary, _ = motion.embedding
+            m.wall_sampled_start, m.wall_sampled_count = start, count
+            m.wall_sampled_face = wp.array(tri, dtype=wp.vec3i, device=dev)
+            m.wall_sampled_bary = wp.array(bary, dtype=wp.vec3, device=dev)
+            m.wall_sampled_rest = wp.array(motion.rest_mesh.vertices, dtype=wp.vec3, device=dev)
+            m.wall_sampled_motion = motion
+        else:
+            rig = motion.rig
+            m.wall_rig_start, m.wall_rig_count = start, count
+            m.wall_rig_lower = wp.array(rig.lower.astype(np.int32), dtype=wp.int32, device=dev)
+            m.wall_rig_weight = wp.array(rig.weight, dtype=float, device=dev)
+            m.wall_rig_radial = wp.array(rig.radial, dtype=wp.vec3, device=dev)
+            m.wall_ring_motion = motion
+
+    def _set_wall_penalty(self, m: Model, c: float) -> None:
+        """Set the Model m's wall interaction constants (paper §2.1.6) for the sound speed c [m/s]: the penalty
+        strength D = wall_strength c^2 [m^2/s^2], its range r0 = dx [m] and exponents, the density diffusion delta,
+        the pressure model, the stretch, crowding and fill options, and the dashpot rate wall_damping c / r0 [1/s]."""
         m.wall_strength = self.wall_strength * c * c
         m.wall_r0 = self.dx
         m.wall_exponents = self.wall_exponents
@@ -655,6 +697,27 @@ class ModelBuilder:
         m.wall_crowding = self.wall_crowding
         m.wall_fill = self.wall_fill
         m.wall_damping = self.wall_damping * c / self.dx  # gamma = wall_damping c / r0, r0 = dx
+
+    def finalize(self, device=None) -> Model:
+        """Check everything and build the Model on ``device`` (default: Warp's default device)."""
+        order, n_fluid, body_all = self._particle_order()
+        x = np.concatenate(self._x)[order]
+        h = self.smoothing_ratio * self.dx
+        c = (self.reference_speed or 0.0) / self.mach
+        walls = [w for w, _ in self._walls]
+        wall_x = np.concatenate([w.points for w in walls]) if walls else np.zeros((0, 3))
+        lo, hi = self._domain_box(x, wall_x, h)
+
+        radius = (2.0 + SEARCH_SKIN) * h
+        cell, dims = self._grid(radius, lo, hi)
+
+        m = Model(device)
+        self._set_numerics(m, h, c)
+        mass, mats, body = self._set_particles(m, x, order, n_fluid, body_all)
+        self._set_materials(m, c, mats, n_fluid)
+        self._set_solids(m, mass, mats, body, n_fluid)
+        self._set_walls(m, walls, wall_x)
+        self._set_wall_penalty(m, c)
 
         m.period = tuple(self._period.tolist())
         m.period_lo = tuple(self._period_lo.tolist())
