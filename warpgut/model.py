@@ -31,6 +31,20 @@ class Model:
     def __init__(self, device):
         self.device = wp.get_device(device)
 
+        self._init_numerics()
+        self._init_particles()
+        self._init_materials()
+        self._init_solids()
+        self._init_wall_particles()
+        self._init_wall_motions()
+        self._init_wall_surface()
+        self._init_wall_penalty()
+        self._init_domain()
+
+    def _init_numerics(self):
+        """Declare the numerical parameters: particle spacing, smoothing length and kernel, the normalisations of the
+        viscous and pressure sums, gravity, the sound speed of eq 3 and the density diffusion coefficient;
+        defaults until ModelBuilder.finalize sets them."""
         self.dx: float = 0.0
         """Initial particle spacing [m]."""
         self.h: float = 0.0
@@ -55,6 +69,9 @@ class Model:
         self.density_diffusion: float = 0.1
         """Coefficient delta of the density diffusion term (0 = the paper's plain continuity)."""
 
+    def _init_particles(self):
+        """Declare the per-particle arrays: masses and material ids on the device and the host copies of the initial
+        positions, velocities, densities and solid yield stresses; empty (None) until ModelBuilder.finalize."""
         self.particle_count: int = 0
         self.particle_mass: wp.array | None = None
         """Particle masses [kg], shape [particle_count]."""
@@ -69,6 +86,10 @@ class Model:
         self.solid_yield0: np.ndarray | None = None
         """Initial yield stress of each solid particle [Pa] (host copy), shape [solid_count]."""
 
+    def _init_materials(self):
+        """Declare the material tables, one entry per material id: reference density, sound speed, viscosity, rheology
+        and the solid parameters of eqs 18-19 (moduli, yield, hardening, fracture, artificial stress and viscosity,
+        kernel-gradient correction); empty (None) until ModelBuilder.finalize."""
         self.materials: list = []
         """Material descriptions (warpgut.materials), indexed by material id."""
         self.material_rho0: wp.array | None = None
@@ -106,6 +127,9 @@ class Model:
         self.material_av_beta: wp.array | None = None
         """Artificial viscosity beta [-] (solids)."""
 
+    def _init_solids(self):
+        """Declare the fluid / solid particle ranges, the solid bodies (beads) with their masses and materials, and the
+        spring-dashpot contact parameters, stable step and history size; none until ModelBuilder.finalize."""
         self.fluid_count: int = 0
         """Fluid particles come first: indices [0, fluid_count)."""
         self.solid_count: int = 0
@@ -128,6 +152,10 @@ class Model:
         """Rows of the contact history arrays of a State: one wall slot and ContactParams.history_slots
         particle slots per solid particle (0 without solids)."""
 
+    def _init_wall_particles(self):
+        """Declare the wall particles at rest: positions, normals, areas, volumes, depths and motion groups, with the
+        switches and coefficients of the wall sums (stretch, damping, fill, crowding); defaults until
+        ModelBuilder.finalize."""
         self.wall_count: int = 0
         self.wall_rest_x: wp.array | None = None
         """Wall particle rest positions [m], shape [wall_count, 3]."""
@@ -155,6 +183,11 @@ class Model:
         """Distance of each wall particle behind the wall surface [m], shape [wall_count]."""
         self.wall_group: wp.array | None = None
         """Motion group of each wall particle, shape [wall_count]."""
+
+    def _init_wall_motions(self):
+        """Declare the wall motions: the motion of each group with its parameter rows, and the particle ranges, faces,
+        barycentric coordinates and ring weights of the sampled-mesh and ring-rigged (antral) groups; none until
+        ModelBuilder.finalize."""
         self.wall_motions: list = []
         """Motion of each wall group (warpgut.walls.WallMotion)."""
         self.wall_group_kind: wp.array | None = None
@@ -185,6 +218,11 @@ class Model:
         self.wall_rig_radial: wp.array | None = None
         """Offset of each rigged particle's surface point from the centreline, perpendicular to it [m],
         shape [wall_rig_count, 3]."""
+
+    def _init_wall_surface(self):
+        """Declare the moving mesh wall whose normals and areas follow its surface: its particle range, node count,
+        triangles, rest points and areas of the surface nodes, and the orientation sign; none until
+        ModelBuilder.finalize."""
         self.wall_surface_start: int = 0
         """First particle of the moving mesh wall (antral or sampled) whose normals and areas follow its moving
         surface: it holds [wall_surface_start, + wall_surface_count), its first wall_surface_nodes particles under
@@ -201,6 +239,9 @@ class Model:
         self.wall_surface_sign: float = 1.0
         """+1 or -1: the orientation that turns the triangles' area vectors to the fluid's side."""
 
+    def _init_wall_penalty(self):
+        """Declare the wall penalty parameters: strength D [m^2/s^2], cut-off r0 [m], exponents (p1, p2), and whether
+        wall particles also enter the continuity and pressure sums (Adami et al. 2012)."""
         self.wall_strength: float = 0.0
         """Penalty strength D [m^2/s^2]."""
         self.wall_r0: float = 0.0
@@ -211,6 +252,9 @@ class Model:
         self.wall_exponents = (4.0, 2.0)
         """Exponents (p1, p2) of the penalty."""
 
+    def _init_domain(self):
+        """Declare the domain: the periodic box (period per axis and lower corner) [m], the bounds that stop the run
+        [m], and the hash grid's cell size [m] and dimensions."""
         self.period = (0.0, 0.0, 0.0)
         """Period length per axis [m], 0 where not periodic."""
         self.period_lo = (0.0, 0.0, 0.0)
