@@ -4,6 +4,7 @@ interval, and whose resumed continuation repeats the uninterrupted run."""
 
 import json
 import math
+import os
 from pathlib import Path
 
 import numpy as np
@@ -476,3 +477,43 @@ def test_build_reports_its_stages_and_the_settle_shows_a_bar(eb_scene, capsys):
     sim.settle(2.0e-3, progress=True)
     err = capsys.readouterr().err
     assert "settle" in err and "s before t = 0" in err and sim.time == 0.0
+
+
+def test_frames_per_layer_keeps_a_run_in_one_file_until_it_would_pass_the_layer_size():
+    from warpgut.stomach.recorder import LAYER_BYTES, frames_per_layer
+
+    assert frames_per_layer(1000, 1000, layer_bytes=10**6) is None  # exactly full: one file
+    assert frames_per_layer(1000, 1001, layer_bytes=10**6) == 1000
+    assert frames_per_layer(3 * 10**6, 10, layer_bytes=10**6) == 1  # a frame over the size: one a layer
+    # the paper's dx 0.6 mm: ~30 000 bead particles and a 2 000-vertex wall at 48 and 12 bytes, 1 201 frames
+    per = frames_per_layer(48 * 30_000 + 12 * 2_000, 1201)
+    assert per is not None and per * (48 * 30_000 + 12 * 2_000) <= LAYER_BYTES < (per + 1) * (48 * 30_000 + 12 * 2_000)
+
+
+def test_a_run_in_value_clips_resumes_to_the_frames_of_the_unbroken_one(tiny_runs, eb_scene, tmp_path, monkeypatch):
+    """With two frames a layer (frames_per_layer forced), a run stopped at 4 ms and resumed to 6 ms has its frames in
+    clip layers of two, two frames, and its composed stage the same samples as the unbroken one-file run's."""
+    from pxr import Usd
+
+    from warpgut.stomach import recorder
+    from warpgut.stomach.run import run_meal
+
+    full, _ = tiny_runs
+    monkeypatch.setattr(recorder, "frames_per_layer", lambda frame_bytes, frames, layer_bytes: 2)
+    kw = {**TINY_RUN, "log": lambda *a: None}
+    run_meal(eb_scene, out=str(tmp_path / "clips"), end_time=0.004, **kw)
+    out = run_meal(eb_scene, out=str(tmp_path / "clips"), end_time=0.006, resume=True, **kw)
+    usd = out["outputs"]["usd"]
+    folder = os.path.splitext(usd)[0] + ".clips"
+    assert sorted(os.listdir(folder)) == ["00000.usdc", "00001.usdc"]
+    a, b = Usd.Stage.Open(full["outputs"]["usd"]), Usd.Stage.Open(usd)
+    n = 0
+    for prim in a.Traverse():
+        for attr in prim.GetAttributes():
+            codes = attr.GetTimeSamples()
+            other = b.GetPrimAtPath(prim.GetPath()).GetAttribute(attr.GetName())
+            assert other.GetTimeSamples() == codes, (prim.GetPath(), attr.GetName())
+            for c in codes:
+                assert np.array_equal(np.array(attr.Get(c)), np.array(other.Get(c))), (prim.GetPath(), attr.GetName(), c)
+                n += 1
+    assert n > 40 and len(a.GetPrimAtPath("/Run/Stomach").GetAttribute("points").GetTimeSamples()) == 4

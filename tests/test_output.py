@@ -1,5 +1,6 @@
 """Run output: RunHDF5 metrics, snapshots, checkpoints and resume; RunUSD time samples and append (synthetic data)."""
 
+import os
 import subprocess
 import sys
 
@@ -340,3 +341,76 @@ def test_repair_keeps_dtypes_fill_values_and_units(tmp_path):
         h.write_metrics(0.2, {"beads/b/fragments": 5})
     with h5py.File(path, "r") as f:
         assert f["metrics/beads/b/fragments"][()].tolist() == [1, 2, 5]
+
+
+def _usd_samples(path):
+    """{(prim path, attribute): [(time code, value as a numpy array), ...]} of every time-sampled attribute of the
+    composed stage at path."""
+    from pxr import Usd
+
+    st = Usd.Stage.Open(path)
+    out = {}
+    for prim in st.Traverse():
+        for a in prim.GetAttributes():
+            codes = a.GetTimeSamples()
+            if codes:
+                out[(str(prim.GetPath()), a.GetName())] = [(c, np.array(a.Get(c))) for c in codes]
+    return out
+
+
+def test_value_clips_hold_the_frames_of_one_file_and_resume_truncates_them(tmp_path):
+    """frames_per_layer 2: five frames go to three clip layers of two, two and one frames, and the composed stage
+    has the same samples as the one-file run; a reopen and truncate_after drop the later frames and clip layers,
+    and frames written then make the same stage as an unbroken run; every validator of usd-core is clean."""
+    from pxr import Sdf, Usd, UsdValidation
+
+    faces = np.array([[0, 1, 2], [0, 2, 3]])
+    wall = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]], float) * 0.01
+    tet = (np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]], float) * 1e-3, np.array([[0, 2, 1], [0, 1, 3]]))
+
+    def frames(u, ks):
+        for i in ks:
+            u.add_frame(0.05 * i + 1e-4, wall_points=wall + i, beads={"bead1": {**_frame(i), "surface": tet},
+                        "bead2": _frame(i + 10)}, fluid_points=np.full((3, 3), 0.001 * i), point_width=5e-4,
+                        frame_time=0.05 * i)
+
+    kw = {"time_codes_per_second": 20, "wall_faces": faces, "bead_names": ["bead1", "bead2"],
+          "bead_fields": {"bead2": "damage"}}
+    one, clipped = str(tmp_path / "one.usd"), str(tmp_path / "run.usd")
+    u = RunUSD(one, **kw)
+    frames(u, range(5))
+    u.close()
+    u = RunUSD(clipped, frames_per_layer=2, **kw)
+    frames(u, range(5))
+    u.close()
+    folder = tmp_path / "run.clips"
+    assert sorted(os.listdir(folder)) == ["00000.usdc", "00001.usdc", "00002.usdc"]
+    assert Usd.Stage.Open(str(folder / "00001.usdc")).GetPrimAtPath("/Run/Stomach").GetAttribute(
+        "points").GetTimeSamples() == [2.0, 3.0]
+    assert not Sdf.Layer.FindOrOpen(clipped).ListAllTimeSamples()  # the file itself holds no frame
+
+    def same(a, b):
+        sa, sb = _usd_samples(a), _usd_samples(b)
+        assert sa.keys() == sb.keys()
+        for k in sa:
+            assert [c for c, _ in sa[k]] == [c for c, _ in sb[k]], k
+            assert all(np.array_equal(x, y) for (_, x), (_, y) in zip(sa[k], sb[k])), k
+
+    same(one, clipped)
+    reg = UsdValidation.ValidationRegistry()
+    validators = [reg.GetOrLoadValidatorByName(m.name) for m in reg.GetAllValidatorMetadata() if not m.isSuite]
+    errors = UsdValidation.ValidationContext(validators).Validate(Usd.Stage.Open(clipped))
+    assert not errors, [e.GetMessage() for e in errors]
+    u = RunUSD.reopen(clipped)
+    u.truncate_after(0.05 * 2)
+    assert u.frames == 3 and sorted(os.listdir(folder)) == ["00000.usdc", "00001.usdc"]
+    frames(u, range(3, 5))
+    u.close()
+    same(one, clipped)
+    os.remove(folder / "00001.usdc")
+    with pytest.raises(InputError, match="clip layer"):
+        RunUSD.reopen(clipped)
+    RunUSD(clipped, **kw).close()  # a new run in the folder: the old clip layers go with the old file
+    assert not folder.exists()
+    with pytest.raises(InputError, match="frames_per_layer"):
+        RunUSD(str(tmp_path / "bad.usd"), frames_per_layer=0, **kw)

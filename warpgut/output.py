@@ -501,6 +501,11 @@ class RunUSD:
     ``warpgut:time`` holds the simulated time of its state (at most one step later); only changing attributes are
     sampled, and the stage is saved after each frame. The stage states metres and kilograms per unit (1).
 
+    ``frames_per_layer`` N (default None: every frame in the one file) writes the time samples as USD value clips
+    instead: frames kN .. kN + N - 1 in the layer ``<stem>.clips/<k:05d>.usdc`` beside the file, which keeps the
+    prims, the static attributes and the clip set of ``/Run`` (identity time mapping, clip k active from its first
+    frame's code): a viewer opens the one file, and no layer grows past N frames.
+
     ``RunUSD.reopen(path)`` opens an existing file to continue it (resume; see :meth:`truncate_after`). A save that
     fails (disk full) is undone on the file, which then holds the frames before it, and raises OutputError; the
     stage is not saved again.
@@ -509,11 +514,11 @@ class RunUSD:
     def __init__(self, path: str, *, time_codes_per_second: float, wall_faces: np.ndarray, bead_names: list[str],
                  fluid: bool = True, up_axis: str = "Z", meters_per_unit: float = 1.0,
                  bead_colours: dict | None = None, bead_fields: dict | None = None,
-                 wall_opacity: float = WALL_OPACITY):
+                 wall_opacity: float = WALL_OPACITY, frames_per_layer: int | None = None):
         """bead_colours: per bead name its RGB in [0, 1] (the scene's displayColor; default grey); bead_fields: per
         bead name the colour field of its points, "damage" or "plasticStrain" (default plasticStrain);
-        wall_opacity: the stomach's displayOpacity in [0, 1]."""
-        from pxr import Gf, Sdf, Usd, UsdGeom, UsdPhysics, Vt
+        wall_opacity: the stomach's displayOpacity in [0, 1]; frames_per_layer: see the class (an int >= 1)."""
+        from pxr import Usd, UsdGeom, UsdPhysics
 
         from warpgut import schema
 
@@ -523,10 +528,14 @@ class RunUSD:
         for name, field in (bead_fields or {}).items():
             if field not in COLOUR_SCALE:
                 raise InputError(f"bead {name!r}: the colour field must be one of {sorted(COLOUR_SCALE)}, got {field!r}")
+        if frames_per_layer is not None and (isinstance(frames_per_layer, bool) or int(frames_per_layer) < 1
+                                             or int(frames_per_layer) != frames_per_layer):
+            raise InputError(f"frames_per_layer must be a whole number >= 1 (or None), got {frames_per_layer!r}")
         try:
             os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
             if os.path.exists(path):
                 os.remove(path)
+            _remove_clips(path)
             stage = Usd.Stage.CreateNew(path)
         except (OSError, RuntimeError) as e:
             raise OutputError(f"{path}: cannot be created ({_first_line(e)})", path) from e
@@ -537,54 +546,25 @@ class RunUSD:
         stage.SetFramesPerSecond(time_codes_per_second)
         stage.SetStartTimeCode(0.0)
         stage.SetEndTimeCode(0.0)
-        run = UsdGeom.Xform.Define(stage, "/Run").GetPrim()
+        _define_sampled(stage, bead_names, fluid)
+        _define_looks(stage, wall_faces, bead_names, bead_colours or {}, bead_fields or {}, wall_opacity)
+        run = stage.GetPrimAtPath("/Run")
         stage.SetDefaultPrim(run)
-        run.ApplyAPI("WarpgutRunAPI")
-        run.CreateAttribute("warpgut:time", Sdf.ValueTypeNames.Double, False)
-        faces = np.ascontiguousarray(wall_faces, dtype=np.int32)
-        mesh = UsdGeom.Mesh.Define(stage, "/Run/Stomach")
-        mesh.CreateFaceVertexCountsAttr(Vt.IntArray.FromNumpy(np.full(faces.shape[0], faces.shape[1], np.int32)))
-        mesh.CreateFaceVertexIndicesAttr(Vt.IntArray.FromNumpy(faces.reshape(-1)))
-        mesh.CreateSubdivisionSchemeAttr(UsdGeom.Tokens.none)
-        mesh.CreateDoubleSidedAttr(True)
-        mesh.CreatePointsAttr()
-        mesh.CreateDisplayColorAttr([Gf.Vec3f(0.85, 0.55, 0.5)])
-        mesh.CreateDisplayOpacityAttr([float(wall_opacity)])
-        UsdPhysics.CollisionAPI.Apply(mesh.GetPrim())
-        UsdGeom.Scope.Define(stage, "/Run/Beads")
-        UsdGeom.Scope.Define(stage, "/Run/BeadSurfaces")
-        UsdGeom.Scope.Define(stage, "/Run/Paths")
-        for name in bead_names:
-            field = (bead_fields or {}).get(name, "plasticStrain")
-            p = UsdGeom.Points.Define(stage, f"/Run/Beads/{name}")
-            p.CreatePointsAttr()
-            pv = UsdGeom.PrimvarsAPI(p.GetPrim())
-            pv.CreatePrimvar("damage", Sdf.ValueTypeNames.FloatArray, UsdGeom.Tokens.vertex)
-            pv.CreatePrimvar("plasticStrain", Sdf.ValueTypeNames.FloatArray, UsdGeom.Tokens.vertex)
-            pv.CreatePrimvar("fragment", Sdf.ValueTypeNames.IntArray, UsdGeom.Tokens.vertex)
-            p.CreateDisplayColorPrimvar(UsdGeom.Tokens.vertex)
-            p.GetPrim().ApplyAPI("WarpgutColourFieldAPI")
-            p.GetPrim().CreateAttribute("warpgut:colourField", Sdf.ValueTypeNames.Token, False).Set(field)
-            surf = UsdGeom.Mesh.Define(stage, f"/Run/BeadSurfaces/{name}")
-            surf.CreatePointsAttr()
-            surf.CreateFaceVertexCountsAttr()
-            surf.CreateFaceVertexIndicesAttr()
-            surf.CreateSubdivisionSchemeAttr(UsdGeom.Tokens.none)
-            surf.CreateDisplayColorAttr([Gf.Vec3f(*(float(c) for c in (bead_colours or {}).get(name, (0.6,) * 3)))])
-            UsdPhysics.CollisionAPI.Apply(surf.GetPrim())
-            c = UsdGeom.BasisCurves.Define(stage, f"/Run/Paths/{name}")
-            c.CreateTypeAttr(UsdGeom.Tokens.linear)
-            c.CreatePointsAttr()
-            c.CreateCurveVertexCountsAttr()
-        if fluid:
-            UsdGeom.Points.Define(stage, "/Run/Fluid").CreatePointsAttr()
+        if frames_per_layer is not None:
+            run.SetCustomDataByKey("warpgut:framesPerLayer", int(frames_per_layer))
+            clips = Usd.ClipsAPI(run)
+            clips.SetClipPrimPath("/Run")
+            clips.SetClipAssetPaths([])
+            clips.SetClipActive([])
         self.path, self.stage = path, stage
+        self._clip = None
         self._save()
         self._bind(path, stage)
 
     @classmethod
     def reopen(cls, path: str) -> RunUSD:
-        """Opens an existing run USD to append to it; bead names, fluid and time codes come from the file."""
+        """Opens an existing run USD to append to it; bead names, fluid, time codes and clip layers come from the
+        file."""
         from pxr import Usd
 
         if not os.path.isfile(path):
@@ -598,25 +578,27 @@ class RunUSD:
         if stage is None or not stage.GetPrimAtPath("/Run/Stomach") or not stage.GetPrimAtPath("/Run/Beads"):
             raise InputError(damaged.format("no /Run/Stomach or /Run/Beads"))
         self = cls.__new__(cls)
+        self._clip = None
         try:
             self._bind(path, stage)
+            missing = [p for p in self._clip_paths() if not os.path.isfile(p)]
+            if missing:
+                raise RuntimeError(f"its clip layer {missing[0]} is missing")
         except RuntimeError as e:
             raise InputError(damaged.format(_first_line(e))) from None
         return self
 
     def _bind(self, path: str, stage) -> None:
-        from pxr import UsdGeom
-
+        """Handles on the composed stage: the sampled prims (``self.view``), the beads' colour fields, the clip
+        layout, the frame count and the centroid histories."""
         self.path, self.stage = path, stage
         self.time_codes_per_second = stage.GetTimeCodesPerSecond()
-        self.mesh = UsdGeom.Mesh(stage.GetPrimAtPath("/Run/Stomach"))
-        self.beads = {p.GetName(): UsdGeom.Points(p) for p in stage.GetPrimAtPath("/Run/Beads").GetChildren()}
-        surfaces = stage.GetPrimAtPath("/Run/BeadSurfaces")  # absent in a run written before they were
-        self.surfaces = {p.GetName(): UsdGeom.Mesh(p) for p in surfaces.GetChildren()} if surfaces else {}
-        self.run_time = stage.GetPrimAtPath("/Run").GetAttribute("warpgut:time")
-        self.paths = {n: UsdGeom.BasisCurves(stage.GetPrimAtPath(f"/Run/Paths/{n}")) for n in self.beads}
-        fluid = stage.GetPrimAtPath("/Run/Fluid")
-        self.fluid = UsdGeom.Points(fluid) if fluid else None
+        self.view = _Sampled(stage)
+        self.beads, self.surfaces, self.paths = self.view.beads, self.view.surfaces, self.view.paths
+        self.mesh, self.fluid = self.view.mesh, self.view.fluid
+        self._fields = {n: p.GetPrim().GetAttribute("warpgut:colourField").Get() for n, p in self.beads.items()}
+        run = stage.GetPrimAtPath("/Run")
+        self.frames_per_layer = run.GetCustomDataByKey("warpgut:framesPerLayer")
         self._load_history()
 
     def _load_history(self) -> None:
@@ -630,6 +612,46 @@ class RunUSD:
             pts = c.GetPointsAttr().Get(Usd.TimeCode(codes[-1])) if codes else None
             self._history[n] = [tuple(p) for p in pts] if pts else []
 
+    def _clip_paths(self) -> list[str]:
+        """Absolute paths of the clip layers, in order ([] without clips)."""
+        from pxr import Usd
+
+        if not self.frames_per_layer:
+            return []
+        assets = Usd.ClipsAPI(self.stage.GetPrimAtPath("/Run")).GetClipAssetPaths() or []
+        base = os.path.dirname(os.path.abspath(self.path))
+        return [os.path.normpath(os.path.join(base, a.path)) for a in assets]
+
+    def _target(self, code: float):
+        """The _Sampled handles a frame at time code ``code`` writes to: the stage's own, or those of the clip layer
+        of frame ``self.frames`` (opened, or made and added to ``/Run``'s clip set, as it begins)."""
+        from pxr import Sdf, Usd
+
+        if not self.frames_per_layer:
+            return self.view
+        k = self.frames // int(self.frames_per_layer)
+        if self._clip is not None and self._clip[0] == k:
+            return self._clip[2]
+        paths = self._clip_paths()
+        if k < len(paths):
+            clip_path = paths[k]
+            stage = Usd.Stage.Open(clip_path)
+        else:
+            stem = os.path.splitext(os.path.basename(self.path))[0]
+            rel = f"./{stem}.clips/{k:05d}.usdc"
+            clip_path = os.path.join(os.path.dirname(os.path.abspath(self.path)), rel)
+            os.makedirs(os.path.dirname(clip_path), exist_ok=True)
+            if os.path.exists(clip_path):
+                os.remove(clip_path)
+            stage = Usd.Stage.CreateNew(clip_path)
+            _define_sampled(stage, list(self.beads), self.fluid is not None)
+            stage.GetRootLayer().Save()
+            clips = Usd.ClipsAPI(self.stage.GetPrimAtPath("/Run"))
+            clips.SetClipAssetPaths([*(clips.GetClipAssetPaths() or []), Sdf.AssetPath(rel)])
+            clips.SetClipActive([*[tuple(a) for a in (clips.GetClipActive() or [])], (float(code), float(k))])
+        self._clip = (k, clip_path, _Sampled(stage), stage)
+        return self._clip[2]
+
     def time_code(self, time: float) -> float:
         """The time code of a frame at ``time`` [s]."""
         return round(time * self.time_codes_per_second, 6)
@@ -640,42 +662,20 @@ class RunUSD:
         wall vertices [V,3] [m]; per bead name a dict of ``points`` [n,3] [m], ``damage`` [n], ``plastic_strain``
         [n], ``fragment`` [n] (int), ``centroid`` [3] [m] and optionally ``surface``, (vertices [V,3] [m],
         triangles [F,3]); fluid particle positions [m,3] [m]; ``point_width`` [m] (set once, not sampled). Saves
-        the stage."""
+        the stage (and the frame's clip layer)."""
         from pxr import Sdf, Usd, UsdGeom, Vt
 
         tc = Usd.TimeCode(self.time_code(time if frame_time is None else frame_time))
         first = self.frames == 0
+        out = self._target(tc.GetValue())
         with Sdf.ChangeBlock():
-            if self.run_time:
-                self.run_time.Set(float(time), tc)
-            _set_points(self.mesh, wall_points, tc)
+            if out.run_time:
+                out.run_time.Set(float(time), tc)
+            _set_points(out.mesh, wall_points, tc)
             for name, b in beads.items():
-                p = self.beads[name]
-                _set_points(p, b["points"], tc)
-                pv = UsdGeom.PrimvarsAPI(p.GetPrim())
-                fields = {"damage": np.asarray(b["damage"], np.float32),
-                          "plasticStrain": np.asarray(b["plastic_strain"], np.float32)}
-                for key, val in fields.items():
-                    pv.GetPrimvar(key).Set(Vt.FloatArray.FromNumpy(val), tc)
-                pv.GetPrimvar("fragment").Set(Vt.IntArray.FromNumpy(np.asarray(b["fragment"], np.int32)), tc)
-                field = p.GetPrim().GetAttribute("warpgut:colourField").Get()
-                if field in COLOUR_SCALE:
-                    p.GetDisplayColorPrimvar().Set(
-                        Vt.Vec3fArray.FromNumpy(colour_ramp(fields[field], COLOUR_SCALE[field])), tc)
-                if b.get("surface") is not None and name in self.surfaces:
-                    verts, tris = b["surface"]
-                    tris = np.ascontiguousarray(tris, np.int32).reshape(-1, 3)
-                    m = self.surfaces[name]
-                    _set_points(m, verts, tc)
-                    m.GetFaceVertexCountsAttr().Set(Vt.IntArray.FromNumpy(np.full(len(tris), 3, np.int32)), tc)
-                    m.GetFaceVertexIndicesAttr().Set(Vt.IntArray.FromNumpy(tris.reshape(-1)), tc)
-                hist = self._history[name]
-                hist.append(tuple(float(x) for x in b["centroid"]))
-                c = self.paths[name]
-                _set_points(c, np.array(hist), tc)
-                c.GetCurveVertexCountsAttr().Set(Vt.IntArray([len(hist)]), tc)
-            if self.fluid is not None and fluid_points is not None:
-                _set_points(self.fluid, fluid_points, tc)
+                self._add_bead(out, name, b, tc)
+            if out.fluid is not None and fluid_points is not None:
+                _set_points(out.fluid, fluid_points, tc)
         for g in [self.beads[n] for n in beads] + [self.paths[n] for n in beads] + [self.fluid]:
             if g is not None and not g.GetWidthsAttr().HasAuthoredValue():  # constant: one default, no samples
                 g.CreateWidthsAttr(Vt.FloatArray([point_width]))
@@ -686,37 +686,85 @@ class RunUSD:
         self.frames += 1
         self._save()
 
+    def _add_bead(self, out, name: str, b: dict, tc) -> None:
+        """One bead's samples at time code tc into the _Sampled handles ``out`` (add_frame's ``beads[name]``)."""
+        from pxr import UsdGeom, Vt
+
+        p = out.beads[name]
+        _set_points(p, b["points"], tc)
+        pv = UsdGeom.PrimvarsAPI(p.GetPrim())
+        fields = {"damage": np.asarray(b["damage"], np.float32),
+                  "plasticStrain": np.asarray(b["plastic_strain"], np.float32)}
+        for key, val in fields.items():
+            pv.GetPrimvar(key).Set(Vt.FloatArray.FromNumpy(val), tc)
+        pv.GetPrimvar("fragment").Set(Vt.IntArray.FromNumpy(np.asarray(b["fragment"], np.int32)), tc)
+        field = self._fields.get(name)
+        if field in COLOUR_SCALE:
+            p.GetDisplayColorPrimvar().Set(Vt.Vec3fArray.FromNumpy(colour_ramp(fields[field], COLOUR_SCALE[field])), tc)
+        if b.get("surface") is not None and name in out.surfaces:
+            verts, tris = b["surface"]
+            tris = np.ascontiguousarray(tris, np.int32).reshape(-1, 3)
+            m = out.surfaces[name]
+            _set_points(m, verts, tc)
+            m.GetFaceVertexCountsAttr().Set(Vt.IntArray.FromNumpy(np.full(len(tris), 3, np.int32)), tc)
+            m.GetFaceVertexIndicesAttr().Set(Vt.IntArray.FromNumpy(tris.reshape(-1)), tc)
+        hist = self._history[name]
+        hist.append(tuple(float(x) for x in b["centroid"]))
+        c = out.paths[name]
+        _set_points(c, np.array(hist), tc)
+        c.GetCurveVertexCountsAttr().Set(Vt.IntArray([len(hist)]), tc)
+
     def truncate_after(self, time: float) -> None:
-        """Removes every time sample later than ``time`` [s] (frames written after the checkpoint resumed)."""
+        """Removes every time sample later than ``time`` [s] (frames written after the checkpoint resumed), and the
+        clip layers left without a frame."""
+        from pxr import Usd
+
         tc = self.time_code(time)
         end = self.stage.GetStartTimeCode()
-        for prim in self.stage.Traverse():
-            for a in prim.GetAttributes():
-                for t in a.GetTimeSamples():
-                    if t > tc:
-                        a.ClearAtTime(t)
-                    else:
-                        end = max(end, t)
+        self._clip = None
+        layers = [self.stage] + [Usd.Stage.Open(p) for p in self._clip_paths()]
+        for st in layers:
+            for prim in st.Traverse():
+                for a in prim.GetAttributes():
+                    for t in a.GetTimeSamples():
+                        if t > tc:
+                            a.ClearAtTime(t)
+                        else:
+                            end = max(end, t)
+        if self.frames_per_layer:
+            clips = Usd.ClipsAPI(self.stage.GetPrimAtPath("/Run"))
+            active = [tuple(a) for a in (clips.GetClipActive() or [])]
+            keep = sum(1 for a in active if a[0] <= tc)
+            for st in layers[1 + keep:]:
+                st.GetRootLayer().Save()
+            for p in self._clip_paths()[keep:]:
+                os.remove(p)
+            clips.SetClipAssetPaths(list(clips.GetClipAssetPaths())[:keep])
+            clips.SetClipActive(active[:keep])
+            for st in layers[1:1 + keep]:
+                st.GetRootLayer().Save()
         self.stage.SetEndTimeCode(end)
         self._load_history()
         self._save()
 
     def _save(self) -> None:
-        """Saves the stage; if that fails, puts the file back as the last save left it (the crate format saves in
-        place: it overwrites its table of contents and the sections after its value data, which are kept here
-        first) and raises OutputError. The stage is not saved again after a failure."""
+        """Saves the frame's clip layer (if any) and the stage; if a save fails, puts that file back as the last
+        save left it (the crate format saves in place: it overwrites its table of contents and the sections after
+        its value data, which are kept here first) and raises OutputError. Nothing is saved after a failure."""
         if self.stage is None:
             return
-        backup = _crate_tail(self.path)
-        try:
-            error = None if self.stage.GetRootLayer().Save() else "the layer was not saved"
-        except RuntimeError as e:  # pxr's Tf.ErrorException (disk full, permissions)
-            error = _first_line(e)
-        if error is not None:
-            self.stage = None
-            restored = _restore_crate_tail(self.path, backup)
-            raise OutputError(f"{self.path}: saving a frame failed ({error})"
-                              + ("; the file keeps the frames before it" if restored else ""), self.path) from None
+        files = ([(self._clip[1], self._clip[3])] if self._clip is not None else []) + [(self.path, self.stage)]
+        for path, stage in files:
+            backup = _crate_tail(path)
+            try:
+                error = None if stage.GetRootLayer().Save() else "the layer was not saved"
+            except RuntimeError as e:  # pxr's Tf.ErrorException (disk full, permissions)
+                error = _first_line(e)
+            if error is not None:
+                self.stage = None
+                restored = _restore_crate_tail(path, backup)
+                raise OutputError(f"{path}: saving a frame failed ({error})"
+                                  + ("; the file keeps the frames before it" if restored else ""), self.path) from None
 
     def close(self, *, save: bool = True) -> None:
         """Saves (unless ``save`` is False: after a failed write elsewhere) and lets go of the stage; nothing is
@@ -725,6 +773,93 @@ class RunUSD:
             if save:
                 self._save()
             self.stage = None
+            self._clip = None
+
+
+class _Sampled:
+    """Handles on the time-sampled prims of a run stage (or of one of its clip layers): ``run_time`` (/Run's
+    warpgut:time), ``mesh`` (/Run/Stomach), ``beads``, ``surfaces``, ``paths`` (by bead name) and ``fluid`` (or
+    None)."""
+
+    def __init__(self, stage):
+        from pxr import UsdGeom
+
+        self.run_time = stage.GetPrimAtPath("/Run").GetAttribute("warpgut:time")
+        self.mesh = UsdGeom.Mesh(stage.GetPrimAtPath("/Run/Stomach"))
+        self.beads = {p.GetName(): UsdGeom.Points(p) for p in stage.GetPrimAtPath("/Run/Beads").GetChildren()}
+        surfaces = stage.GetPrimAtPath("/Run/BeadSurfaces")  # absent in a run written before they were
+        self.surfaces = {p.GetName(): UsdGeom.Mesh(p) for p in surfaces.GetChildren()} if surfaces else {}
+        self.paths = {n: UsdGeom.BasisCurves(stage.GetPrimAtPath(f"/Run/Paths/{n}")) for n in self.beads}
+        fluid = stage.GetPrimAtPath("/Run/Fluid")
+        self.fluid = UsdGeom.Points(fluid) if fluid else None
+
+
+def _define_sampled(stage, bead_names: list[str], fluid: bool) -> None:
+    """The prims and (unvalued) attributes of a run stage that frames sample: /Run with warpgut:time, the stomach's
+    points, each bead's points and primvars, surface mesh and path, the fluid's points (if ``fluid``)."""
+    from pxr import Sdf, UsdGeom
+
+    run = UsdGeom.Xform.Define(stage, "/Run").GetPrim()
+    run.ApplyAPI("WarpgutRunAPI")
+    run.CreateAttribute("warpgut:time", Sdf.ValueTypeNames.Double, False)
+    UsdGeom.Mesh.Define(stage, "/Run/Stomach").CreatePointsAttr()
+    for scope in ("Beads", "BeadSurfaces", "Paths"):
+        UsdGeom.Scope.Define(stage, f"/Run/{scope}")
+    for name in bead_names:
+        p = UsdGeom.Points.Define(stage, f"/Run/Beads/{name}")
+        p.CreatePointsAttr()
+        pv = UsdGeom.PrimvarsAPI(p.GetPrim())
+        pv.CreatePrimvar("damage", Sdf.ValueTypeNames.FloatArray, UsdGeom.Tokens.vertex)
+        pv.CreatePrimvar("plasticStrain", Sdf.ValueTypeNames.FloatArray, UsdGeom.Tokens.vertex)
+        pv.CreatePrimvar("fragment", Sdf.ValueTypeNames.IntArray, UsdGeom.Tokens.vertex)
+        p.CreateDisplayColorPrimvar(UsdGeom.Tokens.vertex)
+        surf = UsdGeom.Mesh.Define(stage, f"/Run/BeadSurfaces/{name}")
+        surf.CreatePointsAttr()
+        surf.CreateFaceVertexCountsAttr()
+        surf.CreateFaceVertexIndicesAttr()
+        c = UsdGeom.BasisCurves.Define(stage, f"/Run/Paths/{name}")
+        c.CreatePointsAttr()
+        c.CreateCurveVertexCountsAttr()
+    if fluid:
+        UsdGeom.Points.Define(stage, "/Run/Fluid").CreatePointsAttr()
+
+
+def _define_looks(stage, wall_faces, bead_names: list[str], bead_colours: dict, bead_fields: dict,
+                  wall_opacity: float) -> None:
+    """The static attributes of a run stage (after _define_sampled): the stomach's triangles, colour, opacity and
+    collider; each bead's colour field and its surface's colour and collider; the paths' curve type."""
+    from pxr import Gf, Sdf, UsdGeom, UsdPhysics, Vt
+
+    faces = np.ascontiguousarray(wall_faces, dtype=np.int32)
+    mesh = UsdGeom.Mesh(stage.GetPrimAtPath("/Run/Stomach"))
+    mesh.CreateFaceVertexCountsAttr(Vt.IntArray.FromNumpy(np.full(faces.shape[0], faces.shape[1], np.int32)))
+    mesh.CreateFaceVertexIndicesAttr(Vt.IntArray.FromNumpy(faces.reshape(-1)))
+    mesh.CreateSubdivisionSchemeAttr(UsdGeom.Tokens.none)
+    mesh.CreateDoubleSidedAttr(True)
+    mesh.CreateDisplayColorAttr([Gf.Vec3f(0.85, 0.55, 0.5)])
+    mesh.CreateDisplayOpacityAttr([float(wall_opacity)])
+    UsdPhysics.CollisionAPI.Apply(mesh.GetPrim())
+    for name in bead_names:
+        p = stage.GetPrimAtPath(f"/Run/Beads/{name}")
+        p.ApplyAPI("WarpgutColourFieldAPI")
+        p.CreateAttribute("warpgut:colourField", Sdf.ValueTypeNames.Token, False).Set(
+            bead_fields.get(name, "plasticStrain"))
+        surf = UsdGeom.Mesh(stage.GetPrimAtPath(f"/Run/BeadSurfaces/{name}"))
+        surf.CreateSubdivisionSchemeAttr(UsdGeom.Tokens.none)
+        surf.CreateDisplayColorAttr([Gf.Vec3f(*(float(c) for c in bead_colours.get(name, (0.6,) * 3)))])
+        UsdPhysics.CollisionAPI.Apply(surf.GetPrim())
+        UsdGeom.BasisCurves(stage.GetPrimAtPath(f"/Run/Paths/{name}")).CreateTypeAttr(UsdGeom.Tokens.linear)
+
+
+def _remove_clips(path: str) -> None:
+    """Removes the clip layers of an earlier run USD at path (``<stem>.clips/*.usdc``) and their folder."""
+    folder = os.path.join(os.path.dirname(os.path.abspath(path)), os.path.splitext(os.path.basename(path))[0] + ".clips")
+    if os.path.isdir(folder):
+        for f in os.listdir(folder):
+            if f.endswith(".usdc"):
+                os.remove(os.path.join(folder, f))
+        if not os.listdir(folder):
+            os.rmdir(folder)
 
 
 def _first_line(e: BaseException) -> str:

@@ -18,6 +18,17 @@ import numpy as np
 
 from warpgut.errors import InputError, InstabilityError, OutputError
 
+LAYER_BYTES = 1 << 30
+"""The most a run's USD holds in one layer [bytes]: a longer run writes its frames as value clips of at most this."""
+
+
+def frames_per_layer(frame_bytes: int, frames: int, layer_bytes: int = LAYER_BYTES) -> int | None:
+    """RunUSD's frames_per_layer for a run of ``frames`` frames of ``frame_bytes`` bytes each: None (one file) where
+    they fit in ``layer_bytes``, else the most frames a layer of that size holds (at least 1)."""
+    if frame_bytes * frames <= layer_bytes:
+        return None
+    return max(1, int(layer_bytes // max(frame_bytes, 1)))
+
 
 @contextlib.contextmanager
 def whole_output():
@@ -63,7 +74,8 @@ def usd_looks(scene) -> dict:
 
 
 class Recorder:
-    """The outputs of one meal run in the folder ``out``: <name>.h5 (with <name>.xdmf) and <name>.usd.
+    """The outputs of one meal run in the folder ``out``: <name>.h5 (with <name>.xdmf) and <name>.usd (whose frames
+    go to value clips in <name>.clips/ where the run's frames would make it over LAYER_BYTES: frames_per_layer).
 
     ``start`` makes them for a new run, ``reopen`` continues a run's from its checkpoint; then each output is
     ``write`` (metrics row, a snapshot every ``snapshot_every`` outputs, a USD frame with every ``fluid_stride``-th
@@ -85,6 +97,9 @@ class Recorder:
         self._snapshot_bytes = 28 * model.particle_count + 16 * ns + 12 * nv
         self._frame_bytes = 12 * (nv + 2 * ns + (nf // self.fluid_stride if self.fluid_stride else 0))
         self._geometry_bytes = 24 * (nv + len(info.geometry.mesh.faces) + model.wall_count)
+        # a USD frame: the wall's points, a bead particle's point, three primvars and colour, about as much again for
+        # the bead surfaces, the fluid's points
+        self._usd_frame_bytes = 12 * nv + 48 * ns + 12 * (nf // self.fluid_stride if self.fluid_stride else 0)
 
     @property
     def paths(self) -> dict:
@@ -116,9 +131,11 @@ class Recorder:
     def _new_usd(self):
         from warpgut.output import RunUSD
 
+        frames = math.ceil(float(self.scene.end_time) / float(self.scene.output_interval)) + 1
+        per_layer = frames_per_layer(self._usd_frame_bytes, frames, LAYER_BYTES)
         return RunUSD(self.usd_path, time_codes_per_second=1.0 / float(self.scene.output_interval),
                       wall_faces=self.info.geometry.mesh.faces, bead_names=self.info.bead_names,
-                      fluid=self.fluid_stride > 0, **usd_looks(self.scene))
+                      fluid=self.fluid_stride > 0, frames_per_layer=per_layer, **usd_looks(self.scene))
 
     def start(self, attrs: dict) -> None:
         """A new run's files (replacing a run there): the HDF5 with ``attrs``, the wall's geometry and the beads'
