@@ -59,12 +59,33 @@ def test_study_file_grid_names_and_edits(tmp_path, eb_scene):
             sweep.apply_params(eb_scene, bad)
 
 
+def test_runs_that_name_their_scene_run_it_alone(tmp_path, eb_scene):
+    from warpgut.stomach.scene import write_scene
+
+    write_scene(eb_scene, tmp_path / "eb.usda")
+    write_scene(eb_scene, tmp_path / "eb2.usda")
+    (tmp_path / "s.toml").write_text('[study]\nscenes = ["eb*.usda"]\n[grid]\nfriction = [0.2]\n'
+                                     '[[runs]]\nscene = "eb2.usda"\ndx = 0.004\n[[runs]]\nrestitution = 0.5\n')
+    study = sweep.read_study(str(tmp_path / "s.toml"))
+    assert [(os.path.basename(r.scene), r.name, r.params) for r in study.runs] == [
+        ("eb.usda", "eb__friction=0.2", {"friction": 0.2}), ("eb.usda", "eb__restitution=0.5", {"restitution": 0.5}),
+        ("eb2.usda", "eb2__friction=0.2", {"friction": 0.2}),
+        ("eb2.usda", "eb2__restitution=0.5", {"restitution": 0.5}), ("eb2.usda", "eb2__dx=0.004", {"dx": 0.004})]
+    shipped = sweep.read_study(os.path.join(os.path.dirname(__file__), "..", "scenes", "study_baselines.toml"))
+    assert [(os.path.basename(r.scene), r.params.get("kernel"), r.params["dx"]) for r in shipped.runs] == [
+        ("liquid_only.usda", None, 0.0012), ("liquid_only.usda", "wendland_c2", 0.0012),
+        ("liquid_only.usda", "cubic", 0.0012), ("ep_ys100.usda", None, 0.0015), ("eb_ts0025.usda", None, 0.0015)]
+
+
 @pytest.mark.parametrize("body, words", [
     ('[study]\nscenes = ["eb.usda"]\n[grid]\nyield = [1, 2]\n', "unknown parameter 'yield'"),
     ('[study]\nscenes = ["nothing*.usda"]\n', "no scene file matches"),
     ('[study]\nscenes = ["eb.usda"]\n[grid]\nfriction = []\n', "non-empty list"),
     ('[study]\nscenes = ["eb.usda"]\n[grids]\n', "unknown table"),
     ('[study\n', "not a TOML file"),
+    ('[[runs]]\nfriction = 0.2\n', "lists no scene file"),
+    ('[[runs]]\nscene = "eb.usda"\n[[runs]]\nfriction = 0.2\n', "for the runs without a scene"),
+    ('[[runs]]\nscene = "other*.usda"\n', "no scene file matches 'other"),
 ])
 def test_bad_study_files_are_refused(tmp_path, eb_scene, body, words):
     from warpgut.stomach.scene import write_scene

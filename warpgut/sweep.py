@@ -11,7 +11,8 @@ A study file (TOML)::
     end_time = 1.0
     [grid]                                  # every combination of these values (a cartesian product)
     "materials.ep_ys100.yield_stress" = [100.0, 250.0, 500.0]
-    # or [[runs]] tables, one run each, instead of (or besides) the grid
+    # or [[runs]] tables, one run each, instead of (or besides) the grid; a run's ``scene = "..."`` (a file or
+    # glob) makes it a run of that scene alone, where the others run over every scene of [study]
 
 A parameter is a run setting (SETTINGS: dx, end_time, output_interval, kernel, min_gap, neck_gap, density
 tolerances, settle, surface, fluid_stride, snapshot_every), a scene field (fill_level, friction, restitution,
@@ -101,6 +102,15 @@ def run_name(scene_path: str, params: dict) -> str:
     return re.sub(r"[^A-Za-z0-9_.=+-]", "_", "__".join(parts))
 
 
+def _scene_files(path: str, base: str, pattern) -> list[str]:
+    """The scene files matching ``pattern`` (a file or glob relative to the study file's folder ``base``), sorted;
+    InputError naming the study ``path`` where none does."""
+    found = sorted(glob.glob(os.path.join(base, str(pattern))))
+    if not found:
+        raise InputError(f"study {path}: no scene file matches {pattern!r}")
+    return found
+
+
 def read_study(path: str, settings: dict | None = None) -> Study:
     """The study of a TOML file (module docstring), every run listed and checked for unknown parameters; InputError
     naming the file and the problem otherwise. settings: the run settings in place of the file's [settings] (the
@@ -122,13 +132,9 @@ def read_study(path: str, settings: dict | None = None) -> Study:
         raise InputError(f"study {path}: unknown table(s) {sorted(unknown)} (known: study, settings, grid, runs)")
     head = data.get("study", {})
     base = os.path.dirname(os.path.abspath(path))
-    scenes = []
-    for pattern in head.get("scenes", []):
-        found = sorted(glob.glob(os.path.join(base, pattern)))
-        if not found:
-            raise InputError(f"study {path}: no scene file matches {pattern!r}")
-        scenes += found
-    if not scenes:
+    scenes = [s for pattern in head.get("scenes", []) for s in _scene_files(path, base, pattern)]
+    scoped = [r for r in data.get("runs", []) if "scene" in r]
+    if not scenes and not scoped:
         raise InputError(f"study {path}: [study] scenes lists no scene file")
     settings = dict(data.get("settings", {}) if settings is None else settings)
     for k in settings:
@@ -139,12 +145,19 @@ def read_study(path: str, settings: dict | None = None) -> Study:
         if not isinstance(values, list) or not values:
             raise InputError(f"study {path}: grid parameter {k!r} needs a non-empty list of values, got {values!r}")
     combos = [dict(zip(grid, vals)) for vals in itertools.product(*grid.values())] if grid else []
+    own = []  # (scene, params) of the runs that name their scene
     for r in data.get("runs", []):
-        for k in r:
+        params = {k: v for k, v in r.items() if k != "scene"}
+        for k in params:
             _check_param(path, k)
-        combos.append(dict(r))
-    combos = combos or [{}]
-    runs = [RunSpec(run_name(s, p), s, p) for s in scenes for p in combos]
+        if "scene" in r:
+            own += [(s, params) for s in _scene_files(path, base, r["scene"])]
+        else:
+            combos.append(params)
+    if combos and not scenes:
+        raise InputError(f"study {path}: [study] scenes lists no scene file for the runs without a scene")
+    runs = [RunSpec(run_name(s, p), s, p) for s in scenes for p in (combos or ([] if own else [{}]))]
+    runs += [RunSpec(run_name(s, p), s, p) for s, p in own]
     names = [r.name for r in runs]
     if len(set(names)) != len(names):
         raise InputError(f"study {path}: two runs have the same parameters ({sorted(n for n in names if names.count(n) > 1)[0]})")
