@@ -35,6 +35,42 @@ class SolverWCSPH:
         self.model = model
         self.cfl = float(cfl)
         self.neighbor_reuse = bool(neighbor_reuse)
+        self._init_neighbor_lists()
+        self.rate_hooks: list = []
+        """Kinematic constraints on particles (held or driven ones), applied around every rate evaluation, the
+        predictor's and the corrector's: objects with ``before_rates(solver, x, v)`` and ``after_rates(solver, x,
+        v, acc, drho)`` (either may be absent), called with the stage's positions [m] and velocities [m/s] and,
+        after, the rates into which they may write: accelerations [m/s^2] and density rates [kg/(m^3 s)], shape
+        [particle_count]. A held particle has its acceleration zeroed after; a driven one, its acceleration
+        replaced by the prescribed one, so that the motion holds at the midpoint too (overwriting x and v after
+        the step leaves v(t + dt/2) = v + dt/2 a of the unconstrained forces). The validation cases plate and yield
+        use it (warpgut/validate)."""
+        self.material_failure = True
+        """False holds the solids' damage (eq 17-19) and plastic flow (eq 12-16) where they are, so that the solids
+        stay elastic: Simulation.settle, whose start-up transient is numerical, not a load the meal feels."""
+        self.lagged_check = wp.get_device(model.device).is_cuda and os.environ.get("WARPGUT_SYNC_CHECK", "") != "1"
+        """On a GPU the neighbour-list displacement check reads the previous step's figure (a pinned copy waited on
+        through an event), so that the host never waits for the device inside a step; False (on the CPU, or with
+        the environment variable WARPGUT_SYNC_CHECK=1) reads the current one."""
+        if self.lagged_check:
+            self._disp_host = wp.zeros(1, dtype=float, device="cpu", pinned=True)
+            self._disp_event = wp.Event(model.device)
+            self._stream = wp.get_stream(model.device)
+        self._disp_pending = False
+        self._built = False
+        self.rebuilds = 0
+        """Number of neighbour-list builds so far."""
+        self._init_stage_arrays()
+        self._init_wall_motion_arrays()
+        self.params = self._sph_params()
+        self._init_solid_arrays()
+
+    def _init_neighbor_lists(self) -> None:
+        """The hash grids, the Verlet lists (fluid-fluid and fluid-wall, and wall-fluid for the wall pressure of
+        Adami et al. (2012)) with their starting capacities, shapes (capacity, particle_count) and (capacity,
+        wall_count), the wall list's compact pair numbering, and the positions [m] of the last build that the
+        displacement check compares against; all empty until update_neighbors builds them."""
+        model = self.model
         dev = model.device
         n, nw = model.particle_count, model.wall_count
         self.grid = wp.HashGrid(*model.grid_dims, device=dev)
@@ -61,30 +97,15 @@ class SolverWCSPH:
         self._x_built = wp.zeros(n, dtype=wp.vec3, device=dev)
         self._wall_x_built = wp.zeros(nw, dtype=wp.vec3, device=dev)
         self._disp = wp.zeros(1, dtype=float, device=dev)
-        self.rate_hooks: list = []
-        """Kinematic constraints on particles (held or driven ones), applied around every rate evaluation, the
-        predictor's and the corrector's: objects with ``before_rates(solver, x, v)`` and ``after_rates(solver, x,
-        v, acc, drho)`` (either may be absent), called with the stage's positions [m] and velocities [m/s] and,
-        after, the rates into which they may write: accelerations [m/s^2] and density rates [kg/(m^3 s)], shape
-        [particle_count]. A held particle has its acceleration zeroed after; a driven one, its acceleration
-        replaced by the prescribed one, so that the motion holds at the midpoint too (overwriting x and v after
-        the step leaves v(t + dt/2) = v + dt/2 a of the unconstrained forces). The validation cases plate and yield
-        use it (warpgut/validate)."""
-        self.material_failure = True
-        """False holds the solids' damage (eq 17-19) and plastic flow (eq 12-16) where they are, so that the solids
-        stay elastic: Simulation.settle, whose start-up transient is numerical, not a load the meal feels."""
-        self.lagged_check = wp.get_device(dev).is_cuda and os.environ.get("WARPGUT_SYNC_CHECK", "") != "1"
-        """On a GPU the neighbour-list displacement check reads the previous step's figure (a pinned copy waited on
-        through an event), so that the host never waits for the device inside a step; False (on the CPU, or with
-        the environment variable WARPGUT_SYNC_CHECK=1) reads the current one."""
-        if self.lagged_check:
-            self._disp_host = wp.zeros(1, dtype=float, device="cpu", pinned=True)
-            self._disp_event = wp.Event(dev)
-            self._stream = wp.get_stream(dev)
-        self._disp_pending = False
-        self._built = False
-        self.rebuilds = 0
-        """Number of neighbour-list builds so far."""
+
+    def _init_stage_arrays(self) -> None:
+        """Scratch of one step: the rates (accelerations [m/s^2], density rates [kg/(m^3 s)]), p / rho^2, the
+        predictor's midpoint particle state (positions [m], velocities [m/s], densities [kg/m^3], pressures [Pa]),
+        shape [particle_count], its wall arrays in update_walls' order, shape [wall_count] (the normals, areas and
+        volumes starting as the model's), and the time step's device minimum [s]."""
+        model = self.model
+        dev = model.device
+        n, nw = model.particle_count, model.wall_count
         self._acc = wp.zeros(n, dtype=wp.vec3, device=dev)
         self._drho = wp.zeros(n, dtype=float, device=dev)
         self._p_over_rho2 = wp.zeros(n, dtype=float, device=dev)
@@ -98,6 +119,15 @@ class SolverWCSPH:
         self._wall_area_half = wp.clone(model.wall_area)
         self._wall_volume_half = wp.clone(model.wall_volume)
         self._dt = wp.zeros(1, dtype=float, device=dev)
+
+    def _init_wall_motion_arrays(self) -> None:
+        """Device arrays of the prescribed wall motions that update_walls fills, each only where the model has that
+        motion: the two samples of a sampled mesh motion bracketing the stage time (vertex positions [m]), the ring
+        contraction fractions [-] and their rates [1/s] of a ring motion (and its table of ring states, shape
+        (TABLE_ROWS, ring_count), where it has one), and the per-node sums (normals, areas [m^2]) of a moving
+        surface."""
+        model = self.model
+        dev = model.device
         if model.wall_sampled_motion is not None:
             # the two samples bracketing the current stage time (host -> device when the bracket changes)
             nv = len(model.wall_sampled_motion.rest_mesh.vertices)
@@ -120,6 +150,11 @@ class SolverWCSPH:
             self._surf_n = wp.zeros(model.wall_surface_nodes, dtype=wp.vec3, device=dev)
             self._surf_area = wp.zeros(model.wall_surface_nodes, dtype=float, device=dev)
 
+    def _sph_params(self) -> fluid.SPHParams:
+        """The kernels' fluid.SPHParams from the model: smoothing length and search radius [m], Cleary's xi and
+        eta^2 (eq 2), gravity [m/s^2], the periodic box [m], the wall penalty of §2.1.6, the density diffusion, the
+        wall options, the fluid particle count, the spacing dx [m] and the kernel's id."""
+        model = self.model
         p = fluid.SPHParams()
         p.h = model.h
         p.radius = model.search_radius
@@ -141,8 +176,17 @@ class SolverWCSPH:
         p.n_fluid = int(model.fluid_count)
         p.spacing = float(model.dx)
         p.kernel = kernel_id(model.kernel)
-        self.params = p
+        return p
 
+    def _init_solid_arrays(self) -> None:
+        """The solids' scratch arrays, shape [solid_count]: sigma / rho^2 and the artificial stress, the
+        kernel-gradient correction (grad_norm I until a material asks for Bonet and Lok's), and, only when the model
+        has solid particles, the stress rates, the predictor's midpoint stress, yield stress [Pa] and plastic
+        strain, the bodies' contact counts, the colour gradients, the per-slot pair arrays (sized at first use),
+        the solid.SolidParams of the contact, the tangential spring's stiffness and damping ratio, and the
+        predictor's contact history, shape (history slots, solid_count). Needs self.params (_sph_params)."""
+        model = self.model
+        dev = model.device
         # solids: scratch arrays and parameters, only when the model has solid particles
         ns = model.solid_count
         self._sigma_rho2 = wp.zeros(ns, dtype=wp.mat33, device=dev)
@@ -150,29 +194,30 @@ class SolverWCSPH:
         # kernel-gradient correction per solid particle: the plain grad_norm I unless a material asks for it
         gn = float(self.params.grad_norm)
         self._corr = wp.array(np.tile(gn * np.eye(3, dtype=np.float32), (ns, 1, 1)), dtype=wp.mat33, device=dev)
-        if ns:
-            self._dS = wp.zeros(ns, dtype=wp.mat33, device=dev)
-            self._S_half = wp.zeros(ns, dtype=wp.mat33, device=dev)
-            self._yield_half = wp.zeros(ns, dtype=float, device=dev)
-            self._eps_half = wp.zeros(ns, dtype=float, device=dev)
-            self._body_contacts = wp.zeros(model.body_count, dtype=float, device=dev)
-            self._colour_grad = wp.zeros(ns, dtype=wp.vec3, device=dev)
-            self._allocate_solid_pairs((0, 0))  # sized at first use (_solid_rates)
-            sp = solid.SolidParams()
-            sp.n_fluid = int(model.fluid_count)
-            sp.spacing = model.dx
-            sp.contact_stiffness = model.contact.stiffness
-            sp.contact_zeta = model.contact.damping_ratio
-            sp.friction = model.contact.friction
-            sp.max_damping_rate = 0.0
-            self.solid_params = sp
-            self._k_t = float(model.contact.effective_tangential_stiffness)
-            self._zeta_t = float(model.contact.effective_tangential_damping_ratio)
-            # contact history of the predictor evaluation (the State holds the step's in and out)
-            slots = model.contact_history_slots
-            self._contact_partner_half = wp.full((slots, ns), -1, dtype=wp.int32, device=dev)
-            self._contact_xi_half = wp.zeros((slots, ns), dtype=wp.vec3, device=dev)
-            self._contact_overflow = wp.zeros(1, dtype=wp.int32, device=dev)
+        if not ns:
+            return
+        self._dS = wp.zeros(ns, dtype=wp.mat33, device=dev)
+        self._S_half = wp.zeros(ns, dtype=wp.mat33, device=dev)
+        self._yield_half = wp.zeros(ns, dtype=float, device=dev)
+        self._eps_half = wp.zeros(ns, dtype=float, device=dev)
+        self._body_contacts = wp.zeros(model.body_count, dtype=float, device=dev)
+        self._colour_grad = wp.zeros(ns, dtype=wp.vec3, device=dev)
+        self._allocate_solid_pairs((0, 0))  # sized at first use (_solid_rates)
+        sp = solid.SolidParams()
+        sp.n_fluid = int(model.fluid_count)
+        sp.spacing = model.dx
+        sp.contact_stiffness = model.contact.stiffness
+        sp.contact_zeta = model.contact.damping_ratio
+        sp.friction = model.contact.friction
+        sp.max_damping_rate = 0.0
+        self.solid_params = sp
+        self._k_t = float(model.contact.effective_tangential_stiffness)
+        self._zeta_t = float(model.contact.effective_tangential_damping_ratio)
+        # contact history of the predictor evaluation (the State holds the step's in and out)
+        slots = model.contact_history_slots
+        self._contact_partner_half = wp.full((slots, ns), -1, dtype=wp.int32, device=dev)
+        self._contact_xi_half = wp.zeros((slots, ns), dtype=wp.vec3, device=dev)
+        self._contact_overflow = wp.zeros(1, dtype=wp.int32, device=dev)
 
     @property
     def wall_pair_count(self) -> int:
@@ -252,63 +297,84 @@ class SolverWCSPH:
             device=m.device,
         )
         if m.wall_sampled_motion is not None and m.wall_sampled_count:
-            mo = m.wall_sampled_motion
-            k, alpha, inv_dt = mo.bracket(float(t))
-            if k != self._sm_k:
-                self._sm_p0.assign(mo.points[k])
-                self._sm_p1.assign(mo.points[k + 1])
-                self._sm_k = k
-            a, b = m.wall_sampled_start, m.wall_sampled_start + m.wall_sampled_count
-            wp.launch(
-                walls.sampled_mesh_wall_motion,
-                dim=m.wall_sampled_count,
-                inputs=[m.wall_sampled_face, m.wall_sampled_bary, m.wall_rest_x[a:b], m.wall_sampled_rest, self._sm_p0,
-                        self._sm_p1, alpha, inv_dt],
-                outputs=[wall_x[a:b], wall_v[a:b]],
-                device=m.device,
-            )
+            self._sampled_wall_motion(t, wall_x, wall_v)
         if m.wall_ring_motion is not None and m.wall_rig_count:
-            # antral wall (paper §2.2.2): ring contractions and rates from the motion (a table interpolated on the
-            # device, or the host evaluation), then the rigged particles on the device
-            mo = m.wall_ring_motion
-            if mo.table_step > 0.0:
-                row, weight, c, rate, serial = mo.ring_table(t)
-                if serial != self._ring_tab_serial:
-                    self._ring_tab_c.assign(c)  # float64 host -> float32 device, once per table
-                    self._ring_tab_rate.assign(rate)
-                    self._ring_tab_serial = serial
-                wp.launch(walls.interpolate_ring_table, dim=mo.ring_count,
-                          inputs=[self._ring_tab_c, self._ring_tab_rate, int(row), float(weight)],
-                          outputs=[self._ring_c, self._ring_c_rate], device=m.device)
-            else:
-                c, rate = mo.ring_state(t)
-                self._ring_c.assign(c)  # float64 host -> float32 device
-                self._ring_c_rate.assign(rate)
-            a, b = m.wall_rig_start, m.wall_rig_start + m.wall_rig_count
-            wp.launch(
-                walls.ring_rigged_wall_motion,
-                dim=m.wall_rig_count,
-                inputs=[m.wall_rest_x[a:b], m.wall_rig_lower, m.wall_rig_weight, m.wall_rig_radial, self._ring_c,
-                        self._ring_c_rate],
-                outputs=[wall_x[a:b], wall_v[a:b]],
-                device=m.device,
-            )
+            self._ring_wall_motion(t, wall_x, wall_v)
         if m.wall_surface_count:
-            # the moving mesh wall's normals and areas from its surface particles as they now stand
-            a, b = m.wall_surface_start, m.wall_surface_start + m.wall_surface_count
-            self._surf_n.zero_()
-            self._surf_area.zero_()
-            wp.launch(walls.surface_accumulate, dim=len(m.wall_surface_faces),
-                      inputs=[m.wall_surface_faces, wall_x[a:b], m.wall_rest_x[a:b], m.wall_surface_rest_points],
-                      outputs=[self._surf_n, self._surf_area], device=m.device)
-            wp.launch(
-                walls.surface_normals_stretch,
-                dim=m.wall_surface_count,
-                inputs=[self._surf_n, self._surf_area, m.wall_surface_rest_area, m.wall_surface_nodes,
-                        m.wall_surface_sign, m.wall_normal[a:b], m.wall_area[a:b], m.wall_volume[a:b], stretch],
-                outputs=[wall_n[a:b], wall_area[a:b], wall_volume[a:b]],
-                device=m.device,
-            )
+            self._surface_normals(stretch, wall_x, wall_n, wall_area, wall_volume)
+
+    def _sampled_wall_motion(self, t: float, wall_x: wp.array, wall_v: wp.array) -> None:
+        """The sampled mesh wall's particles at time t [s]: the two samples of Model.wall_sampled_motion bracketing t
+        uploaded when the bracket changes, then walls.sampled_mesh_wall_motion writing their positions [m] and
+        velocities [m/s] into the sampled rows of wall_x, wall_v (shape [wall_count])."""
+        m = self.model
+        mo = m.wall_sampled_motion
+        k, alpha, inv_dt = mo.bracket(float(t))
+        if k != self._sm_k:
+            self._sm_p0.assign(mo.points[k])
+            self._sm_p1.assign(mo.points[k + 1])
+            self._sm_k = k
+        a, b = m.wall_sampled_start, m.wall_sampled_start + m.wall_sampled_count
+        wp.launch(
+            walls.sampled_mesh_wall_motion,
+            dim=m.wall_sampled_count,
+            inputs=[m.wall_sampled_face, m.wall_sampled_bary, m.wall_rest_x[a:b], m.wall_sampled_rest, self._sm_p0,
+                    self._sm_p1, alpha, inv_dt],
+            outputs=[wall_x[a:b], wall_v[a:b]],
+            device=m.device,
+        )
+
+    def _ring_wall_motion(self, t: float, wall_x: wp.array, wall_v: wp.array) -> None:
+        """The antral wall (paper §2.2.2) at time t [s]: the ring contractions [-] and rates [1/s] of
+        Model.wall_ring_motion (its table interpolated on the device, or the host evaluation), then
+        walls.ring_rigged_wall_motion writing the rigged particles' positions [m] and velocities [m/s] into their
+        rows of wall_x, wall_v (shape [wall_count])."""
+        m = self.model
+        mo = m.wall_ring_motion
+        if mo.table_step > 0.0:
+            row, weight, c, rate, serial = mo.ring_table(t)
+            if serial != self._ring_tab_serial:
+                self._ring_tab_c.assign(c)  # float64 host -> float32 device, once per table
+                self._ring_tab_rate.assign(rate)
+                self._ring_tab_serial = serial
+            wp.launch(walls.interpolate_ring_table, dim=mo.ring_count,
+                      inputs=[self._ring_tab_c, self._ring_tab_rate, int(row), float(weight)],
+                      outputs=[self._ring_c, self._ring_c_rate], device=m.device)
+        else:
+            c, rate = mo.ring_state(t)
+            self._ring_c.assign(c)  # float64 host -> float32 device
+            self._ring_c_rate.assign(rate)
+        a, b = m.wall_rig_start, m.wall_rig_start + m.wall_rig_count
+        wp.launch(
+            walls.ring_rigged_wall_motion,
+            dim=m.wall_rig_count,
+            inputs=[m.wall_rest_x[a:b], m.wall_rig_lower, m.wall_rig_weight, m.wall_rig_radial, self._ring_c,
+                    self._ring_c_rate],
+            outputs=[wall_x[a:b], wall_v[a:b]],
+            device=m.device,
+        )
+
+    def _surface_normals(self, stretch: int, wall_x: wp.array, wall_n: wp.array, wall_area: wp.array,
+                         wall_volume: wp.array) -> None:
+        """The moving mesh wall's normals, areas [m^2] and volumes [m^3] from its surface particles as they now stand
+        in wall_x [m]: walls.surface_accumulate's per-node sums over the surface's triangles, then
+        walls.surface_normals_stretch into the surface rows of wall_n, wall_area, wall_volume (shape [wall_count]);
+        stretch: int(Model.wall_stretch)."""
+        m = self.model
+        a, b = m.wall_surface_start, m.wall_surface_start + m.wall_surface_count
+        self._surf_n.zero_()
+        self._surf_area.zero_()
+        wp.launch(walls.surface_accumulate, dim=len(m.wall_surface_faces),
+                  inputs=[m.wall_surface_faces, wall_x[a:b], m.wall_rest_x[a:b], m.wall_surface_rest_points],
+                  outputs=[self._surf_n, self._surf_area], device=m.device)
+        wp.launch(
+            walls.surface_normals_stretch,
+            dim=m.wall_surface_count,
+            inputs=[self._surf_n, self._surf_area, m.wall_surface_rest_area, m.wall_surface_nodes,
+                    m.wall_surface_sign, m.wall_normal[a:b], m.wall_area[a:b], m.wall_volume[a:b], stretch],
+            outputs=[wall_n[a:b], wall_area[a:b], wall_volume[a:b]],
+            device=m.device,
+        )
 
     def _build_list(self, grid, points, query, count, exclude_self, capacity_attr, list_attr):
         m = self.model
@@ -459,8 +525,24 @@ class SolverWCSPH:
         (positions, velocities, normals, areas, volumes) at the stage time; contact_in / contact_out are (partner,
         xi) history arrays, read and written by the contact over tau [s] (solids only)."""
         m = self.model
+        wall_x, wall_v, _, _, wall_volume = walls_now
+        self._stresses(rho, pressure, S, damage)
+        self._wall_terms(x, v, rho, pressure, walls_now)
+        if m.fluid_count:
+            self._fluid_rates(x, v, rho)
+        if m.solid_count:
+            if m.gradient_correction:
+                self._gradient_correction(x, rho)
+            self._solid_rates(x, v, rho, S, wall_x, wall_v, wall_volume, self._wall_rho)
+            self._contact_rates(x, v, walls_now, contact_in, contact_out, tau)
+
+    def _stresses(self, rho, pressure, S, damage) -> None:
+        """The pressures [Pa] of this stage into pressure from the densities rho [kg/m^3], shape [particle_count]:
+        the Tait EOS (eq 3) over the fluid rows (with p / rho^2 into self._p_over_rho2), and solid.solid_stress over
+        the solid rows from the deviatoric stress S [Pa] and damage, shape [solid_count] (with sigma / rho^2 and the
+        artificial stress into self._sigma_rho2, self._art)."""
+        m = self.model
         nf, ns = m.fluid_count, m.solid_count
-        wall_x, wall_v, wall_n, wall_area, wall_volume = walls_now
         if nf:
             wp.launch(
                 fluid.tait_eos,
@@ -477,6 +559,17 @@ class SolverWCSPH:
                 outputs=[pressure, self._sigma_rho2, self._art],
                 device=m.device,
             )
+
+    def _wall_terms(self, x, v, rho, pressure, walls_now) -> None:
+        """The wall's part of this stage, with the pressures already in place (_stresses): the wall pressure of
+        Adami et al. (2012) into self._wall_p [Pa] and self._wall_rho [kg/m^3] (with Model.wall_adami and some
+        fluid), then fluid.wall_pair_terms over the wall list's compact pairs into the per-pair arrays (the
+        like-normal surface weights, the volume terms, the Shepard fill and the penalty of §2.1.6); x, v, rho,
+        pressure: the particles' positions [m], velocities [m/s], densities [kg/m^3] and pressures [Pa]; walls_now
+        as in _rates."""
+        m = self.model
+        nf, ns = m.fluid_count, m.solid_count
+        wall_x, wall_v, wall_n, wall_area, wall_volume = walls_now
         if m.wall_adami and m.wall_count and nf:
             wp.launch(
                 fluid.adami2012_wall_pressure,
@@ -498,53 +591,72 @@ class SolverWCSPH:
                          self._pair_penalty],
                 device=m.device,
             )
-        if nf:
-            wp.launch(
-                fluid.wcsph_rates,
-                dim=nf,
-                inputs=[
-                    self._nbr_count, self._nbr, x, v, rho, self._p_over_rho2, m.particle_mass, m.particle_material,
-                    m.material_rho0, m.material_c, m.material_mu, self._wall_nbr_count, self._wall_start,
-                    self._pair_volume_acc, self._pair_volume_drho, self._pair_fill, self._pair_penalty,
-                    self._sigma_rho2, self._art, self.params,
-                ],
-                outputs=[self._drho, self._acc],
-                device=m.device,
-            )
-        if ns:
-            sp = self.solid_params
-            if m.gradient_correction:
-                wp.launch(
-                    solid.bonet_lok1999_correction,
-                    dim=ns,
-                    inputs=[self._nbr_count, self._nbr, x, rho, m.particle_mass, m.particle_material, m.particle_body,
-                            m.material_correction, self.params, sp],
-                    outputs=[self._corr],
-                    device=m.device,
-                )
-            self._solid_rates(x, v, rho, S, wall_x, wall_v, wall_volume, self._wall_rho)
-            self._body_contacts.zero_()
-            walls_in = [self._wall_nbr_count, self._wall_nbr, wall_x]
-            wp.launch(
-                contact.count_contacts,
-                dim=ns,
-                inputs=[self._nbr_count, self._nbr, x, m.particle_body, *walls_in, wall_n, wall_area,
-                        m.wall_depth, self._wall_start, self._wall_like, self.params, sp],
-                outputs=[self._body_contacts],
-                device=m.device,
-            )
-            if contact_in is None or contact_out is None:
-                raise ValueError("_rates: a model with solids needs the contact history in and out")
-            wp.launch(
-                contact.linear_spring_dashpot_contact,
-                dim=ns,
-                inputs=[self._nbr_count, self._nbr, x, v, m.particle_mass, m.particle_body, m.body_mass,
-                        self._body_contacts, *walls_in, wall_v, wall_n, wall_area, m.wall_depth, self._wall_start,
-                        self._wall_like,
-                        self._colour_grad, *contact_in, self.params, sp, self._k_t, self._zeta_t, float(tau)],
-                outputs=[self._acc, *contact_out, self._contact_overflow],
-                device=m.device,
-            )
+
+    def _fluid_rates(self, x, v, rho) -> None:
+        """fluid.wcsph_rates: continuity (eq 1) and momentum with Cleary's viscous term (eq 2) over the fluid rows
+        into self._drho [kg/(m^3 s)] and self._acc [m/s^2], with the pressures and the wall's per-pair terms of this
+        stage already in place (_stresses, _wall_terms); x, v, rho: positions [m], velocities [m/s], densities
+        [kg/m^3], shape [particle_count]."""
+        m = self.model
+        wp.launch(
+            fluid.wcsph_rates,
+            dim=m.fluid_count,
+            inputs=[
+                self._nbr_count, self._nbr, x, v, rho, self._p_over_rho2, m.particle_mass, m.particle_material,
+                m.material_rho0, m.material_c, m.material_mu, self._wall_nbr_count, self._wall_start,
+                self._pair_volume_acc, self._pair_volume_drho, self._pair_fill, self._pair_penalty,
+                self._sigma_rho2, self._art, self.params,
+            ],
+            outputs=[self._drho, self._acc],
+            device=m.device,
+        )
+
+    def _gradient_correction(self, x, rho) -> None:
+        """solid.bonet_lok1999_correction: the kernel-gradient correction of each solid particle into self._corr,
+        shape [solid_count], from the positions x [m] and densities rho [kg/m^3] of this stage, for the materials
+        that ask for it (Model.gradient_correction)."""
+        m = self.model
+        wp.launch(
+            solid.bonet_lok1999_correction,
+            dim=m.solid_count,
+            inputs=[self._nbr_count, self._nbr, x, rho, m.particle_mass, m.particle_material, m.particle_body,
+                    m.material_correction, self.params, self.solid_params],
+            outputs=[self._corr],
+            device=m.device,
+        )
+
+    def _contact_rates(self, x, v, walls_now, contact_in, contact_out, tau) -> None:
+        """The contact of the solid bodies with each other and with the walls: contact.count_contacts into
+        self._body_contacts, then contact.linear_spring_dashpot_contact adding its accelerations [m/s^2] into
+        self._acc, with the solid rates of this stage already in place (_solid_rates: the colour gradients); x, v:
+        positions [m] and velocities [m/s]; walls_now as in _rates; contact_in / contact_out: (partner, xi) history
+        arrays, read and written over tau [s]. Raises ValueError where either is None."""
+        m = self.model
+        ns = m.solid_count
+        sp = self.solid_params
+        wall_x, wall_v, wall_n, wall_area, _ = walls_now
+        self._body_contacts.zero_()
+        walls_in = [self._wall_nbr_count, self._wall_nbr, wall_x]
+        wp.launch(
+            contact.count_contacts,
+            dim=ns,
+            inputs=[self._nbr_count, self._nbr, x, m.particle_body, *walls_in, wall_n, wall_area,
+                    m.wall_depth, self._wall_start, self._wall_like, self.params, sp],
+            outputs=[self._body_contacts],
+            device=m.device,
+        )
+        if contact_in is None or contact_out is None:
+            raise ValueError("_rates: a model with solids needs the contact history in and out")
+        wp.launch(
+            contact.linear_spring_dashpot_contact,
+            dim=ns,
+            inputs=[self._nbr_count, self._nbr, x, v, m.particle_mass, m.particle_body, m.body_mass,
+                    self._body_contacts, *walls_in, wall_v, wall_n, wall_area, m.wall_depth, self._wall_start,
+                    self._wall_like,
+                    self._colour_grad, *contact_in, self.params, sp, self._k_t, self._zeta_t, float(tau)],
+            outputs=[self._acc, *contact_out, self._contact_overflow],
+            device=m.device,
+        )
 
     def _constrained_rates(self, x, v, *args, **kwargs) -> None:
         """_rates with the rate_hooks around it."""
