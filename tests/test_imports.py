@@ -28,3 +28,15 @@ def test_core_imports_nothing_from_the_stomach_and_no_io_library_at_module_level
             if mod.startswith("warpgut.stomach") or (top and mod.split(".")[0] in ("pxr", "trimesh", "h5py")):
                 bad.append(f"{rel}: {mod}{' (module level)' if top else ''}")
     assert len(CORE) > 12 and not bad, bad
+
+
+def test_no_function_in_the_package_is_80_lines_or_more():
+    """Every function and method in warpgut/ (docstring included, as ast counts it) is under 80 lines."""
+    long = []
+    files = sorted((ROOT / "warpgut").rglob("*.py"))
+    for path in files:
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)) and node.end_lineno - node.lineno + 1 >= 80:
+                long.append(f"{path.relative_to(ROOT)}:{node.lineno} {node.name} "
+                            f"({node.end_lineno - node.lineno + 1} lines)")
+    assert len(files) > 20 and not long, long

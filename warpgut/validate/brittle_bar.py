@@ -76,16 +76,19 @@ def effective_strain(S: np.ndarray, P: np.ndarray, M: float) -> np.ndarray:
     return np.linalg.eigvalsh(0.5 * (sig + np.transpose(sig, (0, 2, 1))))[:, -1] / M
 
 
-@register("brittle-bar", "an elastic-brittle bar pulled at a constant rate: no damage below the threshold strain, "
-          "two fragments above it", PARAMS)
-def run(p: dict) -> dict:
-    import warpgut as wg
-    from warpgut.analysis import fragments
+def _near_middle(pts: np.ndarray, layers: int, dx: float, n_layers: int) -> np.ndarray:
+    """Mask [n] of the lattice points ``pts`` [n, 3] m in the ``layers`` particle layers nearest to mid-length of
+    a bar of ``n_layers`` layers of spacing ``dx`` [m] along z (ties go to the lower layer)."""
+    k = np.round(pts[:, 2] / dx - 0.5).astype(int)
+    order = sorted(range(n_layers), key=lambda j: (abs(j - 0.5 * (n_layers - 1)), j))
+    return np.isin(k, order[: int(layers)])
 
-    E, nu, rho0, ts, m = p["youngs_modulus"], p["poisson_ratio"], p["density"], p["threshold_strain"], p["weibull_modulus"]
-    if not nu < 0.5:
-        raise wg.InputError(f"brittle-bar: --poisson-ratio must be below 0.5, got {nu}")
-    mod = moduli(E, nu)
+
+def _specimen_materials(wg, p: dict, mod: dict):
+    """The specimen's brittle material, the grips' elastic one (same E and nu) and the keyword arguments of the
+    brittle material (for a weak section of the same kind), from the case parameters ``p`` and the moduli
+    ``mod`` of :func:`moduli`. Raises InputError for a weak-section threshold ratio above 1."""
+    rho0, nu, m = p["density"], p["poisson_ratio"], p["weibull_modulus"]
     common = dict(density=rho0, bulk_modulus=mod["K"], poisson_ratio=nu, tensile_correction=p["tensile_correction"],
                   av_alpha=p["av_alpha"], av_beta=p["av_beta"])
     brittle = dict(kind="brittle", weibull_modulus=m, flaw_density=p["flaw_density"] or None,
@@ -93,26 +96,31 @@ def run(p: dict) -> dict:
     ratio = p["weak_threshold_ratio"]
     if ratio > 1.0:
         raise wg.InputError(f"brittle-bar: --weak-threshold-ratio must lie in (0, 1], got {ratio}")
-    mat = wg.SolidMaterial(threshold_strain=ts, name="specimen", **brittle)
+    mat = wg.SolidMaterial(threshold_strain=p["threshold_strain"], name="specimen", **brittle)
     grip = wg.SolidMaterial(kind="elastic", name="grip", **common)
+    return mat, grip, brittle
+
+
+def _notch_and_weak_section(wg, p: dict, mat, brittle: dict):
+    """The lattice filter of the notch and the weak-section zone of the case parameters ``p``, for
+    :class:`AxialBar`, with the specimen material ``mat`` and its keyword arguments ``brittle``.
+
+    The notch is a groove ``notch_depth`` layers deep and ``notch_length`` long around mid-length; the weak
+    section, ``weak_layers`` long at mid-length, has the threshold strain ``weak_threshold_ratio`` TS. Raises
+    InputError for a notch that leaves no section. Returns (keep, zones, ts_min): the filter of the lattice points
+    (None without a notch), the (material, mask function) zones and the smallest threshold strain in the bar."""
+    ts, ratio = p["threshold_strain"], p["weak_threshold_ratio"]
     nx, nz, ng = int(p["width_cells"]), int(p["length_cells"]), int(p["grip_layers"])
     depth, nlen = int(p["notch_depth"]), int(p["notch_length"])
     if 2 * depth > nx - 1:
         raise wg.InputError(f"brittle-bar: a notch {depth} deep leaves no section of a bar {nx} particles wide")
     dx = p["dx"]
-
     n_layers = nz + 2 * ng
-
-    def near_middle(pts, layers):
-        """Points in the ``layers`` particle layers nearest to mid-length."""
-        k = np.round(pts[:, 2] / dx - 0.5).astype(int)
-        order = sorted(range(n_layers), key=lambda j: (abs(j - 0.5 * (n_layers - 1)), j))
-        return np.isin(k, order[: int(layers)])
 
     def keep(pts):
         ijk = np.round(pts / dx - 0.5).astype(int)
         outer = np.any((ijk[:, :2] < depth) | (ijk[:, :2] > nx - 1 - depth), axis=1)
-        return ~(near_middle(pts, nlen) & outer)
+        return ~(_near_middle(pts, nlen, dx, n_layers) & outer)
 
     zones = []
     ts_min = ts
@@ -121,23 +129,43 @@ def run(p: dict) -> dict:
         # damage at the same alpha there
         weak_mat = wg.SolidMaterial(threshold_strain=ratio * ts, name="weak section",
                                     **{**brittle, "flaw_density": mat.effective_flaw_density})
-        zones.append((weak_mat, lambda pts: near_middle(pts, p["weak_layers"])))
+        zones.append((weak_mat, lambda pts: _near_middle(pts, p["weak_layers"], dx, n_layers)))
         ts_min = ratio * ts
+    return (keep if depth > 0 else None), zones, ts_min
 
-    t0 = time.perf_counter()
-    bar = AxialBar(wg, p, mat, grip, sign=1.0, keep=keep if depth > 0 else None, drive="grips", zones=zones)
-    M = mod["M"]
-    eps_on = ts_min * M / E  # axial strain of the damage onset in uniaxial stress
-    rate, ramp = p["strain_rate"], p["ramp_time"]
-    t_pull = time_for_strain(p["stretch"] * eps_on, rate, ramp)
-    t_end = t_pull + p["hold_time"]
-    eps_hold = ramped_strain(t_pull, rate, ramp)[0]
-    alpha13 = eq18_alpha13(mat.effective_crack_speed, mat.effective_flaw_density, m)
+
+def _onset(bar: AxialBar, last: dict | None, D: np.ndarray, M: float) -> dict:
+    """The first damage: time, gauge strain and effective strain (gauge stress / M, M = K + 4G/3 [Pa]) now and
+    at the last sample ``last`` (now if None), the first damaged particle (largest of the damage ``D`` [n]), its
+    position [m], the number of damaged particles and whether it lies in the weak section."""
     sim = bar.sim
-    # fully damaged particles carry no tension, so the crack's debris expands freely (continuity density falls
-    # as its neighbours leave): the density health check, meant for the weakly compressible fluid, is relaxed
-    sim.density_tolerance = p["density_tolerance"]
-    spec = bar.spec
+    st = sim.state
+    first = int(np.argmax(D))
+    s_prev = last if last is not None else bar.sample()
+    s_now = bar.sample()
+    return {
+        "time": sim.time,
+        "gauge_strain": s_now["strain"],
+        "gauge_strain_before": s_prev["strain"],
+        "gauge_effective_strain": s_now["stress"] / M,
+        "gauge_effective_strain_before": s_prev["stress"] / M,
+        "first_particle": first,
+        "first_particle_position_m": st.particle_x.numpy()[first].tolist(),
+        "particles_damaged": int(np.count_nonzero(D > 0.0)),
+        "in_weak_section": bool(bar.model.materials[int(bar.material_ids[first])].name == "weak section"),
+    }
+
+
+def _pull(bar: AxialBar, p: dict, t_pull: float, t_end: float, eps_hold: float, M: float):
+    """Step the bar: pulled at ``strain_rate`` (after the smooth start over ``ramp_time``) up to ``t_pull`` [s],
+    then held at the axial strain ``eps_hold`` up to ``t_end`` [s].
+
+    Returns (onset, track, rows): the first damage (:func:`_onset`, None if none), the history of the first
+    damaged particle as (dt [s], eq-19 effective strain, D) per step from the first damage until it is fully
+    damaged (None if no damage), and the stress-strain samples up to the first damage, every ``sample_every``
+    steps, as (t [s], gauge strain, gauge stress [Pa], largest specimen D, fully damaged specimen particles)."""
+    sim, spec, rho0 = bar.sim, bar.spec, p["density"]
+    rate, ramp = p["strain_rate"], p["ramp_time"]
     onset = None
     track = None  # history of the first damaged particle: (dt, eps_eff, D)
     rows = []
@@ -152,20 +180,7 @@ def run(p: dict) -> dict:
         st = sim.state
         D = st.solid_damage.numpy()
         if onset is None and float(np.max(D)) > 0.0:
-            first = int(np.argmax(D))
-            s_prev = last if last is not None else bar.sample()
-            s_now = bar.sample()
-            onset = {
-                "time": sim.time,
-                "gauge_strain": s_now["strain"],
-                "gauge_strain_before": s_prev["strain"],
-                "gauge_effective_strain": s_now["stress"] / M,
-                "gauge_effective_strain_before": s_prev["stress"] / M,
-                "first_particle": first,
-                "first_particle_position_m": st.particle_x.numpy()[first].tolist(),
-                "particles_damaged": int(np.count_nonzero(D > 0.0)),
-                "in_weak_section": bool(bar.model.materials[int(bar.material_ids[first])].name == "weak section"),
-            }
+            onset = _onset(bar, last, D, M)
             track = []
         if track is not None and len(track) < 100000 and (not track or track[-1][2] < 1.0):
             i = onset["first_particle"]
@@ -176,39 +191,70 @@ def run(p: dict) -> dict:
             last = bar.sample()
             rows.append((sim.time, last["strain"], last["stress"], float(np.max(D[spec])),
                          int(np.count_nonzero(D[spec] >= 1.0))))
-    run_seconds = time.perf_counter() - t0
-    st = sim.state
-    D = st.solid_damage.numpy()
-    x = st.particle_x.numpy()
-    fr = fragments(x, bar.model.particle_body_np, dx, damage=D, bond_distance=p["bond_distance"])
-    n_frag = fr.count(0)
-    sizes = [f.count for f in fr.of_body(0)]
+    return onset, track, rows
+
+
+def _eq17_first_particle(bar: AxialBar, onset: dict | None, track: list | None, m: float,
+                         alpha13: float) -> dict | None:
+    """Eq 17 integrated along the first damaged particle's own effective strain history ``track`` (rows of
+    (dt [s], eps_eff, D), see :func:`_pull`; ``onset`` names the particle) with its material's threshold strain,
+    the Weibull modulus ``m`` and alpha^(1/3) ``alpha13`` [1/s], against its measured damage: the steps and time
+    to full damage of both, the largest difference in D and the first 50 values of the histories. None without
+    a track (no damage)."""
+    if not track:
+        return None
+    ts_first = bar.model.materials[int(bar.material_ids[onset["first_particle"]])].threshold_strain
+    tr = np.array(track)
+    d13 = np.cumsum(tr[:, 0] * eq17_rate(tr[:, 1], m, alpha13, ts_first))
+    d_pred = np.minimum(1.0, d13**3)
+    steps_pred = int(np.argmax(d_pred >= 1.0)) + 1 if np.any(d_pred >= 1.0) else None
+    steps_meas = int(np.argmax(tr[:, 2] >= 1.0)) + 1 if np.any(tr[:, 2] >= 1.0) else None
+    return {
+        "steps_to_full_damage": steps_meas,
+        "steps_to_full_damage_eq17": steps_pred,
+        "time_to_full_damage_s": float(np.sum(tr[:steps_meas, 0])) if steps_meas else None,
+        "time_to_full_damage_eq17_s": float(np.sum(tr[:steps_pred, 0])) if steps_pred else None,
+        "max_damage_difference": float(np.max(np.abs(d_pred - tr[:, 2]))),
+        "effective_strain_history": tr[:, 1].tolist()[:50],
+        "damage_history": tr[:, 2].tolist()[:50],
+    }
+
+
+def _errors(p: dict, n_frag: int, onset: dict | None, eps_on: float, eq17: dict | None, D: np.ndarray):
+    """The case's errors and tolerances: above the onset (``stretch`` > 1) two fragments, the gauge strain at the
+    first damage within ONSET_TOLERANCE of ``eps_on`` (without a notch) and the first particle's damage on eq 17;
+    below it no damaged particle (damage ``D`` [n]) and one fragment. Returns (error, tolerance) dicts."""
+    error, tolerance = {}, {}
+    if p["stretch"] > 1.0:
+        error["fragments"] = abs(n_frag - 2)
+        tolerance["fragments"] = 0
+        error["onset_strain"] = abs(onset["gauge_strain"] - eps_on) / eps_on if onset is not None else math.inf
+        if int(p["notch_depth"]) == 0:  # a notch concentrates the stress: its onset is earlier than the reference
+            tolerance["onset_strain"] = ONSET_TOLERANCE
+        if eq17 is not None:
+            error["eq17_damage"] = eq17["max_damage_difference"]
+            tolerance["eq17_damage"] = 1e-4
+    else:
+        error["damaged_particles"] = int(np.count_nonzero(D > 0.0))
+        tolerance["damaged_particles"] = 0
+        error["fragments"] = abs(n_frag - 1)
+        tolerance["fragments"] = 0
+    return error, tolerance
+
+
+def _measured(bar: AxialBar, fr, D: np.ndarray, rows: list, onset: dict | None, eq17: dict | None,
+              ramp: float) -> dict:
+    """The case's measurements at the end of the pull: the fragments ``fr`` (analysis.fragments) and the damage
+    ``D`` [n] of the bar's particles, the stress-strain samples ``rows`` up to the first damage (see
+    :func:`_pull`; the slope [Pa] fitted after the ramp of ``ramp_time`` ``ramp`` [s]), the first damage
+    ``onset`` and the eq 17 check ``eq17`` of its particle."""
+    spec = bar.spec
     a = np.array(rows) if rows else np.zeros((0, 5))
     after_ramp = a[:, 0] >= ramp
     E_meas = float(np.polyfit(a[after_ramp, 1], a[after_ramp, 2], 1)[0]) if np.count_nonzero(after_ramp) > 2 else math.nan
-    expect_break = p["stretch"] > 1.0
-    # eq 17 along the first damaged particle's own effective strain history
-    eq17 = None
-    if track:
-        tr = np.array(track)
-        ts_first = bar.model.materials[int(bar.material_ids[onset["first_particle"]])].threshold_strain
-        d13 = np.cumsum(tr[:, 0] * eq17_rate(tr[:, 1], m, alpha13, ts_first))
-        d_pred = np.minimum(1.0, d13**3)
-        steps_pred = int(np.argmax(d_pred >= 1.0)) + 1 if np.any(d_pred >= 1.0) else None
-        steps_meas = int(np.argmax(tr[:, 2] >= 1.0)) + 1 if np.any(tr[:, 2] >= 1.0) else None
-        eq17 = {
-            "steps_to_full_damage": steps_meas,
-            "steps_to_full_damage_eq17": steps_pred,
-            "time_to_full_damage_s": float(np.sum(tr[:steps_meas, 0])) if steps_meas else None,
-            "time_to_full_damage_eq17_s": float(np.sum(tr[:steps_pred, 0])) if steps_pred else None,
-            "max_damage_difference": float(np.max(np.abs(d_pred - tr[:, 2]))),
-            "effective_strain_history": tr[:, 1].tolist()[:50],
-            "damage_history": tr[:, 2].tolist()[:50],
-        }
-    t_fail_ts = 3.0 / ((m + 3.0) * alpha13 * ts_min ** (m / 3.0))  # eq 17 at eps = TS, from D = 0 to 1
-    measured = {
-        "fragments": n_frag,
-        "fragment_particles": sizes,
+    return {
+        "fragments": fr.count(0),
+        "fragment_particles": [f.count for f in fr.of_body(0)],
         "debris_particles": int(fr.debris[0]),
         "damaged_particles": int(np.count_nonzero(D[spec] > 0.0)),
         "max_damage": float(np.max(D)),
@@ -219,31 +265,54 @@ def run(p: dict) -> dict:
         "curve": {"strain": a[:, 1].tolist()[:: max(1, len(a) // 40)],
                   "stress_Pa": a[:, 2].tolist()[:: max(1, len(a) // 40)]},
     }
+
+
+@register("brittle-bar", "an elastic-brittle bar pulled at a constant rate: no damage below the threshold strain, "
+          "two fragments above it", PARAMS)
+def run(p: dict) -> dict:
+    import warpgut as wg
+    from warpgut.analysis import fragments
+
+    E, nu, ts, m = p["youngs_modulus"], p["poisson_ratio"], p["threshold_strain"], p["weibull_modulus"]
+    if not nu < 0.5:
+        raise wg.InputError(f"brittle-bar: --poisson-ratio must be below 0.5, got {nu}")
+    mod = moduli(E, nu)
+    mat, grip, brittle = _specimen_materials(wg, p, mod)
+    keep, zones, ts_min = _notch_and_weak_section(wg, p, mat, brittle)
+    t0 = time.perf_counter()
+    bar = AxialBar(wg, p, mat, grip, sign=1.0, keep=keep, drive="grips", zones=zones)
+    M = mod["M"]
+    eps_on = ts_min * M / E  # axial strain of the damage onset in uniaxial stress
+    rate, ramp = p["strain_rate"], p["ramp_time"]
+    t_pull = time_for_strain(p["stretch"] * eps_on, rate, ramp)
+    t_end = t_pull + p["hold_time"]
+    eps_hold = ramped_strain(t_pull, rate, ramp)[0]
+    alpha13 = eq18_alpha13(mat.effective_crack_speed, mat.effective_flaw_density, m)
+    sim = bar.sim
+    # fully damaged particles carry no tension, so the crack's debris expands freely (continuity density falls
+    # as its neighbours leave): the density health check, meant for the weakly compressible fluid, is relaxed
+    sim.density_tolerance = p["density_tolerance"]
+    onset, track, rows = _pull(bar, p, t_pull, t_end, eps_hold, M)
+    run_seconds = time.perf_counter() - t0
+    st = sim.state
+    D = st.solid_damage.numpy()
+    x = st.particle_x.numpy()
+    fr = fragments(x, bar.model.particle_body_np, p["dx"], damage=D, bond_distance=p["bond_distance"])
+    n_frag = fr.count(0)
+    eq17 = _eq17_first_particle(bar, onset, track, m, alpha13)
+    t_fail_ts = 3.0 / ((m + 3.0) * alpha13 * ts_min ** (m / 3.0))  # eq 17 at eps = TS, from D = 0 to 1
+    measured = _measured(bar, fr, D, rows, onset, eq17, ramp)
     reference = {
         "onset_axial_strain": eps_on,
         "threshold_strain": ts,
         "weakest_threshold_strain": ts_min,
         "slope_before_damage_Pa": E,
-        "fragments": 2 if expect_break else 1,
+        "fragments": 2 if p["stretch"] > 1.0 else 1,
         "damaged_particles_below_threshold": 0,
         "eq17_time_to_full_damage_at_TS_s": t_fail_ts,
         "alpha_cbrt": alpha13,
     }
-    error, tolerance = {}, {}
-    if expect_break:
-        error["fragments"] = abs(n_frag - 2)
-        tolerance["fragments"] = 0
-        error["onset_strain"] = abs(onset["gauge_strain"] - eps_on) / eps_on if onset is not None else math.inf
-        if depth == 0:  # a notch concentrates the stress: its onset is earlier than the uniaxial reference
-            tolerance["onset_strain"] = ONSET_TOLERANCE
-        if eq17 is not None:
-            error["eq17_damage"] = eq17["max_damage_difference"]
-            tolerance["eq17_damage"] = 1e-4
-    else:
-        error["damaged_particles"] = int(np.count_nonzero(D > 0.0))
-        tolerance["damaged_particles"] = 0
-        error["fragments"] = abs(n_frag - 1)
-        tolerance["fragments"] = 0
+    error, tolerance = _errors(p, n_frag, onset, eps_on, eq17, D)
     passed = bool(all(error[key] <= tolerance[key] for key in tolerance))
     return {
         "measured": measured,

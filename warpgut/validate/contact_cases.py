@@ -184,38 +184,19 @@ def _incline_model(p: dict, angle_deg: float, travel: float):
     return b.finalize(device_of(p))
 
 
-@register("incline", "a block on a slope sticks below the friction angle (tangential spring) and slides above it "
-          "with g (sin theta - mu cos theta)", INCLINE)
-def run_incline(p: dict) -> dict:
-    """Two runs of the Cundall-Strack tangential spring (kernels/contact.py).
+def _incline_stick(p: dict) -> dict:
+    """The sticking run of the incline case (slope ``stick_angle``, below the friction angle): the block settles
+    (damped for ``settle_time``), then is held undamped to ``hold_duration`` [s], its downhill centre of mass
+    sampled every 10 steps.
 
-    Stick (tan theta < mu): the block settles on the slope (damped for settle_time), then is held undamped for
-    hold_duration. Measured: the creep speed (slope of a line fitted to the downhill centre of mass over the
-    hold) and the mean tangential spring displacement of the wall contacts. References: the creep tolerance is
-    dx / hold_time (a body may creep less than one spacing over the paper's 60 s); in static equilibrium the
-    springs carry the downhill weight, sum_s W_s k_t xi_s = M g sin theta, so the mean displacement is
-    M g sin theta / (k_t N) with N = sum_s W_s the body's contact count (exact for a rigid block, whose wall
-    contacts all displace alike). For comparison, the regularised Coulomb of before (a tangential dashpot
-    c_t = 0.5 m / dt, no spring) creeps at M g sin theta / (N c_t).
-
-    Slide (tan theta > mu): the block starts at rest on the slope. Measured: the downhill acceleration, the
-    slope of a line fitted to the centre-of-mass speed from fit_start to slide_duration. Reference
-    g (sin theta - mu cos theta).
-    """
+    Returns a dict: the creep speed [m/s] (a line fitted over the hold) and its tolerance dx / ``hold_time``, the
+    mean tangential spring displacement of the wall contacts [m] against M g sin theta / (k_t N) and its relative
+    error, the contact count N, the creep of the regularised Coulomb dashpot [m/s], the contact-history
+    overflow, the steps run and the particle masses [kg] (``mass``)."""
     import warpgut as wg
 
-    mu, g, dx = p["friction"], p["gravity"], p["dx"]
-    th_s, th_d = math.radians(p["stick_angle"]), math.radians(p["slide_angle"])
-    if not math.tan(th_s) < mu:
-        raise wg.InputError(f"incline: --stick-angle must lie below the friction angle atan(mu) = "
-                            f"{math.degrees(math.atan(mu)):.4g} deg, got {p['stick_angle']}")
-    if not (mu < math.tan(th_d) and p["slide_angle"] < 90.0):
-        raise wg.InputError(f"incline: --slide-angle must lie between the friction angle "
-                            f"{math.degrees(math.atan(mu)):.4g} deg and 90 deg, got {p['slide_angle']}")
-    if not p["fit_start"] < p["slide_duration"]:
-        raise wg.InputError("incline: --fit-start must be shorter than --slide-duration")
-
-    # stick
+    g, dx = p["gravity"], p["dx"]
+    th_s = math.radians(p["stick_angle"])
     model = _incline_model(p, p["stick_angle"], 4.0 * dx)
     sim = wg.Simulation(model, **sim_options(p))
     mass = model.particle_mass.numpy()
@@ -237,10 +218,20 @@ def run_incline(p: dict) -> dict:
     xi_meas = float(xi_wall[:, 0].mean()) if len(xi_wall) else 0.0
     xi_err = abs(xi_meas - xi_ref) / xi_ref
     creep_regularised = m_body * g * math.sin(th_s) / (n_contacts * 0.5 * float(mass.min()) / sim.dt)
-    overflow = sim.solver.contact_history_overflow
-    stick_steps = sim.steps
+    return {"creep": creep, "creep_allowed": creep_allowed, "xi_meas": xi_meas, "xi_ref": xi_ref, "xi_err": xi_err,
+            "n_contacts": n_contacts, "creep_regularised": creep_regularised,
+            "overflow": sim.solver.contact_history_overflow, "steps": sim.steps, "mass": mass}
 
-    # slide
+
+def _incline_slide(p: dict, mass: np.ndarray):
+    """The sliding run of the incline case (slope ``slide_angle``, above the friction angle): the block starts at
+    rest and slides for ``slide_duration`` [s], its downhill centre-of-mass speed (with the particle masses
+    ``mass`` [kg]) sampled every 10 steps. Returns (the acceleration [m/s^2] fitted from ``fit_start``, the
+    reference g (sin theta - mu cos theta) [m/s^2], the simulation, the model)."""
+    import warpgut as wg
+
+    mu, g, dx = p["friction"], p["gravity"], p["dx"]
+    th_d = math.radians(p["slide_angle"])
     a_ref = g * (math.sin(th_d) - mu * math.cos(th_d))
     travel = 0.5 * a_ref * p["slide_duration"] ** 2
     model = _incline_model(p, p["slide_angle"], travel + 4.0 * dx)
@@ -254,20 +245,57 @@ def run_incline(p: dict) -> dict:
     ts, vs = np.array(ts), np.array(vs)
     sel = ts >= p["fit_start"]
     acc = float(np.polyfit(ts[sel], vs[sel], 1)[0])
-    acc_err = abs(acc - a_ref) / a_ref
-    overflow += sim.solver.contact_history_overflow
+    return acc, a_ref, sim, model
 
-    errors = {"creep_speed": creep / creep_allowed, "spring_displacement": xi_err, "acceleration": acc_err}
+
+@register("incline", "a block on a slope sticks below the friction angle (tangential spring) and slides above it "
+          "with g (sin theta - mu cos theta)", INCLINE)
+def run_incline(p: dict) -> dict:
+    """Two runs of the Cundall-Strack tangential spring (kernels/contact.py).
+
+    Stick (tan theta < mu): the block settles on the slope (damped for settle_time), then is held undamped for
+    hold_duration. Measured: the creep speed (slope of a line fitted to the downhill centre of mass over the
+    hold) and the mean tangential spring displacement of the wall contacts. References: the creep tolerance is
+    dx / hold_time (a body may creep less than one spacing over the paper's 60 s); in static equilibrium the
+    springs carry the downhill weight, sum_s W_s k_t xi_s = M g sin theta, so the mean displacement is
+    M g sin theta / (k_t N) with N = sum_s W_s the body's contact count (exact for a rigid block, whose wall
+    contacts all displace alike). For comparison, the regularised Coulomb of before (a tangential dashpot
+    c_t = 0.5 m / dt, no spring) creeps at M g sin theta / (N c_t).
+
+    Slide (tan theta > mu): the block starts at rest on the slope. Measured: the downhill acceleration, the
+    slope of a line fitted to the centre-of-mass speed from fit_start to slide_duration. Reference
+    g (sin theta - mu cos theta).
+    """
+    import warpgut as wg
+
+    mu = p["friction"]
+    th_s, th_d = math.radians(p["stick_angle"]), math.radians(p["slide_angle"])
+    if not math.tan(th_s) < mu:
+        raise wg.InputError(f"incline: --stick-angle must lie below the friction angle atan(mu) = "
+                            f"{math.degrees(math.atan(mu)):.4g} deg, got {p['stick_angle']}")
+    if not (mu < math.tan(th_d) and p["slide_angle"] < 90.0):
+        raise wg.InputError(f"incline: --slide-angle must lie between the friction angle "
+                            f"{math.degrees(math.atan(mu)):.4g} deg and 90 deg, got {p['slide_angle']}")
+    if not p["fit_start"] < p["slide_duration"]:
+        raise wg.InputError("incline: --fit-start must be shorter than --slide-duration")
+
+    stick = _incline_stick(p)
+    creep, creep_allowed, xi_meas = stick["creep"], stick["creep_allowed"], stick["xi_meas"]
+    acc, a_ref, sim, model = _incline_slide(p, stick["mass"])  # the stick model's masses (the same block)
+    acc_err = abs(acc - a_ref) / a_ref
+    overflow = stick["overflow"] + sim.solver.contact_history_overflow
+
+    errors = {"creep_speed": creep / creep_allowed, "spring_displacement": stick["xi_err"], "acceleration": acc_err}
     tol = {"creep_speed": 1.0, "spring_displacement": 0.05, "acceleration": 0.05}
     return {
-        "measured": {"creep_speed_m_s": creep, "spring_displacement_m": xi_meas, "wall_contacts": n_contacts,
+        "measured": {"creep_speed_m_s": creep, "spring_displacement_m": xi_meas, "wall_contacts": stick["n_contacts"],
                      "acceleration_m_s2": acc, "history_overflow": overflow},
-        "reference": {"creep_speed_max_m_s": creep_allowed, "spring_displacement_m": xi_ref,
-                      "acceleration_m_s2": a_ref, "regularised_coulomb_creep_m_s": creep_regularised},
+        "reference": {"creep_speed_max_m_s": creep_allowed, "spring_displacement_m": stick["xi_ref"],
+                      "acceleration_m_s2": a_ref, "regularised_coulomb_creep_m_s": stick["creep_regularised"]},
         "error": errors,
         "tolerance": tol,
         "passed": bool(all(errors[k] <= tol[k] for k in tol) and overflow == 0),
-        "steps": stick_steps + sim.steps,
+        "steps": stick["steps"] + sim.steps,
         "dt": sim.dt,
         "particles": model.particle_count,
     }

@@ -204,22 +204,21 @@ def _far_fit(x_f, u_f, bead_x, length, far):
     return float(a), float(math.sqrt(-a / b)) if b < 0.0 and a > 0.0 else float("nan")
 
 
-@register("drift", "free bead on the axis of Poiseuille flow: its speed vs Haberman & Sayre (1958)", PARAMS)
-def run(p: dict) -> dict:
-    import warpgut as wg
+class _BeadSeries:
+    """Simulation callback sampling the bead and the far flow: time [s], the bead's unwrapped axial centroid
+    [m] (across the periodic tube of length ``length`` [m], starting from ``x0``), its radial offset from the
+    axis [m] and mean axial velocity [m/s], and the far flow's centreline speed V0 [m/s] and effective wall
+    radius [m] (:func:`_far_fit`, liquid at axial distance >= ``far`` [m] from the bead)."""
 
-    model, sim, info = build(p)
-    R, dx, length = p["radius"], p["dx"], info["length"]
-    nf = model.fluid_count
-    mass = model.particle_mass.numpy()[nf:]
-    nu = info["nu"]
-    t_end = p["viscous_times"] * R * R / nu
-    every = t_end / int(p["samples"])
-    far = p["far_distance"] * R
-    track = {"x": float(info["centre"][0]), "x_unwrapped": float(info["centre"][0])}
-    ts, xs, radial, vb, v0s, reff = [], [], [], [], [], []
+    def __init__(self, model, x0: float, length: float, far: float):
+        self.nf = model.fluid_count
+        self.mass = model.particle_mass.numpy()[self.nf:]
+        self.length, self.far = length, far
+        self.x, self.x_unwrapped = x0, x0
+        self.ts, self.xs, self.radial, self.vb, self.v0s, self.reff = [], [], [], [], [], []
 
-    def sample(s):
+    def __call__(self, s) -> None:
+        nf, mass, length = self.nf, self.mass, self.length
         x = s.state.particle_x.numpy()
         v = s.state.particle_v.numpy()
         xb = x[nf:]
@@ -227,21 +226,25 @@ def run(p: dict) -> dict:
         off = xb[:, 0] - xb[0, 0]
         off -= length * np.round(off / length)
         cx = xb[0, 0] + float(np.dot(mass, off) / mass.sum())
-        step = cx - track["x"]
+        step = cx - self.x
         step -= length * round(step / length)
-        track["x"], track["x_unwrapped"] = cx, track["x_unwrapped"] + step
+        self.x, self.x_unwrapped = cx, self.x_unwrapped + step
         cy, cz = (float(np.dot(mass, xb[:, k]) / mass.sum()) for k in (1, 2))
-        ts.append(s.time)
-        xs.append(track["x_unwrapped"])
-        radial.append(math.hypot(cy, cz))
-        vb.append(float(np.dot(mass, v[nf:, 0]) / mass.sum()))
-        a, re = _far_fit(x[:nf], v[:nf, 0], cx, length, far)
-        v0s.append(a)
-        reff.append(re)
+        self.ts.append(s.time)
+        self.xs.append(self.x_unwrapped)
+        self.radial.append(math.hypot(cy, cz))
+        self.vb.append(float(np.dot(mass, v[nf:, 0]) / mass.sum()))
+        a, re = _far_fit(x[:nf], v[:nf, 0], cx, length, self.far)
+        self.v0s.append(a)
+        self.reff.append(re)
 
-    sample(sim)
-    sim.run(end_time=t_end, callback=sample, callback_interval=every)
-    ts, xs, vb, v0s = map(np.array, (ts, xs, vb, v0s))
+
+def _bead_speed(p: dict, ts: np.ndarray, xs: np.ndarray):
+    """The bead's speed U [m/s]: a line fitted to its axial position ``xs`` [m] against the time ``ts`` [s] over
+    the last ``average_fraction`` of the run, and over the two halves of that window. Raises InputError for
+    fewer than 4 samples in the window. Returns (window mask, U, [U first half, U second half])."""
+    import warpgut as wg
+
     win = ts >= ts[-1] - p["average_fraction"] * (ts[-1] - ts[0]) - 1e-12
     if win.sum() < 4:
         raise wg.InputError("drift: fewer than 4 samples in the averaging window; raise --samples or "
@@ -250,6 +253,51 @@ def run(p: dict) -> dict:
     U = float(np.polyfit(tw, xw, 1)[0])
     half = len(tw) // 2
     U_first, U_second = (float(np.polyfit(tw[sl], xw[sl], 1)[0]) for sl in (slice(0, half + 1), slice(half, None)))
+    return win, U, [U_first, U_second]
+
+
+def _measured(p: dict, series: _BeadSeries, win: np.ndarray, U: float, halves: list, ratio: float, v0_far: float,
+              v0_analytic: float, health: dict) -> dict:
+    """The case's measurements: the bead's speed ``U`` [m/s] (and over the window's ``halves``), ``ratio`` =
+    U / V0 (V0 as ``--v0`` chooses), the far flow's V0 ``v0_far`` [m/s] (mean over the window ``win``) and wall
+    radius [m] against the analytic V0 ``v0_analytic`` [m/s], the radial drift [m], a 40-point history of the
+    ``series`` and the end state's ``health`` (density error, largest speed)."""
+    ts, xs, vb, v0s = map(np.array, (series.ts, series.xs, series.vb, series.v0s))
+    tw = ts[win]
+    stride = max(1, len(ts) // 40)
+    return {
+        "u_over_v0": ratio,
+        "v0_used": p["v0"],
+        "bead_speed_m_s": U,
+        "bead_speed_halves_m_s": halves,
+        "bead_mean_velocity_m_s": float(np.mean(vb[win])),
+        "v0_far_m_s": v0_far,
+        "v0_far_over_analytic": v0_far / v0_analytic,
+        "effective_wall_radius_m": float(np.nanmean(np.array(series.reff)[win])),
+        "u_over_v0_analytic": U / v0_analytic,
+        "u_over_v0_far": U / v0_far,
+        "radial_drift_m": float(series.radial[-1]),
+        "radial_drift_max_m": float(max(series.radial)),
+        "mean_window_s": [float(tw[0]), float(tw[-1])],
+        "history": {"t_s": ts[::stride].tolist(), "bead_x_m": xs[::stride].tolist(),
+                    "bead_v_m_s": vb[::stride].tolist(), "v0_far_m_s": v0s[::stride].tolist()},
+        "density_error_end": health["density_error"],
+        "max_speed_m_s": health["max_speed"],
+    }
+
+
+@register("drift", "free bead on the axis of Poiseuille flow: its speed vs Haberman & Sayre (1958)", PARAMS)
+def run(p: dict) -> dict:
+    model, sim, info = build(p)
+    R, dx, length = p["radius"], p["dx"], info["length"]
+    nu = info["nu"]
+    t_end = p["viscous_times"] * R * R / nu
+    every = t_end / int(p["samples"])
+    series = _BeadSeries(model, float(info["centre"][0]), length, p["far_distance"] * R)
+    series(sim)
+    sim.run(end_time=t_end, callback=series, callback_interval=every)
+    ts, xs, v0s = map(np.array, (series.ts, series.xs, series.v0s))
+    win, U, halves = _bead_speed(p, ts, xs)
     v0_far = float(np.mean(v0s[win]))
     v0_analytic = info["v0"]
     v0 = v0_far if p["v0"] == "far" else v0_analytic
@@ -257,34 +305,15 @@ def run(p: dict) -> dict:
     ref = haberman_sayre(p["ratio"])
     err = abs(ratio / ref - 1.0)
     reynolds = p["density"] * v0_analytic * R / p["viscosity"]
-    drift = float(radial[-1])
+    drift = float(series.radial[-1])
     health = sim.health()
     checks = {
         "speed": bool(err <= p["tolerance"]),
         "on_axis": bool(drift <= p["axis_tolerance"] * dx),
         "creeping_flow": bool(reynolds < 1.0),
     }
-    stride = max(1, len(ts) // 40)
     return {
-        "measured": {
-            "u_over_v0": ratio,
-            "v0_used": p["v0"],
-            "bead_speed_m_s": U,
-            "bead_speed_halves_m_s": [U_first, U_second],
-            "bead_mean_velocity_m_s": float(np.mean(vb[win])),
-            "v0_far_m_s": v0_far,
-            "v0_far_over_analytic": v0_far / v0_analytic,
-            "effective_wall_radius_m": float(np.nanmean(np.array(reff)[win])),
-            "u_over_v0_analytic": U / v0_analytic,
-            "u_over_v0_far": U / v0_far,
-            "radial_drift_m": drift,
-            "radial_drift_max_m": float(max(radial)),
-            "mean_window_s": [float(tw[0]), float(tw[-1])],
-            "history": {"t_s": ts[::stride].tolist(), "bead_x_m": xs[::stride].tolist(),
-                        "bead_v_m_s": vb[::stride].tolist(), "v0_far_m_s": v0s[::stride].tolist()},
-            "density_error_end": health["density_error"],
-            "max_speed_m_s": health["max_speed"],
-        },
+        "measured": _measured(p, series, win, U, halves, ratio, v0_far, v0_analytic, health),
         "reference": {
             "u_over_v0": ref,
             "u_over_v0_at_volume_ratio": haberman_sayre(info["volume_ratio"]),

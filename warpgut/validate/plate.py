@@ -254,31 +254,9 @@ def _kernel_dwdr(r, h):
     return np.where(q < 1.0, s * (-3.0 * q + 2.25 * q * q), np.where(q < 2.0, -s * 0.75 * (2.0 - q) ** 2, 0.0))
 
 
-def linearised_sph_period(p: dict) -> float:
-    """Small-amplitude period [s] of the first mode of the SPH discretisation itself: the eigenvalue of the
-    linearised equations of kernels/solid.py (continuity and Jaumann stress rate integrated to a strain,
-    eps_a = sym(-V sum_b (u_a - u_b) (x) C_a grad W_ab), sigma = K tr(eps) I + 2G dev(eps), acceleration
-    V / rho sum_b (sigma_a C_a + sigma_b C_b) grad W_ab) on the initial lattice, plane strain (z-uniform, u_z = 0),
-    with the clamp of p (held: u = 0; mirror: u = -u(-x)). C_a is the Bonet-Lok correction M_a^-T of
-    bonet_lok1999_correction with p["gradient_correction"] = 1, grad_norm I without. No artificial viscosity
-    or stress. This is what the simulation converges to at small amplitude and small dt; its distance from
-    thin_plate_period is the spatial discretisation error."""
-    import scipy.sparse as sp
-    import scipy.sparse.linalg as spl
-
-    from warpgut.builder import gradient_normalisation
-
-    L, H, rho, E, nu, dx = p["length"], p["thickness"], p["density"], p["youngs_modulus"], p["poisson_ratio"], p["dx"]
-    ratio = p["smoothing_ratio"]
-    ny, nx, nc = round(H / dx), round(L / dx), int(p["clamp_layers"])
-    h, gn, V = ratio * dx, gradient_normalisation(ratio), dx**3
-    K, G = E / (3.0 * (1.0 - 2.0 * nu)), E / (2.0 * (1.0 + nu))
-    lam = K - 2.0 * G / 3.0
-    # particles (i, j) of one z layer; clamp i < 0
-    ii, jj = np.meshgrid(np.arange(-nc, nx), np.arange(ny), indexing="ij")
-    ii, jj = ii.ravel(), jj.ravel()
-    n = len(ii)
-    # z-summed gradients of the 2D offsets inside the support
+def _support_gradients(ratio: float, dx: float, h: float) -> dict:
+    """Kernel gradients grad_a W [1/m^4] (x_a - x_b = -o dx) of the lattice offsets o inside the support 2h
+    (smoothing length ``h`` = ``ratio`` dx [m]), summed over the z offsets: {(di, dj): [2] in-plane gradient}."""
     R = math.ceil(2.0 * ratio)
     d = np.arange(-R, R + 1)
     o = np.stack(np.meshgrid(d, d, d, indexing="ij"), -1).reshape(-1, 3).astype(np.float64)
@@ -289,7 +267,14 @@ def linearised_sph_period(p: dict) -> float:
     offs = {}
     for (di, dj, _), gv in zip(o.astype(int).tolist(), g):
         offs[(di, dj)] = offs.get((di, dj), 0.0) + gv[:2]
-    # neighbour pairs (a, b) per offset, and the in-plane correction M_a = sum_b V (x_b - x_a) (x) grad W_ab
+    return offs
+
+
+def _neighbour_pairs(offs: dict, ii: np.ndarray, jj: np.ndarray, nx: int, ny: int, nc: int, dx: float, V: float):
+    """The neighbour pairs of the particles (``ii``, ``jj``) [n] of one z layer (i in [-nc, nx), j in [0, ny))
+    per offset of ``offs`` (:func:`_support_gradients`), and the in-plane correction M_a = sum_b V (x_b - x_a)
+    (x) grad W_ab (``V`` the particle volume [m^3]). Returns (pairs: a list of (a, b, grad W), M [n, 2, 2])."""
+    n = len(ii)
     pairs = []
     M = np.zeros((n, 2, 2))
     for (di, dj), gv in offs.items():
@@ -298,11 +283,16 @@ def linearised_sph_period(p: dict) -> float:
         a = np.flatnonzero(ok)
         pairs.append((a, (ib[ok] + nc) * ny + jb[ok], gv))
         M[a] += V * np.outer(np.array([di, dj], np.float64) * dx, gv)
-    if int(p.get("gradient_correction", 0)):
-        CT = np.transpose(np.linalg.inv(M), (0, 2, 1))
-    else:
-        CT = np.broadcast_to(gn * np.eye(2), (n, 2, 2))
-    # displacement of every particle from the free dofs (2 per plate particle): Q
+    return pairs, M
+
+
+def _clamp_map(ii: np.ndarray, jj: np.ndarray, ny: int, nc: int, clamp: str):
+    """The displacement of every particle (2 per particle) from the free dofs (2 per plate particle, i >= 0):
+    the clamp particles (i < 0) held (u = 0) or, with ``clamp`` "mirror", the image of the plate (u = -u(-x)).
+    Returns (Q [2 n, 2 n_free] sparse, the plate particles' mask [n])."""
+    import scipy.sparse as sp
+
+    n = len(ii)
     free = ii >= 0
     fidx = -np.ones(n, np.int64)
     fidx[free] = np.arange(int(free.sum()))
@@ -310,13 +300,24 @@ def linearised_sph_period(p: dict) -> float:
     for comp in (0, 1):
         a = np.flatnonzero(free)
         rows.append(2 * a + comp); cols.append(2 * fidx[a] + comp); vals.append(np.ones(len(a)))
-        if p["clamp"] == "mirror":
+        if clamp == "mirror":
             a = np.flatnonzero(~free)
             b = (-ii[a] - 1 + nc) * ny + jj[a]
             rows.append(2 * a + comp); cols.append(2 * fidx[b] + comp); vals.append(-np.ones(len(a)))
     nfree = 2 * int(free.sum())
     Q = sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(2 * n, nfree))
-    # strain (xx, yy, xy) of every particle from all displacements: B; forces on plate particles: F
+    return Q, free
+
+
+def _strain_and_force(pairs: list, CT: np.ndarray, free: np.ndarray, V: float, rho: float):
+    """The linearised strain and force operators of the n particles: B [3 n, 2 n] maps all displacements to the
+    strains (xx, yy, xy), eps_a = sym(-V sum_b (u_a - u_b) (x) C_a grad W_ab); F [2 n, 3 n] maps the stresses
+    to the accelerations of the plate particles (``free``), V / rho sum_b (sigma_a C_a + sigma_b C_b) grad W_ab,
+    with the neighbour ``pairs`` of :func:`_neighbour_pairs`, the corrections C_a^T ``CT`` [n, 2, 2], the
+    particle volume ``V`` [m^3] and density ``rho`` [kg/m^3]. Returns (B, F) sparse."""
+    import scipy.sparse as sp
+
+    n = len(free)
     br, bc, bv, fr, fc, fv = [], [], [], [], [], []
     for a, b, gv in pairs:
         ga = V * (CT[a] @ gv)  # V C_a grad W_ab, per pair
@@ -333,11 +334,15 @@ def linearised_sph_period(p: dict) -> float:
             fv += [gq[:, 0], gq[:, 1], gq[:, 0], gq[:, 1]]
     B = sp.csr_matrix((np.concatenate(bv), (np.concatenate(br), np.concatenate(bc))), shape=(3 * n, 2 * n))
     F = sp.csr_matrix((np.concatenate(fv), (np.concatenate(fr), np.concatenate(fc))), shape=(2 * n, 3 * n))
-    D = sp.kron(sp.identity(n), sp.csr_matrix(np.array([[lam + 2 * G, lam, 0.0], [lam, lam + 2 * G, 0.0],
-                                                        [0.0, 0.0, 2 * G]])))
-    rows_free = np.flatnonzero(np.repeat(free, 2))
-    A = -(F[rows_free] @ D @ B @ Q)
-    w_ref = 2.0 * math.pi / thin_plate_period(L, H, rho, E, nu)
+    return B, F
+
+
+def _bending_frequency(A, w_ref: float) -> float:
+    """The lowest angular frequency [rad/s] among the three eigenmodes of the stiffness operator ``A`` (u'' = -A u,
+    dofs (x, y) per plate particle) nearest (0.8 ``w_ref``)^2 that are transverse (bending: more y than x motion).
+    Raises RuntimeError when none is."""
+    import scipy.sparse.linalg as spl
+
     ev, vec = spl.eigs(A.tocsc(), k=3, sigma=(0.8 * w_ref) ** 2)
     best = None
     for lam_k, v in zip(ev, vec.T):
@@ -347,7 +352,50 @@ def linearised_sph_period(p: dict) -> float:
             best = w if best is None else min(best, w)
     if best is None:
         raise RuntimeError("plate: no bending mode near the thin-plate frequency")
-    return 2.0 * math.pi / best
+    return best
+
+
+def linearised_sph_period(p: dict) -> float:
+    """Small-amplitude period [s] of the first mode of the SPH discretisation itself: the eigenvalue of the
+    linearised equations of kernels/solid.py (continuity and Jaumann stress rate integrated to a strain,
+    eps_a = sym(-V sum_b (u_a - u_b) (x) C_a grad W_ab), sigma = K tr(eps) I + 2G dev(eps), acceleration
+    V / rho sum_b (sigma_a C_a + sigma_b C_b) grad W_ab) on the initial lattice, plane strain (z-uniform, u_z = 0),
+    with the clamp of p (held: u = 0; mirror: u = -u(-x)). C_a is the Bonet-Lok correction M_a^-T of
+    bonet_lok1999_correction with p["gradient_correction"] = 1, grad_norm I without. No artificial viscosity
+    or stress. This is what the simulation converges to at small amplitude and small dt; its distance from
+    thin_plate_period is the spatial discretisation error."""
+    import scipy.sparse as sp
+
+    from warpgut.builder import gradient_normalisation
+
+    L, H, rho, E, nu, dx = p["length"], p["thickness"], p["density"], p["youngs_modulus"], p["poisson_ratio"], p["dx"]
+    ratio = p["smoothing_ratio"]
+    ny, nx, nc = round(H / dx), round(L / dx), int(p["clamp_layers"])
+    h, gn, V = ratio * dx, gradient_normalisation(ratio), dx**3
+    K, G = E / (3.0 * (1.0 - 2.0 * nu)), E / (2.0 * (1.0 + nu))
+    lam = K - 2.0 * G / 3.0
+    # particles (i, j) of one z layer; clamp i < 0
+    ii, jj = np.meshgrid(np.arange(-nc, nx), np.arange(ny), indexing="ij")
+    ii, jj = ii.ravel(), jj.ravel()
+    n = len(ii)
+    # z-summed gradients of the 2D offsets inside the support
+    offs = _support_gradients(ratio, dx, h)
+    # neighbour pairs (a, b) per offset, and the in-plane correction M_a = sum_b V (x_b - x_a) (x) grad W_ab
+    pairs, M = _neighbour_pairs(offs, ii, jj, nx, ny, nc, dx, V)
+    if int(p.get("gradient_correction", 0)):
+        CT = np.transpose(np.linalg.inv(M), (0, 2, 1))
+    else:
+        CT = np.broadcast_to(gn * np.eye(2), (n, 2, 2))
+    # displacement of every particle from the free dofs (2 per plate particle): Q
+    Q, free = _clamp_map(ii, jj, ny, nc, p["clamp"])
+    # strain (xx, yy, xy) of every particle from all displacements: B; forces on plate particles: F
+    B, F = _strain_and_force(pairs, CT, free, V, rho)
+    D = sp.kron(sp.identity(n), sp.csr_matrix(np.array([[lam + 2 * G, lam, 0.0], [lam, lam + 2 * G, 0.0],
+                                                        [0.0, 0.0, 2 * G]])))
+    rows_free = np.flatnonzero(np.repeat(free, 2))
+    A = -(F[rows_free] @ D @ B @ Q)
+    w_ref = 2.0 * math.pi / thin_plate_period(L, H, rho, E, nu)
+    return 2.0 * math.pi / _bending_frequency(A, w_ref)
 
 
 def build(p: dict):

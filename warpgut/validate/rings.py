@@ -89,13 +89,122 @@ def annulus_points(center, r_in: float, r_out: float, dx: float, layers: int) ->
     return pts
 
 
+def _two_rings(p: dict, speed: float):
+    """The particles of the two rings of the case parameters ``p``: centred at x = -/+ xc [m], their particle
+    surfaces ``gap`` dx apart, moving toward each other at ``speed`` [m/s] each, in the least number of z layers
+    that holds three hash cells of the search radius (2 + skin) h (the periodic axis).
+
+    Returns (pts [n, 3] m, vel [n, 3] m/s, ring [n] (0 or 1), layers, xc [m])."""
+    r_in, r_out, dx = p["inner_radius"], p["outer_radius"], p["dx"]
+    # z layers: the least that holds three hash cells of the search radius (2 + skin) h (periodic axis)
+    layers = int(math.ceil(3.0 * (2.0 + SEARCH_SKIN) * p["smoothing_ratio"] - 1.0e-9))
+    # particle surfaces (r_out - dx/2 at the lattice points nearest the axis) gap * dx apart
+    xc = r_out + 0.5 * p["gap"] * dx
+    a = annulus_points((-xc, 0.0), r_in, r_out, dx, layers)
+    b = annulus_points((xc, 0.0), r_in, r_out, dx, layers)
+    pts = np.concatenate([a, b])
+    vel = np.zeros_like(pts)
+    vel[: len(a), 0] = speed
+    vel[len(a):, 0] = -speed
+    ring = np.concatenate([np.zeros(len(a), np.int64), np.ones(len(b), np.int64)])
+    return pts, vel, ring, layers, xc
+
+
+def _ring_model(wg, p: dict, pts: np.ndarray, vel: np.ndarray, K: float, layers: int, t_end: float, speed: float):
+    """The model of both rings (one body of the elastic "rubber", bulk modulus ``K`` [Pa]) from the particles
+    ``pts`` [n, 3] m and velocities ``vel`` [n, 3] m/s, periodic over ``layers`` dx in z and bounded in x-y by
+    what the rings can reach by ``t_end`` [s] at ``speed`` [m/s]. Returns (model, material index, body index)."""
+    dx = p["dx"]
+    W = layers * dx
+    builder = wg.ModelBuilder(dx, smoothing_ratio=p["smoothing_ratio"], gravity=(0.0, 0.0, 0.0))
+    mat = builder.add_solid_material(wg.SolidMaterial(
+        density=p["density"], bulk_modulus=K, poisson_ratio=p["poisson_ratio"], kind="elastic",
+        tensile_correction=p["tensile_correction"], av_alpha=p["av_alpha"], av_beta=p["av_beta"], name="rubber"))
+    body = builder.add_solid_particles(pts, mat, velocity=vel)  # both rings: one body
+    builder.set_periodic((0, 0, 0), (0, 0, W), axes=(2,))
+    reach = 2.0 * speed * t_end + 4.0 * p["outer_radius"]
+    builder.set_bounds((-reach, -reach, -W), (reach, reach, 2 * W))
+    return builder.finalize(device_of(p)), mat, body
+
+
+def _ring_stats(sim, ring: np.ndarray):
+    """The rings' mean positions [m] and velocities [m/s] (lists of two [3] arrays) and all positions [n, 3] m
+    of the simulation ``sim`` (solid particles only, in the order of ``ring``)."""
+    x = sim.state.particle_x.numpy()
+    v = sim.state.particle_v.numpy()
+    return ([x[ring == k].mean(0) for k in (0, 1)], [v[ring == k].mean(0) for k in (0, 1)], x)
+
+
+def _outcome(x: np.ndarray, model, ring: np.ndarray, body: int, dx: float, bond: float):
+    """Fragments of the whole body, per ring (sizes, largest first) and the rings' gap [dx] in x-y (the
+    z axis is periodic; x-y distance is the shortest distance between the tubes), for the positions ``x``
+    [n, 3] m and the bond length ``bond`` [dx]. Returns (fragments, [sizes of ring 0, sizes of ring 1], gap)."""
+    from scipy.spatial import cKDTree
+
+    from warpgut.analysis import fragments
+
+    whole = fragments(x, model.particle_body_np, dx, bond_distance=bond).count(body)
+    fr = fragments(x, ring, dx, bond_distance=bond)
+    sizes = [[f.count for f in fr.of_body(k)] for k in (0, 1)]
+    d, _ = cKDTree(x[ring == 0, :2]).query(x[ring == 1, :2])
+    return int(whole), sizes, float(d.min() / dx)
+
+
+def _collide(sim, model, ring: np.ndarray, body: int, p: dict, t_end: float, n_samples: int = 40):
+    """Run the simulation ``sim`` to ``t_end`` [s], sampling ``n_samples`` times: the centre distance [m], the
+    rings' x velocities [m/s], the fragments (whole and per ring) and the rings' gap [dx] (:func:`_outcome`).
+    Returns (history, the smallest centre distance [m])."""
+    history = []
+    min_distance = math.inf
+    for k in range(1, n_samples + 1):
+        sim.run(end_time=k * t_end / n_samples)
+        cen, vc, x = _ring_stats(sim, ring)
+        d = float(cen[1][0] - cen[0][0])
+        min_distance = min(min_distance, d)
+        whole_k, sizes_k, gap_k = _outcome(x, model, ring, body, p["dx"], p["bond_distance"])
+        history.append({"t_s": sim.time, "centre_distance_m": d, "ring0_vx_m_s": float(vc[0][0]),
+                        "ring1_vx_m_s": float(vc[1][0]), "fragments": whole_k,
+                        "fragments_per_ring": [len(sizes_k[0]), len(sizes_k[1])], "ring_gap_dx": gap_k})
+    return history, min_distance
+
+
+def _measured(sim, model, ring: np.ndarray, body: int, p: dict, history: list, min_distance: float,
+              speed: float) -> dict:
+    """The case's measurements at the end of the run: fragments (whole body and per ring, their sizes), the
+    outcome ("rebound whole" when both rings are whole and separating, else "numerical fracture"), the relative
+    speed [m/s] and restitution (over the approach speed 2 ``speed``), the smallest centre distance [m], the gap
+    [dx], the first sample with a broken ring and the last in contact [s], and the sampled ``history``."""
+    bond = p["bond_distance"]
+    _, vc, x = _ring_stats(sim, ring)
+    whole, sizes, gap = _outcome(x, model, ring, body, p["dx"], bond)
+    per_ring = [len(sizes[0]), len(sizes[1])]
+    separating = bool(vc[1][0] - vc[0][0] > 0.0)
+    rebound_whole = bool(whole == 2 and per_ring == [1, 1] and separating)
+    observed = "rebound whole" if rebound_whole else "numerical fracture"
+    broke = [h["t_s"] for h in history if max(h["fragments_per_ring"]) > 1]
+    n_ring = [int(np.sum(ring == k)) for k in (0, 1)]
+    return {
+        "fragments": int(whole),
+        "fragments_per_ring": per_ring,
+        "pieces": int(sum(per_ring)),
+        "fragment_sizes_per_ring": [sizes[0][:10], sizes[1][:10]],
+        "largest_fragment_fraction_per_ring": [sizes[k][0] / n_ring[k] for k in (0, 1)],
+        "outcome": observed,
+        "separating": separating,
+        "relative_speed_after_m_s": float(vc[1][0] - vc[0][0]),
+        "restitution": float((vc[1][0] - vc[0][0]) / (2.0 * speed)),
+        "min_centre_distance_m": min_distance,
+        "ring_gap_dx": gap,
+        "first_break_s": broke[0] if broke else None,
+        "last_contact_s": max([h["t_s"] for h in history if h["ring_gap_dx"] <= bond], default=None),
+        "history": history,
+    }
+
+
 @register("rings", "colliding rubber rings (one body): rebound whole with the tensile correction, break without",
           PARAMS)
 def run(p: dict) -> dict:
-    from scipy.spatial import cKDTree
-
     import warpgut as wg
-    from warpgut.analysis import fragments
 
     r_in, r_out, rho, E, nu, dx = (p["inner_radius"], p["outer_radius"], p["density"], p["youngs_modulus"],
                                    p["poisson_ratio"], p["dx"])
@@ -107,95 +216,26 @@ def run(p: dict) -> dict:
     K = E / (3.0 * (1.0 - 2.0 * nu))
     c0 = math.sqrt(K / rho)
     speed = p["speed_fraction"] * c0
-    # z layers: the least that holds three hash cells of the search radius (2 + skin) h (periodic axis)
-    layers = int(math.ceil(3.0 * (2.0 + SEARCH_SKIN) * p["smoothing_ratio"] - 1.0e-9))
-    W = layers * dx
-    # particle surfaces (r_out - dx/2 at the lattice points nearest the axis) gap * dx apart
-    xc = r_out + 0.5 * p["gap"] * dx
-    a = annulus_points((-xc, 0.0), r_in, r_out, dx, layers)
-    b = annulus_points((xc, 0.0), r_in, r_out, dx, layers)
-    pts = np.concatenate([a, b])
-    vel = np.zeros_like(pts)
-    vel[: len(a), 0] = speed
-    vel[len(a):, 0] = -speed
-    ring = np.concatenate([np.zeros(len(a), np.int64), np.ones(len(b), np.int64)])
-
-    builder = wg.ModelBuilder(dx, smoothing_ratio=p["smoothing_ratio"], gravity=(0.0, 0.0, 0.0))
-    mat = builder.add_solid_material(wg.SolidMaterial(
-        density=rho, bulk_modulus=K, poisson_ratio=nu, kind="elastic", tensile_correction=p["tensile_correction"],
-        av_alpha=p["av_alpha"], av_beta=p["av_beta"], name="rubber"))
-    body = builder.add_solid_particles(pts, mat, velocity=vel)  # both rings: one body
-    builder.set_periodic((0, 0, 0), (0, 0, W), axes=(2,))
+    pts, vel, ring, layers, xc = _two_rings(p, speed)
     t_cross = 2.0 * r_out / speed
     t_end = p["duration"] * t_cross
-    reach = 2.0 * speed * t_end + 4.0 * r_out
-    builder.set_bounds((-reach, -reach, -W), (reach, reach, 2 * W))
-    model = builder.finalize(device_of(p))
+    model, mat, body = _ring_model(wg, p, pts, vel, K, layers, t_end, speed)
     sim = wg.Simulation(model, **sim_options(p))
     # the solid particles are the only ones, in the order given
     assert model.fluid_count == 0 and np.all(model.particle_body_np == body)
 
-    bond = p["bond_distance"]
-
-    def ring_stats():
-        x = sim.state.particle_x.numpy()
-        v = sim.state.particle_v.numpy()
-        return ([x[ring == k].mean(0) for k in (0, 1)], [v[ring == k].mean(0) for k in (0, 1)], x)
-
-    def outcome(x):
-        """Fragments of the whole body, per ring (sizes, largest first) and the rings' gap [dx] in x-y (the
-        z axis is periodic; x-y distance is the shortest distance between the tubes)."""
-        whole = fragments(x, model.particle_body_np, dx, bond_distance=bond).count(body)
-        fr = fragments(x, ring, dx, bond_distance=bond)
-        sizes = [[f.count for f in fr.of_body(k)] for k in (0, 1)]
-        d, _ = cKDTree(x[ring == 0, :2]).query(x[ring == 1, :2])
-        return int(whole), sizes, float(d.min() / dx)
-
-    history = []
-    min_distance = math.inf
-    n_samples = 40
-    for k in range(1, n_samples + 1):
-        sim.run(end_time=k * t_end / n_samples)
-        cen, vc, x = ring_stats()
-        d = float(cen[1][0] - cen[0][0])
-        min_distance = min(min_distance, d)
-        whole_k, sizes_k, gap_k = outcome(x)
-        history.append({"t_s": sim.time, "centre_distance_m": d, "ring0_vx_m_s": float(vc[0][0]),
-                        "ring1_vx_m_s": float(vc[1][0]), "fragments": whole_k,
-                        "fragments_per_ring": [len(sizes_k[0]), len(sizes_k[1])], "ring_gap_dx": gap_k})
-    cen, vc, x = ring_stats()
-    whole, sizes, gap = outcome(x)
-    per_ring = [len(sizes[0]), len(sizes[1])]
-    separating = bool(vc[1][0] - vc[0][0] > 0.0)
-    rebound_whole = bool(whole == 2 and per_ring == [1, 1] and separating)
+    history, min_distance = _collide(sim, model, ring, body, p, t_end)
+    measured = _measured(sim, model, ring, body, p, history, min_distance, speed)
     corrected = p["tensile_correction"] > 0.0
     expected = "rebound whole" if corrected else "numerical fracture"
-    observed = "rebound whole" if rebound_whole else "numerical fracture"
-    broke = [h["t_s"] for h in history if max(h["fragments_per_ring"]) > 1]
-    n_ring = [int(np.sum(ring == k)) for k in (0, 1)]
     return {
-        "measured": {
-            "fragments": int(whole),
-            "fragments_per_ring": per_ring,
-            "pieces": int(sum(per_ring)),
-            "fragment_sizes_per_ring": [sizes[0][:10], sizes[1][:10]],
-            "largest_fragment_fraction_per_ring": [sizes[k][0] / n_ring[k] for k in (0, 1)],
-            "outcome": observed,
-            "separating": separating,
-            "relative_speed_after_m_s": float(vc[1][0] - vc[0][0]),
-            "restitution": float((vc[1][0] - vc[0][0]) / (2.0 * speed)),
-            "min_centre_distance_m": min_distance,
-            "ring_gap_dx": gap,
-            "first_break_s": broke[0] if broke else None,
-            "last_contact_s": max([h["t_s"] for h in history if h["ring_gap_dx"] <= bond], default=None),
-            "history": history,
-        },
+        "measured": measured,
         "reference": {"fragments": 2, "fragments_per_ring": [1, 1], "pieces": 2, "outcome": expected,
                       "approach_speed_m_s": 2.0 * speed, "c0_m_s": c0,
                       "initial_centre_distance_m": 2.0 * xc},
-        "error": {"fragments": abs(int(whole) - 2), "pieces": int(sum(per_ring)) - 2},
+        "error": {"fragments": abs(measured["fragments"] - 2), "pieces": measured["pieces"] - 2},
         "tolerance": {"fragments": 0, "pieces": 0},
-        "passed": bool(observed == expected),
+        "passed": bool(measured["outcome"] == expected),
         "p_wave_speed_m_s": model.materials[mat].p_wave_speed,
         "steps": sim.steps,
         "dt": sim.dt,

@@ -110,6 +110,36 @@ def time_for_strain(eps: float, rate: float, ramp: float) -> float:
     return hi
 
 
+def _bar_model(wg, p: dict, material, grip_material, keep, zones):
+    """The model of the bar of :class:`AxialBar`: the cubic lattice of ``width_cells`` x ``width_cells`` x
+    (``length_cells`` + 2 ``grip_layers``) points of spacing ``dx`` [m] at (i + 1/2) dx (filtered by ``keep``),
+    one body of the specimen ``material``, with the grip and zone materials added for per-particle assignment;
+    no gravity, no fluid. Raises InputError for a zone material of another density. Returns (model, grip
+    material index, zone material indices)."""
+    dx = p["dx"]
+    nx, nz, ng = int(p["width_cells"]), int(p["length_cells"]), int(p["grip_layers"])
+    ntot = nz + 2 * ng
+    ax = (np.arange(nx) + 0.5) * dx
+    az = (np.arange(ntot) + 0.5) * dx
+    pts = np.stack(np.meshgrid(ax, ax, az, indexing="ij"), -1).reshape(-1, 3)
+    if keep is not None:
+        pts = pts[keep(pts)]
+    b = wg.ModelBuilder(dx, smoothing_ratio=p["smoothing_ratio"], gravity=(0.0, 0.0, 0.0))
+    m_spec = b.add_solid_material(material)
+    m_grip = b.add_solid_material(grip_material)
+    m_zones = [b.add_solid_material(zm) for zm, _ in zones]
+    for zm, _ in zones:
+        if zm.density != material.density:
+            raise wg.InputError("a zone material must have the specimen's density (particle masses are set by it)")
+    # one body: pairs of different bodies act only through contact. The contact stiffness is irrelevant
+    # for one body; it is set low so that its time step (0.2 sqrt(m / k)) does not limit dt.
+    b.add_solid_particles(pts, m_spec)
+    b.set_contact(wg.ContactParams(stiffness=1.0e-6))
+    model = b.finalize(device_of(p))
+    assert model.fluid_count == 0  # particle index = solid index in AxialBar
+    return model, m_grip, m_zones
+
+
 class AxialBar:
     """A square bar along z with driven end grips (see the module docstring) and its measurements.
 
@@ -131,24 +161,7 @@ class AxialBar:
         if nx < 3 or nz < 4 or ng < 1:
             raise wg.InputError("the bar needs width_cells >= 3, length_cells >= 4 and grip_layers >= 1")
         ntot = nz + 2 * ng
-        ax = (np.arange(nx) + 0.5) * dx
-        az = (np.arange(ntot) + 0.5) * dx
-        pts = np.stack(np.meshgrid(ax, ax, az, indexing="ij"), -1).reshape(-1, 3)
-        if keep is not None:
-            pts = pts[keep(pts)]
-        b = wg.ModelBuilder(dx, smoothing_ratio=p["smoothing_ratio"], gravity=(0.0, 0.0, 0.0))
-        m_spec = b.add_solid_material(material)
-        m_grip = b.add_solid_material(grip_material)
-        m_zones = [b.add_solid_material(zm) for zm, _ in zones]
-        for zm, _ in zones:
-            if zm.density != material.density:
-                raise wg.InputError("a zone material must have the specimen's density (particle masses are set by it)")
-        # one body: pairs of different bodies act only through contact. The contact stiffness is irrelevant
-        # for one body; it is set low so that its time step (0.2 sqrt(m / k)) does not limit dt.
-        b.add_solid_particles(pts, m_spec)
-        b.set_contact(wg.ContactParams(stiffness=1.0e-6))
-        model = b.finalize(device_of(p))
-        assert model.fluid_count == 0  # particle index = solid index below
+        model, m_grip, m_zones = _bar_model(wg, p, material, grip_material, keep, zones)
         x0 = model.particle_q0
         ijk = np.round(x0 / dx - 0.5).astype(np.int64)  # lattice indices of the initial positions
         z0 = x0[:, 2]
@@ -295,24 +308,16 @@ PARAMS = [
 ]
 
 
-@register("yield", "uniaxial compression of an elastic-plastic bar: post-yield slope E H / (E + H), no plastic "
-          "strain below yield", PARAMS)
-def run(p: dict) -> dict:
-    import warpgut as wg
+def _compress(bar: AxialBar, p: dict, t_end: float):
+    """Compress the bar to ``t_end`` [s] (``strain_rate`` after the smooth start over ``ramp_time``), sampling
+    every ``sample_every`` steps.
 
-    E, nu, rho0, sy, H = p["youngs_modulus"], p["poisson_ratio"], p["density"], p["yield_stress"], p["hardening"]
-    if not nu < 0.5:
-        raise wg.InputError(f"yield: --poisson-ratio must be below 0.5, got {nu}")
-    mod = moduli(E, nu)
-    common = dict(density=rho0, bulk_modulus=mod["K"], poisson_ratio=nu, tensile_correction=p["tensile_correction"],
-                  av_alpha=p["av_alpha"], av_beta=p["av_beta"])
-    mat = wg.SolidMaterial(kind="plastic", yield_stress=sy, hardening=H, name="specimen", **common)
-    grip = wg.SolidMaterial(kind="elastic", name="grip", **common)
-    t0 = time.perf_counter()
-    bar = AxialBar(wg, p, mat, grip, sign=-1.0, drive=p["drive"])
-    rate, ramp = p["strain_rate"], p["ramp_time"]
-    t_end = time_for_strain(p["max_strain"], rate, ramp)
-    spec = bar.spec
+    Returns (rows, first_yield, max_ep_below): per sample (t [s], gauge strain, gauge stress [Pa] (compression
+    positive), its spread [Pa], the lateral stress [Pa], the kinetic energy [J], the largest plastic strain,
+    the gauge's mean plastic strain, the section-mean stress [Pa]); the first sample with plastic strain (stress
+    over the yield stress, strain, time [s], particles yielded; None if none); the largest plastic strain while
+    the gauge stress is below ``below_yield_fraction`` of the yield stress on the loading branch."""
+    sy, rate, ramp = p["yield_stress"], p["strain_rate"], p["ramp_time"]
     below = p["below_yield_fraction"] * sy
     rows = []
     first_yield = None
@@ -333,24 +338,27 @@ def run(p: dict) -> dict:
                            "particles_yielded": int(np.count_nonzero(ep > 0.0))}
         rows.append((s["t"], -s["strain"], s_abs, s["stress_std"], s["lateral_stress"], s["kinetic_energy"], ep_max,
                      float(np.mean(ep[bar.gauge])), -s["section_stress"]))
-    run_seconds = time.perf_counter() - t0
-    a = np.array(rows)
-    t, eps, sig, sig_std, lat, ke, epmax, epmid, sec = a.T
+    return rows, first_yield, max_ep_below
+
+
+def _slope_fits(p: dict, a: np.ndarray) -> dict:
+    """The stress-strain slopes [Pa] of the samples ``a`` [n, 9] (the rows of :func:`_compress`) on the loading
+    branch (up to the largest gauge strain): before yield (after the ramp, 0.2 to 0.8 of the yield stress) and,
+    when ``max_strain`` goes well past the yield strain (``reached``), after it (from ``post_yield_start`` of the
+    way from yield to the peak stress, with plastic strain in the gauge; NaN otherwise), of the gauge stress
+    (with the rms residuals [Pa]) and of the section-mean stress; the sample masks and the peak's index."""
+    t, eps, sig, _, _, _, _, epmid, sec = a.T
+    E, sy = p["youngs_modulus"], p["yield_stress"]
     # the loading branch: up to the largest gauge strain (the gauge would unload if the strain localised elsewhere)
     peak = int(np.argmax(eps))
     load = np.arange(len(t)) <= peak
-    after_ramp = t >= ramp
+    after_ramp = t >= p["ramp_time"]
     pre = load & after_ramp & (sig >= 0.2 * sy) & (sig <= 0.8 * sy)
     E_meas, _, res_pre = linear_fit(eps[pre], sig[pre])
     E_sec = linear_fit(eps[pre], sec[pre])[0]
     s_peak = float(sig[peak])
     # the post-yield slope is checked when the run goes well past the yield strain
     reached = p["max_strain"] > 1.5 * sy / E
-    Et_ref = E * H / (E + H)
-    tol = 0.05
-    err_pre = abs(E_meas - E) / E if math.isfinite(E_meas) else math.inf
-    error = {"pre_yield_slope": err_pre, "max_plastic_strain_below_yield": max_ep_below}
-    tolerance = {"pre_yield_slope": tol, "max_plastic_strain_below_yield": 0.0}
     Et_meas = res_post = Et_sec = math.nan
     post = np.zeros(len(t), bool)
     if reached:
@@ -358,34 +366,78 @@ def run(p: dict) -> dict:
         post = load & (sig >= s_lo) & (epmid > 0.0)
         Et_meas, _, res_post = linear_fit(eps[post], sig[post])
         Et_sec = linear_fit(eps[post], sec[post])[0]
+    return {"peak": peak, "after_ramp": after_ramp, "pre": pre, "post": post, "reached": reached, "E": E_meas,
+            "res_pre": res_pre, "E_sec": E_sec, "Et": Et_meas, "res_post": res_post, "Et_sec": Et_sec}
+
+
+def _measured(a: np.ndarray, fit: dict, first_yield: dict | None, max_ep_below: float, ke_ratio: float) -> dict:
+    """The case's measurements from the samples ``a`` [n, 9] (the rows of :func:`_compress`), the slopes ``fit``
+    of :func:`_slope_fits`, the first yield, the largest plastic strain below yield and the largest kinetic to
+    strain energy ratio ``ke_ratio``: slopes [Pa], peak and end values, fit residuals and a 40-point curve."""
+    t, eps, sig, sig_std, lat, _, epmax, epmid, _ = a.T
+    peak = fit["peak"]
+    curve_idx = np.linspace(0, len(t) - 1, min(len(t), 40)).astype(int)
+    return {
+        "pre_yield_slope_Pa": fit["E"],
+        "post_yield_slope_Pa": fit["Et"],
+        "max_plastic_strain_below_yield": max_ep_below,
+        "first_yield": first_yield,
+        "peak_strain": float(eps[peak]),
+        "peak_stress_Pa": float(sig[peak]),
+        "end_strain": float(eps[-1]),
+        "end_stress_Pa": float(sig[-1]),
+        "end_mean_plastic_strain": float(epmid[-1]),
+        "end_max_plastic_strain": float(epmax[-1]),
+        "end_lateral_stress_Pa": float(lat[-1]),
+        "max_stress_spread_std_Pa": float(np.max(sig_std)),
+        "section_slopes_Pa": {"pre_yield": fit["E_sec"], "post_yield": fit["Et_sec"]},
+        "fit_residual_rms_Pa": {"pre_yield": fit["res_pre"], "post_yield": fit["res_post"]},
+        "max_kinetic_to_strain_energy": ke_ratio,
+        "fit_points": {"pre_yield": int(np.count_nonzero(fit["pre"])),
+                       "post_yield": int(np.count_nonzero(fit["post"]))},
+        "curve": {"strain": eps[curve_idx].tolist(), "stress_Pa": sig[curve_idx].tolist()},
+    }
+
+
+@register("yield", "uniaxial compression of an elastic-plastic bar: post-yield slope E H / (E + H), no plastic "
+          "strain below yield", PARAMS)
+def run(p: dict) -> dict:
+    import warpgut as wg
+
+    E, nu, rho0, sy, H = p["youngs_modulus"], p["poisson_ratio"], p["density"], p["yield_stress"], p["hardening"]
+    if not nu < 0.5:
+        raise wg.InputError(f"yield: --poisson-ratio must be below 0.5, got {nu}")
+    mod = moduli(E, nu)
+    common = dict(density=rho0, bulk_modulus=mod["K"], poisson_ratio=nu, tensile_correction=p["tensile_correction"],
+                  av_alpha=p["av_alpha"], av_beta=p["av_beta"])
+    mat = wg.SolidMaterial(kind="plastic", yield_stress=sy, hardening=H, name="specimen", **common)
+    grip = wg.SolidMaterial(kind="elastic", name="grip", **common)
+    t0 = time.perf_counter()
+    bar = AxialBar(wg, p, mat, grip, sign=-1.0, drive=p["drive"])
+    t_end = time_for_strain(p["max_strain"], p["strain_rate"], p["ramp_time"])
+    rows, first_yield, max_ep_below = _compress(bar, p, t_end)
+    run_seconds = time.perf_counter() - t0
+    a = np.array(rows)
+    fit = _slope_fits(p, a)
+    eps, sig = a[:, 1], a[:, 2]
+    Et_ref = E * H / (E + H)
+    tol = 0.05
+    E_meas = fit["E"]
+    err_pre = abs(E_meas - E) / E if math.isfinite(E_meas) else math.inf
+    error = {"pre_yield_slope": err_pre, "max_plastic_strain_below_yield": max_ep_below}
+    tolerance = {"pre_yield_slope": tol, "max_plastic_strain_below_yield": 0.0}
+    if fit["reached"]:
+        Et_meas = fit["Et"]
         error["post_yield_slope"] = abs(Et_meas - Et_ref) / Et_ref if math.isfinite(Et_meas) else math.inf
         tolerance["post_yield_slope"] = tol
     # quasi-static check: kinetic energy (about the driven axial field) over the strain energy sigma^2 / (2E) V
-    w = sig**2 / (2.0 * E) * int(np.count_nonzero(spec)) * bar.volume
+    after_ramp, ke = fit["after_ramp"], a[:, 5]
+    w = sig**2 / (2.0 * E) * int(np.count_nonzero(bar.spec)) * bar.volume
     ke_ratio = float(np.max(ke[after_ramp] / np.maximum(w[after_ramp], 1e-300))) if np.any(after_ramp) else math.nan
     passed = bool(all(error[k] <= tolerance[k] for k in error))
-    curve_idx = np.linspace(0, len(t) - 1, min(len(t), 40)).astype(int)
-    eps_peak = float(eps[peak])
+    eps_peak = float(eps[fit["peak"]])
     return {
-        "measured": {
-            "pre_yield_slope_Pa": E_meas,
-            "post_yield_slope_Pa": Et_meas,
-            "max_plastic_strain_below_yield": max_ep_below,
-            "first_yield": first_yield,
-            "peak_strain": eps_peak,
-            "peak_stress_Pa": s_peak,
-            "end_strain": float(eps[-1]),
-            "end_stress_Pa": float(sig[-1]),
-            "end_mean_plastic_strain": float(epmid[-1]),
-            "end_max_plastic_strain": float(epmax[-1]),
-            "end_lateral_stress_Pa": float(lat[-1]),
-            "max_stress_spread_std_Pa": float(np.max(sig_std)),
-            "section_slopes_Pa": {"pre_yield": E_sec, "post_yield": Et_sec},
-            "fit_residual_rms_Pa": {"pre_yield": res_pre, "post_yield": res_post},
-            "max_kinetic_to_strain_energy": ke_ratio,
-            "fit_points": {"pre_yield": int(np.count_nonzero(pre)), "post_yield": int(np.count_nonzero(post))},
-            "curve": {"strain": eps[curve_idx].tolist(), "stress_Pa": sig[curve_idx].tolist()},
-        },
+        "measured": _measured(a, fit, first_yield, max_ep_below, ke_ratio),
         "reference": {"pre_yield_slope_Pa": E, "post_yield_slope_Pa": Et_ref, "yield_stress_Pa": sy,
                       "yield_strain": sy / E, "max_plastic_strain_below_yield": 0.0,
                       "peak_stress_Pa": sy + Et_ref * (eps_peak - sy / E) if eps_peak > sy / E else E * eps_peak},
