@@ -11,8 +11,15 @@ from warpgut import schema
 from warpgut.errors import InputError
 from warpgut.output import RunUSD
 from warpgut.stomach.author import paper_scene
-from warpgut.stomach.scene import (DIGESTA_ATTRS, MOTILITY_ATTRS, SOLID_ATTRS, STOMACH_ATTRS, WORLD_ATTRS,
-                                   read_scene, write_scene)
+from warpgut.stomach.scene import (
+    DIGESTA_ATTRS,
+    MOTILITY_ATTRS,
+    SOLID_ATTRS,
+    STOMACH_ATTRS,
+    WORLD_ATTRS,
+    read_scene,
+    write_scene,
+)
 
 
 def _warpgut_attrs(stage):
@@ -88,6 +95,18 @@ def test_a_typed_motility_attribute_changes_the_table_and_a_partial_row_set_is_r
     stage.GetRootLayer().Save()
     with pytest.raises(InputError, match="rows need exactly the columns"):
         read_scene(path).motility_table()
+    del st, stage  # let go of the layer, so that read_scene reads the file as edited below
+    good = open(path).read()
+    for line, edit, words in (("double[] warpgut:motility:speed = [", "double warpgut:motility:speed = 0.003",
+                               "warpgut:motility:speed must be an array of numbers"),
+                              ("double warpgut:motility:birthPeriod = ", 'string warpgut:motility:birthPeriod = "soon"',
+                               "warpgut:motility:birthPeriod must be a number")):
+        lines = good.splitlines()
+        k = next(i for i, ln in enumerate(lines) if ln.strip().startswith(line))
+        lines[k] = "        " + edit  # a hand edit of the text with the wrong type
+        open(path, "w").write("\n".join(lines) + "\n")
+        with pytest.raises(InputError, match=words):
+            read_scene(path)
 
 
 def test_output_stage_run_clock_and_colour_field_are_declared(tmp_path):

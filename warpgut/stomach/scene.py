@@ -438,7 +438,18 @@ def _read_motility(prim) -> dict:
         v = _attr(prim, attr)
         if v is None:
             continue
-        value = str(v) if keys == ("name",) else list(v) if keys[0] == "rows" else v
+        try:
+            if keys == ("name",):
+                value = str(v)
+            elif keys[0] == "rows":
+                value = [float(x) for x in v]
+            elif isinstance(v, (bool, str)):
+                raise TypeError
+            else:
+                value = float(v)
+        except (TypeError, ValueError):
+            want = "an array of numbers (double[])" if keys[0] == "rows" else "a number (double)"
+            raise InputError(f"{prim.GetPath()}: {attr} must be {want}, got {v!r}") from None
         node = out
         for k in keys[:-1]:
             node = node.setdefault(k, {})
