@@ -3,6 +3,7 @@ the schema declares, with its type, on a prim that has the schema's API applied;
 table as JSON) reads as the typed one does."""
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -96,7 +97,7 @@ def test_a_typed_motility_attribute_changes_the_table_and_a_partial_row_set_is_r
     with pytest.raises(InputError, match="rows need exactly the columns"):
         read_scene(path).motility_table()
     del st, stage  # let go of the layer, so that read_scene reads the file as edited below
-    good = open(path).read()
+    good = Path(path).read_text()
     for line, edit, words in (("double[] warpgut:motility:speed = [", "double warpgut:motility:speed = 0.003",
                                "warpgut:motility:speed must be an array of numbers"),
                               ("double warpgut:motility:birthPeriod = ", 'string warpgut:motility:birthPeriod = "soon"',
@@ -104,7 +105,7 @@ def test_a_typed_motility_attribute_changes_the_table_and_a_partial_row_set_is_r
         lines = good.splitlines()
         k = next(i for i, ln in enumerate(lines) if ln.strip().startswith(line))
         lines[k] = "        " + edit  # a hand edit of the text with the wrong type
-        open(path, "w").write("\n".join(lines) + "\n")
+        Path(path).write_text("\n".join(lines) + "\n")
         with pytest.raises(InputError, match=words):
             read_scene(path)
 
