@@ -187,3 +187,27 @@ def test_an_unstable_run_is_reported_once_and_not_run_again(tmp_path, eb_scene):
     second = subprocess.run(cmd, capture_output=True, text=True, timeout=300, check=False)
     assert second.returncode == 3 and "1 runs, 1 already ended" in second.stderr
     assert os.path.getmtime(folder / sweep.SUMMARY) == stamp
+
+
+def test_ctrl_c_stops_the_study_with_one_line_and_a_second_sweep_finishes_it(tmp_path, eb_scene):
+    """SIGINT to `warpgut sweep` once one of two runs has ended: exit 130 and a last line saying how many ended and
+    how to go on, no traceback; the same command again runs the other (from its checkpoint) and ends the study."""
+    path = _study(tmp_path, eb_scene, grid="friction = [0.2, 0.3]\n")
+    out = str(tmp_path / "out")
+    cmd = [sys.executable, "-m", "warpgut.cli", "sweep", path, "--out", out, "--workers", "1"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    t0 = time.time()
+    while not any(os.path.isfile(os.path.join(out, d, sweep.SUMMARY)) for d in
+                  (os.listdir(out) if os.path.isdir(out) else [])):
+        assert proc.poll() is None and time.time() - t0 < 300, "the first run did not end"
+        time.sleep(0.2)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    last = [ln for ln in err.splitlines() if ln.strip()][-1]
+    assert proc.returncode == 130 and last.startswith("warpgut: interrupted: 1 of 2 runs ended"), err[-2000:]
+    assert "Traceback" not in err, err[-2000:]
+    again = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    assert again.returncode == 0, again.stderr[-2000:]
+    with open(os.path.join(out, "study.json")) as f:
+        runs = json.load(f)["runs"]
+    assert [r["status"] for r in runs] == ["done", "done"]

@@ -42,7 +42,7 @@ import os
 import re
 import time
 
-from warpgut.errors import InputError, InstabilityError
+from warpgut.errors import InputError, InstabilityError, RunInterrupted
 from warpgut.stomach.run import SETTINGS  # the run settings a study may set or vary (RunConfig's fields)
 
 SCENE_FIELDS = {"fill_level": float, "friction": float, "restitution": float, "contact_stiffness": float,
@@ -371,6 +371,12 @@ def run_study(study: Study, out: str, *, scheduler: str | None = None, workers: 
                 results[s["name"]] = s
                 log(f"warpgut sweep: [{k}/{len(todo)}] {s['name']}: {s['status']}"
                     + (f" ({s['message'][:120]})" if s["message"] else f", {s['wall_s']:.1f} s"))
+        except KeyboardInterrupt:
+            _quiet_dask()  # the workers are stopped mid-run: their shutdown's warnings are no news
+            ended = len(study.runs) - len(todo) + len(results)
+            raise RunInterrupted(f"{ended} of {len(study.runs)} runs ended; the others go on from their last "
+                                 f"checkpoints when the study runs again (warpgut sweep {study.path} --out {out})"
+                                 ) from None
         finally:
             client.close()
             if cluster is not None:
@@ -378,6 +384,14 @@ def run_study(study: Study, out: str, *, scheduler: str | None = None, workers: 
     summaries = [results.get(r.name) or run_one(r, out, study.settings) for r in study.runs]
     write_table(study, summaries, out)
     return summaries
+
+
+def _quiet_dask() -> None:
+    """Only distributed's and tornado's critical log records from here on (a cluster shut down under Ctrl-C)."""
+    import logging
+
+    for name in ("distributed", "tornado"):
+        logging.getLogger(name).setLevel(logging.CRITICAL)
 
 
 def write_table(study: Study, summaries: list, out: str) -> None:
