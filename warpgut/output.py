@@ -594,9 +594,7 @@ class RunUSD:
         self.path, self.stage = path, stage
         self.time_codes_per_second = stage.GetTimeCodesPerSecond()
         self.view = _Sampled(stage)
-        self.beads, self.surfaces, self.paths = self.view.beads, self.view.surfaces, self.view.paths
-        self.mesh, self.fluid = self.view.mesh, self.view.fluid
-        self._fields = {n: p.GetPrim().GetAttribute("warpgut:colourField").Get() for n, p in self.beads.items()}
+        self._fields = {n: p.GetPrim().GetAttribute("warpgut:colourField").Get() for n, p in self.view.beads.items()}
         run = stage.GetPrimAtPath("/Run")
         self.frames_per_layer = run.GetCustomDataByKey("warpgut:framesPerLayer")
         self._load_history()
@@ -605,10 +603,10 @@ class RunUSD:
         """Centroid histories [m] and frame count from the file's last samples."""
         from pxr import Usd
 
-        codes = self.mesh.GetPointsAttr().GetTimeSamples()
+        codes = self.view.mesh.GetPointsAttr().GetTimeSamples()
         self.frames = len(codes)
         self._history = {}
-        for n, c in self.paths.items():
+        for n, c in self.view.paths.items():
             pts = c.GetPointsAttr().Get(Usd.TimeCode(codes[-1])) if codes else None
             self._history[n] = [tuple(p) for p in pts] if pts else []
 
@@ -644,7 +642,7 @@ class RunUSD:
             if os.path.exists(clip_path):
                 os.remove(clip_path)
             stage = Usd.Stage.CreateNew(clip_path)
-            _define_sampled(stage, list(self.beads), self.fluid is not None)
+            _define_sampled(stage, list(self.view.beads), self.view.fluid is not None)
             stage.GetRootLayer().Save()
             clips = Usd.ClipsAPI(self.stage.GetPrimAtPath("/Run"))
             clips.SetClipAssetPaths([*(clips.GetClipAssetPaths() or []), Sdf.AssetPath(rel)])
@@ -676,7 +674,8 @@ class RunUSD:
                 self._add_bead(out, name, b, tc)
             if out.fluid is not None and fluid_points is not None:
                 _set_points(out.fluid, fluid_points, tc)
-        for g in [self.beads[n] for n in beads] + [self.paths[n] for n in beads] + [self.fluid]:
+        view = self.view
+        for g in [view.beads[n] for n in beads] + [view.paths[n] for n in beads] + [view.fluid]:
             if g is not None and not g.GetWidthsAttr().HasAuthoredValue():  # constant: one default, no samples
                 g.CreateWidthsAttr(Vt.FloatArray([point_width]))
                 g.SetWidthsInterpolation(UsdGeom.Tokens.constant)
@@ -720,9 +719,19 @@ class RunUSD:
         from pxr import Usd
 
         tc = self.time_code(time)
-        end = self.stage.GetStartTimeCode()
         self._clip = None
-        layers = [self.stage] + [Usd.Stage.Open(p) for p in self._clip_paths()]
+        layers = [self.stage]
+        if self.frames_per_layer:  # the clip layers of later frames go; the others lose their later samples
+            clips = Usd.ClipsAPI(self.stage.GetPrimAtPath("/Run"))
+            active = [tuple(a) for a in (clips.GetClipActive() or [])]
+            keep = sum(1 for a in active if a[0] <= tc)
+            paths = self._clip_paths()
+            for p in paths[keep:]:
+                os.remove(p)
+            clips.SetClipAssetPaths(list(clips.GetClipAssetPaths())[:keep])
+            clips.SetClipActive(active[:keep])
+            layers += [Usd.Stage.Open(p) for p in paths[:keep]]
+        end = self.stage.GetStartTimeCode()
         for st in layers:
             for prim in st.Traverse():
                 for a in prim.GetAttributes():
@@ -731,18 +740,8 @@ class RunUSD:
                             a.ClearAtTime(t)
                         else:
                             end = max(end, t)
-        if self.frames_per_layer:
-            clips = Usd.ClipsAPI(self.stage.GetPrimAtPath("/Run"))
-            active = [tuple(a) for a in (clips.GetClipActive() or [])]
-            keep = sum(1 for a in active if a[0] <= tc)
-            for st in layers[1 + keep:]:
-                st.GetRootLayer().Save()
-            for p in self._clip_paths()[keep:]:
-                os.remove(p)
-            clips.SetClipAssetPaths(list(clips.GetClipAssetPaths())[:keep])
-            clips.SetClipActive(active[:keep])
-            for st in layers[1:1 + keep]:
-                st.GetRootLayer().Save()
+        for st in layers[1:]:
+            st.GetRootLayer().Save()
         self.stage.SetEndTimeCode(end)
         self._load_history()
         self._save()

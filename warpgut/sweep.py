@@ -258,6 +258,7 @@ def run_one(spec: RunSpec, out_root: str, settings: dict) -> dict:
     import warp as wp
 
     from warpgut.output import read_checkpoint
+    from warpgut.stomach.recorder import run_paths
     from warpgut.stomach.run import MealRun, RunConfig
     from warpgut.stomach.scene import read_scene
 
@@ -272,7 +273,7 @@ def run_one(spec: RunSpec, out_root: str, settings: dict) -> dict:
         json.dump({"pid": os.getpid(), "host": os.uname().nodename, "started": time.time()}, f)
     scene, run_kw = apply_params(read_scene(spec.scene), {**settings, **spec.params})
     run_kw.setdefault("device", _worker_device())
-    h5 = os.path.join(folder, f"{scene.name}.h5")
+    h5 = run_paths(folder, scene.name)[0]
     t_ckpt = None
     if os.path.isfile(h5):
         try:

@@ -30,6 +30,11 @@ def frames_per_layer(frame_bytes: int, frames: int, layer_bytes: int = LAYER_BYT
     return max(1, int(layer_bytes // max(frame_bytes, 1)))
 
 
+def run_paths(out: str, name: str) -> tuple[str, str]:
+    """(HDF5 path, USD path) of the run of scene ``name`` in the folder ``out``: <out>/<name>.h5, <out>/<name>.usd."""
+    return os.path.join(out, f"{name}.h5"), os.path.join(out, f"{name}.usd")
+
+
 @contextlib.contextmanager
 def whole_output():
     """Holds Ctrl-C (SIGINT) back while an output is written, then raises KeyboardInterrupt after it: the files then
@@ -86,7 +91,7 @@ class Recorder:
     def __init__(self, out: str, name: str, *, model, info, scene, fluid_stride: int, snapshot_every: int,
                  state_bytes: int, log=print):
         self.out, self.scene, self.model, self.info, self.log = out, scene, model, info, log
-        self.h5_path, self.usd_path = os.path.join(out, f"{name}.h5"), os.path.join(out, f"{name}.usd")
+        self.h5_path, self.usd_path = run_paths(out, name)
         self.fluid_stride, self.snapshot_every = int(fluid_stride), int(snapshot_every)
         self.h5 = self.usd = None
         self.t_ckpt, self.frame = math.nan, 0

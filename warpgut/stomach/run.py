@@ -18,7 +18,7 @@ import time as _time
 import numpy as np
 
 from warpgut.errors import InputError, InstabilityError, OutputError, RunInterrupted
-from warpgut.stomach.recorder import whole_output
+from warpgut.stomach.recorder import run_paths, whole_output
 
 CPU_PRESET = {"dx": 2.5e-3, "end_time": 0.05, "output_interval": 0.01}
 """The default scene on a CPU: coarse (beads 5 particles across) and short, to show the pipeline in ~2 minutes."""
@@ -71,9 +71,38 @@ class RunConfig:
 
     def check(self) -> None:
         """InputError naming the first bad setting (before anything is read or built)."""
-        _check_settings(self.dx, self.end_time, self.output_interval, self.min_gap, self.neck_gap,
-                        self.fluid_stride, self.snapshot_every, self.kernel, self.density_tolerance,
-                        self.solid_density_tolerance)
+        from warpgut.model import KERNELS
+        from warpgut.stomach.motility import check_min_gap
+
+        for value, name, flag, unit in ((self.dx, "dx", "--dx", "m"), (self.end_time, "end_time", "--end-time", "s"),
+                                        (self.output_interval, "output_interval", "--output-interval", "s")):
+            if value is not None:
+                _positive(value, name, flag, unit)
+        for value, name in ((self.min_gap, "min_gap"), (self.neck_gap, "neck_gap")):
+            if value is not None:
+                try:
+                    check_min_gap(value, name)
+                except (InputError, TypeError, ValueError):
+                    raise InputError(f"{name} must be a finite diameter >= 0 [m], got {value!r}: give "
+                                     f"--{name.replace('_', '-')} in metres (0: as the motility table closes it)"
+                                     ) from None
+        for value, name, lowest in ((self.snapshot_every, "snapshot_every", 1), (self.fluid_stride, "fluid_stride", 0)):
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < lowest:
+                raise InputError(f"{name} must be a whole number >= {lowest}, got {value!r} "
+                                 f"(--{name.replace('_', '-')})")
+        if self.kernel is not None and self.kernel not in KERNELS:
+            raise InputError(f"kernel must be one of {', '.join(KERNELS)}, got {self.kernel!r} (--kernel)")
+        for name, tol in (("density_tolerance", self.density_tolerance),
+                          ("solid_density_tolerance", self.solid_density_tolerance)):
+            if tol is None:
+                continue
+            try:
+                ok = 0.0 < float(tol) < 1.0
+            except (TypeError, ValueError):
+                ok = False
+            if not ok:
+                raise InputError(f"{name} must lie in (0, 1), got {tol!r}: give --{name.replace('_', '-')} a "
+                                 f"fraction such as 0.2")
 
 
 def _positive(value, name: str, flag: str, unit: str) -> float:
@@ -86,41 +115,6 @@ def _positive(value, name: str, flag: str, unit: str) -> float:
         raise InputError(f"{name} must be a positive finite number [{unit}], got {value!r}: give {flag} a value "
                          f"such as {'0.002' if unit == 'm' else '0.05'}")
     return v
-
-
-def _check_settings(dx, end_time, output_interval, min_gap, neck_gap, fluid_stride, snapshot_every, kernel,
-                    density_tolerance, solid_density_tolerance) -> None:
-    """The run's own settings, before anything is read or built (InputError naming the first bad one)."""
-    from warpgut.model import KERNELS
-    from warpgut.stomach.motility import check_min_gap
-
-    for value, name, flag, unit in ((dx, "dx", "--dx", "m"), (end_time, "end_time", "--end-time", "s"),
-                                    (output_interval, "output_interval", "--output-interval", "s")):
-        if value is not None:
-            _positive(value, name, flag, unit)
-    for value, name in ((min_gap, "min_gap"), (neck_gap, "neck_gap")):
-        if value is not None:
-            try:
-                check_min_gap(value, name)
-            except (InputError, TypeError, ValueError):
-                raise InputError(f"{name} must be a finite diameter >= 0 [m], got {value!r}: give "
-                                 f"--{name.replace('_', '-')} in metres (0: as the motility table closes it)") from None
-    for value, name, lowest in ((snapshot_every, "snapshot_every", 1), (fluid_stride, "fluid_stride", 0)):
-        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < lowest:
-            raise InputError(f"{name} must be a whole number >= {lowest}, got {value!r} "
-                             f"(--{name.replace('_', '-')})")
-    if kernel is not None and kernel not in KERNELS:
-        raise InputError(f"kernel must be one of {', '.join(KERNELS)}, got {kernel!r} (--kernel)")
-    for name, tol in (("density_tolerance", density_tolerance), ("solid_density_tolerance", solid_density_tolerance)):
-        if tol is None:
-            continue
-        try:
-            ok = 0.0 < float(tol) < 1.0
-        except (TypeError, ValueError):
-            ok = False
-        if not ok:
-            raise InputError(f"{name} must lie in (0, 1), got {tol!r}: give --{name.replace('_', '-')} a fraction "
-                             f"such as 0.2")
 
 
 def _device(device):
@@ -312,8 +306,7 @@ class MealRun:
         cfg.check()
         self.device = _device(cfg.device)
         self.scene, self.scene_text = _load_scene(cfg.scene, self.device)
-        self.h5_path = os.path.join(cfg.out, f"{self.scene.name}.h5")
-        self.usd_path = os.path.join(cfg.out, f"{self.scene.name}.usd")
+        self.h5_path, self.usd_path = run_paths(cfg.out, self.scene.name)
         self._made = _prepare_out(cfg.out, self.h5_path, self.usd_path, resume=cfg.resume, overwrite=cfg.overwrite)
         self.ckpt = self.model = self.info = self.sim = self.recorder = self.probes = None
 
