@@ -61,13 +61,16 @@ class LeakMeter:
         self.mesh, _ = warp_mesh(info.geometry.mesh.vertices, info.geometry.mesh.faces, self.dev)
         self.d = wp.zeros(self.nf, dtype=float, device=self.dev)
 
-    def __call__(self, t, particle_x, dx):
+    def __call__(self, t, particle_x, dx, vertices=None):
         """(fluid particles more than LEAK_TOLERANCE dx outside the wall at time t [s], the farthest one's depth
-        outside [m]) of the positions particle_x (wp.array of vec3, fluid first)."""
+        outside [m]) of the positions particle_x (wp.array of vec3, fluid first); vertices: the wall mesh's vertices
+        [m] at t where the caller has them (default: the motility's)."""
         from warpgut.kernels import geometry as gk
 
         wp = self.wp
-        self.mesh.points.assign(np.asarray(self.info.motility.node_positions(t), np.float32))
+        if vertices is None:
+            vertices = self.info.motility.node_positions(t)
+        self.mesh.points.assign(np.asarray(vertices, np.float32))
         self.mesh.refit()
         if self.nf == 0:
             return 0, 0.0
@@ -119,10 +122,10 @@ class MealProbes:
         self.prev["t_prev"], self.prev["t"] = self.prev["t"], t
         metrics = flow_metrics(self.model, self.info, x, v, self.dx, self.prev)
         self.prev["duo"] = metrics["flow/duodenal_volume"]
-        leaks, worst = self.leak(t, state.particle_x, self.dx)
+        wall_t = self.info.motility.node_positions(t)  # the wall mesh's vertices now (leaks, USD frame, snapshot)
+        leaks, worst = self.leak(t, state.particle_x, self.dx, vertices=wall_t)
         metrics.update({"flow/fluid_mass": self.fluid_mass, "flow/leaked_particles": leaks,
                         "flow/max_outside_m": worst})
-        wall_t = self.info.motility.node_positions(t)  # the wall mesh's vertices now (USD frame; snapshot for XDMF)
         snap = {"x": x, "v": v, "rho": state.particle_rho.numpy(), "wall_vertices": wall_t}
         ratio = snap["rho"] / self.rho0  # how far the health check's density bound is (trapped liquid, a squeezed bead)
         metrics["flow/peak_density_ratio"] = float(ratio[:nf].max()) if nf else math.nan
