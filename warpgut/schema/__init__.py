@@ -10,6 +10,7 @@ unauthored one reads as None, and the defaults stay those of warpgut.stomach.sce
 A viewer (usdview, Omniverse) finds the schema through ``PXR_PLUGINPATH_NAME=<PATH>``, PATH being this folder
 (``python -c "import warpgut.schema as s; print(s.PATH)"``); without it the attributes show as custom ones."""
 
+import json
 import os
 
 PATH = os.path.dirname(os.path.abspath(__file__))
@@ -30,13 +31,15 @@ def register() -> None:
 
 
 def declared() -> dict:
-    """{applied API schema name: {attribute name: USD type name}} as the registered schema declares them."""
+    """{applied API schema name: {attribute name: USD type name}} of every API schema plugInfo.json lists, as the
+    registered schema declares them."""
     from pxr import Usd
 
     register()
+    with open(os.path.join(PATH, "plugInfo.json"), encoding="utf-8") as f:
+        types = json.load(f)["Plugins"][0]["Info"]["Types"]
     out = {}
-    for api in ("WarpgutSceneAPI", "WarpgutStomachAPI", "WarpgutDigestaAPI", "WarpgutSolidMaterialAPI",
-                "WarpgutRunAPI", "WarpgutColourFieldAPI"):
+    for api in (t["alias"]["UsdSchemaBase"] for t in types.values()):
         d = Usd.SchemaRegistry().FindAppliedAPIPrimDefinition(api)
         out[api] = {} if d is None else {n: str(d.GetAttributeDefinition(n).GetTypeName())
                                          for n in d.GetPropertyNames()}
