@@ -67,6 +67,13 @@ def _dump(sim, path: str, dx: float) -> None:
              time=sim.time, steps=sim.steps, dx=dx)
 
 
+def _phase(row: dict, phase: str, t0: float) -> None:
+    """row["phase"] = phase, and a line on stderr saying so (so that a case stopped from outside tells where it was)."""
+    row["phase"] = phase
+    print(f"resolution_sweep: {row['scene']} at dx {row['dx_m'] * 1e3:g} mm: {phase} from "
+          f"{time.perf_counter() - t0:.1f} s", file=sys.stderr, flush=True)
+
+
 def run_case(scene_path: str, dx: float, *, hold: float, device, check_every: int = 50,
              dump: str | None = None) -> dict:
     """Build, settle and run one scene at dx [m] for hold [s]; the row described in the module docstring."""
@@ -77,8 +84,9 @@ def run_case(scene_path: str, dx: float, *, hold: float, device, check_every: in
     from warpgut.stomach.scene import read_scene
 
     row = {"scene": os.path.splitext(os.path.basename(scene_path))[0], "dx_m": dx, "hold_s": hold,
-           "device": str(device), "held": False, "phase": "build"}
+           "device": str(device), "held": False}
     t0 = time.perf_counter()
+    _phase(row, "build", t0)
     try:
         scene = read_scene(scene_path)
         model, info = build_meal(scene, dx=dx, device=device)
@@ -93,7 +101,7 @@ def run_case(scene_path: str, dx: float, *, hold: float, device, check_every: in
     peak_f = peak_s = math.nan  # over the run after the settle
     leak = LeakMeter(model, info)
     try:
-        row["phase"] = "settle"
+        _phase(row, "settle", t0)
         t1 = time.perf_counter()
         row["settle_time_s"] = settle_meal(sim, dx, scene.gravity, info)  # checked against the run's bounds
         row["settle_s"] = time.perf_counter() - t1
@@ -102,7 +110,7 @@ def run_case(scene_path: str, dx: float, *, hold: float, device, check_every: in
         peak_f, peak_s = row["settled_peak_fluid_ratio"], row["settled_peak_solid_ratio"]
         open_to_min_gap(sim, info)
         row["opened_wall_gap_dx"] = _wall_gap(sim, dx)
-        row["phase"] = "run"
+        _phase(row, "run", t0)
         t2 = time.perf_counter()
         while sim.time < hold - 1e-12:
             sim.step()
