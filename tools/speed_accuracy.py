@@ -8,7 +8,9 @@ accuracy, on one device; JSON out and a log-log chart (one panel per case).
 
 Each point is one `warpgut validate` run (same JSON contract) timed end to end (build, kernel launches,
 analysis; the first run of a case also pays Warp's kernel compilation, so every case starts with an untimed
-warm-up run at its coarsest setting). The switches: the resolution dx (the main series), the CFL factor on
+warm-up run at its coarsest setting). Two series run at every resolution dx, drawn as lines: the paper's
+predictor-corrector ("dx") and the one-evaluation integrator ("integrator=pec"). The switches, at the middle
+resolution: the CFL factor on
 the eq-4 step, reuse of the Verlet neighbour lists (off = rebuilt every step), the smoothing length h / dx
 (the kernel's support, i.e. the neighbour count), the kernel (cubic spline or Wendland C2), for the plate the
 Bonet-Lok gradient correction, and for the peristaltic tube the liquid's fill and the wall's sampling
@@ -25,6 +27,9 @@ import math
 import sys
 import time
 
+RESOLUTION_SERIES = {"dx": {}, "integrator=pec": {"integrator": "pec"}}
+"""The series run at every resolution of a case, drawn as lines: the paper's scheme ("dx": two rate evaluations a
+step) and the one-evaluation integrator (warpgut.solver.INTEGRATORS), each with its flags."""
 KERNEL_SWITCHES = [{"kernel": "wendland_c2"}, {"kernel": "cubic_tc"}]
 """The kernels other than the cubic (warpgut.KERNELS), a switch of every fluid case and the plate."""
 # case -> (primary error key, base flags, the switch variants run at the middle resolution)
@@ -98,7 +103,7 @@ def run(preset: dict, device: str, cases: list[str], budget_s: float, out: str, 
         key, base, res_grid, variants = preset[case]
         (res_key, res_values), = res_grid.items()
         base = {**base, "device": device}
-        runs = [("dx", {res_key: v}) for v in res_values]
+        runs = [(series, {res_key: v, **flags}) for series, flags in RESOLUTION_SERIES.items() for v in res_values]
         mid = res_values[(len(res_values) - 1) // 2]  # the switches at the coarser middle resolution
         runs += [(",".join(f"{k}={v}" for k, v in var.items()), {res_key: mid, **var}) for var in variants]
         if series_only:
@@ -125,14 +130,14 @@ def run(preset: dict, device: str, cases: list[str], budget_s: float, out: str, 
     return points
 
 
-def observed_orders(points: list[dict]) -> dict:
+def observed_orders(points: list[dict], series: str = "dx") -> dict:
     """Per case: the observed convergence order, the least-squares slope of log(error) against log(dx) over its
-    resolution series (and the order between each pair of successive resolutions)."""
+    resolution series (one of RESOLUTION_SERIES; and the order between each pair of successive resolutions)."""
     import numpy as np
 
     orders = {}
     for case in dict.fromkeys(p["case"] for p in points):
-        res = sorted((p for p in points if p["case"] == case and p["series"] == "dx" and p["error"]),
+        res = sorted((p for p in points if p["case"] == case and p["series"] == series and p["error"]),
                      key=lambda p: -p["flags"]["dx"])
         if len(res) < 2:
             continue
@@ -158,14 +163,15 @@ def chart(data: dict, path: str, title: str = "") -> None:
     fig, axes = plt.subplots(rows, cols, figsize=(4.2 * cols, 3.6 * rows), squeeze=False)
     for ax, case in zip(axes.flat, cases):
         pts = [p for p in points if p["case"] == case]
-        res = [p for p in pts if p["series"] == "dx" and p["error"] is not None]
-        if res:
-            ax.loglog([p["wall_s"] for p in res], [max(p["error"], 1e-6) for p in res], "o-k", label="dx")
-            for p in res:
-                ax.annotate(f"{p['flags']['dx'] * 1e3:.3g} mm", (p["wall_s"], max(p["error"], 1e-6)), fontsize=7,
-                            textcoords="offset points", xytext=(3, 3))
+        for series, style in zip(RESOLUTION_SERIES, ("o-k", "s--C1")):
+            res = [p for p in pts if p["series"] == series and p["error"] is not None]
+            if res:
+                ax.loglog([p["wall_s"] for p in res], [max(p["error"], 1e-6) for p in res], style, label=series)
+                for p in res:
+                    ax.annotate(f"{p['flags']['dx'] * 1e3:.3g} mm", (p["wall_s"], max(p["error"], 1e-6)),
+                                fontsize=7, textcoords="offset points", xytext=(3, 3))
         for p in pts:
-            if p["series"] == "dx":
+            if p["series"] in RESOLUTION_SERIES:
                 continue
             if p.get("invalid"):
                 continue
@@ -192,10 +198,15 @@ def chart(data: dict, path: str, title: str = "") -> None:
     print(f"chart: {path}")
 
 
-def _print_orders(orders: dict) -> None:
-    for case, o in orders.items():
-        errs = ", ".join(f"{d * 1e3:.4g} mm: {e:.3g}" for d, e in zip(o["dx"], o["error"]))
-        print(f"{case:12s} observed order {o['order']:+.2f} ({errs})")
+def _orders(data: dict) -> None:
+    """data["orders"] (the "dx" series) and data["orders_by_series"] (every RESOLUTION_SERIES) from its points,
+    printed."""
+    data["orders_by_series"] = {s: observed_orders(data["points"], s) for s in RESOLUTION_SERIES}
+    data["orders"] = data["orders_by_series"]["dx"]
+    for series, orders in data["orders_by_series"].items():
+        for case, o in orders.items():
+            errs = ", ".join(f"{d * 1e3:.4g} mm: {e:.3g}" for d, e in zip(o["dx"], o["error"]))
+            print(f"{case:12s} {series:15s} observed order {o['order']:+.2f} ({errs})")
 
 
 def main(argv=None) -> int:
@@ -218,11 +229,10 @@ def main(argv=None) -> int:
             with open(name) as f:
                 parts.append(json.load(f))
         data = {**parts[0], "points": [p for d in parts for p in d["points"]]}
-        data["orders"] = observed_orders(data["points"])
+        _orders(data)
         if args.out:
             with open(args.out, "w") as f:
                 json.dump(data, f, indent=1)
-        _print_orders(data["orders"])
         chart(data, args.chart or args.plot.split(",")[0].replace(".json", ".png"))
         return 0
     import warp as wp
@@ -233,8 +243,8 @@ def main(argv=None) -> int:
     cases = [c for c in args.cases.split(",") if c] or list(preset)
     points = run(preset, args.device, cases, args.budget, args.out, tuple(args.series))
     data = {"device": args.device, "device_name": wp.get_device(args.device).name, "preset": args.preset,
-            "points": points, "orders": observed_orders(points)}
-    _print_orders(data["orders"])
+            "points": points}
+    _orders(data)
     if args.out:
         with open(args.out, "w") as f:
             json.dump(data, f, indent=1)

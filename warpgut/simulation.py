@@ -29,13 +29,15 @@ class Simulation:
             that pair up and part again dip by more for a few milliseconds (docs/model.md, "Health checks").
         dt_interval: steps between re-evaluations of the eq-4 time step.
         neighbor_reuse: reuse the Verlet neighbour lists across steps (False: rebuild every step).
+        integrator: the step's scheme, "epec" (the paper's) or "pec" (one rate evaluation a step;
+            warpgut.solver.INTEGRATORS).
     """
 
     def __init__(self, model: Model, *, cfl: float = 1.0, check_interval: int = 50,
                  density_tolerance: float = 0.1, solid_density_tolerance: float | None = None, dt_interval: int = 10,
-                 neighbor_reuse: bool = True):
+                 neighbor_reuse: bool = True, integrator: str = "epec"):
         self.model = model
-        self.solver = SolverWCSPH(model, cfl=cfl, neighbor_reuse=neighbor_reuse)
+        self.solver = SolverWCSPH(model, cfl=cfl, neighbor_reuse=neighbor_reuse, integrator=integrator)
         self.state = model.state()
         self._next = model.state()
         self.solver.update_walls(0.0, *self.solver.wall_arrays(self.state))
@@ -156,7 +158,8 @@ class Simulation:
     def restore(self, arrays: dict, time: float, steps: int, dt: float) -> None:
         """Continue from a checkpoint: the state's arrays (State.numpy() keys), its time [s], the step count and the
         step size dt [s] in use, so that the run goes on as it would have without the stop (the solver's
-        dt-dependent contact damping bound included)."""
+        dt-dependent contact damping bound included; with the "pec" integrator the first step evaluates its
+        predictor's rates afresh, so that the run goes on within rounding of the uninterrupted one, not bitwise)."""
         for k, a in arrays.items():
             if k != "time":
                 getattr(self.state, k).assign(a)
@@ -166,6 +169,7 @@ class Simulation:
         if self.model.solid_count:
             self.solver.solid_params.max_damping_rate = 0.5 / self.dt
         self.solver.update_neighbors(self.state, force=True)
+        self.solver.reset_rates()
 
     def settle(self, duration: float, *, relaxation_time: float | None = None, progress: bool = False) -> None:
         """Let the particles come to rest for ``duration`` [s] of simulated time, damping velocities by

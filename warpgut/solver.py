@@ -13,6 +13,11 @@ from warpgut.kernels import contact, fluid, integrate, neighbors, solid, walls
 from warpgut.model import Model, kernel_id
 from warpgut.state import State
 
+INTEGRATORS = ("epec", "pec")
+"""The step's schemes (SolverWCSPH integrator): "epec" evaluates the rates at t and at t + dt/2 (the paper's
+predictor-corrector, Monaghan 1989); "pec" takes the predictor's rates from the previous step's corrector, one
+evaluation a step (PySPH's PECIntegrator; docs/model.md, "One evaluation a step")."""
+
 
 class SolverWCSPH:
     """Monaghan's second-order predictor-corrector (paper §2.1.1) over continuity (eq 1), momentum with
@@ -26,15 +31,20 @@ class SolverWCSPH:
         model: the Model to simulate.
         cfl: factor on the time step of eq 4 (1 = the paper's step).
         neighbor_reuse: False rebuilds the lists at every step (for comparison).
+        integrator: "epec" (the paper's two rate evaluations a step) or "pec" (one; INTEGRATORS).
     """
 
     REBUILD_FRACTION = 0.4
     """Rebuild once the largest displacement since the last build exceeds this fraction of the skin."""
 
-    def __init__(self, model: Model, *, cfl: float = 1.0, neighbor_reuse: bool = True):
+    def __init__(self, model: Model, *, cfl: float = 1.0, neighbor_reuse: bool = True, integrator: str = "epec"):
+        if integrator not in INTEGRATORS:
+            raise ValueError(f"integrator {integrator!r}: one of {', '.join(INTEGRATORS)}")
         self.model = model
         self.cfl = float(cfl)
         self.neighbor_reuse = bool(neighbor_reuse)
+        self.integrator = integrator
+        self._rates_ready = False  # "pec": self._acc, _drho, _dS hold the last corrector's rates
         self._init_neighbor_lists()
         self.rate_hooks: list = []
         """Kinematic constraints on particles (held or driven ones), applied around every rate evaluation, the
@@ -680,7 +690,8 @@ class SolverWCSPH:
                   outputs=[S_out, yield_stress, plastic_strain], device=m.device)
 
     def step(self, state_in: State, state_out: State, dt: float) -> None:
-        """Advance state_in by dt [s] into state_out (the two must be distinct)."""
+        """Advance state_in by dt [s] into state_out (the two must be distinct): rates at t (with "pec" the last
+        step's corrector's), predictor to t + dt/2, rates there, corrector to t + dt (kernels/integrate.py)."""
         m = self.model
         t = state_in.time
         self.update_neighbors(state_in)
@@ -689,12 +700,13 @@ class SolverWCSPH:
         S_in = state_in.solid_stress
         # contact history: both evaluations advance state_in's (over dt/2, then dt); the corrector's is the step's
         hist_in = (state_in.contact_partner, state_in.contact_xi)
-        # rates at t, predictor to t + dt/2
-        self._constrained_rates(state_in.particle_x, state_in.particle_v, state_in.particle_rho,
-                                state_in.particle_pressure, self.wall_arrays(state_in), S_in, state_in.solid_damage,
-                                contact_in=hist_in,
-                                contact_out=(self._contact_partner_half, self._contact_xi_half) if ns else None,
-                                tau=0.5 * dt)
+        # rates at t ("pec": the last corrector's, at t - dt/2), predictor to t + dt/2
+        if not (self.integrator == "pec" and self._rates_ready):
+            self._constrained_rates(state_in.particle_x, state_in.particle_v, state_in.particle_rho,
+                                    state_in.particle_pressure, self.wall_arrays(state_in), S_in,
+                                    state_in.solid_damage, contact_in=hist_in,
+                                    contact_out=(self._contact_partner_half, self._contact_xi_half) if ns else None,
+                                    tau=0.5 * dt)
         wp.launch(
             integrate.midpoint_predict,
             dim=m.particle_count,
@@ -741,9 +753,19 @@ class SolverWCSPH:
                 outputs=[state_out.solid_damage],
                 device=m.device,
             )
-        wp.copy(state_out.particle_pressure, state_in.particle_pressure)
+        if self.integrator == "pec":  # the pressures of the new state (no evaluation at t + dt will make them)
+            self._stresses(state_out.particle_rho, state_out.particle_pressure, state_out.solid_stress,
+                           state_out.solid_damage)
+            self._rates_ready = True
+        else:
+            wp.copy(state_out.particle_pressure, state_in.particle_pressure)
         self.update_walls(t + dt, *self.wall_arrays(state_out))
         state_out.time = t + dt
+
+    def reset_rates(self) -> None:
+        """With integrator "pec": the next step evaluates its predictor's rates at its start, as "epec" does, instead
+        of taking the last corrector's (after the state was replaced from outside: a restore)."""
+        self._rates_ready = False
 
     @staticmethod
     def wall_arrays(state: State) -> tuple:

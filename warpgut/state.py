@@ -22,7 +22,8 @@ class State:
         """What float32 rounded off the density's sum over the steps so far [kg/m^3] (below one unit in the last
         place of particle_rho; kernels/integrate.py kahan1965_compensated_sum), shape [particle_count]."""
         self.particle_pressure: wp.array | None = None
-        """Particle pressures [Pa] (eq 3, as evaluated at the step's start), shape [particle_count]."""
+        """Particle pressures [Pa] (eq 3), shape [particle_count]: with the "epec" integrator as evaluated at the start
+        of the step that made this state, with "pec" at this state's densities."""
         self.solid_stress: wp.array | None = None
         """Deviatoric stress S of each solid particle (eq 8-9) [Pa], shape [solid_count, 3, 3]."""
         self.solid_plastic_strain: wp.array | None = None

@@ -91,6 +91,15 @@ def neighbor_reuse_param() -> Param:
                  "step (0)", choices=(0, 1))
 
 
+def step_params() -> list[Param]:
+    """The step's switches that trade cost for accuracy: neighbour-list reuse and the integrator."""
+    from warpgut.solver import INTEGRATORS
+
+    return [neighbor_reuse_param(),
+            Param("integrator", "epec", "time integrator: epec (the paper's, two rate evaluations a step) or pec "
+                  "(one)", positive=False, choices=INTEGRATORS)]
+
+
 def kernel_param() -> Param:
     """The smoothing kernel switch (ModelBuilder kernel): the cubic spline or Wendland C2."""
     from warpgut.model import KERNELS
@@ -99,8 +108,9 @@ def kernel_param() -> Param:
 
 
 def sim_options(params: dict) -> dict:
-    """Simulation keyword arguments from a case's numerical flags (cfl, neighbor_reuse)."""
-    return {"cfl": params["cfl"], "neighbor_reuse": bool(params.get("neighbor_reuse", 1))}
+    """Simulation keyword arguments from a case's numerical flags (cfl, neighbor_reuse, integrator)."""
+    return {"cfl": params["cfl"], "neighbor_reuse": bool(params.get("neighbor_reuse", 1)),
+            "integrator": params.get("integrator", "epec")}
 
 
 def common_params(dx: float, device_default: str | None = None) -> list[Param]:
@@ -110,7 +120,7 @@ def common_params(dx: float, device_default: str | None = None) -> list[Param]:
         Param("smoothing_ratio", 1.3, "h / dx"),
         kernel_param(),
         Param("cfl", 1.0, "factor on the eq-4 time step"),
-        neighbor_reuse_param(),
+        *step_params(),
         Param("device", device_default or "", "Warp device (cpu, cuda:0; empty = best present)", positive=False),
     ]
 

@@ -8,7 +8,7 @@ import math
 
 import numpy as np
 
-from warpgut.validate.base import Param, device_of, neighbor_reuse_param, register, sim_options
+from warpgut.validate.base import Param, device_of, register, sim_options, step_params
 
 
 def _solid_params(stiffness: float):
@@ -20,7 +20,7 @@ def _solid_params(stiffness: float):
         Param("dx", 1.0e-3, "initial particle spacing", "m"),
         Param("smoothing_ratio", 1.3, "h / dx"),
         Param("cfl", 1.0, "factor on the time step"),
-        neighbor_reuse_param(),
+        *step_params(),
         Param("device", "", "Warp device (cpu, cuda:0; empty = best present)", positive=False),
     ]
 

@@ -39,7 +39,7 @@ import math
 
 import numpy as np
 
-from warpgut.validate.base import Param, device_of, neighbor_reuse_param, register, sim_options
+from warpgut.validate.base import Param, device_of, register, sim_options, step_params
 from warpgut.validate.peristalsis import tube_lattice
 
 PARAMS = [
@@ -65,7 +65,7 @@ PARAMS = [
     Param("dx", 3.125e-4, "initial particle spacing (R / dx particles across the radius)", "m"),
     Param("smoothing_ratio", 1.3, "h / dx"),
     Param("cfl", 1.0, "factor on the eq-4 time step"),
-    neighbor_reuse_param(),
+    *step_params(),
     Param("wall_layers", 3, "depth of the wall, in dx behind the surface (the kernel support: 3 up to h = 1.5 dx)"),
     Param("samples", 40, "samples of the bead and the far flow over the run"),
     Param("axis_tolerance", 0.25, "largest allowed radial drift of the bead's centroid, in dx"),

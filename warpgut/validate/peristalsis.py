@@ -21,7 +21,7 @@ import math
 
 import numpy as np
 
-from warpgut.validate.base import Param, device_of, kernel_param, neighbor_reuse_param, register, sim_options
+from warpgut.validate.base import Param, device_of, kernel_param, register, sim_options, step_params
 
 PARAMS = [
     Param("radius", 5.0e-3, "mean tube radius a", "m"),
@@ -44,7 +44,7 @@ PARAMS = [
     Param("wall_stretch", 1, "wall particles carry their rest area and volume times the surface's local stretch (1; "
           "it corrects the material rings' bunching) or keep them (0)", choices=(0, 1)),
     Param("cfl", 1.0, "factor on the eq-4 time step"),
-    neighbor_reuse_param(),
+    *step_params(),
     Param("samples", 200, "samples of the flow rate over the run"),
     Param("tolerance", 0.05, "allowed relative error of the time-mean flow"),
     Param("device", "", "Warp device (cpu, cuda:0; empty = best present)", positive=False),

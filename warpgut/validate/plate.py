@@ -79,7 +79,7 @@ import math
 import numpy as np
 import warp as wp
 
-from warpgut.validate.base import Param, device_of, kernel_param, neighbor_reuse_param, register, sim_options
+from warpgut.validate.base import Param, device_of, kernel_param, register, sim_options, step_params
 
 KL = 1.875104069
 """First root of cos(kL) cosh(kL) = -1 (REFERENCE §5 rounds it to 1.875)."""
@@ -107,7 +107,7 @@ PARAMS = [
     Param("smoothing_ratio", 1.3, "h / dx"),
     kernel_param(),
     Param("cfl", 1.0, "factor on the eq-4 time step"),
-    neighbor_reuse_param(),
+    *step_params(),
     Param("sample_every", 5, "steps between samples of the tip displacement"),
     Param("device", "", "Warp device (cpu, cuda:0; empty = best present)", positive=False),
 ]

@@ -22,7 +22,7 @@ import math
 
 import numpy as np
 
-from warpgut.validate.base import Param, device_of, kernel_param, neighbor_reuse_param, register, sim_options
+from warpgut.validate.base import Param, device_of, kernel_param, register, sim_options, step_params
 
 PARAMS = [
     Param("kind", "plastic", "bead material", choices=("elastic", "plastic", "brittle")),
@@ -53,7 +53,7 @@ PARAMS = [
     Param("smoothing_ratio", 1.3, "h / dx"),
     kernel_param(),
     Param("cfl", 1.0, "factor on the eq-4 time step"),
-    neighbor_reuse_param(),
+    *step_params(),
     Param("samples", 20, "centroid samples over the run"),
     Param("device", "", "Warp device (cpu, cuda:0; empty = best present)", positive=False),
 ]

@@ -49,7 +49,7 @@ import math
 import numpy as np
 
 from warpgut.builder import SEARCH_SKIN
-from warpgut.validate.base import Param, device_of, neighbor_reuse_param, register, sim_options
+from warpgut.validate.base import Param, device_of, register, sim_options, step_params
 
 PARAMS = [
     Param("inner_radius", 0.03, "inner radius of each ring", "m"),
@@ -68,7 +68,7 @@ PARAMS = [
     Param("smoothing_ratio", 1.5, "h / dx (1.5: Gray et al.; at 1.3 the corrected rings break too, at 1.7 the "
                                   "uncorrected ones hold)"),
     Param("cfl", 1.0, "factor on the eq-4 time step"),
-    neighbor_reuse_param(),
+    *step_params(),
     Param("device", "", "Warp device (cpu, cuda:0; empty = best present)", positive=False),
 ]
 

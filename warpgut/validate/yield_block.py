@@ -33,7 +33,7 @@ import time
 import numpy as np
 import warp as wp
 
-from warpgut.validate.base import Param, device_of, neighbor_reuse_param, register, sim_options
+from warpgut.validate.base import Param, device_of, register, sim_options, step_params
 
 wp.set_module_options({"enable_backward": False})
 
@@ -277,7 +277,7 @@ def common_bar_params(dx: float, width: int, length: int) -> list[Param]:
         Param("grip_layers", 4, "grip (end slab) layers at each end"),
         Param("smoothing_ratio", 1.3, "h / dx"),
         Param("cfl", 1.0, "factor on the eq-4 time step"),
-        neighbor_reuse_param(),
+        *step_params(),
         Param("sample_every", 4, "steps between measurements"),
         Param("device", "", "Warp device (cpu, cuda:0; empty = best present)", positive=False),
     ]
