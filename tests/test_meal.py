@@ -231,8 +231,8 @@ def test_the_run_keeps_its_min_gap_kernel_and_interval_and_resume_refuses_others
         assert bool(f.attrs["wall_crowding"])  # the penalty's crowding divisor (kernels/fluid.py), on for meals
         # the sphincter, closed by the table over the run's first 6 ms, is reported as the wall holds it: min_gap open
         np.testing.assert_allclose(f["metrics/flow/sphincter_diameter"][:], MIN_GAP * DX, rtol=1e-6)
-    for other in ({"min_gap": 0.0}, {"kernel": "cubic"}):
-        with pytest.raises(InputError, match="min_gap or kernel"):
+    for other in ({"min_gap": 0.0}, {"kernel": "cubic"}, {"integrator": "pec"}):
+        with pytest.raises(InputError, match="min_gap, kernel or integrator"):
             run_meal(eb_scene, out=os.path.dirname(full["outputs"]["hdf5"]), end_time=0.008, resume=True,
                      device="cpu", settle=False, progress=False, log=lambda *a: None, **other)
     # its outputs go on every 2 ms, at the frames it numbered: another interval is refused before the build

@@ -49,6 +49,8 @@ def main(argv=None):
     ap.add_argument("--smoothing-ratio", type=float, default=1.3, help="h / dx")
     ap.add_argument("--wall-pressure", default="adami", choices=("adami", "penalty"))
     ap.add_argument("--no-reuse", action="store_true", help="rebuild the neighbour lists every step")
+    ap.add_argument("--integrator", default="epec", choices=("epec", "pec"),
+                    help="the step's scheme (warpgut.solver.INTEGRATORS): two rate evaluations a step or one")
     ap.add_argument("--scene", default="", help="time a meal scene (USD) at --dx in the moving antrum instead of the box")
     ap.add_argument("--advance", type=float, default=0.0,
                     help="with --scene: simulated time [s] of wall motion run, untimed, after the settling and before "
@@ -71,7 +73,7 @@ def main(argv=None):
     else:
         model = build(args.particles, args.dx, device, args.smoothing_ratio, args.wall_pressure)
     t_build = time.perf_counter() - t_build
-    sim = wg.Simulation(model, check_interval=0, neighbor_reuse=not args.no_reuse)
+    sim = wg.Simulation(model, check_interval=0, neighbor_reuse=not args.no_reuse, integrator=args.integrator)
     sim.solver.lagged_check = sim.solver.lagged_check and not args.sync_check
     settle_s = advance_steps = 0
     if args.scene:  # as `warpgut run` starts: the liquid settled into the wall at t = 0, then the wall moving
@@ -121,6 +123,7 @@ def main(argv=None):
         "wall_pairs": sim.solver.wall_pair_count,
         "wall_seconds": wall,
         "neighbor_reuse": not args.no_reuse,
+        "integrator": args.integrator,
         "neighbor_rebuilds": rebuilds,
         "ms_per_step": 1e3 * wall / args.steps,
         "particle_steps_per_second": model.particle_count * args.steps / wall,

@@ -98,7 +98,8 @@ def _run(args) -> int:
                            output_interval=args.output_interval, resume=args.resume, overwrite=args.overwrite,
                            fluid_stride=args.fluid_stride, snapshot_every=args.snapshot_every,
                            surface=not args.no_surface, progress=not args.json, min_gap=args.min_gap,
-                           neck_gap=args.neck_gap, kernel=args.kernel, density_tolerance=args.density_tolerance,
+                           neck_gap=args.neck_gap, kernel=args.kernel, integrator=args.integrator,
+                           density_tolerance=args.density_tolerance,
                            solid_density_tolerance=args.solid_density_tolerance)
     res = run.MealRun(config, log=(lambda *a: print(*a, file=sys.stderr)) if args.json else print).run()
     if args.json:
@@ -237,6 +238,7 @@ def _sweep(args) -> int:
 def _add_run_parser(sub):
     """Adds `warpgut run [SCENE]` and its options (the RunConfig settings) to the subparsers ``sub``."""
     from warpgut.model import KERNELS
+    from warpgut.solver import INTEGRATORS
 
     rp = sub.add_parser("run", help="run a meal scene in the moving antrum (default: the elastic-plastic baseline)")
     rp.add_argument("scene", nargs="?", default=None,
@@ -261,6 +263,9 @@ def _add_run_parser(sub):
                     help="the same for a bead particle (default 0.25, meal.SOLID_DENSITY_TOLERANCE)")
     rp.add_argument("--kernel", default=None, choices=KERNELS,
                     help="smoothing kernel (default: cubic_tc, the cubic spline with the Thomas-Couchman gradient)")
+    rp.add_argument("--integrator", default=None, choices=INTEGRATORS,
+                    help="the step's scheme: epec, the paper's two rate evaluations a step (default), or pec, one "
+                         "(about half the cost; docs/model.md); a resume keeps the run's")
     rp.add_argument("--fluid-stride", type=int, default=4, help="every n-th fluid particle in the USD (0: none)")
     rp.add_argument("--snapshot-every", type=int, default=1, help="outputs between HDF5 particle snapshots")
     rp.add_argument("--no-surface", action="store_true", help="skip the bead surface areas (marching cubes)")

@@ -27,6 +27,8 @@ UNITS = {
     "particle_pressure": "Pa", "particle_mass": "kg", "solid_stress": "Pa", "solid_plastic_strain": "1",
     "solid_damage": "1", "solid_yield_stress": "Pa", "contact_partner": "-", "contact_xi": "m", "wall_x": "m",
     "wall_v": "m/s", "wall_normal": "1", "wall_area": "m^2", "wall_volume": "m^3",
+    # checkpoint of a "pec" run: the last corrector's rates (SolverWCSPH.lagged_rates)
+    "rate_acc": "m/s^2", "rate_drho": "kg/(m^3 s)", "rate_dS": "Pa/s",
 }
 """The ``unit`` attribute of each dataset a run writes, by dataset name: SI units as text (``m``, ``m/s``,
 ``kg/m^3``, ``Pa``), ``"1"`` for a dimensionless quantity, ``"-"`` for an index or label (not a quantity),

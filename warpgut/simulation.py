@@ -158,10 +158,12 @@ class Simulation:
     def restore(self, arrays: dict, time: float, steps: int, dt: float) -> None:
         """Continue from a checkpoint: the state's arrays (State.numpy() keys), its time [s], the step count and the
         step size dt [s] in use, so that the run goes on as it would have without the stop (the solver's
-        dt-dependent contact damping bound included; with the "pec" integrator the first step evaluates its
-        predictor's rates afresh, so that the run goes on within rounding of the uninterrupted one, not bitwise)."""
+        dt-dependent contact damping bound included). With the "pec" integrator, arrays may hold the solver's
+        lagged rates (SolverWCSPH.lagged_rates' keys) for a bitwise continuation; without them the first step
+        evaluates its predictor's rates afresh, and the run goes on within rounding of the uninterrupted one."""
+        rates = {k: a for k, a in arrays.items() if k in self.solver.LAGGED_RATES}
         for k, a in arrays.items():
-            if k != "time":
+            if k != "time" and k not in rates:
                 getattr(self.state, k).assign(a)
         self.state.time, self.steps, self.dt = float(time), int(steps), float(dt)
         # the walls at that time (a checkpoint written before State held wall areas and volumes lacks them)
@@ -170,6 +172,8 @@ class Simulation:
             self.solver.solid_params.max_damping_rate = 0.5 / self.dt
         self.solver.update_neighbors(self.state, force=True)
         self.solver.reset_rates()
+        if rates:
+            self.solver.restore_lagged_rates(rates)
 
     def settle(self, duration: float, *, relaxation_time: float | None = None, progress: bool = False) -> None:
         """Let the particles come to rest for ``duration`` [s] of simulated time, damping velocities by

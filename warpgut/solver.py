@@ -762,10 +762,33 @@ class SolverWCSPH:
         self.update_walls(t + dt, *self.wall_arrays(state_out))
         state_out.time = t + dt
 
+    LAGGED_RATES = {"rate_acc": "_acc", "rate_drho": "_drho", "rate_dS": "_dS"}
+    """The rates a "pec" step takes from the last one, by checkpoint key: accelerations [m/s^2] and density rates
+    [kg/(m^3 s)], shape [particle_count], and the solids' deviatoric stress rates [Pa/s], shape [solid_count]."""
+
     def reset_rates(self) -> None:
         """With integrator "pec": the next step evaluates its predictor's rates at its start, as "epec" does, instead
         of taking the last corrector's (after the state was replaced from outside: a restore)."""
         self._rates_ready = False
+
+    def lagged_rates(self) -> dict:
+        """With integrator "pec", once a step has made them: host copies of the rates the next step will take
+        (LAGGED_RATES' keys), for a checkpoint to hold so that a resume goes on bitwise; else {}."""
+        if not (self.integrator == "pec" and self._rates_ready):
+            return {}
+        return {key: getattr(self, attr).numpy() for key, attr in self.LAGGED_RATES.items()}
+
+    def restore_lagged_rates(self, arrays: dict) -> None:
+        """Take the rates of lagged_rates (all of LAGGED_RATES' keys, with "pec"), so that the next step uses them;
+        ValueError for a missing key."""
+        if self.integrator != "pec":
+            return
+        missing = [k for k in self.LAGGED_RATES if k not in arrays]
+        if missing:
+            raise ValueError(f"restore_lagged_rates: missing {', '.join(missing)}")
+        for key, attr in self.LAGGED_RATES.items():
+            getattr(self, attr).assign(arrays[key])
+        self._rates_ready = True
 
     @staticmethod
     def wall_arrays(state: State) -> tuple:

@@ -23,7 +23,7 @@ from warpgut.stomach.recorder import run_paths, whole_output
 CPU_PRESET = {"dx": 2.5e-3, "end_time": 0.05, "output_interval": 0.01}
 """The default scene on a CPU: coarse (beads 5 particles across) and short, to show the pipeline in ~2 minutes."""
 
-SETTINGS = {"dx": float, "end_time": float, "output_interval": float, "kernel": str, "min_gap": float,
+SETTINGS = {"dx": float, "end_time": float, "output_interval": float, "kernel": str, "integrator": str, "min_gap": float,
             "neck_gap": float, "density_tolerance": float, "solid_density_tolerance": float, "settle": bool,
             "surface": bool, "fluid_stride": int, "snapshot_every": int}
 """The RunConfig fields that a study (warpgut sweep) may set or vary, and their types."""
@@ -48,7 +48,8 @@ class RunConfig:
     the old or the new neck_gap (the wall does not move at the resume). kernel: the smoothing kernel
     (ModelBuilder; default meal.KERNEL). density_tolerance: the largest |rho / rho0 - 1| of a liquid particle
     before the run stops as unstable (Simulation.density_tolerance); solid_density_tolerance: the same for a bead
-    particle (default meal.SOLID_DENSITY_TOLERANCE)."""
+    particle (default meal.SOLID_DENSITY_TOLERANCE). integrator: the step's scheme (warpgut.solver.INTEGRATORS;
+    default "epec", the paper's, or a resume's run's; a resume keeps the run's)."""
 
     scene: object = None
     out: str = "out"
@@ -66,12 +67,14 @@ class RunConfig:
     min_gap: float | None = None
     neck_gap: float | None = None
     kernel: str | None = None
+    integrator: str | None = None
     density_tolerance: float = 0.1
     solid_density_tolerance: float | None = None
 
     def check(self) -> None:
         """InputError naming the first bad setting (before anything is read or built)."""
         from warpgut.model import KERNELS
+        from warpgut.solver import INTEGRATORS
         from warpgut.stomach.motility import check_min_gap
 
         for value, name, flag, unit in ((self.dx, "dx", "--dx", "m"), (self.end_time, "end_time", "--end-time", "s"),
@@ -92,6 +95,9 @@ class RunConfig:
                                  f"(--{name.replace('_', '-')})")
         if self.kernel is not None and self.kernel not in KERNELS:
             raise InputError(f"kernel must be one of {', '.join(KERNELS)}, got {self.kernel!r} (--kernel)")
+        if self.integrator is not None and self.integrator not in INTEGRATORS:
+            raise InputError(f"integrator must be one of {', '.join(INTEGRATORS)}, got {self.integrator!r} "
+                             f"(--integrator)")
         for name, tol in (("density_tolerance", self.density_tolerance),
                           ("solid_density_tolerance", self.solid_density_tolerance)):
             if tol is None:
@@ -344,6 +350,7 @@ class MealRun:
         if cfg.resume:
             dx, interval, kernel = self._resume_settings()
         self.kernel = KERNEL if kernel is None else kernel
+        self.integrator = cfg.integrator or (self.ckpt[3].get("integrator", "epec") if cfg.resume else "epec")
         self.scene = scene = with_overrides(self.scene, dx=dx, end_time=cfg.end_time, output_interval=interval)
         self.dx, self.interval, self.end_time = float(scene.dx), float(scene.output_interval), float(scene.end_time)
         if self.ckpt is not None and self.end_time <= self.ckpt[0] + 1e-9:
@@ -372,17 +379,18 @@ class MealRun:
         extra = self.ckpt[3]
         run_dx = extra.get("dx")
         dx = run_dx if cfg.dx is None and run_dx is not None else cfg.dx
-        given = {"dx": dx, "min_gap": cfg.min_gap, "kernel": cfg.kernel}
-        for key in ("dx", "min_gap", "kernel"):
+        given = {"dx": dx, "min_gap": cfg.min_gap, "kernel": cfg.kernel, "integrator": cfg.integrator}
+        extra.setdefault("integrator", "epec")  # a run written before the integrator was a setting
+        for key in ("dx", "min_gap", "kernel", "integrator"):
             value, run_value = given[key], extra.get(key)
             if value is None or run_value is None:
                 continue
-            same = value == run_value if key == "kernel" else \
+            same = value == run_value if key in ("kernel", "integrator") else \
                 abs(float(value) - float(run_value)) <= 1e-12 * float(run_dx or 1.0)
             if not same:
                 raise InputError(f"{self.h5_path}: this run has {key} {run_value!r} and the resume asks for {value!r}; "
-                                 f"a resume keeps the run's dx, min_gap or kernel: leave --{key.replace('_', '-')} "
-                                 f"out, or start a new run in another folder")
+                                 f"a resume keeps the run's dx, min_gap, kernel or integrator: leave "
+                                 f"--{key.replace('_', '-')} out, or start a new run in another folder")
         self.min_gap = extra.get("min_gap") if cfg.min_gap is None else cfg.min_gap
         self.neck_gap = extra.get("neck_gap") if cfg.neck_gap is None else cfg.neck_gap
         if os.path.isfile(self.usd_path):
@@ -417,7 +425,7 @@ class MealRun:
             if bar is not None:
                 bar.close()
         self.sim = wg.Simulation(self.model, density_tolerance=self.config.density_tolerance,
-                                 solid_density_tolerance=self.solid_tolerance)
+                                 solid_density_tolerance=self.solid_tolerance, integrator=self.integrator)
         self.recorder = Recorder(self.config.out, self.scene.name, model=self.model, info=self.info,
                                  scene=self.scene, fluid_stride=self.config.fluid_stride,
                                  snapshot_every=self.config.snapshot_every, state_bytes=state_bytes(self.sim.state),
@@ -433,7 +441,7 @@ class MealRun:
         return {"scene_name": scene.name, "version": wg.__version__, "dx": self.dx, "device": str(self.device),
                 "output_interval": self.interval, "end_time": self.end_time, "particles": model.particle_count,
                 "min_gap": info.min_gap, "neck_gap": info.neck_gap, "kernel": self.kernel,
-                "wall_crowding": bool(model.wall_crowding), "fluid_particles": model.fluid_count,
+                "integrator": self.integrator, "wall_crowding": bool(model.wall_crowding), "fluid_particles": model.fluid_count,
                 "solid_particles": model.solid_count, "wall_particles": model.wall_count,
                 "scene_usda": self.scene_text,
                 "scene": json.dumps({"name": scene.name, "fill_level": scene.fill_level, "beads": [
@@ -522,10 +530,11 @@ class MealRun:
         with whole_output():  # Ctrl-C waits for the output and its checkpoint
             rec.write(m, point_width=self.dx)
             sim.solver.update_neighbors(sim.state, force=True)
-            rec.checkpoint(m.time, sim.steps, {**_state_arrays(sim.state), "particle_mass": self.masses},
+            rec.checkpoint(m.time, sim.steps, {**_state_arrays(sim.state), "particle_mass": self.masses,
+                                               **sim.solver.lagged_rates()},
                            {"dt": sim.dt, "prev": self.probes.prev, "particles": self.model.particle_count,
                             "dx": self.dx, "min_gap": self.info.min_gap, "neck_gap": self.info.neck_gap,
-                            "kernel": self.kernel})
+                            "kernel": self.kernel, "integrator": self.integrator})
         if m.leaks:
             raise InstabilityError(f"{m.leaks} fluid particles went through the wall by t = {m.time:.4g} s "
                                    f"(farthest {m.farthest_leak * 1e3:.2f} mm outside); outputs kept in "
