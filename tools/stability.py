@@ -51,10 +51,11 @@ G = 9.81
 
 # models -------------------------------------------------------------------------------------------------------
 def dam_break(dx: float = 2.0e-3, *, cfl: float = 1.0, height: float = 0.04, width: float = 0.02,
-              length: float = 0.1, reference_speed: float | None = None, device=None, check_interval: int = 50):
+              length: float = 0.1, reference_speed: float | None = None, device=None, check_interval: int = 50,
+              integrator: str = "epec"):
     """A column of Table 1 liquid (width x height, periodic across over 9 dx) released at the left end of a tank
     of ``length`` (Adami walls, 3 layers) under gravity. reference_speed default sqrt(2 g height) (the paper's
-    rule, the sound speed 10x). Returns (model, sim)."""
+    rule, the sound speed 10x); integrator: the Simulation's (warpgut.solver.INTEGRATORS). Returns (model, sim)."""
     import warpgut as wg
 
     nx, nz = round(width / dx), round(height / dx)
@@ -75,11 +76,11 @@ def dam_break(dx: float = 2.0e-3, *, cfl: float = 1.0, height: float = 0.04, wid
                                layers=3, depth0=0.5 * dx))
     b.set_periodic((0, 0, 0), (0, wy, 0), axes=(1,))
     model = b.finalize(device)
-    return model, wg.Simulation(model, cfl=cfl, check_interval=check_interval)
+    return model, wg.Simulation(model, cfl=cfl, check_interval=check_interval, integrator=integrator)
 
 
 def breathing_bead(dx: float = 1.0e-3, *, cfl: float = 1.0, diameter: float = 12.7e-3, strain: float = 0.01,
-                   tensile_correction: float = 0.3, device=None, check_interval: int = 50):
+                   tensile_correction: float = 0.3, device=None, check_interval: int = 50, integrator: str = "epec"):
     """A free elastic Table 1 bead (no gravity, liquid or wall) started unstressed with v = s (x - c), s set so
     that the peak volumetric strain of its breathing mode is about ``strain``; dt is the eq-4 step of the solid,
     0.5 h / c_p (c_p = sqrt((K + 4G/3) / rho)). Returns (model, sim)."""
@@ -103,7 +104,7 @@ def breathing_bead(dx: float = 1.0e-3, *, cfl: float = 1.0, diameter: float = 12
     reach = 4.0 * diameter
     b.set_bounds((-reach,) * 3, (reach,) * 3)
     model = b.finalize(device)
-    return model, wg.Simulation(model, cfl=cfl, check_interval=check_interval)
+    return model, wg.Simulation(model, cfl=cfl, check_interval=check_interval, integrator=integrator)
 
 
 def stretched_block(dx: float = 1.0e-3, *, tension: float = 0.02, tensile_correction: float = 0.3,
@@ -210,12 +211,13 @@ def first_nonfinite_step(sim, end_time: float, max_steps: int = 100000) -> int |
     return None
 
 
-def fluid_cfl_probe(cfl: float, *, dx: float = 2.0e-3, duration: float = 1.5, device=None) -> dict:
+def fluid_cfl_probe(cfl: float, *, dx: float = 2.0e-3, duration: float = 1.5, device=None,
+                    integrator: str = "epec") -> dict:
     """The dam break at a CFL factor for ``duration`` x sqrt(H / g): "stable", "unstable" (InstabilityError) or
     "wrong" (finished, but the peak speed beyond 2 sqrt(2 g H)). Its answer: the front position at the end, which
     bisect_cfl compares with the first run's (within 2 dx)."""
     height = 0.04
-    model, sim = dam_break(dx, cfl=cfl, height=height, device=device)
+    model, sim = dam_break(dx, cfl=cfl, height=height, device=device, integrator=integrator)
     end = duration * math.sqrt(height / G)
     bound = 2.0 * math.sqrt(2.0 * G * height)
     res = run_for(sim, end)
@@ -231,10 +233,11 @@ def fluid_cfl_probe(cfl: float, *, dx: float = 2.0e-3, duration: float = 1.5, de
     return res
 
 
-def solid_cfl_probe(cfl: float, *, dx: float = 1.0e-3, periods: float = 30.0, device=None) -> dict:
+def solid_cfl_probe(cfl: float, *, dx: float = 1.0e-3, periods: float = 30.0, device=None,
+                    integrator: str = "epec") -> dict:
     """The breathing bead at a CFL factor for ``periods`` breathing periods: "stable", "unstable" or "wrong"
     (finished, but the peak speed at the end above 1.5x the initial one: energy grew)."""
-    model, sim = breathing_bead(dx, cfl=cfl, device=device)
+    model, sim = breathing_bead(dx, cfl=cfl, device=device, integrator=integrator)
     mat = model.materials[0]
     omega = math.pi * mat.p_wave_speed / (0.5 * 12.7e-3)
     end = periods * 2.0 * math.pi / omega
@@ -457,6 +460,8 @@ def main(argv=None) -> int:
     ap.add_argument("--tensile-steps", type=int, default=500, help="steps of the stretched block")
     ap.add_argument("--wall-strengths", default="1,1e-4,1e-5,1e-6", help="penalty strengths (x c^2) to probe")
     ap.add_argument("--speed-ratios", default="1,0.5,0.3,0.2,0.1", help="reference speeds / sqrt(2 g H) to probe")
+    ap.add_argument("--integrator", default="epec", choices=("epec", "pec"),
+                    help="the step's scheme of the CFL probes (warpgut.solver.INTEGRATORS)")
     ap.add_argument("--out", default="", help="write the results as JSON here")
     args = ap.parse_args(argv)
 
@@ -479,7 +484,7 @@ def main(argv=None) -> int:
         print(f"cfl-fluid: dam break (H 40 mm, Table 1 liquid), dx = {args.dx_fluid * 1e3:g} mm, "
               f"{args.fluid_duration:g} sqrt(H/g)", flush=True)
         r = bisect_cfl(fluid_cfl_probe, dx=args.dx_fluid, duration=args.fluid_duration, device=dev,
-                       tolerance=args.tolerance)
+                       tolerance=args.tolerance, integrator=args.integrator)
         results["cfl_fluid"] = r
         rows.append(("CFL factor, fluid (dam break)", f"dx {args.dx_fluid * 1e3:g} mm, {r['runs'][0]['fluid']} fluid",
                      _limits(r), _first_unstable_message(r)))
@@ -488,7 +493,7 @@ def main(argv=None) -> int:
         print(f"cfl-solid: free breathing bead (Table 1, elastic), dx = {args.dx_solid * 1e3:g} mm, "
               f"{args.solid_periods:g} periods", flush=True)
         r = bisect_cfl(solid_cfl_probe, dx=args.dx_solid, periods=args.solid_periods, device=dev,
-                       tolerance=args.tolerance)
+                       tolerance=args.tolerance, integrator=args.integrator)
         results["cfl_solid"] = r
         size = f"dx {args.dx_solid * 1e3:g} mm, {r['runs'][0]['particles']} particles"
         rows.append(("CFL factor, solid (free bead)", size, _limits(r), _first_unstable_message(r)))
