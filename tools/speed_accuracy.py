@@ -10,11 +10,10 @@ Each point is one `warpgut validate` run (same JSON contract) timed end to end (
 analysis; the first run of a case also pays Warp's kernel compilation, so every case starts with an untimed
 warm-up run at its coarsest setting). Two series run at every resolution dx, drawn as lines: the paper's
 predictor-corrector ("dx") and the one-evaluation integrator ("integrator=pec"). The switches, at the middle
-resolution: the CFL factor on
-the eq-4 step, reuse of the Verlet neighbour lists (off = rebuilt every step), the smoothing length h / dx
-(the kernel's support, i.e. the neighbour count), the kernel (cubic spline or Wendland C2), for the plate the
-Bonet-Lok gradient correction, and for the peristaltic tube the liquid's fill and the wall's sampling
-(material rings with and without the areas that follow the surface's stretch). The kernels are float32 only,
+resolution: the CFL factor on the eq-4 step, reuse of the Verlet neighbour lists (off = rebuilt every step), the
+smoothing length h / dx (the kernel's support, i.e. the neighbour count), the kernel (cubic spline or Wendland C2),
+for the plate the Bonet-Lok gradient correction, and for the peristaltic tube the liquid's fill and the wall's
+sampling (material rings with and without the areas that follow the surface's stretch). The kernels are float32 only,
 so there is no precision switch. A run that goes unstable is recorded with its message and drawn as a cross at
 its wall time.
 """
@@ -166,7 +165,8 @@ def chart(data: dict, path: str, title: str = "") -> None:
         for series, style in zip(RESOLUTION_SERIES, ("o-k", "s--C1")):
             res = [p for p in pts if p["series"] == series and p["error"] is not None]
             if res:
-                ax.loglog([p["wall_s"] for p in res], [max(p["error"], 1e-6) for p in res], style, label=series)
+                label = "dx, epec" if series == "dx" else f"dx, {series.split('=')[-1]}"
+                ax.loglog([p["wall_s"] for p in res], [max(p["error"], 1e-6) for p in res], style, label=label)
                 for p in res:
                     ax.annotate(f"{p['flags']['dx'] * 1e3:.3g} mm", (p["wall_s"], max(p["error"], 1e-6)),
                                 fontsize=7, textcoords="offset points", xytext=(3, 3))
