@@ -4,6 +4,7 @@ paper's predictor-corrector, and a resume that goes on bitwise."""
 import numpy as np
 import pytest
 from _tools import load_tool
+from conftest import TINY_DX
 
 import warpgut as wg
 
@@ -48,23 +49,32 @@ def test_pec_gives_the_validation_answers_of_the_paper_scheme(device, case, key,
     assert abs(res["pec"]["error"][key] - res["epec"]["error"][key]) < 0.1 * tol
 
 
-def test_a_pec_run_resumed_from_its_checkpoint_goes_on_bitwise(eb_scene, tmp_path):
+@pytest.mark.parametrize("name", ["eb_ts0025", "liquid_only"])
+def test_a_pec_run_resumed_from_its_checkpoint_goes_on_bitwise(name, eb_scene, tmp_path):
+    # with beads (the stress rates in the checkpoint) and without (none to hold)
     import h5py
 
     from warpgut.errors import InputError
+    from warpgut.stomach.author import paper_scene
     from warpgut.stomach.run import run_meal
+
+    scene = eb_scene if name == "eb_ts0025" else paper_scene(name, dx=TINY_DX)
 
     kw = {"device": "cpu", "output_interval": 0.002, "settle": False, "progress": False, "density_tolerance": 0.2,
           "integrator": "pec", "log": lambda *a: None}
-    full = run_meal(eb_scene, out=str(tmp_path / "full"), end_time=0.004, **kw)
-    run_meal(eb_scene, out=str(tmp_path / "cut"), end_time=0.002, **kw)
-    with h5py.File(tmp_path / "cut" / f"{eb_scene.name}.h5", "r") as f:
+    full = run_meal(scene, out=str(tmp_path / "full"), end_time=0.004, **kw)
+    run_meal(scene, out=str(tmp_path / "cut"), end_time=0.002, **kw)
+    with h5py.File(tmp_path / "cut" / f"{scene.name}.h5", "r") as f:
         assert f.attrs["integrator"] == "pec" and "rate_acc" in f["checkpoint"]
-    resumed = run_meal(eb_scene, out=str(tmp_path / "cut"), end_time=0.004, resume=True,
+        assert ("rate_dS" in f["checkpoint"]) == (name != "liquid_only")
+    resumed = run_meal(scene, out=str(tmp_path / "cut"), end_time=0.004, resume=True,
                        **{k: v for k, v in kw.items() if k != "integrator"})  # the run's integrator
     with h5py.File(full["outputs"]["hdf5"], "r") as a, h5py.File(resumed["outputs"]["hdf5"], "r") as b:
         assert a["checkpoint"].attrs["step"] == b["checkpoint"].attrs["step"]
-        for k in ("particle_x", "particle_v", "particle_rho", "solid_stress", "contact_xi", "rate_acc"):
+        for k in ("particle_x", "particle_v", "particle_rho", "rate_acc", "rate_drho"):
             assert np.array_equal(a["checkpoint"][k][()], b["checkpoint"][k][()]), k
+        if name != "liquid_only":
+            for k in ("solid_stress", "contact_xi", "rate_dS"):
+                assert np.array_equal(a["checkpoint"][k][()], b["checkpoint"][k][()]), k
     with pytest.raises(InputError, match="integrator 'pec' and the resume asks for 'epec'"):
-        run_meal(eb_scene, out=str(tmp_path / "cut"), end_time=0.006, resume=True, **{**kw, "integrator": "epec"})
+        run_meal(scene, out=str(tmp_path / "cut"), end_time=0.006, resume=True, **{**kw, "integrator": "epec"})

@@ -45,8 +45,8 @@ def digest(scene_path: str, dx: float, end_time: float, device=None, perturb: fl
         sim.step()
     wall = time.perf_counter() - t0
     arrays = sim.state.numpy()
-    out = {"scene": scene_path, "dx_m": dx, "perturb": perturb, "integrator": integrator, "end_time_s": sim.time, "steps": sim.steps, "device": str(device),
-           "warp": wp.__version__, "wall_seconds": wall,
+    out = {"scene": scene_path, "dx_m": dx, "perturb": perturb, "integrator": integrator, "end_time_s": sim.time,
+           "steps": sim.steps, "device": str(device), "warp": wp.__version__, "wall_seconds": wall,
            "sha256": {k: hashlib.sha256(np.ascontiguousarray(v).tobytes()).hexdigest()[:16]
                       for k, v in sorted(arrays.items()) if isinstance(v, np.ndarray)}}
     nf, ns = model.fluid_count, model.solid_count

@@ -160,7 +160,7 @@ class Simulation:
         step size dt [s] in use, so that the run goes on as it would have without the stop (the solver's
         dt-dependent contact damping bound included). With the "pec" integrator, arrays may hold the solver's
         lagged rates (SolverWCSPH.lagged_rates' keys) for a bitwise continuation; without them the first step
-        evaluates its predictor's rates afresh, and the run goes on within rounding of the uninterrupted one."""
+        evaluates its predictor's rates afresh, a change of the order of the scheme's truncation error."""
         rates = {k: a for k, a in arrays.items() if k in self.solver.LAGGED_RATES}
         for k, a in arrays.items():
             if k != "time" and k not in rates:
@@ -207,6 +207,7 @@ class Simulation:
             if bar is not None:
                 bar.close()
         self.state.time = 0.0
+        self.solver.reset_rates()  # the damped rates are not the undamped run's
         self.steps = 0
 
     def run(self, *, end_time: float | None = None, steps: int | None = None,

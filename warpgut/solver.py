@@ -768,25 +768,32 @@ class SolverWCSPH:
 
     def reset_rates(self) -> None:
         """With integrator "pec": the next step evaluates its predictor's rates at its start, as "epec" does, instead
-        of taking the last corrector's (after the state was replaced from outside: a restore)."""
+        of taking the last corrector's (after the state was changed from outside the steps: a restore, the end of a
+        settle, a meal's duodenum equalised)."""
         self._rates_ready = False
+
+    def _lagged_keys(self) -> dict:
+        """LAGGED_RATES without the solids' stress rates in a model without solids."""
+        return {k: a for k, a in self.LAGGED_RATES.items() if k != "rate_dS" or self.model.solid_count}
 
     def lagged_rates(self) -> dict:
         """With integrator "pec", once a step has made them: host copies of the rates the next step will take
-        (LAGGED_RATES' keys), for a checkpoint to hold so that a resume goes on bitwise; else {}."""
+        (LAGGED_RATES' keys; rate_dS only with solids), for a checkpoint to hold so that a resume goes on bitwise;
+        else {}."""
         if not (self.integrator == "pec" and self._rates_ready):
             return {}
-        return {key: getattr(self, attr).numpy() for key, attr in self.LAGGED_RATES.items()}
+        return {key: getattr(self, attr).numpy() for key, attr in self._lagged_keys().items()}
 
     def restore_lagged_rates(self, arrays: dict) -> None:
-        """Take the rates of lagged_rates (all of LAGGED_RATES' keys, with "pec"), so that the next step uses them;
-        ValueError for a missing key."""
+        """Take the rates of lagged_rates (its keys, with "pec"), so that the next step uses them; ValueError for a
+        missing key."""
         if self.integrator != "pec":
             return
-        missing = [k for k in self.LAGGED_RATES if k not in arrays]
+        keys = self._lagged_keys()
+        missing = [k for k in keys if k not in arrays]
         if missing:
             raise ValueError(f"restore_lagged_rates: missing {', '.join(missing)}")
-        for key, attr in self.LAGGED_RATES.items():
+        for key, attr in keys.items():
             getattr(self, attr).assign(arrays[key])
         self._rates_ready = True
 

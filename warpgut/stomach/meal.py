@@ -350,6 +350,7 @@ def settle_meal(sim, dx: float, gravity, info: MealInfo | None = None, *, progre
         sim.solver.update_walls(0.0, *sim.solver.wall_arrays(sim.state))
     if info is not None:
         equalize_duodenum(sim, info, dx, gravity)
+        sim.solver.reset_rates()  # "pec": the densities changed outside a step
     sim.check()
     return t
 

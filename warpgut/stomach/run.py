@@ -23,9 +23,9 @@ from warpgut.stomach.recorder import run_paths, whole_output
 CPU_PRESET = {"dx": 2.5e-3, "end_time": 0.05, "output_interval": 0.01}
 """The default scene on a CPU: coarse (beads 5 particles across) and short, to show the pipeline in ~2 minutes."""
 
-SETTINGS = {"dx": float, "end_time": float, "output_interval": float, "kernel": str, "integrator": str, "min_gap": float,
-            "neck_gap": float, "density_tolerance": float, "solid_density_tolerance": float, "settle": bool,
-            "surface": bool, "fluid_stride": int, "snapshot_every": int}
+SETTINGS = {"dx": float, "end_time": float, "output_interval": float, "kernel": str, "integrator": str,
+            "min_gap": float, "neck_gap": float, "density_tolerance": float, "solid_density_tolerance": float,
+            "settle": bool, "surface": bool, "fluid_stride": int, "snapshot_every": int}
 """The RunConfig fields that a study (warpgut sweep) may set or vary, and their types."""
 
 
@@ -441,8 +441,8 @@ class MealRun:
         return {"scene_name": scene.name, "version": wg.__version__, "dx": self.dx, "device": str(self.device),
                 "output_interval": self.interval, "end_time": self.end_time, "particles": model.particle_count,
                 "min_gap": info.min_gap, "neck_gap": info.neck_gap, "kernel": self.kernel,
-                "integrator": self.integrator, "wall_crowding": bool(model.wall_crowding), "fluid_particles": model.fluid_count,
-                "solid_particles": model.solid_count, "wall_particles": model.wall_count,
+                "integrator": self.integrator, "wall_crowding": bool(model.wall_crowding),
+                "fluid_particles": model.fluid_count, "solid_particles": model.solid_count, "wall_particles": model.wall_count,
                 "scene_usda": self.scene_text,
                 "scene": json.dumps({"name": scene.name, "fill_level": scene.fill_level, "beads": [
                     {"name": b.name, "center": list(b.center), "diameter": b.diameter, "material": b.material}
@@ -502,6 +502,9 @@ class MealRun:
         self.recorder.reopen(attrs, t0, int(extra["frame"]), ck_frames, self.usd_resume)
         self.log(f"warpgut: resuming {self.scene.name} at t = {t0:.4g} s (step {step0})")
         self._ready(extra["prev"])
+        # the lists as the checkpoint's output built them, on the wall opened to min_gap (restore built them on the
+        # wall before _ready opened it)
+        self.sim.solver.update_neighbors(self.sim.state, force=True)
 
     def _ready(self, prev: dict) -> None:
         """The run's wall (no ring closed below min_gap) and probes, once the start or the resume is in place."""
