@@ -442,8 +442,8 @@ class MealRun:
                 "output_interval": self.interval, "end_time": self.end_time, "particles": model.particle_count,
                 "min_gap": info.min_gap, "neck_gap": info.neck_gap, "kernel": self.kernel,
                 "integrator": self.integrator, "wall_crowding": bool(model.wall_crowding),
-                "fluid_particles": model.fluid_count, "solid_particles": model.solid_count, "wall_particles": model.wall_count,
-                "scene_usda": self.scene_text,
+                "fluid_particles": model.fluid_count, "solid_particles": model.solid_count,
+                "wall_particles": model.wall_count, "scene_usda": self.scene_text,
                 "scene": json.dumps({"name": scene.name, "fill_level": scene.fill_level, "beads": [
                     {"name": b.name, "center": list(b.center), "diameter": b.diameter, "material": b.material}
                     for b in scene.beads], "motility": scene.motility_table().to_dict()})}
