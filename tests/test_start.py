@@ -36,12 +36,18 @@ def test_no_liquid_particle_starts_inside_a_wall_penalty(device):
 
 
 @pytest.mark.parametrize("scene", ["liquid_only", "ep_ys100"])
-def test_a_scene_that_stopped_after_its_settle_at_dx_4mm_holds(device, scene):
+def test_a_scene_that_stopped_after_its_settle_at_dx_4mm_holds(device, scene, capsys):
     # before the fill's penalty check, the wall's fill limit and the 1.5 dx neck, both stopped at t = 0.0148 s
     # (the sphincter opened to 1 dx shot its first particles through at 8-15 m/s)
     sweep = load_tool("resolution_sweep")
-    row = sweep.run_case(str(SCENES / f"{scene}.usda"), 4.0e-3, hold=0.025, device=device, check_every=10)
+    row = sweep.run_case(str(SCENES / f"{scene}.usda"), 4.0e-3, hold=0.025, device=device, check_every=10, watch=50)
     assert row["held"], row.get("message")
     assert row["end_s"] >= 0.025
     assert row["peak_fluid_ratio"] < 1.1
     assert row["settled_wall_gap_dx"] > 0.9
+    # stderr: each phase as it starts, then a line every 50 steps of the run (the settle's count restarts at 0)
+    err = capsys.readouterr().err.splitlines()
+    phases = [line.rsplit(": ", 1)[1].split()[0] for line in err if " from " in line and "step" not in line]
+    assert phases == ["build", "settle", "run"]
+    run_lines = [line for line in err[err.index(next(x for x in err if ": run from" in x)):] if ": step " in line]
+    assert [int(line.split(": step ")[1].split(",")[0]) for line in run_lines] == list(range(50, row["steps"] + 1, 50))

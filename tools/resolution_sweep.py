@@ -11,7 +11,9 @@ A row records whether it held (no InstabilityError, no fluid particle through th
 if not (settle or run, t, the message), the peak density ratios rho / rho0 of the liquid and of the beads over
 the checks, the closest fluid-wall distance after the settle (in dx), the particle counts, steps and wall times.
 Prints a line a case and a markdown table; --out writes the JSON list of rows. --dump DIR writes, for a case that
-stops, the particles near the worst one (npz) for a look at why.
+stops, the particles near the worst one (npz) for a look at why. Each phase of a case (build, settle, run) is
+announced on stderr as it starts; --watch N adds a line every N steps there (time, step size, neighbour-list
+rebuilds and capacities, wall pairs, fastest particle, wall clock), for a case that slows down.
 """
 
 from __future__ import annotations
@@ -74,9 +76,27 @@ def _phase(row: dict, phase: str, t0: float) -> None:
           f"{time.perf_counter() - t0:.1f} s", file=sys.stderr, flush=True)
 
 
+def _watch(sim, every: int, label: str, t0: float) -> None:
+    """Wrap sim.step so that every ``every`` steps (settle included) a line on stderr says where the case stands."""
+    step = sim.step
+
+    def watched():
+        step()
+        if sim.steps % every == 0:
+            s = sim.solver
+            speed = float(np.linalg.norm(sim.state.particle_v.numpy(), axis=1).max())
+            print(f"resolution_sweep: {label}: step {sim.steps}, t {sim.time:.5g} s, dt {sim.dt:.3g} s, rebuilds "
+                  f"{s.rebuilds}, list capacities {'/'.join(map(str, s.list_capacities))}, wall pairs "
+                  f"{s.wall_pair_count}, fastest {speed:.3g} m/s, {time.perf_counter() - t0:.1f} s",
+                  file=sys.stderr, flush=True)
+
+    sim.step = watched
+
+
 def run_case(scene_path: str, dx: float, *, hold: float, device, check_every: int = 50,
-             dump: str | None = None) -> dict:
-    """Build, settle and run one scene at dx [m] for hold [s]; the row described in the module docstring."""
+             dump: str | None = None, watch: int = 0) -> dict:
+    """Build, settle and run one scene at dx [m] for hold [s]; the row described in the module docstring. watch: a
+    progress line on stderr every this many steps (0: none)."""
     import warpgut as wg
     from warpgut.errors import InputError, InstabilityError
     from warpgut.stomach.meal import SOLID_DENSITY_TOLERANCE, build_meal, open_to_min_gap, settle_meal
@@ -97,6 +117,8 @@ def run_case(scene_path: str, dx: float, *, hold: float, device, check_every: in
                build_s=time.perf_counter() - t0)
     sim = wg.Simulation(model, check_interval=check_every, density_tolerance=FLUID_TOLERANCE,
                         solid_density_tolerance=SOLID_DENSITY_TOLERANCE)
+    if watch:
+        _watch(sim, watch, f"{row['scene']} at dx {dx * 1e3:g} mm", t0)
     row["start_peak_fluid_ratio"], row["start_peak_solid_ratio"] = _peak_ratios(sim)
     peak_f = peak_s = math.nan  # over the run after the settle
     leak = LeakMeter(model, info)
@@ -168,6 +190,7 @@ def main(argv=None) -> int:
     ap.add_argument("--check-every", type=int, default=50, help="steps between health checks (the run's: 50)")
     ap.add_argument("--out", default=None, help="JSON file of the rows")
     ap.add_argument("--dump", default=None, help="folder for the npz of a stopped case's worst particle's neighbours")
+    ap.add_argument("--watch", type=int, default=0, help="a progress line on stderr every N steps (0: none)")
     args = ap.parse_args(argv)
     import warp as wp
 
@@ -178,7 +201,8 @@ def main(argv=None) -> int:
     rows = []
     for dx in (float(d) for d in args.dx.split(",")):
         for path in args.scenes:
-            row = run_case(path, dx, hold=args.hold, device=device, check_every=args.check_every, dump=args.dump)
+            row = run_case(path, dx, hold=args.hold, device=device, check_every=args.check_every, dump=args.dump,
+                           watch=args.watch)
             row["device_name"] = device.name if device.is_cuda else "cpu"
             row["warp"] = wp.__version__
             rows.append(row)

@@ -230,6 +230,12 @@ class SolverWCSPH:
         self._contact_overflow = wp.zeros(1, dtype=wp.int32, device=dev)
 
     @property
+    def list_capacities(self) -> tuple[int, int, int]:
+        """The slots per particle of the padded neighbour lists now: fluid-fluid, particle-wall and wall-fluid (a host
+        figure; each grows at a rebuild that finds more neighbours)."""
+        return self._capacity, self._wall_capacity, self._wf_capacity
+
+    @property
     def wall_pair_count(self) -> int:
         """Particle-wall pairs in the wall neighbour list as of its last build (a host figure, no device read)."""
         return self._wall_pairs
