@@ -446,7 +446,107 @@ def _first_unstable_message(r: dict) -> str:
     return bad[0]["message"] if bad else ""
 
 
-def main(argv=None) -> int:
+def _cfl_fluid(args, dev, results: dict) -> list[tuple]:
+    """Probe cfl-fluid: the dam break's CFL limit; its results into ``results``, its table rows returned."""
+    rows = []
+    print(f"cfl-fluid: dam break (H 40 mm, Table 1 liquid), dx = {args.dx_fluid * 1e3:g} mm, "
+          f"{args.fluid_duration:g} sqrt(H/g)", flush=True)
+    r = bisect_cfl(fluid_cfl_probe, dx=args.dx_fluid, duration=args.fluid_duration, device=dev,
+                   tolerance=args.tolerance, integrator=args.integrator)
+    results["cfl_fluid"] = r
+    rows.append(("CFL factor, fluid (dam break)", f"dx {args.dx_fluid * 1e3:g} mm, {r['runs'][0]['fluid']} fluid",
+                 _limits(r), _first_unstable_message(r)))
+    return rows
+
+
+def _cfl_solid(args, dev, results: dict) -> list[tuple]:
+    """Probe cfl-solid: the free bead's CFL limit; its results into ``results``, its table rows returned."""
+    rows = []
+    print(f"cfl-solid: free breathing bead (Table 1, elastic), dx = {args.dx_solid * 1e3:g} mm, "
+          f"{args.solid_periods:g} periods", flush=True)
+    r = bisect_cfl(solid_cfl_probe, dx=args.dx_solid, periods=args.solid_periods, device=dev,
+                   tolerance=args.tolerance, integrator=args.integrator)
+    results["cfl_solid"] = r
+    size = f"dx {args.dx_solid * 1e3:g} mm, {r['runs'][0]['particles']} particles"
+    rows.append(("CFL factor, solid (free bead)", size, _limits(r), _first_unstable_message(r)))
+    return rows
+
+
+def _tensile(args, dev, results: dict) -> list[tuple]:
+    """Probe tensile: the stretched block with and without the tensile correction; its results into ``results``, its table rows returned."""
+    rows = []
+    print(f"tensile: periodic block in uniform tension (Swegle), dx = {args.dx_solid * 1e3:g} mm, h = 1.3 dx, "
+          f"{args.tensile_steps} steps", flush=True)
+    results["tensile"] = []
+    for t in _floats(args.tensions):
+        for corr in (0.0, 0.3):
+            r = tensile_probe(corr, tension=t, dx=args.dx_solid, steps=args.tensile_steps, device=dev)
+            results["tensile"].append(r)
+            print(f"  tension {100 * t:g}%, correction {corr:g}: {r['outcome']}, nearest pair "
+                  f"{r['min_pair_dx']:.2f} dx, {100 * r['paired']:.0f}% paired, {r['wall_s']:.1f} s; "
+                  f"Simulation: {r['simulation_error'] or 'no error'}", flush=True)
+            seen = r["simulation_error"] or ("no error raised; " + (r["tensile_message"] or "lattice intact"))
+            rows.append((f"tensile correction {corr:g}, tension {100 * t:g}%",
+                         f"dx {args.dx_solid * 1e3:g} mm, {r['particles']} particles",
+                         f"{r['outcome']} (nearest pair {r['min_pair_dx']:.2f} dx)", seen))
+    return rows
+
+
+def _rings(args, dev, results: dict) -> list[tuple]:
+    """Probe rings: the colliding rings with and without the tensile correction; its results into ``results``, its table rows returned."""
+    rows = []
+    print(f"rings: colliding rubber rings, dx = {args.dx_rings * 1e3:g} mm", flush=True)
+    results["rings"] = []
+    for corr in (0.3, 0.0):
+        r = rings_probe(corr, dx=args.dx_rings, device=dev)
+        results["rings"].append(r)
+        print(f"  correction {corr:g}: {r['outcome']}, fragments per ring {r['fragments_per_ring']}, "
+              f"{r['wall_s']:.1f} s", flush=True)
+        rows.append((f"rings, tensile correction {corr:g}", f"dx {args.dx_rings * 1e3:g} mm",
+                     f"{r['outcome']}: fragments per ring {r['fragments_per_ring']}",
+                     "the case's outcome and fragment counts (no error raised)"))
+    return rows
+
+
+def _soft_wall(args, dev, results: dict) -> list[tuple]:
+    """Probe soft-wall: the column on ever softer penalty walls (and the Adami wall at the softest); its results into ``results``, its table rows returned."""
+    rows = []
+    print(f"soft-wall: still column on a penalty wall, dx = {args.dx_fluid * 1e3:g} mm", flush=True)
+    results["soft_wall"] = []
+    strengths = _floats(args.wall_strengths)
+    cases = [(s, "penalty") for s in strengths] + [(min(strengths), "adami")]
+    for s, model in cases:
+        r = soft_wall_probe(s, dx=args.dx_fluid, wall_pressure=model, device=dev, stop_on_leak=False)
+        results["soft_wall"].append(r)
+        when = f"{r['error_time_s']:.3g} s" if r["error_time_s"] is not None else "-"
+        print(f"  {model} wall, strength {s:g} c^2: leaks {r['leaks']}, first at {r['first_leak_s']}; "
+              f"Simulation at {when}: {r['message'] or 'no error'}", flush=True)
+        seen = (f"leak meter at {r['first_leak_s']:.3g} s: {r['leak_message']}; Simulation at {when}: "
+                f"{r['message'] or 'no error'}") if r["detected"] else (r["message"] or "no leak, no error")
+        rows.append((f"wall strength {s:g} c^2 ({model})", f"dx {args.dx_fluid * 1e3:g} mm",
+                     f"{r['leaks']} particles through" if r["detected"] else "holds", seen))
+    return rows
+
+
+def _mach(args, dev, results: dict) -> list[tuple]:
+    """Probe mach: the dam break at lower reference speeds; its results into ``results``, its table rows returned."""
+    rows = []
+    print(f"mach: dam break with a low reference speed, dx = {args.dx_fluid * 1e3:g} mm", flush=True)
+    results["mach"] = []
+    for k in _floats(args.speed_ratios):
+        r = mach_probe(k, dx=args.dx_fluid, duration=args.fluid_duration, device=dev)
+        results["mach"].append(r)
+        print(f"  reference speed x{k:g}: c = {r['sound_speed_m_s']:.3g} m/s, Mach of sqrt(2 g H) "
+              f"{r['reference_mach']:.2f}, peak flow Mach {r['flow_mach']:.2f}, "
+              f"peak density error {100 * r['max_density_error']:.1f}%: {r['status']}; {r['message']}", flush=True)
+        outcome = (f"Mach {r['reference_mach']:.2f} (flow {r['flow_mach']:.2f}), density error "
+                   f"{100 * r['max_density_error']:.1f}%")
+        rows.append((f"reference speed x{k:g} (c {r['sound_speed_m_s']:.3g} m/s)", f"dx {args.dx_fluid * 1e3:g} mm",
+                     outcome, r["message"] or "no error"))
+    return rows
+
+
+def _parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--device", default="cpu", help="Warp device (default cpu)")
     ap.add_argument("--only", nargs="+", choices=PROBES, default=list(PROBES), help="probes to run (default all)")
@@ -463,7 +563,16 @@ def main(argv=None) -> int:
     ap.add_argument("--integrator", default="epec", choices=("epec", "pec"),
                     help="the step's scheme of the CFL probes (warpgut.solver.INTEGRATORS)")
     ap.add_argument("--out", default="", help="write the results as JSON here")
-    args = ap.parse_args(argv)
+    return ap
+
+
+SECTIONS = {"cfl-fluid": _cfl_fluid, "cfl-solid": _cfl_solid, "tensile": _tensile, "rings": _rings,
+            "soft-wall": _soft_wall, "mach": _mach}
+"""Each probe's runner, in PROBES' order."""
+
+
+def main(argv=None) -> int:
+    args = _parser().parse_args(argv)
 
     import warp as wp
 
@@ -480,82 +589,10 @@ def main(argv=None) -> int:
                 json.dump(results, f, indent=1, default=float)
 
     t_all = time.perf_counter()
-    if "cfl-fluid" in args.only:
-        print(f"cfl-fluid: dam break (H 40 mm, Table 1 liquid), dx = {args.dx_fluid * 1e3:g} mm, "
-              f"{args.fluid_duration:g} sqrt(H/g)", flush=True)
-        r = bisect_cfl(fluid_cfl_probe, dx=args.dx_fluid, duration=args.fluid_duration, device=dev,
-                       tolerance=args.tolerance, integrator=args.integrator)
-        results["cfl_fluid"] = r
-        rows.append(("CFL factor, fluid (dam break)", f"dx {args.dx_fluid * 1e3:g} mm, {r['runs'][0]['fluid']} fluid",
-                     _limits(r), _first_unstable_message(r)))
-        save()
-    if "cfl-solid" in args.only:
-        print(f"cfl-solid: free breathing bead (Table 1, elastic), dx = {args.dx_solid * 1e3:g} mm, "
-              f"{args.solid_periods:g} periods", flush=True)
-        r = bisect_cfl(solid_cfl_probe, dx=args.dx_solid, periods=args.solid_periods, device=dev,
-                       tolerance=args.tolerance, integrator=args.integrator)
-        results["cfl_solid"] = r
-        size = f"dx {args.dx_solid * 1e3:g} mm, {r['runs'][0]['particles']} particles"
-        rows.append(("CFL factor, solid (free bead)", size, _limits(r), _first_unstable_message(r)))
-        save()
-    if "tensile" in args.only:
-        print(f"tensile: periodic block in uniform tension (Swegle), dx = {args.dx_solid * 1e3:g} mm, h = 1.3 dx, "
-              f"{args.tensile_steps} steps", flush=True)
-        results["tensile"] = []
-        for t in _floats(args.tensions):
-            for corr in (0.0, 0.3):
-                r = tensile_probe(corr, tension=t, dx=args.dx_solid, steps=args.tensile_steps, device=dev)
-                results["tensile"].append(r)
-                print(f"  tension {100 * t:g}%, correction {corr:g}: {r['outcome']}, nearest pair "
-                      f"{r['min_pair_dx']:.2f} dx, {100 * r['paired']:.0f}% paired, {r['wall_s']:.1f} s; "
-                      f"Simulation: {r['simulation_error'] or 'no error'}", flush=True)
-                seen = r["simulation_error"] or ("no error raised; " + (r["tensile_message"] or "lattice intact"))
-                rows.append((f"tensile correction {corr:g}, tension {100 * t:g}%",
-                             f"dx {args.dx_solid * 1e3:g} mm, {r['particles']} particles",
-                             f"{r['outcome']} (nearest pair {r['min_pair_dx']:.2f} dx)", seen))
-        save()
-    if "rings" in args.only:
-        print(f"rings: colliding rubber rings, dx = {args.dx_rings * 1e3:g} mm", flush=True)
-        results["rings"] = []
-        for corr in (0.3, 0.0):
-            r = rings_probe(corr, dx=args.dx_rings, device=dev)
-            results["rings"].append(r)
-            print(f"  correction {corr:g}: {r['outcome']}, fragments per ring {r['fragments_per_ring']}, "
-                  f"{r['wall_s']:.1f} s", flush=True)
-            rows.append((f"rings, tensile correction {corr:g}", f"dx {args.dx_rings * 1e3:g} mm",
-                         f"{r['outcome']}: fragments per ring {r['fragments_per_ring']}",
-                         "the case's outcome and fragment counts (no error raised)"))
-        save()
-    if "soft-wall" in args.only:
-        print(f"soft-wall: still column on a penalty wall, dx = {args.dx_fluid * 1e3:g} mm", flush=True)
-        results["soft_wall"] = []
-        strengths = _floats(args.wall_strengths)
-        cases = [(s, "penalty") for s in strengths] + [(min(strengths), "adami")]
-        for s, model in cases:
-            r = soft_wall_probe(s, dx=args.dx_fluid, wall_pressure=model, device=dev, stop_on_leak=False)
-            results["soft_wall"].append(r)
-            when = f"{r['error_time_s']:.3g} s" if r["error_time_s"] is not None else "-"
-            print(f"  {model} wall, strength {s:g} c^2: leaks {r['leaks']}, first at {r['first_leak_s']}; "
-                  f"Simulation at {when}: {r['message'] or 'no error'}", flush=True)
-            seen = (f"leak meter at {r['first_leak_s']:.3g} s: {r['leak_message']}; Simulation at {when}: "
-                    f"{r['message'] or 'no error'}") if r["detected"] else (r["message"] or "no leak, no error")
-            rows.append((f"wall strength {s:g} c^2 ({model})", f"dx {args.dx_fluid * 1e3:g} mm",
-                         f"{r['leaks']} particles through" if r["detected"] else "holds", seen))
-        save()
-    if "mach" in args.only:
-        print(f"mach: dam break with a low reference speed, dx = {args.dx_fluid * 1e3:g} mm", flush=True)
-        results["mach"] = []
-        for k in _floats(args.speed_ratios):
-            r = mach_probe(k, dx=args.dx_fluid, duration=args.fluid_duration, device=dev)
-            results["mach"].append(r)
-            print(f"  reference speed x{k:g}: c = {r['sound_speed_m_s']:.3g} m/s, Mach of sqrt(2 g H) "
-                  f"{r['reference_mach']:.2f}, peak flow Mach {r['flow_mach']:.2f}, "
-                  f"peak density error {100 * r['max_density_error']:.1f}%: {r['status']}; {r['message']}", flush=True)
-            outcome = (f"Mach {r['reference_mach']:.2f} (flow {r['flow_mach']:.2f}), density error "
-                       f"{100 * r['max_density_error']:.1f}%")
-            rows.append((f"reference speed x{k:g} (c {r['sound_speed_m_s']:.3g} m/s)", f"dx {args.dx_fluid * 1e3:g} mm",
-                         outcome, r["message"] or "no error"))
-        save()
+    for probe in PROBES:
+        if probe in args.only:
+            rows += SECTIONS[probe](args, dev, results)
+            save()
     results["wall_s"] = time.perf_counter() - t_all
     save()
 
