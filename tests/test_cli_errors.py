@@ -179,6 +179,8 @@ CASES = [
      r"^density_tolerance must lie in \(0, 1\)"),
     ("kernel unknown", lambda c: ["run", _scene(c), "--out", _out(c), "--kernel", "gaussian"],
      r"invalid choice: 'gaussian'"),
+    ("integrator unknown", lambda c: ["run", _scene(c), "--out", _out(c), "--integrator", "rk4"],
+     r"invalid choice: 'rk4'"),
     ("unknown flag", lambda c: ["run", _scene(c), "--out", _out(c), "--speed", "2"], r"unrecognized arguments: --speed"),
     ("resume and overwrite", lambda c: ["run", _scene(c), "--out", _out(c), "--resume", "--overwrite"],
      r"--resume .* --overwrite .*give one"),

@@ -230,6 +230,12 @@ class SolverWCSPH:
         self._contact_overflow = wp.zeros(1, dtype=wp.int32, device=dev)
 
     @property
+    def body_contacts(self) -> np.ndarray:
+        """Contacts each body counted at the last rate evaluation (contact.count_contacts), shape [body_count] (a
+        device read)."""
+        return self._body_contacts.numpy()
+
+    @property
     def list_capacities(self) -> tuple[int, int, int]:
         """The slots per particle of the padded neighbour lists now: fluid-fluid, particle-wall and wall-fluid (a host
         figure; each grows at a rebuild that finds more neighbours)."""

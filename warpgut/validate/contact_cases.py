@@ -62,7 +62,7 @@ def run_bounce(p: dict) -> dict:
     while not released:
         sim.run(steps=10)
         _, v = _com(sim, mass)
-        contacts = float(sim.solver._body_contacts.numpy()[0])
+        contacts = float(sim.solver.body_contacts[0])
         max_contacts = max(max_contacts, contacts)
         if contacts > 0 and not touched:
             touched, t_contact = True, sim.time
@@ -212,7 +212,7 @@ def _incline_stick(p: dict) -> dict:
     partner = sim.state.contact_partner.numpy()[0]
     xi_wall = sim.state.contact_xi.numpy()[0][partner == -2]
     k_t = model.contact.effective_tangential_stiffness
-    n_contacts = float(sim.solver._body_contacts.numpy()[0])
+    n_contacts = float(sim.solver.body_contacts[0])
     m_body = float(mass.sum())
     xi_ref = m_body * g * math.sin(th_s) / (k_t * n_contacts)
     xi_meas = float(xi_wall[:, 0].mean()) if len(xi_wall) else 0.0
