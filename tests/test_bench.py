@@ -19,3 +19,18 @@ def test_scene_bench_times_a_healthy_run(capsys):
     assert out["final_density_error"] < 0.05  # the Tait liquid's bound; a blow-up is many orders beyond it
     assert out["final_max_speed_m_s"] < 0.5  # the antral flow is ~0.1 m/s
     assert out["particle_steps_per_second"] > 0.0 and out["neighbor_rebuilds"] < out["steps"]
+
+
+def test_the_bench_suite_gathers_every_case_and_integrator_into_one_file(tmp_path):
+    # pec makes half the rate evaluations, so on the same box its step is the cheaper one
+    suite = load_tool("bench_suite")
+    out = tmp_path / "suite.json"
+    cases = {"box": ["--particles", "4000", "--steps", "30", "--warmup", "2"],
+             "broken": ["--particles", "-5"]}
+    entries = suite.run_suite(cases, ["epec", "pec"], "cpu", str(out), timeout=300, log=lambda *a: None)
+    assert json.loads(out.read_text()) == entries and len(entries) == 4
+    box = {e["integrator"]: e["result"] for e in entries if e["case"] == "box"}
+    assert box["epec"]["integrator"] == "epec" and box["pec"]["integrator"] == "pec"
+    assert box["pec"]["ms_per_step"] < box["epec"]["ms_per_step"]
+    assert all("error" in e and "result" not in e for e in entries if e["case"] == "broken")
+    assert "| box | cpu" in suite.table(entries)
