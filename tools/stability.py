@@ -35,6 +35,7 @@ Prints each run, then a table, and writes JSON (--out). Each probe is seconds to
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import math
 import sys
@@ -446,30 +447,23 @@ def _first_unstable_message(r: dict) -> str:
     return bad[0]["message"] if bad else ""
 
 
-def _cfl_fluid(args, dev, results: dict) -> list[tuple]:
-    """Probe cfl-fluid: the dam break's CFL limit; its results into ``results``, its table rows returned."""
-    rows = []
-    print(f"cfl-fluid: dam break (H 40 mm, Table 1 liquid), dx = {args.dx_fluid * 1e3:g} mm, "
-          f"{args.fluid_duration:g} sqrt(H/g)", flush=True)
-    r = bisect_cfl(fluid_cfl_probe, dx=args.dx_fluid, duration=args.fluid_duration, device=dev,
-                   tolerance=args.tolerance, integrator=args.integrator)
-    results["cfl_fluid"] = r
-    rows.append(("CFL factor, fluid (dam break)", f"dx {args.dx_fluid * 1e3:g} mm, {r['runs'][0]['fluid']} fluid",
-                 _limits(r), _first_unstable_message(r)))
-    return rows
-
-
-def _cfl_solid(args, dev, results: dict) -> list[tuple]:
-    """Probe cfl-solid: the free bead's CFL limit; its results into ``results``, its table rows returned."""
-    rows = []
-    print(f"cfl-solid: free breathing bead (Table 1, elastic), dx = {args.dx_solid * 1e3:g} mm, "
-          f"{args.solid_periods:g} periods", flush=True)
-    r = bisect_cfl(solid_cfl_probe, dx=args.dx_solid, periods=args.solid_periods, device=dev,
-                   tolerance=args.tolerance, integrator=args.integrator)
-    results["cfl_solid"] = r
-    size = f"dx {args.dx_solid * 1e3:g} mm, {r['runs'][0]['particles']} particles"
-    rows.append(("CFL factor, solid (free bead)", size, _limits(r), _first_unstable_message(r)))
-    return rows
+def _cfl(args, dev, results: dict, solid: bool) -> list[tuple]:
+    """Probe cfl-fluid (the dam break) or cfl-solid (the free bead): its CFL limit by bisect_cfl; its results into
+    ``results``, its table row returned."""
+    if solid:
+        print(f"cfl-solid: free breathing bead (Table 1, elastic), dx = {args.dx_solid * 1e3:g} mm, "
+              f"{args.solid_periods:g} periods", flush=True)
+        probe, kw, key = solid_cfl_probe, {"dx": args.dx_solid, "periods": args.solid_periods}, "cfl_solid"
+    else:
+        print(f"cfl-fluid: dam break (H 40 mm, Table 1 liquid), dx = {args.dx_fluid * 1e3:g} mm, "
+              f"{args.fluid_duration:g} sqrt(H/g)", flush=True)
+        probe, kw, key = fluid_cfl_probe, {"dx": args.dx_fluid, "duration": args.fluid_duration}, "cfl_fluid"
+    r = bisect_cfl(probe, device=dev, tolerance=args.tolerance, integrator=args.integrator, **kw)
+    results[key] = r
+    first = r["runs"][0]
+    size = f"dx {kw['dx'] * 1e3:g} mm, " + (f"{first['particles']} particles" if solid else f"{first['fluid']} fluid")
+    name = "CFL factor, solid (free bead)" if solid else "CFL factor, fluid (dam break)"
+    return [(name, size, _limits(r), _first_unstable_message(r))]
 
 
 def _tensile(args, dev, results: dict) -> list[tuple]:
@@ -566,8 +560,8 @@ def _parser() -> argparse.ArgumentParser:
     return ap
 
 
-SECTIONS = {"cfl-fluid": _cfl_fluid, "cfl-solid": _cfl_solid, "tensile": _tensile, "rings": _rings,
-            "soft-wall": _soft_wall, "mach": _mach}
+SECTIONS = {"cfl-fluid": functools.partial(_cfl, solid=False), "cfl-solid": functools.partial(_cfl, solid=True),
+            "tensile": _tensile, "rings": _rings, "soft-wall": _soft_wall, "mach": _mach}
 """Each probe's runner, in PROBES' order."""
 
 
