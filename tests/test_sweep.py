@@ -192,7 +192,8 @@ def test_an_unstable_run_is_reported_once_and_not_run_again(tmp_path, eb_scene):
 def test_ctrl_c_stops_the_study_with_one_line_and_a_second_sweep_finishes_it(tmp_path, eb_scene):
     """SIGINT to `warpgut sweep` once one of two runs has ended: exit 130 and a last line saying how many ended and
     how to go on, no traceback; the same command again runs the other (from its checkpoint) and ends the study."""
-    path = _study(tmp_path, eb_scene, grid="friction = [0.2, 0.3]\n")
+    # the second run six times the first's length, so that the signal lands in it however loaded the machine
+    path = _study(tmp_path, eb_scene, grid="end_time = [0.002, 0.012]\n")
     out = str(tmp_path / "out")
     cmd = [sys.executable, "-m", "warpgut.cli", "sweep", path, "--out", out, "--workers", "1"]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
