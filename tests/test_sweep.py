@@ -196,7 +196,10 @@ def test_ctrl_c_stops_the_study_with_one_line_and_a_second_sweep_finishes_it(tmp
     path = _study(tmp_path, eb_scene, grid="end_time = [0.002, 0.012]\n")
     out = str(tmp_path / "out")
     cmd = [sys.executable, "-m", "warpgut.cli", "sweep", path, "--out", out, "--workers", "1"]
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    # SIGINT at its default in the child, whatever the test process inherited or was left with (an ignored SIGINT
+    # is inherited across exec, and Python then installs no KeyboardInterrupt for it)
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     t0 = time.time()
     while not any(os.path.isfile(os.path.join(out, d, sweep.SUMMARY)) for d in
                   (os.listdir(out) if os.path.isdir(out) else [])):
