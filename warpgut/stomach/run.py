@@ -350,7 +350,7 @@ class MealRun:
         if cfg.resume:
             dx, interval, kernel = self._resume_settings()
         self.kernel = KERNEL if kernel is None else kernel
-        self.integrator = cfg.integrator or (self.ckpt[3].get("integrator", "epec") if cfg.resume else "epec")
+        self.integrator = cfg.integrator or (self.ckpt[3]["integrator"] if cfg.resume else "epec")
         self.scene = scene = with_overrides(self.scene, dx=dx, end_time=cfg.end_time, output_interval=interval)
         self.dx, self.interval, self.end_time = float(scene.dx), float(scene.output_interval), float(scene.end_time)
         if self.ckpt is not None and self.end_time <= self.ckpt[0] + 1e-9:
@@ -380,7 +380,7 @@ class MealRun:
         run_dx = extra.get("dx")
         dx = run_dx if cfg.dx is None and run_dx is not None else cfg.dx
         given = {"dx": dx, "min_gap": cfg.min_gap, "kernel": cfg.kernel, "integrator": cfg.integrator}
-        extra.setdefault("integrator", "epec")  # a run written before the integrator was a setting
+        extra.setdefault("integrator", "epec")  # a run written before the integrator was a setting (_settings reads it)
         for key in ("dx", "min_gap", "kernel", "integrator"):
             value, run_value = given[key], extra.get(key)
             if value is None or run_value is None:
@@ -484,6 +484,8 @@ class MealRun:
         """The state and the files of a resume from its checkpoint (InputError for a checkpoint of another build)."""
         import json
 
+        from warpgut.stomach.meal import open_to_min_gap
+
         t0, step0, arrays, extra, ck_frames = self.ckpt
         model, dx = self.model, self.dx
         if extra.get("particles") != model.particle_count:
@@ -497,14 +499,13 @@ class MealRun:
         if abs(old_neck - neck) > 1e-12 * dx:
             _check_neck_change(self.info, t0, old_neck, neck, dx, self.h5_path)
             history = (history or [[0.0, old_neck]]) + [[t0, neck]]
+        # the wall at min_gap before restore puts it at t0 and builds the lists on it, as the checkpoint's output did
+        open_to_min_gap(self.sim, self.info)
         self.sim.restore(arrays, t0, step0, extra["dt"])
         attrs = {**self._attrs(), "neck_gap_from": json.dumps(history) if history else None}
         self.recorder.reopen(attrs, t0, int(extra["frame"]), ck_frames, self.usd_resume)
         self.log(f"warpgut: resuming {self.scene.name} at t = {t0:.4g} s (step {step0})")
         self._ready(extra["prev"])
-        # the lists as the checkpoint's output built them, on the wall opened to min_gap (restore built them on the
-        # wall before _ready opened it)
-        self.sim.solver.update_neighbors(self.sim.state, force=True)
 
     def _ready(self, prev: dict) -> None:
         """The run's wall (no ring closed below min_gap) and probes, once the start or the resume is in place."""
