@@ -39,7 +39,7 @@ def build(n_target: int, dx: float, device, smoothing_ratio: float = 1.3, wall_p
     return b.finalize(device)
 
 
-def main(argv=None):
+def _parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--particles", type=int, default=8000)
     ap.add_argument("--steps", type=int, default=200)
@@ -57,12 +57,14 @@ def main(argv=None):
                          "the timed steps (the wall at a later phase of its motion)")
     ap.add_argument("--sync-check", action="store_true",
                     help="read the neighbour-list displacement check at every step (default on a GPU: a step late)")
-    args = ap.parse_args(argv)
-    wp.config.log_level = wp.LOG_WARNING
-    wp.init()
+    return ap
+
+
+def _start(args, device) -> tuple:
+    """(model, sim, settle time [s], advance steps, build seconds): the box, or the scene started as `warpgut run`
+    starts it (liquid settled at t = 0, then the wall moving for --advance), then --warmup steps (compilation)."""
     import warpgut as wg
 
-    device = wp.get_device(args.device) if args.device else wp.get_preferred_device()
     t_build = time.perf_counter()
     if args.scene:
         from warpgut.stomach.meal import build_meal, open_to_min_gap, settle_meal
@@ -76,7 +78,7 @@ def main(argv=None):
     sim = wg.Simulation(model, check_interval=0, neighbor_reuse=not args.no_reuse, integrator=args.integrator)
     sim.solver.lagged_check = sim.solver.lagged_check and not args.sync_check
     settle_s = advance_steps = 0
-    if args.scene:  # as `warpgut run` starts: the liquid settled into the wall at t = 0, then the wall moving
+    if args.scene:
         settle_s = settle_meal(sim, args.dx, scene.gravity, info)
         open_to_min_gap(sim, info)
         while sim.time < args.advance:
@@ -85,6 +87,29 @@ def main(argv=None):
     for _ in range(args.warmup):  # kernel compilation and first launches
         sim.step()
     wp.synchronize_device(device)
+    return model, sim, settle_s, advance_steps, t_build
+
+
+def _kernel_breakdown(sim, device, steps: int) -> dict:
+    """Per-kernel time per step [ms] over ``steps`` more steps (Warp's timing API; empty off CUDA)."""
+    breakdown = {}
+    if device.is_cuda:
+        wp.timing_begin(cuda_filter=wp.TIMING_ALL)
+        for _ in range(steps):
+            sim.step()
+        wp.synchronize_device(device)
+        for r in wp.timing_end():
+            name = r.name.split("(")[0].replace("forward kernel ", "").strip()
+            breakdown[name] = breakdown.get(name, 0.0) + r.elapsed / steps
+    return {k: round(v, 4) for k, v in sorted(breakdown.items(), key=lambda kv: -kv[1])}
+
+
+def main(argv=None):
+    args = _parser().parse_args(argv)
+    wp.config.log_level = wp.LOG_WARNING
+    wp.init()
+    device = wp.get_device(args.device) if args.device else wp.get_preferred_device()
+    model, sim, settle_s, advance_steps, t_build = _start(args, device)
 
     rebuilds0, t_timed = sim.solver.rebuilds, sim.time
     t0 = time.perf_counter()
@@ -94,17 +119,7 @@ def main(argv=None):
     wall = time.perf_counter() - t0
     rebuilds = sim.solver.rebuilds - rebuilds0
 
-    breakdown = {}
-    nb = min(20, args.steps)
-    if device.is_cuda:
-        wp.timing_begin(cuda_filter=wp.TIMING_ALL)
-        for _ in range(nb):
-            sim.step()
-        wp.synchronize_device(device)
-        results = wp.timing_end()
-        for r in results:
-            name = r.name.split("(")[0].replace("forward kernel ", "").strip()
-            breakdown[name] = breakdown.get(name, 0.0) + r.elapsed / nb
+    breakdown = _kernel_breakdown(sim, device, min(20, args.steps))
     health = sim.health()
     out = {
         "scene": args.scene or "fluid box in a walled tank (still liquid, hydrostatic start)",
@@ -131,7 +146,7 @@ def main(argv=None):
         "device_alias": str(device),
         "warp": wp.__version__,
         "build_seconds": t_build,
-        "breakdown_ms_per_step": {k: round(v, 4) for k, v in sorted(breakdown.items(), key=lambda kv: -kv[1])},
+        "breakdown_ms_per_step": breakdown,
         "final_density_error": health["density_error"],
         "final_max_speed_m_s": health["max_speed"],
     }
