@@ -23,6 +23,29 @@ def test_mesh_nodes_are_spaced_no_wider_than_dx_and_carry_the_area():
     assert d[:, 1].max() <= dx + 1e-12
 
 
+def test_a_mesh_wall_sampled_at_spacing_two_has_its_nodes_about_dx_apart_and_the_same_area():
+    # walls.sample_mesh spacing: edges halved until none exceeds spacing dx, so they lie in (spacing/2, spacing] dx
+    import trimesh
+    from scipy.spatial import cKDTree
+
+    mesh = trimesh.creation.icosphere(subdivisions=2, radius=0.01)
+    dx = 1.0e-3
+    fine = wg.sample_mesh(mesh, dx, fluid_side="inside")
+    even = wg.sample_mesh(mesh, dx, fluid_side="inside", spacing=2.0)
+    assert even.areas.sum() == pytest.approx(fine.areas.sum(), rel=1e-9)
+    d_fine = cKDTree(fine.points).query(fine.points, k=2)[0][:, 1]
+    d_even = cKDTree(even.points).query(even.points, k=2)[0][:, 1]
+    assert d_even.max() <= 2.0 * dx + 1e-12
+    assert 0.75 * dx <= np.median(d_even) <= 1.5 * dx  # about dx (1.38 dx here), where spacing 1 leaves ~dx / 2
+    assert np.median(d_fine) <= 0.7 * dx
+    assert len(even.points) <= 0.4 * len(fine.points)
+    with pytest.raises(wg.InputError, match="wall_spacing"):
+        wg.ModelBuilder(dx, wall_spacing=2.5)
+    with pytest.raises(wg.InputError, match="mesh_wall_layers"):
+        wg.ModelBuilder(dx, mesh_wall_layers=0)
+    assert wg.ModelBuilder(dx, mesh_wall_layers=2).wall_layers() == 2
+
+
 def test_piston_at_tac_jet_speed_lets_no_particle_through(device):
     res = run_case("piston", {"dx": 1.0e-3, "device": str(device)})
     assert res["passed"], res["measured"]

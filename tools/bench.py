@@ -55,6 +55,10 @@ def _parser() -> argparse.ArgumentParser:
     ap.add_argument("--advance", type=float, default=0.0,
                     help="with --scene: simulated time [s] of wall motion run, untimed, after the settling and before "
                          "the timed steps (the wall at a later phase of its motion)")
+    ap.add_argument("--wall-spacing", type=float, default=1.0,
+                    help="with --scene: the antral wall's longest refined edge over dx (ModelBuilder.wall_spacing)")
+    ap.add_argument("--wall-layers", type=int, default=None,
+                    help="with --scene: the antral wall's layers (default 3; ModelBuilder.mesh_wall_layers)")
     ap.add_argument("--sync-check", action="store_true",
                     help="read the neighbour-list displacement check at every step (default on a GPU: a step late)")
     return ap
@@ -71,7 +75,8 @@ def _start(args, device) -> tuple:
         from warpgut.stomach.scene import read_scene
 
         scene = read_scene(args.scene)
-        model, info = build_meal(scene, dx=args.dx, device=device)
+        model, info = build_meal(scene, dx=args.dx, device=device, wall_spacing=args.wall_spacing,
+                                 wall_layers=args.wall_layers)
     else:
         model = build(args.particles, args.dx, device, args.smoothing_ratio, args.wall_pressure)
     t_build = time.perf_counter() - t_build
@@ -129,6 +134,8 @@ def main(argv=None):
         "dx_m": args.dx,
         "smoothing_ratio": args.smoothing_ratio,
         "wall_pressure": args.wall_pressure,
+        "wall_spacing": args.wall_spacing if args.scene else None,
+        "wall_layers": (args.wall_layers or 3) if args.scene else None,
         "steps": args.steps,
         "settle_s": settle_s,
         "advance_steps": advance_steps,

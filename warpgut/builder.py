@@ -143,6 +143,11 @@ class ModelBuilder:
         wall_fill: the largest share of a fluid particle's kernel support that the fluid and the wall particles
             fill together; beyond it (crowded nodes, a neck narrower than the support) the wall's volumes in that
             particle's sums are scaled down (kernels/fluid.py wall_fill_factor; docs/model.md). 0: no limit.
+        wall_spacing: a sampled mesh wall's longest refined edge over dx, in [1, 2] (walls.sample_mesh): 1 (default)
+            puts the nodes a median ~0.5 dx apart, 2 about dx apart, as a plane's lattice, with ~4 times fewer
+            particles (docs/model.md, "The wall's spacing").
+        mesh_wall_layers: layers of a sampled mesh wall where its call gives none (wall_layers); None: 3 with the
+            "adami" wall pressure and 1 with "penalty".
     """
 
     def __init__(
@@ -162,6 +167,8 @@ class ModelBuilder:
         kernel: str = "cubic",
         wall_fill: float = 1.1,
         wall_damping: float = 1.0,
+        wall_spacing: float = 1.0,
+        mesh_wall_layers: int | None = None,
     ):
         dx = float(dx)
         kernel_id(kernel)
@@ -200,6 +207,14 @@ class ModelBuilder:
         if not (math.isfinite(wall_damping) and 0.0 <= wall_damping <= 2.0):
             raise InputError(f"wall_damping must lie in [0, 2] (in units of c / r0; 0: none), got {wall_damping!r}")
         self.wall_damping = float(wall_damping)
+        if not (math.isfinite(wall_spacing) and 1.0 <= wall_spacing <= 2.0):
+            raise InputError(f"wall_spacing (a sampled mesh wall's longest edge, in dx) must lie in [1, 2], got "
+                             f"{wall_spacing!r}")
+        self.wall_spacing = float(wall_spacing)
+        if mesh_wall_layers is not None and not (isinstance(mesh_wall_layers, (int, np.integer))
+                                                 and 1 <= mesh_wall_layers <= 4):
+            raise InputError(f"mesh_wall_layers must be an integer from 1 to 4, got {mesh_wall_layers!r}")
+        self.mesh_wall_layers = None if mesh_wall_layers is None else int(mesh_wall_layers)
 
         self.materials: list = []
         self._x: list[np.ndarray] = []
@@ -360,9 +375,8 @@ class ModelBuilder:
     def add_wall_mesh(self, mesh, *, motion=None, fluid_side="inside", layers=None, closed=True) -> int:
         """Add a triangle mesh (path or trimesh.Trimesh) as a wall; see walls.sample_mesh. layers defaults
         to 3 with the "adami" wall pressure (the kernel support behind the surface) and 1 otherwise."""
-        if layers is None:
-            layers = 3 if self.wall_pressure == "adami" else 1
-        samples = sample_mesh(mesh, self.dx, fluid_side=fluid_side, layers=layers, closed=closed)
+        samples = sample_mesh(mesh, self.dx, fluid_side=fluid_side, layers=self.wall_layers(layers), closed=closed,
+                              spacing=self.wall_spacing)
         return self.add_wall(samples, motion)
 
     def check_no_moving_wall(self) -> None:
@@ -394,14 +408,16 @@ class ModelBuilder:
         self.check_no_moving_wall()  # before the sampling
         motion = SampledMeshMotion(load_mesh(mesh), times, points)
         samples = sample_mesh(motion.rest_mesh, self.dx, fluid_side="inside", layers=self.wall_layers(layers),
-                              closed=True, depth0=0.5 * self.dx)
+                              closed=True, depth0=0.5 * self.dx, spacing=self.wall_spacing)
         motion.embed(samples)
         return self.add_wall_moving_mesh(samples, motion)
 
     def wall_layers(self, layers: int | None = None) -> int:
-        """Layers of a sampled wall: layers if given, else 3 with the "adami" wall pressure (its kernel support
-        behind the surface) and 1 with "penalty"."""
+        """Layers of a sampled wall: layers if given, else mesh_wall_layers if set, else 3 with the "adami" wall
+        pressure (its kernel support behind the surface) and 1 with "penalty"."""
         if layers is None:
+            if self.mesh_wall_layers is not None:
+                return self.mesh_wall_layers
             return 3 if self.wall_pressure == "adami" else 1
         return int(layers)
 

@@ -99,6 +99,7 @@ def _run(args) -> int:
                            fluid_stride=args.fluid_stride, snapshot_every=args.snapshot_every,
                            surface=not args.no_surface, progress=not args.json, min_gap=args.min_gap,
                            neck_gap=args.neck_gap, kernel=args.kernel, integrator=args.integrator,
+                           wall_spacing=args.wall_spacing, wall_layers=args.wall_layers,
                            density_tolerance=args.density_tolerance,
                            solid_density_tolerance=args.solid_density_tolerance)
     res = run.MealRun(config, log=(lambda *a: print(*a, file=sys.stderr)) if args.json else print).run()
@@ -266,6 +267,11 @@ def _add_run_parser(sub):
     rp.add_argument("--integrator", default=None, choices=INTEGRATORS,
                     help="the step's scheme: epec, the paper's two rate evaluations a step (default), or pec, one "
                          "(about half the cost; docs/model.md); a resume keeps the run's")
+    rp.add_argument("--wall-spacing", type=float, default=None,
+                    help="the wall mesh's longest refined edge in dx, 1 to 2 (default 1: nodes ~0.5 dx apart; 2: ~dx "
+                         "apart, ~4 times fewer wall particles; docs/model.md); a resume keeps the run's")
+    rp.add_argument("--wall-layers", type=int, default=None,
+                    help="wall particle layers behind the surface, 1 to 4 (default 3); a resume keeps the run's")
     rp.add_argument("--fluid-stride", type=int, default=4, help="every n-th fluid particle in the USD (0: none)")
     rp.add_argument("--snapshot-every", type=int, default=1, help="outputs between HDF5 particle snapshots")
     rp.add_argument("--no-surface", action="store_true", help="skip the bead surface areas (marching cubes)")

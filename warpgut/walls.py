@@ -398,14 +398,17 @@ def _layers(points, normals, areas, dx, layers, depth0=0.0, faces=None):
 
 
 def sample_mesh(mesh, dx: float, *, fluid_side: str = "inside", layers: int = 1, closed: bool = True,
-                depth0: float = 0.0) -> WallSamples:
-    """Wall particles at the nodes of a triangle mesh refined until no edge exceeds dx [m].
+                depth0: float = 0.0, spacing: float = 1.0) -> WallSamples:
+    """Wall particles at the nodes of a triangle mesh refined until no edge exceeds spacing dx [m].
 
     fluid_side: "inside" (a closed vessel; normals point against the outward vertex normals),
     "front" (along the vertex normals) or "back". closed=True refuses a mesh that is not watertight.
     layers > 1 adds copies of the nodes behind the surface at spacing dx (no-slip support only).
     depth0 [m]: the first layer lies this far behind the mesh surface (dx/2: the surface half-way to liquid
     resting at the penalty's reach dx, as sample_plane's depth0).
+    spacing [-]: the refined mesh's longest edge over dx. Halving edges leaves them between spacing/2 and spacing dx:
+    spacing 1 puts the nodes a median ~0.5 dx apart (the stomach's mesh), spacing 2 about dx, as sample_plane's
+    lattice (docs/model.md, "The wall's spacing").
     """
     import trimesh
 
@@ -420,7 +423,7 @@ def sample_mesh(mesh, dx: float, *, fluid_side: str = "inside", layers: int = 1,
         )
     if fluid_side not in ("inside", "front", "back"):
         raise InputError(f"fluid_side must be 'inside', 'front' or 'back', got {fluid_side!r}")
-    v, f = trimesh.remesh.subdivide_to_size(mesh.vertices, mesh.faces, max_edge=dx, max_iter=30)
+    v, f = trimesh.remesh.subdivide_to_size(mesh.vertices, mesh.faces, max_edge=spacing * dx, max_iter=30)
     fine = trimesh.Trimesh(v, f, process=True)
     vertex_area = np.zeros(len(fine.vertices))
     np.add.at(vertex_area, fine.faces.ravel(), np.repeat(fine.area_faces / 3.0, 3))

@@ -24,6 +24,7 @@ CPU_PRESET = {"dx": 2.5e-3, "end_time": 0.05, "output_interval": 0.01}
 """The default scene on a CPU: coarse (beads 5 particles across) and short, to show the pipeline in ~2 minutes."""
 
 SETTINGS = {"dx": float, "end_time": float, "output_interval": float, "kernel": str, "integrator": str,
+            "wall_spacing": float, "wall_layers": int,
             "min_gap": float, "neck_gap": float, "density_tolerance": float, "solid_density_tolerance": float,
             "settle": bool, "surface": bool, "fluid_stride": int, "snapshot_every": int}
 """The RunConfig fields that a study (warpgut sweep) may set or vary, and their types."""
@@ -49,7 +50,8 @@ class RunConfig:
     (ModelBuilder; default meal.KERNEL). density_tolerance: the largest |rho / rho0 - 1| of a liquid particle
     before the run stops as unstable (Simulation.density_tolerance); solid_density_tolerance: the same for a bead
     particle (default meal.SOLID_DENSITY_TOLERANCE). integrator: the step's scheme (warpgut.solver.INTEGRATORS;
-    default "epec", the paper's, or a resume's run's; a resume keeps the run's)."""
+    default "epec", the paper's, or a resume's run's; a resume keeps the run's). wall_spacing, wall_layers: the
+    antral wall's sampling (build_meal; default 1 and 3, or a resume's run's; a resume keeps the run's)."""
 
     scene: object = None
     out: str = "out"
@@ -68,6 +70,8 @@ class RunConfig:
     neck_gap: float | None = None
     kernel: str | None = None
     integrator: str | None = None
+    wall_spacing: float | None = None
+    wall_layers: int | None = None
     density_tolerance: float = 0.1
     solid_density_tolerance: float | None = None
 
@@ -98,6 +102,18 @@ class RunConfig:
         if self.integrator is not None and self.integrator not in INTEGRATORS:
             raise InputError(f"integrator must be one of {', '.join(INTEGRATORS)}, got {self.integrator!r} "
                              f"(--integrator)")
+        if self.wall_spacing is not None:
+            try:
+                ok = 1.0 <= float(self.wall_spacing) <= 2.0
+            except (TypeError, ValueError):
+                ok = False
+            if not ok:
+                raise InputError(f"wall_spacing must lie in [1, 2] (the wall mesh's longest edge in dx), got "
+                                 f"{self.wall_spacing!r} (--wall-spacing)")
+        if self.wall_layers is not None and (isinstance(self.wall_layers, bool) or not isinstance(
+                self.wall_layers, (int, np.integer)) or not 1 <= self.wall_layers <= 4):
+            raise InputError(f"wall_layers must be a whole number from 1 to 4, got {self.wall_layers!r} "
+                             f"(--wall-layers)")
         for name, tol in (("density_tolerance", self.density_tolerance),
                           ("solid_density_tolerance", self.solid_density_tolerance)):
             if tol is None:
@@ -350,7 +366,10 @@ class MealRun:
         if cfg.resume:
             dx, interval, kernel = self._resume_settings()
         self.kernel = KERNEL if kernel is None else kernel
-        self.integrator = cfg.integrator or (self.ckpt[3]["integrator"] if cfg.resume else "epec")
+        run = self.ckpt[3] if cfg.resume else {}
+        self.integrator = cfg.integrator or run.get("integrator", "epec")
+        self.wall_spacing = float(cfg.wall_spacing or run.get("wall_spacing", 1.0))
+        self.wall_layers = int(cfg.wall_layers or run.get("wall_layers", 3))
         self.scene = scene = with_overrides(self.scene, dx=dx, end_time=cfg.end_time, output_interval=interval)
         self.dx, self.interval, self.end_time = float(scene.dx), float(scene.output_interval), float(scene.end_time)
         if self.ckpt is not None and self.end_time <= self.ckpt[0] + 1e-9:
@@ -379,17 +398,20 @@ class MealRun:
         extra = self.ckpt[3]
         run_dx = extra.get("dx")
         dx = run_dx if cfg.dx is None and run_dx is not None else cfg.dx
-        given = {"dx": dx, "min_gap": cfg.min_gap, "kernel": cfg.kernel, "integrator": cfg.integrator}
-        extra.setdefault("integrator", "epec")  # a run written before the integrator was a setting (_settings reads it)
-        for key in ("dx", "min_gap", "kernel", "integrator"):
+        given = {"dx": dx, "min_gap": cfg.min_gap, "kernel": cfg.kernel, "integrator": cfg.integrator,
+                 "wall_spacing": cfg.wall_spacing, "wall_layers": cfg.wall_layers}
+        # a run written before these were settings had the defaults (_prepare reads them)
+        for key, default in (("integrator", "epec"), ("wall_spacing", 1.0), ("wall_layers", 3)):
+            extra.setdefault(key, default)
+        for key in given:
             value, run_value = given[key], extra.get(key)
             if value is None or run_value is None:
                 continue
-            same = value == run_value if key in ("kernel", "integrator") else \
-                abs(float(value) - float(run_value)) <= 1e-12 * float(run_dx or 1.0)
+            same = value == run_value if key in ("kernel", "integrator", "wall_layers") else \
+                abs(float(value) - float(run_value)) <= 1e-12 * max(float(run_value), float(run_dx or 1.0))
             if not same:
                 raise InputError(f"{self.h5_path}: this run has {key} {run_value!r} and the resume asks for {value!r}; "
-                                 f"a resume keeps the run's dx, min_gap, kernel or integrator: leave "
+                                 f"a resume keeps the run's dx, min_gap, kernel, integrator and wall sampling: leave "
                                  f"--{key.replace('_', '-')} out, or start a new run in another folder")
         self.min_gap = extra.get("min_gap") if cfg.min_gap is None else cfg.min_gap
         self.neck_gap = extra.get("neck_gap") if cfg.neck_gap is None else cfg.neck_gap
@@ -417,7 +439,9 @@ class MealRun:
                 bar.set_postfix_str(name)
         try:
             self.model, self.info = build_meal(self.scene, dx=self.dx, device=self.device, min_gap=self.min_gap,
-                                               neck_gap=self.neck_gap, kernel=self.kernel, stage=stage)
+                                               neck_gap=self.neck_gap, kernel=self.kernel,
+                                               wall_spacing=self.wall_spacing, wall_layers=self.wall_layers,
+                                               stage=stage)
         except KeyboardInterrupt:
             raise RunInterrupted("interrupted while building the model, before any output: nothing was written") \
                 from None
@@ -441,7 +465,8 @@ class MealRun:
         return {"scene_name": scene.name, "version": wg.__version__, "dx": self.dx, "device": str(self.device),
                 "output_interval": self.interval, "end_time": self.end_time, "particles": model.particle_count,
                 "min_gap": info.min_gap, "neck_gap": info.neck_gap, "kernel": self.kernel,
-                "integrator": self.integrator, "wall_crowding": bool(model.wall_crowding),
+                "integrator": self.integrator, "wall_spacing": self.wall_spacing, "wall_layers": self.wall_layers,
+                "wall_crowding": bool(model.wall_crowding),
                 "fluid_particles": model.fluid_count, "solid_particles": model.solid_count,
                 "wall_particles": model.wall_count, "scene_usda": self.scene_text,
                 "scene": json.dumps({"name": scene.name, "fill_level": scene.fill_level, "beads": [
@@ -538,7 +563,8 @@ class MealRun:
                                                **sim.solver.lagged_rates()},
                            {"dt": sim.dt, "prev": self.probes.prev, "particles": self.model.particle_count,
                             "dx": self.dx, "min_gap": self.info.min_gap, "neck_gap": self.info.neck_gap,
-                            "kernel": self.kernel, "integrator": self.integrator})
+                            "kernel": self.kernel, "integrator": self.integrator,
+                            "wall_spacing": self.wall_spacing, "wall_layers": self.wall_layers})
         if m.leaks:
             raise InstabilityError(f"{m.leaks} fluid particles went through the wall by t = {m.time:.4g} s "
                                    f"(farthest {m.farthest_leak * 1e3:.2f} mm outside); outputs kept in "
