@@ -21,8 +21,7 @@ def test_an_even_wall_has_fewer_particles_and_the_same_liquid():
     # sparser nodes
     assert dense.fluid_count <= even.fluid_count <= 1.01 * dense.fluid_count
     # the same wall surface: the first layer's areas sum to the same mesh area
-    area = lambda m: float(m.wall_area.numpy().sum())  # noqa: E731
-    assert area(even) == pytest.approx(area(dense), rel=1e-5)
+    assert float(even.wall_area.numpy().sum()) == pytest.approx(float(dense.wall_area.numpy().sum()), rel=1e-5)
 
 
 def test_a_resume_keeps_the_wall_sampling_of_its_run(tmp_path):

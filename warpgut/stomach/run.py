@@ -403,8 +403,8 @@ class MealRun:
         # a run written before these were settings had the defaults (_prepare reads them)
         for key, default in (("integrator", "epec"), ("wall_spacing", 1.0), ("wall_layers", 3)):
             extra.setdefault(key, default)
-        for key in given:
-            value, run_value = given[key], extra.get(key)
+        for key, value in given.items():
+            run_value = extra.get(key)
             if value is None or run_value is None:
                 continue
             same = value == run_value if key in ("kernel", "integrator", "wall_layers") else \
