@@ -24,6 +24,8 @@ CASES = {
     "ep_0.6mm": ["--scene", "scenes/ep_ys100.usda", "--dx", "0.0006", "--steps", "100", "--advance", "0.01"],
     "ep_0.6mm_wall2x2": ["--scene", "scenes/ep_ys100.usda", "--dx", "0.0006", "--steps", "100", "--advance", "0.01",
                          "--wall-spacing", "2", "--wall-layers", "2"],
+    "ep_0.6mm_wall1.5x2": ["--scene", "scenes/ep_ys100.usda", "--dx", "0.0006", "--steps", "100", "--advance", "0.01",
+                           "--wall-spacing", "1.5", "--wall-layers", "2"],
     "ep_1.5mm": ["--scene", "scenes/ep_ys100.usda", "--dx", "0.0015", "--steps", "100", "--advance", "0.01"],
     "tank_1M": ["--particles", "1000000", "--steps", "300"],
 }

@@ -18,10 +18,11 @@ import time
 
 
 def digest(scene_path: str, dx: float, end_time: float, device=None, perturb: float = 0.0,
-           integrator: str = "epec") -> dict:
+           integrator: str = "epec", wall_spacing: float = 1.0, wall_layers: int | None = None) -> dict:
     """Build, settle and run scene_path at dx [m] to end_time [s] after the settle; the JSON object above. perturb
     [-]: every particle's start moved by perturb dx along x (1e-6: about the float32 rounding of a position), for
-    how far rounding alone carries two runs apart; integrator: the Simulation's (settle included)."""
+    how far rounding alone carries two runs apart; integrator: the Simulation's (settle included); wall_spacing,
+    wall_layers: the antral wall's sampling (build_meal)."""
     import numpy as np
     import warp as wp
 
@@ -31,7 +32,7 @@ def digest(scene_path: str, dx: float, end_time: float, device=None, perturb: fl
 
     device = wp.get_device(device) if device else wp.get_preferred_device()
     scene = read_scene(scene_path)
-    model, info = build_meal(scene, dx=dx, device=device)
+    model, info = build_meal(scene, dx=dx, device=device, wall_spacing=wall_spacing, wall_layers=wall_layers)
     sim = wg.Simulation(model, check_interval=50, solid_density_tolerance=SOLID_DENSITY_TOLERANCE,
                         integrator=integrator)
     if perturb:
@@ -45,7 +46,9 @@ def digest(scene_path: str, dx: float, end_time: float, device=None, perturb: fl
         sim.step()
     wall = time.perf_counter() - t0
     arrays = sim.state.numpy()
-    out = {"scene": scene_path, "dx_m": dx, "perturb": perturb, "integrator": integrator, "end_time_s": sim.time,
+    out = {"scene": scene_path, "dx_m": dx, "perturb": perturb, "integrator": integrator,
+           "wall_spacing": wall_spacing, "wall_layers": wall_layers or 3, "wall_particles": model.wall_count,
+           "end_time_s": sim.time,
            "steps": sim.steps, "device": str(device), "warp": wp.__version__, "wall_seconds": wall,
            "sha256": {k: hashlib.sha256(np.ascontiguousarray(v).tobytes()).hexdigest()[:16]
                       for k, v in sorted(arrays.items()) if isinstance(v, np.ndarray)}}
@@ -74,12 +77,15 @@ def main(argv=None):
     ap.add_argument("--perturb", type=float, default=0.0,
                     help="move every particle's start by this fraction of dx along x (1e-6: rounding-sized)")
     ap.add_argument("--integrator", default="epec", choices=("epec", "pec"), help="the step's scheme")
+    ap.add_argument("--wall-spacing", type=float, default=1.0, help="the wall mesh's longest refined edge over dx")
+    ap.add_argument("--wall-layers", type=int, default=None, help="the wall's layers (default 3)")
     ap.add_argument("--out", default=None, help="JSON file")
     args = ap.parse_args(argv)
     import warp as wp
 
     wp.config.quiet = True
-    out = digest(args.scene, args.dx, args.time, args.device, args.perturb, args.integrator)
+    out = digest(args.scene, args.dx, args.time, args.device, args.perturb, args.integrator, args.wall_spacing,
+                 args.wall_layers)
     text = json.dumps(out, indent=1)
     print(text)
     if args.out:
