@@ -373,8 +373,8 @@ class ModelBuilder:
         return len(self._motions) - 1
 
     def add_wall_mesh(self, mesh, *, motion=None, fluid_side="inside", layers=None, closed=True) -> int:
-        """Add a triangle mesh (path or trimesh.Trimesh) as a wall; see walls.sample_mesh. layers defaults
-        to 3 with the "adami" wall pressure (the kernel support behind the surface) and 1 otherwise."""
+        """Add a triangle mesh (path or trimesh.Trimesh) as a wall, sampled at the builder's wall_spacing; see
+        walls.sample_mesh. layers: as wall_layers (default 3 with the "adami" wall pressure, 1 otherwise)."""
         samples = sample_mesh(mesh, self.dx, fluid_side=fluid_side, layers=self.wall_layers(layers), closed=closed,
                               spacing=self.wall_spacing)
         return self.add_wall(samples, motion)

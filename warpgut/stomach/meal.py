@@ -146,10 +146,10 @@ BUILD_STAGES = ("the wall", "the lattice", "the liquid", "the beads", "the model
 
 def _meal_builder(scene: MealScene, rest0, dx: float, kernel: str, wall_spacing: float = 1.0,
                   wall_layers: int | None = None):
-    """The ModelBuilder of a meal at spacing dx [m] with the scene's gravity [m/s^2], the given smoothing
-    kernel and wall sampling (ModelBuilder wall_spacing, mesh_wall_layers), its sound speed set by reference_speed over the depth from the fill level down to the lowest rest
-    wall node (rest0 [m], shape [n, 3]), and the scene's fluid added as its material. Returns (builder, fluid
-    material id)."""
+    """The ModelBuilder of a meal at spacing dx [m] with the scene's gravity [m/s^2], the given smoothing kernel
+    and wall sampling (ModelBuilder wall_spacing, mesh_wall_layers), its sound speed set by reference_speed over the
+    depth from the fill level down to the lowest rest wall node (rest0 [m], shape [n, 3]), and the scene's fluid
+    added as its material. Returns (builder, fluid material id)."""
     import warpgut as wg
 
     depth = scene.fill_level - float(np.min(rest0[:, 2]))
@@ -277,8 +277,7 @@ def build_meal(scene: MealScene, *, dx: float | None = None, device=None, min_ga
     open_to_min_gap then widens it for the run. neck_gap: the same for every ring but the sphincter's (the TAC's
     neck; default min_gap). kernel: the smoothing kernel (ModelBuilder; default KERNEL). wall_spacing, wall_layers:
     the antral wall's sampling (ModelBuilder wall_spacing and mesh_wall_layers; default: the mesh refined to dx, 3
-    layers). stage: called with each
-    of BUILD_STAGES as it begins (a progress bar's hook)."""
+    layers). stage: called with each of BUILD_STAGES as it begins (a progress bar's hook)."""
     import warp as wp
 
     def begin(name):
