@@ -110,6 +110,17 @@ penalty there is at most 0.002 D / r0, and points placed at r0 by construction (
 lattice points, moved onto the surface offset by dx/2) lie there to rounding."""
 
 
+def _wall_sampling(wall_spacing, mesh_wall_layers) -> tuple:
+    """(wall_spacing, mesh_wall_layers) of ModelBuilder, checked: InputError naming the bad one."""
+    if not (math.isfinite(wall_spacing) and 1.0 <= wall_spacing <= 2.0):
+        raise InputError(f"wall_spacing (a sampled mesh wall's longest edge, in dx) must lie in [1, 2], got "
+                         f"{wall_spacing!r}")
+    if mesh_wall_layers is not None and not (isinstance(mesh_wall_layers, (int, np.integer))
+                                             and 1 <= mesh_wall_layers <= 4):
+        raise InputError(f"mesh_wall_layers must be an integer from 1 to 4, got {mesh_wall_layers!r}")
+    return float(wall_spacing), None if mesh_wall_layers is None else int(mesh_wall_layers)
+
+
 class ModelBuilder:
     """Builds a Model of WCSPH fluid particles and moving walls (paper §2.1.1, §2.1.6).
 
@@ -207,14 +218,7 @@ class ModelBuilder:
         if not (math.isfinite(wall_damping) and 0.0 <= wall_damping <= 2.0):
             raise InputError(f"wall_damping must lie in [0, 2] (in units of c / r0; 0: none), got {wall_damping!r}")
         self.wall_damping = float(wall_damping)
-        if not (math.isfinite(wall_spacing) and 1.0 <= wall_spacing <= 2.0):
-            raise InputError(f"wall_spacing (a sampled mesh wall's longest edge, in dx) must lie in [1, 2], got "
-                             f"{wall_spacing!r}")
-        self.wall_spacing = float(wall_spacing)
-        if mesh_wall_layers is not None and not (isinstance(mesh_wall_layers, (int, np.integer))
-                                                 and 1 <= mesh_wall_layers <= 4):
-            raise InputError(f"mesh_wall_layers must be an integer from 1 to 4, got {mesh_wall_layers!r}")
-        self.mesh_wall_layers = None if mesh_wall_layers is None else int(mesh_wall_layers)
+        self.wall_spacing, self.mesh_wall_layers = _wall_sampling(wall_spacing, mesh_wall_layers)
 
         self.materials: list = []
         self._x: list[np.ndarray] = []
