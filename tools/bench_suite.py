@@ -29,8 +29,9 @@ CASES = {
     "ep_1.5mm": ["--scene", "scenes/ep_ys100.usda", "--dx", "0.0015", "--steps", "100", "--advance", "0.01"],
     "tank_1M": ["--particles", "1000000", "--steps", "300"],
 }
-"""The cases of issue 29's bars: the EP baseline at the paper's dx and at 1.5 mm, timed after 0.01 s of the moving
-antrum, and the 1M tank of still liquid (tools/bench.py's arguments)."""
+"""The cases of issue 29's bars: the EP baseline at the paper's dx (also with the wall sampled at spacing 2 and 1.5
+with 2 layers, docs/model.md "The wall's spacing") and at 1.5 mm, timed after 0.01 s of the moving antrum, and the
+1M tank of still liquid (tools/bench.py's arguments)."""
 
 
 def run_suite(cases: dict, integrators: list[str], device: str, out: str | None = None, timeout: float = 600.0,
