@@ -110,15 +110,24 @@ penalty there is at most 0.002 D / r0, and points placed at r0 by construction (
 lattice points, moved onto the surface offset by dx/2) lie there to rounding."""
 
 
-def _wall_sampling(wall_spacing, mesh_wall_layers) -> tuple:
-    """(wall_spacing, mesh_wall_layers) of ModelBuilder, checked: InputError naming the bad one."""
-    if not (math.isfinite(wall_spacing) and 1.0 <= wall_spacing <= 2.0):
-        raise InputError(f"wall_spacing (a sampled mesh wall's longest edge, in dx) must lie in [1, 2], got "
-                         f"{wall_spacing!r}")
-    if mesh_wall_layers is not None and not (isinstance(mesh_wall_layers, (int, np.integer))
-                                             and 1 <= mesh_wall_layers <= 4):
-        raise InputError(f"mesh_wall_layers must be an integer from 1 to 4, got {mesh_wall_layers!r}")
-    return float(wall_spacing), None if mesh_wall_layers is None else int(mesh_wall_layers)
+def check_wall_spacing(value, name: str = "wall_spacing") -> float:
+    """A sampled mesh wall's longest refined edge over dx (walls.sample_mesh spacing), checked to lie in [1, 2];
+    InputError naming ``name`` otherwise. Returns it as a float."""
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        v = math.nan
+    if isinstance(value, bool) or not 1.0 <= v <= 2.0:
+        raise InputError(f"{name} must lie in [1, 2] (a sampled mesh wall's longest edge in dx), got {value!r}")
+    return v
+
+
+def check_wall_layers(value, name: str = "mesh_wall_layers") -> int:
+    """Layers of a sampled mesh wall, checked to be a whole number from 1 to 4; InputError naming ``name``
+    otherwise. Returns it as an int."""
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or not 1 <= value <= 4:
+        raise InputError(f"{name} must be a whole number from 1 to 4, got {value!r}")
+    return int(value)
 
 
 class ModelBuilder:
@@ -218,7 +227,8 @@ class ModelBuilder:
         if not (math.isfinite(wall_damping) and 0.0 <= wall_damping <= 2.0):
             raise InputError(f"wall_damping must lie in [0, 2] (in units of c / r0; 0: none), got {wall_damping!r}")
         self.wall_damping = float(wall_damping)
-        self.wall_spacing, self.mesh_wall_layers = _wall_sampling(wall_spacing, mesh_wall_layers)
+        self.wall_spacing = check_wall_spacing(wall_spacing)
+        self.mesh_wall_layers = None if mesh_wall_layers is None else check_wall_layers(mesh_wall_layers)
 
         self.materials: list = []
         self._x: list[np.ndarray] = []

@@ -23,6 +23,10 @@ from warpgut.stomach.recorder import run_paths, whole_output
 CPU_PRESET = {"dx": 2.5e-3, "end_time": 0.05, "output_interval": 0.01}
 """The default scene on a CPU: coarse (beads 5 particles across) and short, to show the pipeline in ~2 minutes."""
 
+RUN_DEFAULTS = {"integrator": "epec", "wall_spacing": 1.0, "wall_layers": 3}
+"""The settings a run takes where neither the config nor a resume's run gives them (a run written before a setting
+existed had its default)."""
+
 SETTINGS = {"dx": float, "end_time": float, "output_interval": float, "kernel": str, "integrator": str,
             "wall_spacing": float, "wall_layers": int,
             "min_gap": float, "neck_gap": float, "density_tolerance": float, "solid_density_tolerance": float,
@@ -77,6 +81,7 @@ class RunConfig:
 
     def check(self) -> None:
         """InputError naming the first bad setting (before anything is read or built)."""
+        from warpgut.builder import check_wall_layers, check_wall_spacing
         from warpgut.model import KERNELS
         from warpgut.solver import INTEGRATORS
         from warpgut.stomach.motility import check_min_gap
@@ -102,18 +107,13 @@ class RunConfig:
         if self.integrator is not None and self.integrator not in INTEGRATORS:
             raise InputError(f"integrator must be one of {', '.join(INTEGRATORS)}, got {self.integrator!r} "
                              f"(--integrator)")
-        if self.wall_spacing is not None:
-            try:
-                ok = 1.0 <= float(self.wall_spacing) <= 2.0
-            except (TypeError, ValueError):
-                ok = False
-            if not ok:
-                raise InputError(f"wall_spacing must lie in [1, 2] (the wall mesh's longest edge in dx), got "
-                                 f"{self.wall_spacing!r} (--wall-spacing)")
-        if self.wall_layers is not None and (isinstance(self.wall_layers, bool) or not isinstance(
-                self.wall_layers, (int, np.integer)) or not 1 <= self.wall_layers <= 4):
-            raise InputError(f"wall_layers must be a whole number from 1 to 4, got {self.wall_layers!r} "
-                             f"(--wall-layers)")
+        for value, name, check in ((self.wall_spacing, "wall_spacing", check_wall_spacing),
+                                   (self.wall_layers, "wall_layers", check_wall_layers)):
+            if value is not None:
+                try:
+                    check(value, name)
+                except InputError as e:
+                    raise InputError(f"{e} (--{name.replace('_', '-')})") from None
         for name, tol in (("density_tolerance", self.density_tolerance),
                           ("solid_density_tolerance", self.solid_density_tolerance)):
             if tol is None:
@@ -366,10 +366,10 @@ class MealRun:
         if cfg.resume:
             dx, interval, kernel = self._resume_settings()
         self.kernel = KERNEL if kernel is None else kernel
-        run = self.ckpt[3] if cfg.resume else {}
-        self.integrator = cfg.integrator or run.get("integrator", "epec")
-        self.wall_spacing = float(cfg.wall_spacing or run.get("wall_spacing", 1.0))
-        self.wall_layers = int(cfg.wall_layers or run.get("wall_layers", 3))
+        run = self.ckpt[3] if cfg.resume else RUN_DEFAULTS  # _resume_settings filled in the defaults
+        self.integrator = cfg.integrator or run["integrator"]
+        self.wall_spacing = float(cfg.wall_spacing or run["wall_spacing"])
+        self.wall_layers = int(cfg.wall_layers or run["wall_layers"])
         self.scene = scene = with_overrides(self.scene, dx=dx, end_time=cfg.end_time, output_interval=interval)
         self.dx, self.interval, self.end_time = float(scene.dx), float(scene.output_interval), float(scene.end_time)
         if self.ckpt is not None and self.end_time <= self.ckpt[0] + 1e-9:
@@ -400,15 +400,14 @@ class MealRun:
         dx = run_dx if cfg.dx is None and run_dx is not None else cfg.dx
         given = {"dx": dx, "min_gap": cfg.min_gap, "kernel": cfg.kernel, "integrator": cfg.integrator,
                  "wall_spacing": cfg.wall_spacing, "wall_layers": cfg.wall_layers}
-        # a run written before these were settings had the defaults (_prepare reads them)
-        for key, default in (("integrator", "epec"), ("wall_spacing", 1.0), ("wall_layers", 3)):
+        for key, default in RUN_DEFAULTS.items():  # a run written before the setting existed (_prepare reads them)
             extra.setdefault(key, default)
         for key, value in given.items():
             run_value = extra.get(key)
             if value is None or run_value is None:
                 continue
-            same = value == run_value if key in ("kernel", "integrator", "wall_layers") else \
-                abs(float(value) - float(run_value)) <= 1e-12 * max(float(run_value), float(run_dx or 1.0))
+            same = abs(float(value) - float(run_value)) <= 1e-12 * float(run_dx or 1.0) if key in ("dx", "min_gap") \
+                else value == run_value
             if not same:
                 raise InputError(f"{self.h5_path}: this run has {key} {run_value!r} and the resume asks for {value!r}; "
                                  f"a resume keeps the run's dx, min_gap, kernel, integrator and wall sampling: leave "
