@@ -361,7 +361,7 @@ def test_time_sampled_stomach_points_drive_the_wall(tmp_path, eb_scene):
         st = model.state()
         solver.update_walls(0.0, *solver.wall_arrays(st))
         x_fluid = st.particle_x.numpy()[:model.fluid_count].astype(np.float64)
-        gap, _ = cKDTree(st.wall_x.numpy()).query(x_fluid)
+        gap, _ = cKDTree(st.wall_x.numpy()).query(x_fluid, distance_upper_bound=2.0 * DX)  # bounded: fast
         assert gap.min() >= 0.9 * DX * (1.0 - 1e-5)
         p, n = info.pylorus_point, info.pylorus_tangent
         lumen = duodenal_lumen(mot.node_positions(0.0), info.geometry.mesh.faces, p, n)

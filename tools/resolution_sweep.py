@@ -31,6 +31,9 @@ import numpy as np
 FLUID_TOLERANCE = 0.1
 """The liquid's density bound of a default `warpgut run` (|rho / rho0 - 1|)."""
 
+GAP_SEARCH = 4.0
+"""How far the closest fluid-wall distance is looked for [dx]; a larger gap is reported as inf."""
+
 
 def _peak_ratios(sim) -> tuple[float, float]:
     """Largest rho / rho0 of the liquid and of the solid particles now (NaN where there are none)."""
@@ -42,13 +45,16 @@ def _peak_ratios(sim) -> tuple[float, float]:
 
 
 def _wall_gap(sim, dx: float) -> float:
-    """Closest fluid particle to a wall particle [dx]."""
+    """Closest fluid particle to a wall particle [dx] (inf where none is within GAP_SEARCH dx). The search is bounded:
+    an unbounded nearest-node query from the liquid's interior, far from every node of a surface, visits most of
+    the tree (about 90 s a call at dx 0.5 mm, where the rest of a case takes 45 s)."""
     from scipy.spatial import cKDTree
 
     nf = sim.model.fluid_count
     if nf == 0 or sim.model.wall_count == 0:
         return math.nan
-    d, _ = cKDTree(sim.state.wall_x.numpy()).query(sim.state.particle_x.numpy()[:nf])
+    d, _ = cKDTree(sim.state.wall_x.numpy()).query(sim.state.particle_x.numpy()[:nf],
+                                                   distance_upper_bound=GAP_SEARCH * dx, workers=-1)
     return float(d.min() / dx)
 
 

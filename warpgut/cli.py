@@ -269,7 +269,8 @@ def _add_run_parser(sub):
                          "(about half the cost; docs/model.md); a resume keeps the run's")
     rp.add_argument("--wall-spacing", type=float, default=None,
                     help="the wall mesh's longest refined edge in dx, 1 to 2 (default 1: nodes ~0.5 dx apart; 2: ~dx "
-                         "apart, ~4 times fewer wall particles; docs/model.md); a resume keeps the run's")
+                         "apart, ~4 times fewer wall particles, but it leaks at dx 0.6 mm and in a TAC at 2.5 mm; 1.5 "
+                         "starts at 0.6 mm; docs/performance.md); a resume keeps the run's")
     rp.add_argument("--wall-layers", type=int, default=None,
                     help="wall particle layers behind the surface, 1 to 4 (default 3); a resume keeps the run's")
     rp.add_argument("--fluid-stride", type=int, default=4, help="every n-th fluid particle in the USD (0: none)")
