@@ -107,6 +107,18 @@ def test_author_places_random_beads_without_overlap(tmp_path):
     assert np.allclose([b.center for b in back.beads], c)
 
 
+def test_author_of_a_paper_scene_keeps_the_motility_given(tmp_path):
+    """`warpgut author --paper NAME --motility FILE` writes the paper's meal with that table (it was dropped once)."""
+    from warpgut.cli import main
+    from warpgut.stomach.motility import MotilityTable
+
+    table = Path(__file__).resolve().parents[1] / "scenes" / "motility_tac_calibrated.json"
+    out = tmp_path / "liq.usda"
+    assert main(["author", "--paper", "liquid_only", "--motility", str(table), str(out)]) == 0
+    back = read_scene(out).motility_table()
+    assert back == MotilityTable.from_dict(json.loads(table.read_text())) and back != MotilityTable()
+
+
 @pytest.mark.parametrize("tol", [0.0, 1.0, -0.1])
 @pytest.mark.parametrize("phase", ["density_tolerance", "solid_density_tolerance"])
 def test_run_refuses_a_density_tolerance_outside_0_1_before_building(tmp_path, eb_scene, tol, phase):

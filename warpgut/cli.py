@@ -137,9 +137,22 @@ def _author(args) -> int:
     settings = {k: v for k, v in (("dx", args.dx), ("end_time", args.end_time),
                                   ("output_interval", args.output_interval)) if v is not None}
     name = args.name or os.path.splitext(os.path.basename(out))[0]
+    motility = {}
+    if args.motility:
+        try:
+            with open(args.motility) as f:
+                motility = json.load(f)
+        except OSError as e:
+            raise InputError(f"--motility {args.motility}: cannot be read ({e.strerror})") from None
+        except (json.JSONDecodeError, UnicodeDecodeError) as e:
+            raise InputError(f"--motility {args.motility}: not valid JSON ({e})") from None
+        if not isinstance(motility, dict):
+            raise InputError(f"--motility {args.motility}: must hold a JSON object of MotilityTable keys")
     if args.paper:
         scene = paper_scene(args.paper, **settings)
         scene.name = name
+        if motility:
+            scene.motility = motility
         from warpgut.stomach.scene import check_scene
 
         check_scene(scene)
@@ -150,17 +163,6 @@ def _author(args) -> int:
             val = getattr(args, key)
             if val is not None:
                 material["density" if key == "density_solid" else key] = val
-        motility = {}
-        if args.motility:
-            try:
-                with open(args.motility) as f:
-                    motility = json.load(f)
-            except OSError as e:
-                raise InputError(f"--motility {args.motility}: cannot be read ({e.strerror})") from None
-            except (json.JSONDecodeError, UnicodeDecodeError) as e:
-                raise InputError(f"--motility {args.motility}: not valid JSON ({e})") from None
-            if not isinstance(motility, dict):
-                raise InputError(f"--motility {args.motility}: must hold a JSON object of MotilityTable keys")
         positions = None
         if args.position:
             positions = [_number_list(p, 3, "--position") for p in args.position]
