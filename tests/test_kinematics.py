@@ -30,7 +30,7 @@ def test_a_shrinking_tube_forces_its_analytic_flow():
 
     times = np.array([0.0, 1.0, 2.5])
     z = np.array([[0.0, 0.0, -0.01], [0.0, 0.0, 0.01]])
-    end = 0.02  # the closed plane, L and L / 2 beyond the sections
+    end = 0.02  # the closed plane, 30 and 10 mm beyond the sections
     f = forced_section_flow(positions, tube.faces, times, z, [[0, 0, 1.0]] * 2, [0.0, 0.0, end], [0, 0, 1.0])
     area = 0.5 * n * (r0 * (1.0 - a * times)) ** 2 * math.sin(2.0 * math.pi / n)
     length = end - z[:, 2]
@@ -39,7 +39,7 @@ def test_a_shrinking_tube_forces_its_analytic_flow():
 
 
 @pytest.mark.parametrize("table, retro, forward", [
-    (None, (200.0, 400.0), (50.0, 100.0)),  # the default TAC: 3-6 times the paper's section-mean speeds
+    (None, (200.0, 400.0), (50.0, 100.0)),  # the default TAC: 3-6 times the paper's jet retrograde, 2-4 forward
     ("motility_tac_calibrated.json", (70.0 / 1.5, 70.0), (25.0 / 1.5, 25.0 * 1.5)),
 ])
 def test_the_tac_jets_the_wall_demands(table, retro, forward):
