@@ -432,6 +432,29 @@ def test_sphincter_flux_of_a_uniform_stream_is_its_speed_times_the_section():
     assert m["flow/sphincter_flux"] == pytest.approx(u * math.pi * R**2, rel=0.05)
 
 
+def test_the_terminal_jets_are_reported_as_distributions():
+    """In the terminal 30 mm before the pylorus, liquid moving back at speeds 1, 2, ..., 100 mm/s and forward at
+    10 mm/s: the retrograde median 50.5 mm/s, 95th percentile 95.05 mm/s (numpy's linear interpolation), fastest 100
+    mm/s; the forward all 10 mm/s; liquid outside the region counts in none."""
+    from types import SimpleNamespace
+
+    from warpgut.stomach.probes import flow_metrics
+
+    tangent = np.array([1.0, 0.0, 0.0])
+    origin = np.zeros(3)
+    back = np.linspace(1e-3, 0.1, 100)
+    x = np.concatenate([np.tile([-0.01, 0.0, 0.0], (110, 1)), [[-0.05, 0.0, 0.0]]])  # the last beyond 30 mm
+    vt = np.concatenate([-back, np.full(10, 0.01), [-5.0]])
+    v = vt[:, None] * tangent
+    info = SimpleNamespace(pylorus_point=origin, pylorus_tangent=tangent, motility=None,
+                           geometry=SimpleNamespace(rings=[SimpleNamespace(rest_radius=0.005)]))
+    m = flow_metrics(SimpleNamespace(fluid_count=len(x)), info, x, v, 1e-3, {"t": 0.0, "t_prev": 0.0, "duo": 0.0})
+    assert m["flow/peak_retrograde_speed"] == pytest.approx(0.1)
+    assert m["flow/retrograde_speed_median"] == pytest.approx(0.0505)
+    assert m["flow/retrograde_speed_p95"] == pytest.approx(0.09505)
+    assert m["flow/forward_speed_median"] == pytest.approx(0.01) and m["flow/forward_speed_p95"] == pytest.approx(0.01)
+
+
 def test_equalize_duodenum_gives_the_closed_part_the_antrums_hydrostatic_pressure():
     """equalize_duodenum on a still block split by a 'pylorus' plane x = 0: the particles beyond it take the Tait
     density of rho0 g depth below the other part's free surface (its top particle + dx/2), their masses scale so

@@ -4,7 +4,8 @@
     python tools/results_table.py runs/*/*.h5 --out-dir docs/results      # one <scene>.json a run as well
 
 Liquid: the mean axial speed through the sphincter section around 3 s (paper 10-20 mm/s), the peak retrograde
-and forward axial speeds in the terminal 30 mm during the TAC, 9-12 s (paper ~70 and ~25 mm/s), the leaks
+and forward axial speeds in the terminal 30 mm during the TAC, 9-12 s (paper ~70 and ~25 mm/s), the largest
+median and 95th percentile of each way's axial speed there over 9-12 s (runs written since 2026-12-24), the leaks
 through the wall and the fluid mass. Beads: bead 1's elongation at 9.5, 9.75, 10 s and its peak, its fragments,
 area change, average damage and debris (fully damaged particles, in no fragment: the paper's one-particle fragments
 would be among them) at the end; all beads' total area. From the particle snapshots: the elongation of bead 1's
@@ -89,6 +90,10 @@ def summarize(path: str) -> dict:
             k = int(np.argmax(np.where(tac, fs, -1)))
             out["forward_jet_mm_s"] = 1e3 * float(fs[k])
             out["forward_jet_at_s"] = float(t[k])
+            for name in ("retrograde_speed_median", "retrograde_speed_p95", "forward_speed_median",
+                         "forward_speed_p95"):  # runs written since 2026-12-24: the jets as distributions
+                if name in flow:
+                    out[f"{name}_mm_s_max_9_12s"] = 1e3 * float(np.nanmax(flow[name][()][tac]))
         out["peak_speed_mm_s_max"] = 1e3 * float(np.max(flow["peak_speed"][()]))
         out["leaked_particles_max"] = int(np.max(flow["leaked_particles"][()]))
         fm = flow["fluid_mass"][()]

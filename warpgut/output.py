@@ -38,6 +38,8 @@ METRIC_UNITS = {
     "time": "s",
     "peak_speed": "m/s", "duodenal_volume": "m^3", "sphincter_speed": "m/s", "sphincter_flux": "m^3/s",
     "sphincter_peak_speed": "m/s", "peak_retrograde_speed": "m/s", "peak_forward_speed": "m/s",
+    "retrograde_speed_median": "m/s", "retrograde_speed_p95": "m/s", "forward_speed_median": "m/s",
+    "forward_speed_p95": "m/s",
     "sphincter_diameter": "m", "transpyloric_flux": "m^3/s", "fluid_mass": "kg", "leaked_particles": "count",
     "max_outside_m": "m", "peak_density_ratio": "1",
     "centroid": "m", "elongation": "1", "fragments": "count", "volume": "m^3", "surface_area": "m^2",

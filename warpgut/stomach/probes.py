@@ -15,7 +15,7 @@ LEAK_TOLERANCE = 0.5
 
 def flow_metrics(model, info, x, v, dx, prev) -> dict:
     """Peak speed, sphincter speeds (mean and largest axial velocity in the throat, + toward the duodenum) and
-    volume flux, terminal-antrum jet speeds, duodenal volume and transpyloric flux [SI] of the fluid particles
+    volume flux, terminal-antrum jet speeds (the fastest, the median and the 95th percentile each way), duodenal volume and transpyloric flux [SI] of the fluid particles
     x, v [m, m/s; (n, 3)] (the first model.fluid_count rows); prev: the last output's "t", "t_prev" [s] and "duo"
     [m^3] (the flux is the change of duodenal volume between outputs)."""
     nf = model.fluid_count
@@ -29,6 +29,7 @@ def flow_metrics(model, info, x, v, dx, prev) -> dict:
     duo = float(np.count_nonzero(along > 0.0)) * vol
     throat = (np.abs(along) < 1.5 * dx) & (radial < info.geometry.rings[-1].rest_radius)
     terminal = (along < 0.0) & (along > -0.030) & (radial < 0.02)
+    retro, fwd = -vt[terminal & (vt < 0.0)], vt[terminal & (vt > 0.0)]
     out = {
         "flow/peak_speed": float(speed.max()) if nf else 0.0,
         "flow/duodenal_volume": duo,
@@ -38,6 +39,12 @@ def flow_metrics(model, info, x, v, dx, prev) -> dict:
         "flow/sphincter_peak_speed": float(vt[throat][np.argmax(np.abs(vt[throat]))]) if np.any(throat) else 0.0,
         "flow/peak_retrograde_speed": float(max(0.0, -vt[terminal].min())) if np.any(terminal) else 0.0,
         "flow/peak_forward_speed": float(max(0.0, vt[terminal].max())) if np.any(terminal) else 0.0,
+        # the jets as distributions: the median and 95th percentile of the axial speed of the terminal liquid
+        # moving each way (0 where none does)
+        "flow/retrograde_speed_median": float(np.median(retro)) if retro.size else 0.0,
+        "flow/retrograde_speed_p95": float(np.percentile(retro, 95.0)) if retro.size else 0.0,
+        "flow/forward_speed_median": float(np.median(fwd)) if fwd.size else 0.0,
+        "flow/forward_speed_p95": float(np.percentile(fwd, 95.0)) if fwd.size else 0.0,
         # the table's opening, held at min_gap or wider as the run's wall is (AntralMotility.min_gap)
         "flow/sphincter_diameter": (max(float(info.motility.sphincter_diameter(prev["t"])), info.min_gap)
                                     if hasattr(info.motility, "sphincter_diameter") else math.nan),
