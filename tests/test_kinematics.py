@@ -13,8 +13,8 @@ SCENES = pathlib.Path(__file__).resolve().parents[1] / "scenes"
 
 def test_a_shrinking_tube_forces_its_analytic_flow():
     """A closed polygonal tube of radius R(t) = R0 (1 - a t): the lumen between a section and a plane L beyond it
-    is A(t) L (L = 30 and 10 mm) with A the n-gon's area (n / 2) R^2 sin(2 pi / n), so the flow out through the section is
-    -dA/dt L = 2 a A L / (1 - a t) and its mean speed 2 a L / (1 - a t)."""
+    is A(t) L (L = 30 and 10 mm) with A the n-gon's area (n / 2) R^2 sin(2 pi / n), so the flow out through the
+    section is -dA/dt L = 2 a A L / (1 - a t) and its mean speed 2 a L / (1 - a t)."""
     import trimesh
 
     from warpgut.stomach.kinematics import forced_section_flow

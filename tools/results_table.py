@@ -66,89 +66,102 @@ def largest_fragment_elongation(f, bead: str = "bead1") -> list:
     return out
 
 
+def _flow_measures(t, flow) -> dict:
+    """The liquid's measures of the module docstring from a run's ``metrics/flow`` group, times t [s]."""
+    out = {}
+    win = (t >= 2.5) & (t <= 3.5)
+    if np.any(win):
+        out["sphincter_speed_mm_s_2.5_3.5s"] = 1e3 * float(np.mean(flow["sphincter_speed"][()][win]))
+        out["sphincter_speed_mm_s_max_2.5_3.5s"] = 1e3 * float(np.max(flow["sphincter_speed"][()][win]))
+        if "sphincter_flux" in flow:  # runs written since commit 3f5671a (2026-12-14)
+            out["sphincter_flux_mL_s_2.5_3.5s"] = 1e6 * float(np.mean(flow["sphincter_flux"][()][win]))
+            v = flow["sphincter_peak_speed"][()][win]
+            out["sphincter_peak_speed_mm_s_max_2.5_3.5s"] = 1e3 * float(v[np.argmax(np.abs(v))])
+    tac = (t >= 9.0) & (t <= 12.0)
+    if np.any(tac):
+        rs, fs = flow["peak_retrograde_speed"][()], flow["peak_forward_speed"][()]
+        k = int(np.argmax(np.where(tac, rs, -1)))
+        out["retrograde_jet_mm_s"] = 1e3 * float(rs[k])
+        out["retrograde_jet_at_s"] = float(t[k])
+        k = int(np.argmax(np.where(tac, fs, -1)))
+        out["forward_jet_mm_s"] = 1e3 * float(fs[k])
+        out["forward_jet_at_s"] = float(t[k])
+        for name in ("retrograde_speed_median", "retrograde_speed_p95", "forward_speed_median",
+                     "forward_speed_p95"):  # runs written since 2026-12-24: the jets as distributions
+            if name in flow:
+                out[f"{name}_mm_s_max_9_12s"] = 1e3 * float(np.nanmax(flow[name][()][tac]))
+    out["peak_speed_mm_s_max"] = 1e3 * float(np.max(flow["peak_speed"][()]))
+    out["leaked_particles_max"] = int(np.max(flow["leaked_particles"][()]))
+    fm = flow["fluid_mass"][()]
+    out["fluid_mass_kg"] = [float(fm[0]), float(fm[-1])]
+    return out
+
+
+def _bead_measures(f, t, beads) -> dict:
+    """The beads' measures of the module docstring from a run's ``metrics/beads`` group, times t [s] (f: the open
+    HDF5 file, whose snapshots older runs need)."""
+    out = {}
+    area0 = sum(float(beads[b]["surface_area"][0]) for b in beads)
+    area1 = sum(float(beads[b]["surface_area"][-1]) for b in beads)
+    out["total_area_cm2"] = [1e4 * area0, 1e4 * area1]
+    b1 = beads["bead1"]
+    el = b1["elongation"][()]
+    for when in (4.0, 9.5, 9.75, 10.0, 11.0):
+        if t[-1] >= when - 0.05:
+            out[f"bead1_elongation_{when}"] = _at(t, el, when)[0]
+    k = int(np.argmax(el))
+    out["bead1_elongation_peak"] = [float(el[k]), float(t[k])]
+    es = b1["largest_fragment_elongation"][()] if "largest_fragment_elongation" in b1 else None
+    if es is not None and np.all(np.isfinite(es)):  # in the metrics since commit 1b2d133 (2026-12-15)
+        ts = t
+    else:  # older runs: from the snapshots
+        pairs = largest_fragment_elongation(f)
+        ts, es = np.array([a for a, _ in pairs]), np.array([b for _, b in pairs])
+    if ts.size:
+        for when in (9.5, 9.75, 10.0, 11.0):
+            if ts[-1] >= when - 0.1:
+                e, tw = _at(ts, es, when)
+                out[f"bead1_largest_fragment_elongation_{when}"] = [e, tw]
+        k = int(np.argmax(es))
+        out["bead1_largest_fragment_elongation_peak"] = [float(es[k]), float(ts[k])]
+    out["bead1_fragments_end"] = int(b1["fragments"][-1])
+    out["bead1_fragments_max"] = int(np.max(b1["fragments"][()]))
+    a = b1["surface_area"][()]
+    out["bead1_area_change_pct"] = 100.0 * (float(a[-1]) / float(a[0]) - 1.0)
+    out["bead1_average_damage_end"] = float(b1["average_damage"][-1])
+    out["bead1_peak_plastic_strain_end"] = float(b1["peak_plastic_strain"][-1])
+    c = b1["centroid"][()]
+    out["bead1_path_mm"] = {"start": (1e3 * c[0]).round(2).tolist(), "end": (1e3 * c[-1]).round(2).tolist()}
+    out["fragments_end"] = {b: int(beads[b]["fragments"][-1]) for b in beads}
+    if "debris_particles" in b1:  # fully damaged particles, in no fragment (analysis.py): one-particle pieces
+        out["bead1_debris_particles_end"] = int(b1["debris_particles"][-1])
+        out["debris_particles_end"] = {b: int(beads[b]["debris_particles"][-1]) for b in beads}
+    if "detached_fragments" in b1:  # the paper's counts (docs/analysis.md), in runs since commit f2541aa
+        for when in (10.0, 20.0, 40.0, 60.0):
+            if t[-1] >= when - 0.05:
+                out[f"bead1_detached_fragments_{when:g}"] = int(_at(t, b1["detached_fragments"][()], when)[0])
+                out[f"bead1_detached_volume_fraction_{when:g}"] = _at(
+                    t, b1["detached_volume_fraction"][()], when)[0]
+                out[f"total_area_with_debris_cm2_{when:g}"] = 1e4 * sum(
+                    _at(t, beads[b]["surface_area_with_debris"][()], when)[0] for b in beads)
+                out[f"detached_fragments_{when:g}"] = sum(
+                    int(_at(t, beads[b]["detached_fragments"][()], when)[0]) for b in beads)
+        out["bead1_detached_fragments_end"] = int(b1["detached_fragments"][-1])
+        out["detached_fragments_end"] = sum(int(beads[b]["detached_fragments"][-1]) for b in beads)
+        out["total_area_with_debris_cm2"] = [1e4 * sum(float(beads[b]["surface_area_with_debris"][k])
+                                                       for b in beads) for k in (0, -1)]
+    return out
+
+
 def summarize(path: str) -> dict:
     with open_h5(path) as f:
         m = f["metrics"]
         t = m["time"][()]
         out = {"file": path, "scene": f.attrs.get("scene_name", ""), "dx_mm": 1e3 * float(f.attrs["dx"]),
                "device": f.attrs.get("device", ""), "t_end_s": float(t[-1]), "outputs": len(t)}
-        flow = m["flow"]
-        win = (t >= 2.5) & (t <= 3.5)
-        if np.any(win):
-            out["sphincter_speed_mm_s_2.5_3.5s"] = 1e3 * float(np.mean(flow["sphincter_speed"][()][win]))
-            out["sphincter_speed_mm_s_max_2.5_3.5s"] = 1e3 * float(np.max(flow["sphincter_speed"][()][win]))
-            if "sphincter_flux" in flow:  # runs written since commit 3f5671a (2026-12-14)
-                out["sphincter_flux_mL_s_2.5_3.5s"] = 1e6 * float(np.mean(flow["sphincter_flux"][()][win]))
-                v = flow["sphincter_peak_speed"][()][win]
-                out["sphincter_peak_speed_mm_s_max_2.5_3.5s"] = 1e3 * float(v[np.argmax(np.abs(v))])
-        tac = (t >= 9.0) & (t <= 12.0)
-        if np.any(tac):
-            rs, fs = flow["peak_retrograde_speed"][()], flow["peak_forward_speed"][()]
-            k = int(np.argmax(np.where(tac, rs, -1)))
-            out["retrograde_jet_mm_s"] = 1e3 * float(rs[k])
-            out["retrograde_jet_at_s"] = float(t[k])
-            k = int(np.argmax(np.where(tac, fs, -1)))
-            out["forward_jet_mm_s"] = 1e3 * float(fs[k])
-            out["forward_jet_at_s"] = float(t[k])
-            for name in ("retrograde_speed_median", "retrograde_speed_p95", "forward_speed_median",
-                         "forward_speed_p95"):  # runs written since 2026-12-24: the jets as distributions
-                if name in flow:
-                    out[f"{name}_mm_s_max_9_12s"] = 1e3 * float(np.nanmax(flow[name][()][tac]))
-        out["peak_speed_mm_s_max"] = 1e3 * float(np.max(flow["peak_speed"][()]))
-        out["leaked_particles_max"] = int(np.max(flow["leaked_particles"][()]))
-        fm = flow["fluid_mass"][()]
-        out["fluid_mass_kg"] = [float(fm[0]), float(fm[-1])]
+        out.update(_flow_measures(t, m["flow"]))
         if "beads" in m:
-            beads = m["beads"]
-            area0 = sum(float(beads[b]["surface_area"][0]) for b in beads)
-            area1 = sum(float(beads[b]["surface_area"][-1]) for b in beads)
-            out["total_area_cm2"] = [1e4 * area0, 1e4 * area1]
-            b1 = beads["bead1"]
-            el = b1["elongation"][()]
-            for when in (4.0, 9.5, 9.75, 10.0, 11.0):
-                if t[-1] >= when - 0.05:
-                    out[f"bead1_elongation_{when}"] = _at(t, el, when)[0]
-            k = int(np.argmax(el))
-            out["bead1_elongation_peak"] = [float(el[k]), float(t[k])]
-            es = b1["largest_fragment_elongation"][()] if "largest_fragment_elongation" in b1 else None
-            if es is not None and np.all(np.isfinite(es)):  # in the metrics since commit 1b2d133 (2026-12-15)
-                ts = t
-            else:  # older runs: from the snapshots
-                pairs = largest_fragment_elongation(f)
-                ts, es = np.array([a for a, _ in pairs]), np.array([b for _, b in pairs])
-            if ts.size:
-                for when in (9.5, 9.75, 10.0, 11.0):
-                    if ts[-1] >= when - 0.1:
-                        e, tw = _at(ts, es, when)
-                        out[f"bead1_largest_fragment_elongation_{when}"] = [e, tw]
-                k = int(np.argmax(es))
-                out["bead1_largest_fragment_elongation_peak"] = [float(es[k]), float(ts[k])]
-            out["bead1_fragments_end"] = int(b1["fragments"][-1])
-            out["bead1_fragments_max"] = int(np.max(b1["fragments"][()]))
-            a = b1["surface_area"][()]
-            out["bead1_area_change_pct"] = 100.0 * (float(a[-1]) / float(a[0]) - 1.0)
-            out["bead1_average_damage_end"] = float(b1["average_damage"][-1])
-            out["bead1_peak_plastic_strain_end"] = float(b1["peak_plastic_strain"][-1])
-            c = b1["centroid"][()]
-            out["bead1_path_mm"] = {"start": (1e3 * c[0]).round(2).tolist(), "end": (1e3 * c[-1]).round(2).tolist()}
-            out["fragments_end"] = {b: int(beads[b]["fragments"][-1]) for b in beads}
-            if "debris_particles" in b1:  # fully damaged particles, in no fragment (analysis.py): one-particle pieces
-                out["bead1_debris_particles_end"] = int(b1["debris_particles"][-1])
-                out["debris_particles_end"] = {b: int(beads[b]["debris_particles"][-1]) for b in beads}
-            if "detached_fragments" in b1:  # the paper's counts (docs/analysis.md), in runs since commit f2541aa
-                for when in (10.0, 20.0, 40.0, 60.0):
-                    if t[-1] >= when - 0.05:
-                        out[f"bead1_detached_fragments_{when:g}"] = int(_at(t, b1["detached_fragments"][()], when)[0])
-                        out[f"bead1_detached_volume_fraction_{when:g}"] = _at(
-                            t, b1["detached_volume_fraction"][()], when)[0]
-                        out[f"total_area_with_debris_cm2_{when:g}"] = 1e4 * sum(
-                            _at(t, beads[b]["surface_area_with_debris"][()], when)[0] for b in beads)
-                        out[f"detached_fragments_{when:g}"] = sum(
-                            int(_at(t, beads[b]["detached_fragments"][()], when)[0]) for b in beads)
-                out["bead1_detached_fragments_end"] = int(b1["detached_fragments"][-1])
-                out["detached_fragments_end"] = sum(int(beads[b]["detached_fragments"][-1]) for b in beads)
-                out["total_area_with_debris_cm2"] = [1e4 * sum(float(beads[b]["surface_area_with_debris"][k])
-                                                               for b in beads) for k in (0, -1)]
+            out.update(_bead_measures(f, t, m["beads"]))
     return out
 
 

@@ -59,7 +59,8 @@ def summarize(motility, *, start: float = 9.0, end: float = 12.5, step: float = 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--table", default=None, help="a MotilityTable as JSON (MotilityTable.to_dict); default table if absent")
+    ap.add_argument("--table", default=None,
+                    help="a MotilityTable as JSON (MotilityTable.to_dict); default: the scene's table")
     ap.add_argument("--scene", default="scenes/liquid_only.usda", help="the scene whose antrum moves (its table "
                     "unless --table)")
     ap.add_argument("--dx", type=float, default=6.0e-4, help="particle spacing [m] that sets the run's gaps")

@@ -20,14 +20,6 @@ from dataclasses import dataclass
 import numpy as np
 
 
-def lumen_beyond(vertices, faces, point, normal) -> float:
-    """Volume [m^3] of a closed mesh's lumen beyond the plane through point [m] with normal (towards that part)
-    (meal.duodenal_lumen: the divergence theorem over the faces beyond the plane)."""
-    from warpgut.stomach.meal import duodenal_lumen
-
-    return duodenal_lumen(vertices, faces, point, normal)
-
-
 @dataclass
 class SectionFlow:
     """Flow through K sections at T times, forced by the wall on the lumen between each section and a closed end."""
@@ -53,7 +45,10 @@ def forced_section_flow(node_positions, faces, times, centres, normals, closed_c
     closed end) of a closed, watertight mesh moved by node_positions(t) -> [n, 3] [m], when nothing passes the plane
     through closed_centre with closed_normal (pointing beyond it). At each time t [s]: V_k = the lumen between
     section k and the closed plane, flow -dV_k/dt by a central difference over +-dt [s], area -dV/ds of the lumen
-    beyond the section over +-ds [m] along its normal. Each plane must cut the lumen in one section only."""
+    beyond the section over +-ds [m] along its normal (each volume: meal.duodenal_lumen, the lumen beyond a plane).
+    Each plane must cut the lumen in one section only."""
+    from warpgut.stomach.meal import duodenal_lumen as lumen_beyond
+
     faces = np.asarray(faces)
     c = np.asarray(centres, np.float64).reshape(-1, 3)
     n = np.asarray(normals, np.float64).reshape(-1, 3)
@@ -70,8 +65,8 @@ def forced_section_flow(node_positions, faces, times, centres, normals, closed_c
     for i, t in enumerate(times):
         flow[i] = -(enclosed(node_positions(t + dt)) - enclosed(node_positions(t - dt))) / (2.0 * dt)
         v = node_positions(t)
-        area[i] = [(lumen_beyond(v, faces, c[k] - ds * n[k], n[k]) - lumen_beyond(v, faces, c[k] + ds * n[k], n[k]))
-                   / (2.0 * ds) for k in range(len(c))]
+        area[i] = [(lumen_beyond(v, faces, c[k] - ds * n[k], n[k])
+                    - lumen_beyond(v, faces, c[k] + ds * n[k], n[k])) / (2.0 * ds) for k in range(len(c))]
     return SectionFlow(times=times, flow=flow, area=area)
 
 

@@ -15,8 +15,8 @@ LEAK_TOLERANCE = 0.5
 
 def flow_metrics(model, info, x, v, dx, prev) -> dict:
     """Peak speed, sphincter speeds (mean and largest axial velocity in the throat, + toward the duodenum) and
-    volume flux, terminal-antrum jet speeds (the fastest, the median and the 95th percentile each way), duodenal volume and transpyloric flux [SI] of the fluid particles
-    x, v [m, m/s; (n, 3)] (the first model.fluid_count rows); prev: the last output's "t", "t_prev" [s] and "duo"
+    volume flux, terminal-antrum jet speeds (the fastest, the median and the 95th percentile each way), duodenal
+    volume and transpyloric flux [SI] of the fluid particles x, v [m, m/s; (n, 3)] (the first model.fluid_count rows); prev: the last output's "t", "t_prev" [s] and "duo"
     [m^3] (the flux is the change of duodenal volume between outputs)."""
     nf = model.fluid_count
     xf, vf = x[:nf], v[:nf]
@@ -37,8 +37,8 @@ def flow_metrics(model, info, x, v, dx, prev) -> dict:
         # volume rate through the pylorus section: the throat slab's volume flux over its length 3 dx
         "flow/sphincter_flux": float(vt[throat].sum()) * vol / (3.0 * dx),
         "flow/sphincter_peak_speed": float(vt[throat][np.argmax(np.abs(vt[throat]))]) if np.any(throat) else 0.0,
-        "flow/peak_retrograde_speed": float(max(0.0, -vt[terminal].min())) if np.any(terminal) else 0.0,
-        "flow/peak_forward_speed": float(max(0.0, vt[terminal].max())) if np.any(terminal) else 0.0,
+        "flow/peak_retrograde_speed": float(retro.max()) if retro.size else 0.0,
+        "flow/peak_forward_speed": float(fwd.max()) if fwd.size else 0.0,
         # the jets as distributions: the median and 95th percentile of the axial speed of the terminal liquid
         # moving each way (0 where none does)
         "flow/retrograde_speed_median": float(np.median(retro)) if retro.size else 0.0,
