@@ -39,14 +39,16 @@ def test_a_shrinking_tube_forces_its_analytic_flow():
 
 
 @pytest.mark.parametrize("table, retro, forward", [
-    (None, (200.0, 400.0), (50.0, 100.0)),  # the default TAC: 3-6 times the paper's jet retrograde, 2-4 forward
-    ("motility_tac_calibrated.json", (70.0 / 1.5, 70.0), (25.0 / 1.5, 25.0 * 1.5)),
+    ("motility_near_occlusion.json", (200.0, 400.0), (50.0, 100.0)),  # the former default: 3-6 times the
+    # paper's jets retrograde, 2-4 times forward
+    (None, (70.0 / 2.0, 70.0), (25.0 / 1.5, 25.0)),  # the calibrated default: at or below the paper's fastest
 ])
 def test_the_tac_jets_the_wall_demands(table, retro, forward):
     """tools/tac_flow.py at dx 0.6 mm: the fastest section-mean retrograde speed in 10-11 s and forward speed in
-    11.25-11.75 s through the terminal 30 mm. The calibrated table's lie within a factor 1.5 of the paper's jets
-    (70 and 25 mm/s; the retrograde below it, a section's mean being below its fastest liquid); the default
-    table's far above."""
+    11.25-11.75 s through the terminal 30 mm. The default (calibrated) table's lie at or below the paper's
+    fastest jets (70 and 25 mm/s), a section's mean being below its fastest liquid (the liquid-only runs' 95th
+    percentile, 1.3-1.4 times the section mean retrograde and 1.5-1.9 forward at dx 1.0-1.5 mm:
+    docs/results.md); the former default's far above."""
     from _tools import load_tool
 
     from warpgut.stomach.meal import MIN_GAP
@@ -59,4 +61,4 @@ def test_the_tac_jets_the_wall_demands(table, retro, forward):
     out = tool.summarize(AntralMotility(scene.geometry(), tab, min_gap=MIN_GAP * 6e-4), step=0.05)
     assert retro[0] <= out["retrograde_10_11s"]["mm_s"] <= retro[1]
     assert forward[0] <= out["forward_11.25_11.75s"]["mm_s"] <= forward[1]
-    assert out["tac"] is not None and 10.5 <= out["tac"]["peak_s"] <= 11.5 and out["tac"]["relaxed_s"] <= 12.5
+    assert out["tac"] is not None and 10.5 <= out["tac"]["peak_s"] <= 11.5 and out["tac"]["relaxed_s"] <= 12.75

@@ -112,7 +112,7 @@ def test_author_of_a_paper_scene_keeps_the_motility_given(tmp_path):
     from warpgut.cli import main
     from warpgut.stomach.motility import MotilityTable
 
-    table = Path(__file__).resolve().parents[1] / "scenes" / "motility_tac_calibrated.json"
+    table = Path(__file__).resolve().parents[1] / "scenes" / "motility_near_occlusion.json"
     out = tmp_path / "liq.usda"
     assert main(["author", "--paper", "liquid_only", "--motility", str(table), str(out)]) == 0
     back = read_scene(out).motility_table()

@@ -9,7 +9,7 @@ import pytest
 
 from warpgut.errors import InputError
 from warpgut.stomach import AntralMotility, MotilityTable, front_age, front_distance, make_antrum, timing_summary
-from warpgut.stomach.motility import acw_contraction, sphincter_diameter, wave_ages, wave_fronts
+from warpgut.stomach.motility import DEFAULT_ROWS, acw_contraction, sphincter_diameter, wave_ages, wave_fronts
 
 MM = 1e-3
 BEAD = 12.7 * MM
@@ -59,8 +59,9 @@ def test_40s_after_birth_the_front_is_30mm_from_the_sphincter(table):
 def test_amplitude_width_and_speed_rise_sharply_in_the_terminal_antrum(table):
     d = np.linspace(0.0, 0.142, 2000)
     term = d <= 30.0 * MM
-    for f in (table.amplitude_at, table.width_at):
-        assert np.max(f(d[term])) > 1.5 * f(35.0 * MM)
+    assert np.max(table.width_at(d[term])) > 1.5 * table.width_at(35.0 * MM)
+    # the TAC deepens the wave by a quarter (0.58 -> 0.72: its amplitude calibrated to the paper's jets)
+    assert np.max(table.amplitude_at(d[term])) > 1.2 * table.amplitude_at(35.0 * MM)
     assert np.max(table.speed_at(d[term])) > 1.3 * table.speed_at(35.0 * MM)
     # speeds of the proximal antrum 2.5-3.3 mm/s; from 28 mm a rise of ~0.2 mm/s per mm (Berry et al. 2016)
     prox = d >= 30.0 * MM
@@ -132,14 +133,16 @@ def test_sphincter_closing_gradually_from_5s_and_closed_at_9s(mot, facts):
 # --- the TAC ------------------------------------------------------------------------------------------------------
 
 
-def test_tac_begins_at_9_5s_peaks_at_11s_and_relaxes_by_12s(facts):
+def test_tac_begins_at_9_5s_peaks_at_11s_and_relaxes_by_12_75s(facts):
+    """REFERENCE §3: onset ~9.5 s, peak ~11 s, relaxed by ~12 s; the table's relaxation is calibrated to the
+    paper's forward jet and ends at 12.64 s (docs/stomach.md, "The jets the TAC demands")."""
     tac = facts["tac"][0]
     assert tac["onset_s"] == pytest.approx(9.5, abs=0.25)
     assert tac["peak_s"] == pytest.approx(11.0, abs=0.25)
-    assert tac["peak_s"] < tac["relaxed_s"] <= 12.05
-    # the terminal antrum nearly occludes
-    assert tac["peak_contraction"] > 0.85
-    assert tac["peak_occlusion"] > 0.8
+    assert tac["peak_s"] < tac["relaxed_s"] <= 12.75
+    # the terminal antrum's peak occlusion within the literature's 0.58-0.8 (REFERENCE §3)
+    assert 0.58 < tac["peak_occlusion"] <= 0.8
+    assert tac["peak_contraction"] > 0.7
 
 
 def test_before_the_tac_the_terminal_antrum_is_no_deeper_than_an_ordinary_acw(mot):
@@ -257,9 +260,9 @@ def test_table_round_trips_through_json(table):
 
 
 @pytest.mark.parametrize("kwargs, match", [
-    ({"speed": (0.0,) * 13}, "speeds must be positive"),
-    ({"amplitude": (1.5,) * 13}, "amplitudes"),
-    ({"width": (-1.0,) * 13}, "widths"),
+    ({"speed": (0.0,) * len(DEFAULT_ROWS)}, "speeds must be positive"),
+    ({"amplitude": (1.5,) * len(DEFAULT_ROWS)}, "amplitudes"),
+    ({"width": (-1.0,) * len(DEFAULT_ROWS)}, "widths"),
     ({"distance": (0.0, 0.1), "speed": (1.0,), "amplitude": (0.1, 0.1), "width": (0.01, 0.01)}, "rows"),
     ({"distance": (0.01, 0.1), "speed": (1, 1), "amplitude": (0.1, 0.1), "width": (0.01, 0.01)}, "pylorus"),
     ({"distance": (0.0, 0.1, 0.1), "speed": (1, 1, 1), "amplitude": (0, 0, 0), "width": (1, 1, 1)}, "distinct"),
@@ -319,9 +322,9 @@ def test_min_gap_bounds_every_ring_and_leaves_wider_rings_alone(mot):
 
 
 def test_neck_gap_bounds_the_antral_rings_and_min_gap_the_sphincter(mot):
-    # neck_gap 5 mm, min_gap 1 mm: the TAC's neck (0.90 of ~28 mm at 27 mm before the pylorus, ~3 mm across at
-    # 11 s) held at 5 mm, the closed sphincter at 1 mm; rings wider than their bound move as the table says
-    gap, neck = 1.0 * MM, 5.0 * MM
+    # neck_gap 10 mm, min_gap 1 mm: the TAC's neck (0.72 of ~28 mm at 27 mm before the pylorus, ~7.9 mm across
+    # at 11 s) held at 10 mm, the closed sphincter at 1 mm; rings wider than their bound move as the table says
+    gap, neck = 1.0 * MM, 10.0 * MM
     both = mot.with_min_gap(gap, neck)
     t = np.arange(0.0, 20.0, 0.05)
     r, rb = mot.ring_radii(t), both.ring_radii(t)
@@ -329,7 +332,7 @@ def test_neck_gap_bounds_the_antral_rings_and_min_gap_the_sphincter(mot):
     antral = np.ones(r.shape[-1], dtype=bool)
     antral[k] = False
     bound = np.where(antral, 0.5 * neck, 0.5 * gap)
-    assert r[:, antral].min() < 0.5 * 0.7 * neck and r[:, k].min() < 0.5 * gap  # the table closes both below
+    assert r[:, antral].min() < 0.5 * 0.85 * neck and r[:, k].min() < 0.5 * gap  # the table closes both below
     np.testing.assert_allclose(rb.min(axis=0)[r.min(axis=0) < bound], bound[r.min(axis=0) < bound], rtol=1e-12)
     wide = r >= bound
     np.testing.assert_array_equal(rb[wide], r[wide])

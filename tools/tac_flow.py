@@ -2,7 +2,7 @@
 antrum (warpgut.stomach.kinematics.antrum_section_flow), beside the paper's jets (REFERENCE §6), as JSON.
 
     python tools/tac_flow.py                                            # the default motility, dx 0.6 mm
-    python tools/tac_flow.py --table scenes/motility_tac_calibrated.json --dx 0.0015 --out tac.json
+    python tools/tac_flow.py --table scenes/motility_near_occlusion.json --dx 0.0015 --out tac.json
     python tools/tac_flow.py --plot docs/tac_flow.png                   # the speed at the neck over time
 
 No SPH: while the sphincter is closed, the liquid between a ring and the sphincter leaves through that ring as fast

@@ -14,7 +14,7 @@ from warpgut.stomach.scene import MealScene, check_scene
 
 FLOW_SPEED = 0.1
 """Reference flow speed of the stomach scenes [m/s]: above the TAC's retrograde jet (~70 mm/s) and the wall's
-fastest motion (~15 mm/s)."""
+fastest motion (10 mm/s with the default table)."""
 
 
 def reference_speed(gravity, depth: float) -> float:

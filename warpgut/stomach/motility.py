@@ -47,10 +47,12 @@ DEFAULT_ROWS = (
     (0.0700, 0.00289, 0.40, 0.0192),
     (0.0500, 0.00299, 0.45, 0.0170),
     (0.0335, 0.00308, 0.58, 0.0152),  # TAC onset (t ~ 9.5 s); occlusion 0.58 before the TAC (Kwiatek 2006)
-    (0.0280, 0.00330, 0.86, 0.0283),  # fast region starts 28 mm from the pylorus at 3.3 mm/s (Berry 2016)
-    (0.0272, 0.00346, 0.90, 0.0300),  # TAC peak (t ~ 11 s), near occlusion; speed +0.2 mm/s per mm (Berry 2016)
-    (0.0234, 0.00422, 0.00, 0.0300),  # TAC relaxed (t ~ 12 s)
-    (0.0210, 0.00470, 0.00, 0.0300),
+    (0.0280, 0.00330, 0.688, 0.0283),  # fast region starts 28 mm from the pylorus at 3.3 mm/s (Berry 2016)
+    (0.0272, 0.00346, 0.72, 0.0300),  # TAC peak (t ~ 11 s); speed +0.2 mm/s per mm (Berry 2016)
+    (0.0234, 0.00422, 0.34, 0.0300),  # the TAC relaxing, linearly in d to 20 mm: amplitudes calibrated to the
+    (0.0220, 0.00450, 0.20, 0.0300),  # paper's jets (docs/stomach.md, "The jets the TAC demands"); speeds on
+    (0.0210, 0.00470, 0.10, 0.0300),  # the line of the rows around them
+    (0.0200, 0.00323, 0.00, 0.0300),  # TAC relaxed (t ~ 12.6 s)
     (0.0190, 0.00176, 0.00, 0.0300),  # relaxed front, paced to reach the sphincter 54 s after birth (design)
     (0.0000, 0.00176, 0.00, 0.0300),
 )
