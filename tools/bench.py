@@ -17,7 +17,8 @@ import time
 import warp as wp
 
 
-def build(n_target: int, dx: float, device, smoothing_ratio: float = 1.3, wall_pressure: str = "adami"):
+def build(n_target: int, dx: float, device, smoothing_ratio: float = 1.3, wall_pressure: str = "adami",
+          sort_particles: bool = False):
     import warpgut as wg
 
     side = max(8, round(n_target ** (1.0 / 3.0)))
@@ -25,7 +26,8 @@ def build(n_target: int, dx: float, device, smoothing_ratio: float = 1.3, wall_p
     nz = max(4, round(n_target / (nx * ny)))
     lx, ly, lz = nx * dx, ny * dx, nz * dx
     b = wg.ModelBuilder(dx, smoothing_ratio=smoothing_ratio, gravity=(0, 0, -9.81),
-                        reference_speed=math.sqrt(2 * 9.81 * lz), wall_pressure=wall_pressure)
+                        reference_speed=math.sqrt(2 * 9.81 * lz), wall_pressure=wall_pressure,
+                        sort_particles=sort_particles)
     layers = 3 if wall_pressure == "adami" else 1
     mat = b.add_fluid_material(wg.FluidMaterial(1000.0, 0.2))
     b.add_fluid_block((dx / 2, dx / 2, dx / 2), (lx + dx / 2, ly + dx / 2, lz + dx / 2), mat, hydrostatic=True)
@@ -59,6 +61,8 @@ def _parser() -> argparse.ArgumentParser:
                     help="with --scene: the antral wall's longest refined edge over dx (ModelBuilder.wall_spacing)")
     ap.add_argument("--wall-layers", type=int, default=None,
                     help="with --scene: the antral wall's layers (default 3; ModelBuilder.mesh_wall_layers)")
+    ap.add_argument("--sort-particles", action="store_true",
+                    help="the liquid and a mesh wall's nodes in Morton order (ModelBuilder.sort_particles)")
     ap.add_argument("--sync-check", action="store_true",
                     help="read the neighbour-list displacement check at every step (default on a GPU: a step late)")
     return ap
@@ -76,9 +80,9 @@ def _start(args, device) -> tuple:
 
         scene = read_scene(args.scene)
         model, info = build_meal(scene, dx=args.dx, device=device, wall_spacing=args.wall_spacing,
-                                 wall_layers=args.wall_layers)
+                                 wall_layers=args.wall_layers, sort_particles=args.sort_particles)
     else:
-        model = build(args.particles, args.dx, device, args.smoothing_ratio, args.wall_pressure)
+        model = build(args.particles, args.dx, device, args.smoothing_ratio, args.wall_pressure, args.sort_particles)
     t_build = time.perf_counter() - t_build
     sim = wg.Simulation(model, check_interval=0, neighbor_reuse=not args.no_reuse, integrator=args.integrator)
     sim.solver.lagged_check = sim.solver.lagged_check and not args.sync_check
@@ -136,6 +140,7 @@ def main(argv=None):
         "wall_pressure": args.wall_pressure,
         "wall_spacing": args.wall_spacing if args.scene else None,
         "wall_layers": (args.wall_layers or 3) if args.scene else None,
+        "sort_particles": args.sort_particles,
         "steps": args.steps,
         "settle_s": settle_s,
         "advance_steps": advance_steps,

@@ -11,6 +11,7 @@ import warp as wp
 from warpgut.errors import InputError
 from warpgut.materials import ContactParams, FluidMaterial, SolidMaterial
 from warpgut.model import Model, kernel_id
+from warpgut.ordering import morton_order
 from warpgut.walls import (RingMotion, SampledMeshMotion, StaticMotion, WallMotion, WallSamples, load_mesh, sample_mesh,
                            surface_normals_areas, surface_sums)
 
@@ -168,6 +169,9 @@ class ModelBuilder:
             particles (docs/model.md, "The wall's spacing").
         mesh_wall_layers: layers of a sampled mesh wall where its call gives none (wall_layers); None: 3 with the
             "adami" wall pressure and 1 with "penalty".
+        sort_particles: order the fluid particles, and the nodes of each wall sampled from a mesh, along a Morton
+            curve of cells of side h (ordering.morton_order), so that neighbours lie near in memory; False keeps
+            the order added (fluid first, then the solids, each as added; walls as sampled).
     """
 
     def __init__(
@@ -189,6 +193,7 @@ class ModelBuilder:
         wall_damping: float = 1.0,
         wall_spacing: float = 1.0,
         mesh_wall_layers: int | None = None,
+        sort_particles: bool = False,
     ):
         dx = float(dx)
         kernel_id(kernel)
@@ -229,6 +234,7 @@ class ModelBuilder:
         self.wall_damping = float(wall_damping)
         self.wall_spacing = check_wall_spacing(wall_spacing)
         self.mesh_wall_layers = None if mesh_wall_layers is None else check_wall_layers(mesh_wall_layers)
+        self.sort_particles = bool(sort_particles)
 
         self.materials: list = []
         self._x: list[np.ndarray] = []
@@ -390,7 +396,7 @@ class ModelBuilder:
         """Add a triangle mesh (path or trimesh.Trimesh) as a wall, sampled at the builder's wall_spacing; see
         walls.sample_mesh. layers: as wall_layers (default 3 with the "adami" wall pressure, 1 otherwise)."""
         samples = sample_mesh(mesh, self.dx, fluid_side=fluid_side, layers=self.wall_layers(layers), closed=closed,
-                              spacing=self.wall_spacing)
+                              spacing=self.wall_spacing, sort_nodes=self.sort_particles)
         return self.add_wall(samples, motion)
 
     def check_no_moving_wall(self) -> None:
@@ -422,7 +428,8 @@ class ModelBuilder:
         self.check_no_moving_wall()  # before the sampling
         motion = SampledMeshMotion(load_mesh(mesh), times, points)
         samples = sample_mesh(motion.rest_mesh, self.dx, fluid_side="inside", layers=self.wall_layers(layers),
-                              closed=True, depth0=0.5 * self.dx, spacing=self.wall_spacing)
+                              closed=True, depth0=0.5 * self.dx, spacing=self.wall_spacing,
+                              sort_nodes=self.sort_particles)
         motion.embed(samples)
         return self.add_wall_moving_mesh(samples, motion)
 
@@ -539,11 +546,15 @@ class ModelBuilder:
     def _particle_order(self):
         """Check that the model has particles and, where it has fluid, a reference speed; returns (order, n_fluid,
         body_all): the permutation [n] of the concatenated particles that puts the fluid (body -1) first and the
-        solids after it, each in the order added, the fluid count, and the body ids [n] in the order added."""
+        solids after it, each in the order added (the fluid along a Morton curve with sort_particles), the fluid
+        count, and the body ids [n] in the order added."""
         if not self._x:
             raise InputError("the model has no particles")
         body_all = np.concatenate(self._body)
-        order = np.concatenate([np.flatnonzero(body_all < 0), np.flatnonzero(body_all >= 0)])
+        fluid = np.flatnonzero(body_all < 0)
+        if self.sort_particles:
+            fluid = fluid[morton_order(np.concatenate(self._x)[fluid], self.smoothing_ratio * self.dx)]
+        order = np.concatenate([fluid, np.flatnonzero(body_all >= 0)])
         n_fluid = int(np.sum(body_all < 0))
         has_fluid_material = any(isinstance(mt, FluidMaterial) for mt in self.materials)
         if self.reference_speed is None and (n_fluid > 0 or has_fluid_material):

@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from warpgut.errors import InputError
+from warpgut.ordering import morton_order
 
 
 class WallMotion:
@@ -398,7 +399,7 @@ def _layers(points, normals, areas, dx, layers, depth0=0.0, faces=None):
 
 
 def sample_mesh(mesh, dx: float, *, fluid_side: str = "inside", layers: int = 1, closed: bool = True,
-                depth0: float = 0.0, spacing: float = 1.0) -> WallSamples:
+                depth0: float = 0.0, spacing: float = 1.0, sort_nodes: bool = False) -> WallSamples:
     """Wall particles at the nodes of a triangle mesh refined until no edge exceeds spacing dx [m].
 
     fluid_side: "inside" (a closed vessel; normals point against the outward vertex normals),
@@ -409,6 +410,8 @@ def sample_mesh(mesh, dx: float, *, fluid_side: str = "inside", layers: int = 1,
     spacing [-]: the refined mesh's longest edge over dx. Halving edges leaves them between spacing/2 and spacing dx:
     spacing 1 puts the nodes a median ~0.5 dx apart (the stomach's mesh), spacing 2 about dx, as sample_plane's
     lattice (docs/model.md, "The wall's spacing").
+    sort_nodes: number the refined mesh's nodes along a Morton curve of cells of side dx (ordering.morton_order),
+    each layer in that order, so that nodes near in space lie near in memory; False keeps trimesh's order.
     """
     import trimesh
 
@@ -425,6 +428,11 @@ def sample_mesh(mesh, dx: float, *, fluid_side: str = "inside", layers: int = 1,
         raise InputError(f"fluid_side must be 'inside', 'front' or 'back', got {fluid_side!r}")
     v, f = trimesh.remesh.subdivide_to_size(mesh.vertices, mesh.faces, max_edge=spacing * dx, max_iter=30)
     fine = trimesh.Trimesh(v, f, process=True)
+    if sort_nodes:
+        perm = morton_order(fine.vertices, dx)
+        rank = np.empty_like(perm)
+        rank[perm] = np.arange(len(perm))
+        fine = trimesh.Trimesh(np.asarray(fine.vertices)[perm], rank[np.asarray(fine.faces)], process=False)
     vertex_area = np.zeros(len(fine.vertices))
     np.add.at(vertex_area, fine.faces.ravel(), np.repeat(fine.area_faces / 3.0, 3))
     normals = np.asarray(fine.vertex_normals, dtype=np.float64)

@@ -145,9 +145,9 @@ BUILD_STAGES = ("the wall", "the lattice", "the liquid", "the beads", "the model
 
 
 def _meal_builder(scene: MealScene, rest0, dx: float, kernel: str, wall_spacing: float = 1.0,
-                  wall_layers: int | None = None):
+                  wall_layers: int | None = None, sort_particles: bool = False):
     """The ModelBuilder of a meal at spacing dx [m] with the scene's gravity [m/s^2], the given smoothing kernel
-    and wall sampling (ModelBuilder wall_spacing, mesh_wall_layers), its sound speed set by reference_speed over the
+    and wall sampling (ModelBuilder wall_spacing, mesh_wall_layers) and particle order (sort_particles), its sound speed set by reference_speed over the
     depth from the fill level down to the lowest rest wall node (rest0 [m], shape [n, 3]), and the scene's fluid
     added as its material. Returns (builder, fluid material id)."""
     import warpgut as wg
@@ -156,7 +156,8 @@ def _meal_builder(scene: MealScene, rest0, dx: float, kernel: str, wall_spacing:
     # the wall's areas keep their rest values (wall_stretch=False): with the stretch the closed sphincter's neck,
     # one or two spacings long at coarse dx, lets liquid in during the settle and shoots it through (docs/stomach.md)
     b = wg.ModelBuilder(dx, gravity=scene.gravity, reference_speed=reference_speed(scene.gravity, depth),
-                        wall_stretch=False, kernel=kernel, wall_spacing=wall_spacing, mesh_wall_layers=wall_layers)
+                        wall_stretch=False, kernel=kernel, wall_spacing=wall_spacing, mesh_wall_layers=wall_layers,
+                        sort_particles=sort_particles)
     return b, b.add_fluid_material(scene.fluid)
 
 
@@ -259,7 +260,7 @@ def _add_beads(builder, scene: MealScene, bead_pts) -> list:
 
 def build_meal(scene: MealScene, *, dx: float | None = None, device=None, min_gap: float | None = None,
                neck_gap: float | None = None, kernel: str = KERNEL, wall_spacing: float = 1.0,
-               wall_layers: int | None = None, stage=None):
+               wall_layers: int | None = None, sort_particles: bool = False, stage=None):
     """The Model of a meal scene and its MealInfo. The scene is checked first (check_scene); the fluid fills the
     lumen of the wall at t = 0 (the default wave train is already under way) up to the fill level, out of every
     wall node's penalty reach (ModelBuilder.in_penalty_reach: no liquid particle starts with a penalty force; the
@@ -277,7 +278,8 @@ def build_meal(scene: MealScene, *, dx: float | None = None, device=None, min_ga
     open_to_min_gap then widens it for the run. neck_gap: the same for every ring but the sphincter's (the TAC's
     neck; default min_gap). kernel: the smoothing kernel (ModelBuilder; default KERNEL). wall_spacing, wall_layers:
     the antral wall's sampling (ModelBuilder wall_spacing and mesh_wall_layers; default: the mesh refined to dx, 3
-    layers). stage: called with each of BUILD_STAGES as it begins (a progress bar's hook)."""
+    layers). sort_particles: the liquid and the wall's nodes in Morton order (ModelBuilder.sort_particles).
+    stage: called with each of BUILD_STAGES as it begins (a progress bar's hook)."""
     import warp as wp
 
     def begin(name):
@@ -293,7 +295,7 @@ def build_meal(scene: MealScene, *, dx: float | None = None, device=None, min_ga
     mot = scene.wall_driver()
 
     rest0 = mot.node_positions(0.0)
-    b, fluid = _meal_builder(scene, rest0, dx, kernel, wall_spacing, wall_layers)
+    b, fluid = _meal_builder(scene, rest0, dx, kernel, wall_spacing, wall_layers, sort_particles)
     begin("the wall")
     if scene.wall_samples is not None:
         wall_group = b.add_wall_sampled_mesh(geom.mesh, *scene.wall_samples)

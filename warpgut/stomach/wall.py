@@ -29,5 +29,6 @@ def add_antrum_wall(builder, geometry: AntrumGeometry, motility=None, *, layers:
         raise InputError("the motility was made for another geometry: pass AntralMotility(geometry, table)")
     builder.check_no_moving_wall()  # before the sampling
     samples = sample_mesh(geometry.mesh, builder.dx, fluid_side="inside", layers=builder.wall_layers(layers),
-                          closed=True, depth0=0.5 * builder.dx, spacing=builder.wall_spacing)
+                          closed=True, depth0=0.5 * builder.dx, spacing=builder.wall_spacing,
+                          sort_nodes=builder.sort_particles)
     return builder.add_wall_moving_mesh(samples, RingMotion(motility, geometry.rig_samples(samples)))
