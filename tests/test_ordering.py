@@ -36,14 +36,14 @@ def test_a_mesh_wall_sampled_in_morton_order_is_the_same_wall():
     dx = 1.0e-3
     plain = wg.sample_mesh(mesh, dx, fluid_side="inside", layers=2)
     tidy = wg.sample_mesh(mesh, dx, fluid_side="inside", layers=2, sort_nodes=True)
-    cols = lambda s: np.column_stack([s.points, s.normals, s.areas, s.volumes, s.depths])  # noqa: E731
+    cols = lambda s: np.column_stack([s.points, s.normals, s.areas, s.volumes, s.depths])
     np.testing.assert_allclose(_rows(cols(tidy)), _rows(cols(plain)), rtol=0, atol=1e-15)
     # the faces are the same triangles of the same points, and the layers follow their surface node
-    tri = lambda s: _rows(np.sort(s.points[s.faces].reshape(len(s.faces), 9), axis=1))  # noqa: E731
+    tri = lambda s: _rows(np.sort(s.points[s.faces].reshape(len(s.faces), 9), axis=1))
     np.testing.assert_allclose(tri(tidy), tri(plain), rtol=0, atol=1e-15)
     n = len(tidy.faces) and tidy.faces.max() + 1
     np.testing.assert_allclose(tidy.points[n:] - tidy.points[:n], -dx * tidy.normals[:n], atol=1e-12)
-    step = lambda s: np.median(np.linalg.norm(np.diff(s.points[:n], axis=0), axis=1))  # noqa: E731
+    step = lambda s: np.median(np.linalg.norm(np.diff(s.points[:n], axis=0), axis=1))
     assert step(tidy) < 0.5 * step(plain)
 
 
@@ -61,3 +61,41 @@ def test_a_tank_built_in_morton_order_moves_as_the_one_in_the_order_added():
     x = [s.state.particle_x.numpy()[i] for s, i in zip(sims, idx)]
     assert np.max(np.abs(x[1] - x[0])) < 1e-4 * dx
     assert np.max(np.abs(x[0] - q0[0][idx[0]])) > 1e-3 * dx  # they moved (settling in the tank)
+
+
+def test_a_run_is_in_morton_order_and_its_resume_keeps_its_order(tmp_path):
+    """`warpgut run --particle-order`: cells for a new run, the run's for a resume (another refused), and a run
+    written before the setting existed (its checkpoint does not name it) resumes in the order built."""
+    import json
+
+    import h5py
+    from conftest import TINY_DX
+
+    from warpgut.errors import InputError
+    from warpgut.stomach.author import paper_scene
+    from warpgut.stomach.run import RunConfig, run_meal
+
+    scene = paper_scene("liquid_only", dx=TINY_DX)
+    kw = {"device": "cpu", "output_interval": 0.002, "settle": False, "progress": False, "density_tolerance": 0.2,
+          "log": lambda *a: None}
+    new = run_meal(scene, out=str(tmp_path / "new"), end_time=0.002, **kw)["outputs"]["hdf5"]
+    old = run_meal(scene, out=str(tmp_path / "old"), end_time=0.002, particle_order="added", **kw)["outputs"]["hdf5"]
+    with h5py.File(new, "r") as f, h5py.File(old, "r") as g:
+        assert f.attrs["particle_order"] == "cells" and g.attrs["particle_order"] == "added"
+        xn, xo = f["checkpoint/particle_x"][()], g["checkpoint/particle_x"][()]
+        assert xn.shape == xo.shape and not np.array_equal(xn, xo)
+        # the same particles, in another order (after one output's motion: to float32 sums in another order)
+        key = lambda x: x[np.lexsort(np.round(x / (0.01 * TINY_DX)).T[::-1])]
+        np.testing.assert_allclose(key(xn), key(xo), rtol=0, atol=1e-4 * TINY_DX)
+    with pytest.raises(InputError, match="particle_order 'cells' and the resume asks for 'added'"):
+        run_meal(scene, out=str(tmp_path / "new"), end_time=0.004, resume=True, particle_order="added", **kw)
+    # the old run, as one written before the setting: its checkpoint without it
+    with h5py.File(old, "r+") as g:
+        extra = json.loads(g["checkpoint"].attrs["extra"])
+        del extra["particle_order"]
+        g["checkpoint"].attrs["extra"] = json.dumps(extra)
+    resumed = run_meal(scene, out=str(tmp_path / "old"), end_time=0.004, resume=True, **kw)["outputs"]["hdf5"]
+    with h5py.File(resumed, "r") as g:
+        assert g.attrs["particle_order"] == "added" and g["checkpoint"].attrs["time"] >= 0.004 - 1e-9
+    with pytest.raises(InputError, match="--particle-order"):
+        RunConfig(particle_order="morton").check()

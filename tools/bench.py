@@ -61,8 +61,9 @@ def _parser() -> argparse.ArgumentParser:
                     help="with --scene: the antral wall's longest refined edge over dx (ModelBuilder.wall_spacing)")
     ap.add_argument("--wall-layers", type=int, default=None,
                     help="with --scene: the antral wall's layers (default 3; ModelBuilder.mesh_wall_layers)")
-    ap.add_argument("--sort-particles", action="store_true",
-                    help="the liquid and a mesh wall's nodes in Morton order (ModelBuilder.sort_particles)")
+    ap.add_argument("--particle-order", default="cells", choices=("cells", "added"),
+                    help="cells: the liquid and a mesh wall's nodes in Morton order (ModelBuilder.sort_particles; the "
+                         "run's default); added: as built")
     ap.add_argument("--sync-check", action="store_true",
                     help="read the neighbour-list displacement check at every step (default on a GPU: a step late)")
     return ap
@@ -80,9 +81,11 @@ def _start(args, device) -> tuple:
 
         scene = read_scene(args.scene)
         model, info = build_meal(scene, dx=args.dx, device=device, wall_spacing=args.wall_spacing,
-                                 wall_layers=args.wall_layers, sort_particles=args.sort_particles)
+                                 wall_layers=args.wall_layers,
+                                 sort_particles=args.particle_order == "cells")
     else:
-        model = build(args.particles, args.dx, device, args.smoothing_ratio, args.wall_pressure, args.sort_particles)
+        model = build(args.particles, args.dx, device, args.smoothing_ratio, args.wall_pressure,
+                      args.particle_order == "cells")
     t_build = time.perf_counter() - t_build
     sim = wg.Simulation(model, check_interval=0, neighbor_reuse=not args.no_reuse, integrator=args.integrator)
     sim.solver.lagged_check = sim.solver.lagged_check and not args.sync_check
@@ -140,7 +143,7 @@ def main(argv=None):
         "wall_pressure": args.wall_pressure,
         "wall_spacing": args.wall_spacing if args.scene else None,
         "wall_layers": (args.wall_layers or 3) if args.scene else None,
-        "sort_particles": args.sort_particles,
+        "particle_order": args.particle_order,
         "steps": args.steps,
         "settle_s": settle_s,
         "advance_steps": advance_steps,

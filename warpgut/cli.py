@@ -100,7 +100,7 @@ def _run(args) -> int:
                            surface=not args.no_surface, progress=not args.json, min_gap=args.min_gap,
                            neck_gap=args.neck_gap, kernel=args.kernel, integrator=args.integrator,
                            wall_spacing=args.wall_spacing, wall_layers=args.wall_layers,
-                           density_tolerance=args.density_tolerance,
+                           particle_order=args.particle_order, density_tolerance=args.density_tolerance,
                            solid_density_tolerance=args.solid_density_tolerance)
     res = run.MealRun(config, log=(lambda *a: print(*a, file=sys.stderr)) if args.json else print).run()
     if args.json:
@@ -242,6 +242,7 @@ def _add_run_parser(sub):
     """Adds `warpgut run [SCENE]` and its options (the RunConfig settings) to the subparsers ``sub``."""
     from warpgut.model import KERNELS
     from warpgut.solver import INTEGRATORS
+    from warpgut.stomach.run import PARTICLE_ORDERS
 
     rp = sub.add_parser("run", help="run a meal scene in the moving antrum (default: the elastic-plastic baseline)")
     rp.add_argument("scene", nargs="?", default=None,
@@ -275,6 +276,9 @@ def _add_run_parser(sub):
                          "starts at 0.6 mm; docs/performance.md); a resume keeps the run's")
     rp.add_argument("--wall-layers", type=int, default=None,
                     help="wall particle layers behind the surface, 1 to 4 (default 3); a resume keeps the run's")
+    rp.add_argument("--particle-order", default=None, choices=PARTICLE_ORDERS,
+                    help="cells: the liquid and the wall's nodes in Morton order, neighbours near in memory (default; "
+                         "6 %% off the step at dx 0.6 mm); added: as built; a resume keeps the run's")
     rp.add_argument("--fluid-stride", type=int, default=4, help="every n-th fluid particle in the USD (0: none)")
     rp.add_argument("--snapshot-every", type=int, default=1, help="outputs between HDF5 particle snapshots")
     rp.add_argument("--no-surface", action="store_true", help="skip the bead surface areas (marching cubes)")

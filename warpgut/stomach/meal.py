@@ -260,7 +260,7 @@ def _add_beads(builder, scene: MealScene, bead_pts) -> list:
 
 def build_meal(scene: MealScene, *, dx: float | None = None, device=None, min_gap: float | None = None,
                neck_gap: float | None = None, kernel: str = KERNEL, wall_spacing: float = 1.0,
-               wall_layers: int | None = None, sort_particles: bool = False, stage=None):
+               wall_layers: int | None = None, sort_particles: bool = True, stage=None):
     """The Model of a meal scene and its MealInfo. The scene is checked first (check_scene); the fluid fills the
     lumen of the wall at t = 0 (the default wave train is already under way) up to the fill level, out of every
     wall node's penalty reach (ModelBuilder.in_penalty_reach: no liquid particle starts with a penalty force; the
@@ -278,7 +278,8 @@ def build_meal(scene: MealScene, *, dx: float | None = None, device=None, min_ga
     open_to_min_gap then widens it for the run. neck_gap: the same for every ring but the sphincter's (the TAC's
     neck; default min_gap). kernel: the smoothing kernel (ModelBuilder; default KERNEL). wall_spacing, wall_layers:
     the antral wall's sampling (ModelBuilder wall_spacing and mesh_wall_layers; default: the mesh refined to dx, 3
-    layers). sort_particles: the liquid and the wall's nodes in Morton order (ModelBuilder.sort_particles).
+    layers). sort_particles: the liquid and the wall's nodes in Morton order (ModelBuilder.sort_particles; default,
+    as `warpgut run --particle-order cells`), else in the order built.
     stage: called with each of BUILD_STAGES as it begins (a progress bar's hook)."""
     import warp as wp
 

@@ -23,12 +23,20 @@ from warpgut.stomach.recorder import run_paths, whole_output
 CPU_PRESET = {"dx": 2.5e-3, "end_time": 0.05, "output_interval": 0.01}
 """The default scene on a CPU: coarse (beads 5 particles across) and short, to show the pipeline in ~2 minutes."""
 
-RUN_DEFAULTS = {"integrator": "epec", "wall_spacing": 1.0, "wall_layers": 3}
+RUN_DEFAULTS = {"integrator": "epec", "wall_spacing": 1.0, "wall_layers": 3, "particle_order": "cells"}
 """The settings a run takes where neither the config nor a resume's run gives them (a run written before a setting
-existed had its default)."""
+existed had its default, but for the particle order: OLD_RUN_DEFAULTS)."""
+
+OLD_RUN_DEFAULTS = {**RUN_DEFAULTS, "particle_order": "added"}
+"""What a run written before a setting existed had (its checkpoint does not name the setting): RUN_DEFAULTS, but
+the particles in the order they were built."""
+
+PARTICLE_ORDERS = ("cells", "added")
+"""A run's particle order: "cells", the liquid and the wall's nodes in Morton order (ModelBuilder.sort_particles;
+6 % off the step at dx 0.6 mm, docs/performance.md), or "added", the order they were built in."""
 
 SETTINGS = {"dx": float, "end_time": float, "output_interval": float, "kernel": str, "integrator": str,
-            "wall_spacing": float, "wall_layers": int,
+            "wall_spacing": float, "wall_layers": int, "particle_order": str,
             "min_gap": float, "neck_gap": float, "density_tolerance": float, "solid_density_tolerance": float,
             "settle": bool, "surface": bool, "fluid_stride": int, "snapshot_every": int}
 """The RunConfig fields that a study (warpgut sweep) may set or vary, and their types."""
@@ -55,7 +63,8 @@ class RunConfig:
     before the run stops as unstable (Simulation.density_tolerance); solid_density_tolerance: the same for a bead
     particle (default meal.SOLID_DENSITY_TOLERANCE). integrator: the step's scheme (warpgut.solver.INTEGRATORS;
     default "epec", the paper's, or a resume's run's; a resume keeps the run's). wall_spacing, wall_layers: the
-    antral wall's sampling (build_meal; default 1 and 3, or a resume's run's; a resume keeps the run's)."""
+    antral wall's sampling (build_meal; default 1 and 3, or a resume's run's; a resume keeps the run's).
+    particle_order: one of PARTICLE_ORDERS (default "cells", or a resume's run's; a resume keeps the run's)."""
 
     scene: object = None
     out: str = "out"
@@ -76,6 +85,7 @@ class RunConfig:
     integrator: str | None = None
     wall_spacing: float | None = None
     wall_layers: int | None = None
+    particle_order: str | None = None
     density_tolerance: float = 0.1
     solid_density_tolerance: float | None = None
 
@@ -104,6 +114,9 @@ class RunConfig:
                                  f"(--{name.replace('_', '-')})")
         if self.kernel is not None and self.kernel not in KERNELS:
             raise InputError(f"kernel must be one of {', '.join(KERNELS)}, got {self.kernel!r} (--kernel)")
+        if self.particle_order is not None and self.particle_order not in PARTICLE_ORDERS:
+            raise InputError(f"particle_order must be one of {', '.join(PARTICLE_ORDERS)}, got "
+                             f"{self.particle_order!r} (--particle-order)")
         if self.integrator is not None and self.integrator not in INTEGRATORS:
             raise InputError(f"integrator must be one of {', '.join(INTEGRATORS)}, got {self.integrator!r} "
                              f"(--integrator)")
@@ -370,6 +383,7 @@ class MealRun:
         self.integrator = cfg.integrator or run["integrator"]
         self.wall_spacing = float(cfg.wall_spacing or run["wall_spacing"])
         self.wall_layers = int(cfg.wall_layers or run["wall_layers"])
+        self.particle_order = cfg.particle_order or run["particle_order"]
         self.scene = scene = with_overrides(self.scene, dx=dx, end_time=cfg.end_time, output_interval=interval)
         self.dx, self.interval, self.end_time = float(scene.dx), float(scene.output_interval), float(scene.end_time)
         if self.ckpt is not None and self.end_time <= self.ckpt[0] + 1e-9:
@@ -399,8 +413,9 @@ class MealRun:
         run_dx = extra.get("dx")
         dx = run_dx if cfg.dx is None and run_dx is not None else cfg.dx
         given = {"dx": dx, "min_gap": cfg.min_gap, "kernel": cfg.kernel, "integrator": cfg.integrator,
-                 "wall_spacing": cfg.wall_spacing, "wall_layers": cfg.wall_layers}
-        for key, default in RUN_DEFAULTS.items():  # a run written before the setting existed (_prepare reads them)
+                 "wall_spacing": cfg.wall_spacing, "wall_layers": cfg.wall_layers,
+                 "particle_order": cfg.particle_order}
+        for key, default in OLD_RUN_DEFAULTS.items():  # a run written before the setting existed (_prepare reads them)
             extra.setdefault(key, default)
         for key, value in given.items():
             run_value = extra.get(key)
@@ -410,7 +425,8 @@ class MealRun:
                 else value == run_value
             if not same:
                 raise InputError(f"{self.h5_path}: this run has {key} {run_value!r} and the resume asks for {value!r}; "
-                                 f"a resume keeps the run's dx, min_gap, kernel, integrator and wall sampling: leave "
+                                 f"a resume keeps the run's dx, min_gap, kernel, integrator, wall sampling and "
+                                 f"particle order: leave "
                                  f"--{key.replace('_', '-')} out, or start a new run in another folder")
         self.min_gap = extra.get("min_gap") if cfg.min_gap is None else cfg.min_gap
         self.neck_gap = extra.get("neck_gap") if cfg.neck_gap is None else cfg.neck_gap
@@ -440,7 +456,7 @@ class MealRun:
             self.model, self.info = build_meal(self.scene, dx=self.dx, device=self.device, min_gap=self.min_gap,
                                                neck_gap=self.neck_gap, kernel=self.kernel,
                                                wall_spacing=self.wall_spacing, wall_layers=self.wall_layers,
-                                               stage=stage)
+                                               sort_particles=self.particle_order == "cells", stage=stage)
         except KeyboardInterrupt:
             raise RunInterrupted("interrupted while building the model, before any output: nothing was written") \
                 from None
@@ -465,7 +481,7 @@ class MealRun:
                 "output_interval": self.interval, "end_time": self.end_time, "particles": model.particle_count,
                 "min_gap": info.min_gap, "neck_gap": info.neck_gap, "kernel": self.kernel,
                 "integrator": self.integrator, "wall_spacing": self.wall_spacing, "wall_layers": self.wall_layers,
-                "wall_crowding": bool(model.wall_crowding),
+                "particle_order": self.particle_order, "wall_crowding": bool(model.wall_crowding),
                 "fluid_particles": model.fluid_count, "solid_particles": model.solid_count,
                 "wall_particles": model.wall_count, "scene_usda": self.scene_text,
                 "scene": json.dumps({"name": scene.name, "fill_level": scene.fill_level, "beads": [
@@ -563,7 +579,8 @@ class MealRun:
                            {"dt": sim.dt, "prev": self.probes.prev, "particles": self.model.particle_count,
                             "dx": self.dx, "min_gap": self.info.min_gap, "neck_gap": self.info.neck_gap,
                             "kernel": self.kernel, "integrator": self.integrator,
-                            "wall_spacing": self.wall_spacing, "wall_layers": self.wall_layers})
+                            "wall_spacing": self.wall_spacing, "wall_layers": self.wall_layers,
+                            "particle_order": self.particle_order})
         if m.leaks:
             raise InstabilityError(f"{m.leaks} fluid particles went through the wall by t = {m.time:.4g} s "
                                    f"(farthest {m.farthest_leak * 1e3:.2f} mm outside); outputs kept in "
