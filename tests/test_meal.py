@@ -244,7 +244,7 @@ def test_the_run_keeps_its_min_gap_kernel_and_interval_and_resume_refuses_others
         # the sphincter, closed by the table over the run's first 6 ms, is reported as the wall holds it: min_gap open
         np.testing.assert_allclose(f["metrics/flow/sphincter_diameter"][:], MIN_GAP * DX, rtol=1e-6)
     for other in ({"min_gap": 0.0}, {"kernel": "cubic"}, {"integrator": "pec"}):
-        with pytest.raises(InputError, match="min_gap, kernel, integrator and wall sampling"):
+        with pytest.raises(InputError, match="min_gap, kernel, integrator, wall sampling and particle order"):
             run_meal(eb_scene, out=os.path.dirname(full["outputs"]["hdf5"]), end_time=0.008, resume=True,
                      device="cpu", settle=False, progress=False, log=lambda *a: None, **other)
     # its outputs go on every 2 ms, at the frames it numbered: another interval is refused before the build
