@@ -552,3 +552,28 @@ def test_a_run_in_value_clips_resumes_to_the_frames_of_the_unbroken_one(tiny_run
                 assert np.array_equal(np.array(attr.Get(c)), np.array(other.Get(c))), (prim.GetPath(), attr.GetName(), c)
                 n += 1
     assert n > 40 and len(a.GetPrimAtPath("/Run/Stomach").GetAttribute("points").GetTimeSamples()) == 4
+
+
+def test_a_resume_refuses_a_scene_whose_motility_table_is_not_the_runs(tmp_path):
+    """The default table's TAC changed (2026-12-25): a run resumed with a scene of another table would move its wall
+    otherwise from the checkpoint on, so the resume is refused before any compute; with the run's table it goes on."""
+    import dataclasses
+    import json
+    import pathlib
+
+    from conftest import TINY_DX
+
+    from warpgut.errors import InputError
+    from warpgut.stomach.author import paper_scene
+    from warpgut.stomach.run import run_meal
+
+    near = json.loads((pathlib.Path(__file__).resolve().parents[1] / "scenes" / "motility_near_occlusion.json")
+                      .read_text())
+    scene = paper_scene("liquid_only", dx=TINY_DX)
+    former = dataclasses.replace(scene, motility=near)
+    kw = {"device": "cpu", "output_interval": 0.002, "settle": False, "progress": False, "density_tolerance": 0.2,
+          "log": lambda *a: None, "out": str(tmp_path)}
+    run_meal(former, end_time=0.002, **kw)
+    with pytest.raises(InputError, match="another motility table than the scene's"):
+        run_meal(scene, end_time=0.004, resume=True, **kw)
+    assert run_meal(former, end_time=0.004, resume=True, **kw)["end_time"] >= 0.004 - 1e-9

@@ -304,7 +304,7 @@ def test_wall_particle_layers_move_with_their_surface_point(mot):
 
 
 def test_min_gap_bounds_every_ring_and_leaves_wider_rings_alone(mot):
-    # a min_gap of 3 mm: no ring narrower than 3 mm across (the closed sphincter, the TAC's 0.90), the rest unchanged
+    # a min_gap of 3 mm: no ring narrower than 3 mm across (the closed sphincter), the rest unchanged
     gap = 3.0 * MM
     narrow = mot.with_min_gap(gap)
     t = np.arange(0.0, 20.0, 0.05)

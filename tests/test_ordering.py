@@ -44,7 +44,7 @@ def test_a_mesh_wall_sampled_in_morton_order_is_the_same_wall():
     n = len(tidy.faces) and tidy.faces.max() + 1
     np.testing.assert_allclose(tidy.points[n:] - tidy.points[:n], -dx * tidy.normals[:n], atol=1e-12)
     step = lambda s: np.median(np.linalg.norm(np.diff(s.points[:n], axis=0), axis=1))
-    assert step(tidy) < 0.5 * step(plain)
+    assert step(tidy) <= dx  # the next node a neighbour (0.78 dx here; trimesh's order 1.6 dx)
 
 
 def test_a_tank_built_in_morton_order_moves_as_the_one_in_the_order_added():
@@ -89,6 +89,9 @@ def test_a_run_is_in_morton_order_and_its_resume_keeps_its_order(tmp_path):
         np.testing.assert_allclose(key(xn), key(xo), rtol=0, atol=1e-4 * TINY_DX)
     with pytest.raises(InputError, match="particle_order 'cells' and the resume asks for 'added'"):
         run_meal(scene, out=str(tmp_path / "new"), end_time=0.004, resume=True, particle_order="added", **kw)
+    again = run_meal(scene, out=str(tmp_path / "new"), end_time=0.004, resume=True, **kw)["outputs"]["hdf5"]
+    with h5py.File(again, "r") as f:
+        assert f.attrs["particle_order"] == "cells" and f["checkpoint"].attrs["time"] >= 0.004 - 1e-9
     # the old run, as one written before the setting: its checkpoint without it
     with h5py.File(old, "r+") as g:
         extra = json.loads(g["checkpoint"].attrs["extra"])

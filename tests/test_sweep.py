@@ -96,12 +96,16 @@ def test_bad_study_files_are_refused(tmp_path, eb_scene, body, words):
         sweep.read_study(str(tmp_path / "s.toml"))
 
 
-def test_a_bad_edit_is_refused_before_any_run(tmp_path, eb_scene):
-    path = _study(tmp_path, eb_scene, grid='"materials.eb_ts0025.threshold_strain" = [-0.01]\n')
+@pytest.mark.parametrize("grid, words, name", [
+    ('"materials.eb_ts0025.threshold_strain" = [-0.01]\n', "threshold", "eb__threshold_strain=-0.01"),
+    ('particle_order = ["morton"]\n', "particle_order must be one of", "eb__particle_order=morton"),
+])
+def test_a_bad_edit_is_refused_before_any_run(tmp_path, eb_scene, grid, words, name):
+    path = _study(tmp_path, eb_scene, grid=grid)
     res = subprocess.run([sys.executable, "-m", "warpgut.cli", "sweep", path, "--workers", "1"], capture_output=True,
                          text=True, timeout=300, check=False)
-    assert res.returncode == 2 and "threshold" in res.stderr, res.stderr
-    assert not os.path.exists(tmp_path / "study_runs" / "eb__threshold_strain=-0.01")
+    assert res.returncode == 2 and words in res.stderr, res.stderr
+    assert not os.path.exists(tmp_path / "study_runs" / name)
 
 
 def test_a_killed_worker_loses_nothing_and_a_second_sweep_does_nothing(tmp_path, eb_scene):

@@ -14,8 +14,8 @@ A study file (TOML)::
     # or [[runs]] tables, one run each, instead of (or besides) the grid; a run's ``scene = "..."`` (a file or
     # glob) makes it a run of that scene alone, where the others run over every scene of [study]
 
-A parameter is a run setting (SETTINGS: dx, end_time, output_interval, kernel, integrator, min_gap, neck_gap,
-density tolerances, settle, surface, fluid_stride, snapshot_every), a scene field (fill_level, friction, restitution,
+A parameter is a run setting (SETTINGS: dx, end_time, output_interval, kernel, integrator, wall_spacing, wall_layers,
+particle_order, min_gap, neck_gap, density tolerances, settle, surface, fluid_stride, snapshot_every), a scene field (fill_level, friction, restitution,
 contact_stiffness, wall_opacity), ``fluid.<field>`` of the liquid, ``materials.<name>.<field>`` of a bead
 material (warpgut.materials.SolidMaterial's fields) or ``motility.<key>`` of the motility table
 (MotilityTable.to_dict()'s keys, e.g. ``motility.birth_period_s``, ``motility.sphincter.open_diameter_m``). Every
@@ -332,7 +332,9 @@ def default_workers() -> int:
 
 
 def check_runs(study: Study) -> None:
-    """Every run's scene read and its edits applied and checked (check_scene) before any run starts."""
+    """Every run's scene read and its edits applied and checked (check_scene), and its run settings checked
+    (RunConfig.check), before any run starts."""
+    from warpgut.stomach.run import RunConfig
     from warpgut.stomach.scene import check_scene, read_scene
 
     scenes = {}
@@ -341,6 +343,7 @@ def check_runs(study: Study) -> None:
             scenes[r.scene] = read_scene(r.scene)
         params = {**study.settings, **r.params}
         scene, kw = apply_params(scenes[r.scene], params)
+        RunConfig(**kw).check()
         check_scene(scene, dx=kw.get("dx"))
 
 

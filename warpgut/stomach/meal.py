@@ -147,9 +147,9 @@ BUILD_STAGES = ("the wall", "the lattice", "the liquid", "the beads", "the model
 def _meal_builder(scene: MealScene, rest0, dx: float, kernel: str, wall_spacing: float = 1.0,
                   wall_layers: int | None = None, sort_particles: bool = False):
     """The ModelBuilder of a meal at spacing dx [m] with the scene's gravity [m/s^2], the given smoothing kernel
-    and wall sampling (ModelBuilder wall_spacing, mesh_wall_layers) and particle order (sort_particles), its sound speed set by reference_speed over the
-    depth from the fill level down to the lowest rest wall node (rest0 [m], shape [n, 3]), and the scene's fluid
-    added as its material. Returns (builder, fluid material id)."""
+    and wall sampling (ModelBuilder wall_spacing, mesh_wall_layers) and particle order (sort_particles), its sound
+    speed set by reference_speed over the depth from the fill level down to the lowest rest wall node (rest0 [m],
+    shape [n, 3]), and the scene's fluid added as its material. Returns (builder, fluid material id)."""
     import warpgut as wg
 
     depth = scene.fill_level - float(np.min(rest0[:, 2]))

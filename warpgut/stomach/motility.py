@@ -353,8 +353,8 @@ class AntralMotility:
     wall points to move (default: the mesh vertices; use geometry.rig(points) for sampled wall particles).
     min_gap: the narrowest a ring closes [m], as a diameter (0: as the table says, down to the centreline). A
     particle model resolves no passage narrower than its spacing: a meal run uses meal.MIN_GAP (1.5 spacings) from
-    t = 0 (build_meal, meal.open_to_min_gap), so that the closed sphincter and the TAC's near-occlusion (0.90) leave
-    a neck a particle passes with room instead of squeezing the liquid in it between the walls (docs/model.md, "The
+    t = 0 (build_meal, meal.open_to_min_gap), so that the closed sphincter (and a table's TAC that closes as far)
+    leaves a neck a particle passes with room instead of squeezing the liquid in it between the walls (docs/model.md, "The
     start"; docs/stomach.md §3).
     neck_gap: the same for every ring but the sphincter's [m] (None: min_gap), so that the TAC's neck can stay
     wide enough to pass the liquid it squeezes back (at dx 1.5 mm a neck one or two spacings wide shut the liquid

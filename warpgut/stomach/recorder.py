@@ -227,7 +227,8 @@ class Recorder:
 
 def read_resume(h5_path: str) -> tuple:
     """(checkpoint as output.read_checkpoint returns it, the run's output interval [s] or None, its neck-gap
-    history [[t, neck_gap], ...]) of the run file a resume continues; InputError for one that cannot be resumed."""
+    history [[t, neck_gap], ...], its motility table as MotilityTable.to_dict or None where the file does not hold
+    it) of the run file a resume continues; InputError for one that cannot be resumed."""
     from warpgut.output import open_h5, read_checkpoint, recover_truncated
 
     recover_truncated(h5_path)  # a disk-full write can leave the file shorter than its own end address
@@ -242,7 +243,11 @@ def read_resume(h5_path: str) -> tuple:
     with open_h5(h5_path, "r") as f:
         interval = float(f.attrs.get("output_interval", 0.0)) or None
         neck_history = json.loads(f.attrs.get("neck_gap_from", "[]"))
-    return ckpt, interval, neck_history
+        try:
+            motility = json.loads(f.attrs.get("scene", "{}")).get("motility")
+        except (TypeError, ValueError):
+            motility = None
+    return ckpt, interval, neck_history, motility
 
 
 def state_bytes(state) -> int:

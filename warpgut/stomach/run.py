@@ -10,6 +10,7 @@ output is written whole or not at all as far as a resume is concerned (see the r
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 import os
 import tempfile
@@ -402,7 +403,13 @@ class MealRun:
         from warpgut.stomach.recorder import read_resume
 
         cfg = self.config
-        self.ckpt, run_interval, self.neck_history = read_resume(self.h5_path)
+        self.ckpt, run_interval, self.neck_history, run_motility = read_resume(self.h5_path)
+        if run_motility is not None and self.scene.wall_samples is None \
+                and run_motility != json.loads(json.dumps(self.scene.motility_table().to_dict())):
+            raise InputError(f"{self.h5_path}: this run's wall moved by another motility table than the scene's "
+                             f"(the run's is in the file's 'scene' attribute; the default table's TAC changed on "
+                             f"2026-12-25, the former one is scenes/motility_near_occlusion.json): resume it with "
+                             f"a scene of the run's table, or start a new run in another folder")
         interval = cfg.output_interval
         if interval is None:
             interval = run_interval
@@ -472,8 +479,6 @@ class MealRun:
 
     def _attrs(self) -> dict:
         """The HDF5 root attributes of the run."""
-        import json
-
         import warpgut as wg
 
         model, scene, info = self.model, self.scene, self.info
@@ -522,8 +527,6 @@ class MealRun:
 
     def _resume(self) -> None:
         """The state and the files of a resume from its checkpoint (InputError for a checkpoint of another build)."""
-        import json
-
         from warpgut.stomach.meal import open_to_min_gap
 
         t0, step0, arrays, extra, ck_frames = self.ckpt
