@@ -110,7 +110,7 @@ def run_case(scene_path: str, dx: float, *, hold: float, device, check_every: in
     from warpgut.stomach.scene import read_scene
 
     row = {"scene": os.path.splitext(os.path.basename(scene_path))[0], "dx_m": dx, "hold_s": hold,
-           "device": str(device), "held": False}
+           "device": str(device), "particle_order": "cells", "held": False}  # build_meal's (the run's) order
     t0 = time.perf_counter()
     _phase(row, "build", t0)
     try:
