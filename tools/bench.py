@@ -16,6 +16,8 @@ import time
 
 import warp as wp
 
+from warpgut.stomach.run import PARTICLE_ORDERS, RUN_DEFAULTS
+
 
 def build(n_target: int, dx: float, device, smoothing_ratio: float = 1.3, wall_pressure: str = "adami",
           sort_particles: bool = False):
@@ -61,7 +63,7 @@ def _parser() -> argparse.ArgumentParser:
                     help="with --scene: the antral wall's longest refined edge over dx (ModelBuilder.wall_spacing)")
     ap.add_argument("--wall-layers", type=int, default=None,
                     help="with --scene: the antral wall's layers (default 3; ModelBuilder.mesh_wall_layers)")
-    ap.add_argument("--particle-order", default="cells", choices=("cells", "added"),
+    ap.add_argument("--particle-order", default=RUN_DEFAULTS["particle_order"], choices=PARTICLE_ORDERS,
                     help="cells: the liquid and a mesh wall's nodes in Morton order (ModelBuilder.sort_particles; the "
                          "run's default); added: as built")
     ap.add_argument("--sync-check", action="store_true",

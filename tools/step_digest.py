@@ -73,6 +73,8 @@ def digest(scene_path: str, dx: float, end_time: float, device=None, perturb: fl
 
 
 def main(argv=None):
+    from warpgut.stomach.run import PARTICLE_ORDERS, RUN_DEFAULTS
+
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--scene", required=True)
     ap.add_argument("--dx", type=float, required=True, help="particle spacing [m]")
@@ -83,7 +85,7 @@ def main(argv=None):
     ap.add_argument("--integrator", default="epec", choices=("epec", "pec"), help="the step's scheme")
     ap.add_argument("--wall-spacing", type=float, default=1.0, help="the wall mesh's longest refined edge over dx")
     ap.add_argument("--wall-layers", type=int, default=None, help="the wall's layers (default 3)")
-    ap.add_argument("--particle-order", default="cells", choices=("cells", "added"),
+    ap.add_argument("--particle-order", default=RUN_DEFAULTS["particle_order"], choices=PARTICLE_ORDERS,
                     help="cells: Morton order (the run's default); added: as built (every digest before the setting)")
     ap.add_argument("--out", default=None, help="JSON file")
     args = ap.parse_args(argv)

@@ -16,8 +16,9 @@ LEAK_TOLERANCE = 0.5
 def flow_metrics(model, info, x, v, dx, prev) -> dict:
     """Peak speed, sphincter speeds (mean and largest axial velocity in the throat, + toward the duodenum) and
     volume flux, terminal-antrum jet speeds (the fastest, the median and the 95th percentile each way), duodenal
-    volume and transpyloric flux [SI] of the fluid particles x, v [m, m/s; (n, 3)] (the first model.fluid_count rows); prev: the last output's "t", "t_prev" [s] and "duo"
-    [m^3] (the flux is the change of duodenal volume between outputs)."""
+    volume and transpyloric flux [SI] of the fluid particles x, v [m, m/s; (n, 3)] (the first model.fluid_count
+    rows); prev: the last output's "t", "t_prev" [s] and "duo" [m^3] (the flux is the change of duodenal volume
+    between outputs)."""
     nf = model.fluid_count
     xf, vf = x[:nf], v[:nf]
     speed = np.linalg.norm(vf, axis=1)
