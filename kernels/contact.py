@@ -157,7 +157,8 @@ def linear_spring_dashpot_contact(
     sp: SolidParams,
     tangential_stiffness: float,
     tangential_zeta: float,
-    tau: float,
+    clock: wp.array(dtype=wp.float64),
+    fraction: float,
     # outputs
     acc_out: wp.array(dtype=wp.vec3),
     partner_out: wp.array2d(dtype=wp.int32),
@@ -165,8 +166,8 @@ def linear_spring_dashpot_contact(
     overflow_out: wp.array(dtype=wp.int32),
 ):
     """Contact acceleration [m/s^2] of each solid particle (paper §2.1.5), added to acc_out, and its contact
-    history advanced by tau [s] from (partner_in, xi_in) into (partner_out, xi_out) (see the module notes;
-    the in and out arrays must be distinct).
+    history advanced by tau = fraction dt [s] from (partner_in, xi_in) into (partner_out, xi_out) (see the module
+    notes; the in and out arrays must be distinct); clock: the step's (t [s], dt [s]) (integrate.step_clock).
 
     Particles of different bodies touch when closer than dx (particles as spheres of diameter dx), with the
     overlap dx - r along the normal of the two bodies' surfaces (contact_normal, from colour_grad); a particle
@@ -177,8 +178,8 @@ def linear_spring_dashpot_contact(
     dashpots are c = 2 zeta sqrt(k m*) with the body masses shared over their contacts, m_a* = M_a / N_a,
     m* = m_a* m_b* / (m_a* + m_b*) (m* = m_a* for a wall), so that a body touching with N particles rebounds
     with the set restitution and its stick oscillation has the set tangential damping ratio; c / m is capped at
-    max_damping_rate with the lighter particle's mass m (explicit stability; the pair's two forces stay equal
-    and opposite). The wall contact of a particle is one contact: its normal force is the weighted sum over
+    0.5 / dt with the lighter particle's mass m (explicit stability: one dashpot does not reverse a velocity within
+    a step; the pair's two forces stay equal and opposite). The wall contact of a particle is one contact: its normal force is the weighted sum over
     wall nodes as before, its tangential spring has stiffness W k_t and dashpot W c_t with W = sum A_w W2D,
     the weight-averaged normal and wall velocity, and the Coulomb limit mu max(sum_w A_w W2D F_n,w, 0).
     A particle with more particle contacts than slots counts each unstored contact in overflow_out[0]
@@ -186,6 +187,8 @@ def linear_spring_dashpot_contact(
     """
     s = wp.tid()
     i = sp.n_fluid + s
+    tau = fraction * float(clock[1])
+    max_damping_rate = float(wp.float64(0.5) / clock[1])
     bi = body[i]
     xi_ = x[i]
     vi = v[i]
@@ -210,7 +213,7 @@ def linear_spring_dashpot_contact(
                     n = contact_normal(r_ab, r, colour_grad[s], colour_grad[j - sp.n_fluid], params.h)
                     mb = body_mass[bj] / wp.max(body_contacts[bj], 1.0)
                     m_eff = ma * mb / (ma + mb)
-                    c_cap = sp.max_damping_rate * wp.min(mi, mass[j])
+                    c_cap = max_damping_rate * wp.min(mi, mass[j])
                     c_n = wp.min(2.0 * sp.contact_zeta * wp.sqrt(k_n * m_eff), c_cap)
                     c_t = wp.min(2.0 * tangential_zeta * wp.sqrt(k_t * m_eff), c_cap)
                     v_rel = vi - v[j]
@@ -238,7 +241,7 @@ def linear_spring_dashpot_contact(
         xi_out[q, s] = wp.vec3(0.0)
 
     # the wall: one contact, weighted over the wall nodes within reach
-    c_cap_w = sp.max_damping_rate * mi
+    c_cap_w = max_damping_rate * mi
     c_w = wp.min(2.0 * sp.contact_zeta * wp.sqrt(k_n * ma), c_cap_w)
     c_tw = wp.min(2.0 * tangential_zeta * wp.sqrt(k_t * ma), c_cap_w)
     wsum = float(0.0)

@@ -284,6 +284,7 @@ def wall_pair_terms(
     wall_nbr: wp.array2d(dtype=wp.int32),
     wall_start: wp.array(dtype=wp.int32),
     pair_owner: wp.array(dtype=wp.int32),
+    pair_total: wp.array(dtype=wp.int32),
     x: wp.array(dtype=wp.vec3),
     v: wp.array(dtype=wp.vec3),
     rho: wp.array(dtype=float),
@@ -309,8 +310,9 @@ def wall_pair_terms(
 ):
     """What each real wall pair (particle a, its wall neighbour k, node w) gives a (paper §2.1.6), one thread a pair
     over the pairs' compact numbering (neighbors.pair_owners: pair p = wall_start[a] + k belongs to a =
-    pair_owner[p]), so that a particle beside a crowded wall costs its warp no more than one beside a plain one
-    (wcsph_rates then sums the pair's entries in order):
+    pair_owner[p]; pairs p >= pair_total[0] do nothing, so that the launch may cover the arrays' capacity), so that
+    a particle beside a crowded wall costs its warp no more than one beside a plain one (wcsph_rates then sums the
+    pair's entries in order):
 
     - like_out [-]: like_normal_surface_weight where the node is within reach of the particle (a fluid particle's
       penalty, wall_penalty_weight; a solid particle's contact of diameter contact_spacing [m],
@@ -325,6 +327,8 @@ def wall_pair_terms(
       with its dashpot, A_w W2D / like (LJ(d) - gamma (v_a - v_w) . n) n.
     """
     p = wp.tid()
+    if p >= pair_total[0]:
+        return
     i = pair_owner[p]
     k = p - wall_start[i]
     w = wall_nbr[k, i]

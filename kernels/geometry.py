@@ -1,6 +1,8 @@
-"""Geometric queries on triangle meshes through wp.Mesh (scene building: fill lattices inside the wall)."""
+"""Geometric queries on triangle meshes through wp.Mesh (scene building: fill lattices inside the wall), and the
+particles' kernel sum on a regular grid (warpgut.analysis.indicator_field, the beads' surfaces)."""
 
 import warp as wp
+from warpgut.kernels.smoothing import cubic_spline_w
 
 wp.set_module_options({"enable_backward": False})
 
@@ -43,3 +45,33 @@ def mesh_closest_point(
     if q.result:
         face_out[i] = q.face
         bary_out[i] = wp.vec3(q.u, q.v, 1.0 - q.u - q.v)
+
+
+@wp.kernel
+def indicator_kernel_sum(
+    grid: wp.uint64,
+    x: wp.array(dtype=wp.vec3),
+    volume: wp.array(dtype=float),
+    h: float,
+    spacing: float,
+    ny: int,
+    nz: int,
+    # outputs
+    c_out: wp.array(dtype=float),
+):
+    """c(g) = sum_j V_j W(|g - x_j|, h) [-] (warpgut.analysis.indicator_field step 1; W the 3D cubic spline,
+    smoothing.cubic_spline_w) at grid node g = spacing (i, j, k) [m], one thread a node, c_out's flat index
+    (i ny + j) nz + k; x: positions [m] relative to node (0, 0, 0), in ``grid`` (a wp.HashGrid of cell size at
+    least 2h); volume: V_j [m^3]. Each node sums its particles in the grid's order, so the field does not depend on
+    the threads' schedule."""
+    tid = wp.tid()
+    i = tid // (ny * nz)
+    j = (tid // nz) % ny
+    k = tid % nz
+    g = wp.vec3(float(i), float(j), float(k)) * spacing
+    s = float(0.0)
+    query = wp.hash_grid_query(grid, g, 2.0 * h)
+    p = int(0)
+    while wp.hash_grid_query_next(query, p):
+        s += volume[p] * cubic_spline_w(wp.length(g - x[p]), h)
+    c_out[tid] = s

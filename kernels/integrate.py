@@ -32,20 +32,40 @@ def kahan1965_compensated_sum(total: float, increment: float, residual: float) -
 
 
 @wp.kernel
+def step_clock(t: wp.float64, dt: wp.float64,
+               # outputs
+               clock: wp.array(dtype=wp.float64)):
+    """The clock of a step, (t [s], dt [s]) in float64, that the step's kernels read their step and stage times
+    from (so that a captured step replays at any time and step size)."""
+    clock[0] = t
+    clock[1] = dt
+
+
+@wp.kernel
+def stage_time(clock: wp.array(dtype=wp.float64), fraction: wp.float64,
+               # outputs
+               t_out: wp.array(dtype=wp.float64)):
+    """A stage's time t + fraction dt [s] of the step's clock (step_clock), in float64."""
+    t_out[0] = clock[0] + fraction * clock[1]
+
+
+@wp.kernel
 def midpoint_predict(
     x: wp.array(dtype=wp.vec3),
     v: wp.array(dtype=wp.vec3),
     rho: wp.array(dtype=float),
     acc: wp.array(dtype=wp.vec3),
     drho: wp.array(dtype=float),
-    half_dt: float,
+    clock: wp.array(dtype=wp.float64),
     # outputs
     x_out: wp.array(dtype=wp.vec3),
     v_out: wp.array(dtype=wp.vec3),
     rho_out: wp.array(dtype=float),
 ):
-    """Predictor: the state at t + dt/2 from the rates at t (positions unwrapped within the step)."""
+    """Predictor: the state at t + dt/2 from the rates at t (positions unwrapped within the step); clock: the
+    step's (t [s], dt [s]) (step_clock)."""
     i = wp.tid()
+    half_dt = 0.5 * float(clock[1])
     x_out[i] = x[i] + half_dt * v[i]
     v_out[i] = v[i] + half_dt * acc[i]
     rho_out[i] = rho[i] + half_dt * drho[i]
@@ -59,7 +79,7 @@ def midpoint_correct(
     acc_half: wp.array(dtype=wp.vec3),
     drho_half: wp.array(dtype=float),
     rho_residual: wp.array(dtype=float),
-    dt: float,
+    clock: wp.array(dtype=wp.float64),
     period_lo: wp.vec3,
     period: wp.vec3,
     # outputs
@@ -69,8 +89,10 @@ def midpoint_correct(
     rho_residual_out: wp.array(dtype=float),
 ):
     """Corrector: v(t+dt) = v + dt a(t+dt/2), x(t+dt) = x + dt (v + dt/2 a(t+dt/2)), rho likewise, the density
-    summed with kahan1965_compensated_sum (rho_residual [kg/m^3]: what float32 rounded off so far)."""
+    summed with kahan1965_compensated_sum (rho_residual [kg/m^3]: what float32 rounded off so far); clock: the
+    step's (t [s], dt [s]) (step_clock)."""
     i = wp.tid()
+    dt = float(clock[1])
     a = acc_half[i]
     v_mid = v[i] + 0.5 * dt * a
     x_out[i] = wrap_periodic(x[i] + dt * v_mid, period_lo, period)

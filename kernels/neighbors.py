@@ -90,8 +90,51 @@ def pair_owners(
 ):
     """The compact (CSR) numbering of a padded neighbour list's real pairs: pair start[i] + k (k < count[i], start
     the exclusive scan of count) belongs to query point i, owner_out[start[i] + k] = i. One thread per query point;
-    owner_out holds at least pair_total's count."""
+    pairs past owner_out's length are left out (a captured rebuild that outgrew it: clamp_pairs)."""
     i = wp.tid()
     s = start[i]
-    for k in range(count[i]):
+    for k in range(wp.min(count[i], owner_out.shape[0] - s)):
         owner_out[s + k] = i
+
+
+@wp.kernel
+def clamp_pairs(
+    start: wp.array(dtype=wp.int32),
+    capacity: int,
+    # in and out
+    count: wp.array(dtype=wp.int32),
+):
+    """A padded list's counts cut so that no pair start[i] + k lies at or past capacity (the per-pair arrays'
+    length): after a captured rebuild that found more pairs than they hold, nothing reads or writes past them (the
+    run then takes the steps since its last check again, SolverWCSPH.lists_overflowed). One thread per query
+    point."""
+    i = wp.tid()
+    count[i] = wp.max(0, wp.min(count[i], capacity - start[i]))
+
+
+@wp.kernel
+def keep_peak(
+    value: wp.array(dtype=wp.int32),
+    # in and out
+    peak: wp.array(dtype=wp.int32),
+):
+    """peak[0] = max(peak[0], value[0]). One thread."""
+    peak[0] = wp.max(peak[0], value[0])
+
+
+@wp.kernel
+def rebuild_due(
+    moved: wp.array(dtype=float),
+    limit: wp.float64,
+    # outputs
+    due_out: wp.array(dtype=wp.int32),
+):
+    """due_out[0] = 1 where 2 moved[0] > limit [m] (the largest displacement since the last build against the
+    skin's fraction, in float64 as the host decides it; SolverWCSPH.update_neighbors), else 0. One thread."""
+    due_out[0] = wp.where(wp.float64(2.0) * wp.float64(moved[0]) > limit, 1, 0)
+
+
+@wp.kernel
+def count_build(builds: wp.array(dtype=wp.int32)):
+    """builds[0] += 1: a rebuild inside a captured step, counted on the device. One thread."""
+    builds[0] = builds[0] + 1

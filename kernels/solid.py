@@ -34,8 +34,6 @@ class SolidParams:
     """Damping ratio zeta = -ln e / sqrt(pi^2 + ln^2 e) from the restitution e [-]."""
     friction: float
     """Coulomb friction coefficient mu [-]."""
-    max_damping_rate: float
-    """Upper bound of c / m_a for one contact [1/s] (explicit stability of the dashpot)."""
 
 
 @wp.func
@@ -404,11 +402,12 @@ def benz_asphaug_damage(
     mat_alpha13: wp.array(dtype=float),
     S: wp.array(dtype=wp.mat33),
     n_fluid: int,
-    dt: float,
+    clock: wp.array(dtype=wp.float64),
     # in and out
     damage: wp.array(dtype=float),
 ):
-    """Damage growth (eq 17-19) on elastic-brittle particles, in place [-].
+    """Damage growth (eq 17-19) on elastic-brittle particles over the step dt of clock (t [s], dt [s];
+    integrate.step_clock), in place [-].
 
     eps = sigma_max / (K + 4G/3) from the largest principal stress of the undamaged stress (eq 19); while
     eps > TS, dD^(1/3)/dt = (m + 3)/3 alpha^(1/3) eps^(m/3) (Benz & Asphaug 1995; the paper's eq 17 as
@@ -432,14 +431,17 @@ def benz_asphaug_damage(
     if eps > mat_threshold[m]:
         wm = mat_weibull[m]
         rate = (wm + 3.0) / 3.0 * mat_alpha13[m] * wp.pow(eps, wm / 3.0)
-        d13 = wp.pow(d, 1.0 / 3.0) + dt * rate
+        d13 = wp.pow(d, 1.0 / 3.0) + float(clock[1]) * rate
         damage[s] = wp.min(1.0, d13 * d13 * d13)
 
 
 @wp.kernel
-def stress_advance(S: wp.array(dtype=wp.mat33), dS: wp.array(dtype=wp.mat33), step: float,
+def stress_advance(S: wp.array(dtype=wp.mat33), dS: wp.array(dtype=wp.mat33), clock: wp.array(dtype=wp.float64),
+                   fraction: float,
                    # outputs
                    S_out: wp.array(dtype=wp.mat33)):
-    """Deviatoric stress advanced by ``step`` [s] with the rate dS [Pa/s] (predictor: dt/2, corrector: dt) [Pa]."""
+    """Deviatoric stress advanced by fraction dt [s] with the rate dS [Pa/s] (predictor: fraction 1/2, corrector: 1)
+    [Pa]; clock: the step's (t [s], dt [s]) (integrate.step_clock)."""
     s = wp.tid()
+    step = fraction * float(clock[1])
     S_out[s] = S[s] + step * dS[s]

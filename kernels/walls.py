@@ -33,7 +33,7 @@ def prescribed_wall_motion(
     rest_area: wp.array(dtype=float),
     rest_volume: wp.array(dtype=float),
     stretch: int,
-    t: float,
+    stage_t: wp.array(dtype=wp.float64),
     # outputs
     x_out: wp.array(dtype=wp.vec3),
     v_out: wp.array(dtype=wp.vec3),
@@ -42,7 +42,7 @@ def prescribed_wall_motion(
     volume_out: wp.array(dtype=float),
 ):
     """Wall particle positions [m], velocities [m/s], normals into the fluid [-], surface areas [m^2] and volumes
-    [m^3] at time t [s] from their rest positions and normals (rest_n; depth [m]: how far each lies behind the wall
+    [m^3] at time t = stage_t[0] [s] from their rest positions and normals (rest_n; depth [m]: how far each lies behind the wall
     surface) and their rest areas and volumes. The areas and volumes scale with the stretch J of the wall surface
     (current over rest area) where the motion stretches it and stretch = 1 (the peristaltic material wall); else
     they keep their rest values.
@@ -59,6 +59,7 @@ def prescribed_wall_motion(
     The other kinds keep the rest normal.
     """
     i = wp.tid()
+    t = float(stage_t[0])
     g = group[i]
     kind = group_kind[g]
     x0 = rest_x[i]
@@ -123,16 +124,22 @@ def prescribed_wall_motion(
 def interpolate_ring_table(
     table_c: wp.array2d(dtype=float),
     table_rate: wp.array2d(dtype=float),
-    row: int,
-    weight: float,
+    table_base: wp.array(dtype=wp.int32),
+    table_step: wp.float64,
+    stage_t: wp.array(dtype=wp.float64),
     # outputs
     ring_c: wp.array(dtype=float),
     ring_c_rate: wp.array(dtype=float),
 ):
-    """Ring contraction fractions [-] and their rates [1/s] between rows row and row + 1 of a table of ring states
-    (warpgut.walls.RingMotion.ring_table), (1 - weight) of the first and weight [-] of the second; one thread per
-    ring."""
+    """Ring contraction fractions [-] and their rates [1/s] at time t = stage_t[0] [s] from a table of ring states
+    (warpgut.walls.RingMotion.ring_table) whose row k is the state at (table_base[0] + k) table_step [s]: with g =
+    t / table_step, (1 - w) of row floor(g) - table_base[0] and w = g - floor(g) of the next, as ring_table
+    interpolates on the host (in float64); one thread per ring."""
     i = wp.tid()
+    g = stage_t[0] / table_step
+    kg = wp.floor(g)
+    row = int(kg) - table_base[0]
+    weight = float(g - kg)
     ring_c[i] = (1.0 - weight) * table_c[row, i] + weight * table_c[row + 1, i]
     ring_c_rate[i] = (1.0 - weight) * table_rate[row, i] + weight * table_rate[row + 1, i]
 

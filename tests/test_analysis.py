@@ -120,6 +120,26 @@ def test_surface_of_nothing_and_bad_input():
         an.surface_area(np.zeros((4, 3)), 1e-3, level=1.5)
 
 
+def test_indicator_kernel_sum_is_the_direct_sum():
+    """Step 1 of the indicator field (Warp's hash-grid gather) equals sum_j V_j W(|g - x_j|, h) summed over every
+    particle in float64, at every node, to float32's rounding; and it is 1 in the bulk of a lattice."""
+    dx = 0.6 * MM
+    rng = np.random.default_rng(3)
+    x = lattice_sphere(4 * MM, dx, centre=(0.1, -0.05, 0.02)) + rng.normal(scale=0.05 * dx, size=(1, 3))
+    h, gs = 1.2 * dx, 0.5 * dx
+    lower, shape = an._indicator_grid(x, 2 * h + 2 * gs, gs)
+    c = an._kernel_sum(x, np.full(len(x), dx**3), h, lower, shape, gs)
+    idx = np.stack(np.meshgrid(*[np.arange(n) for n in shape], indexing="ij"), axis=-1).reshape(-1, 3)
+    nodes = lower + idx * gs
+    pick = rng.choice(len(nodes), 400, replace=False)
+    pick = np.concatenate([pick, [np.argmin(np.linalg.norm(nodes - x.mean(axis=0), axis=1))]])
+    r = np.linalg.norm(nodes[pick, None, :] - x[None, :, :], axis=2)
+    direct = (an.cubic_spline_kernel(r, h) * dx**3).sum(axis=1)
+    assert np.abs(c.reshape(-1)[pick] - direct).max() < 1e-6
+    assert np.count_nonzero(direct > 0.1) > 20  # the nodes picked include the body, not only empty space
+    assert c.reshape(-1)[pick[-1]] == pytest.approx(1.0, abs=0.01)  # the centre node: the bulk value 1
+
+
 def test_kernel_normalisation():
     """The cubic spline integrates to 1 over 3D space."""
     h = 1.3e-3

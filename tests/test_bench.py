@@ -34,3 +34,13 @@ def test_the_bench_suite_gathers_every_case_and_integrator_into_one_file(tmp_pat
     assert box["pec"]["ms_per_step"] < box["epec"]["ms_per_step"]
     assert all("error" in e and "result" not in e for e in entries if e["case"] == "broken")
     assert "| box | cpu" in suite.table(entries)
+
+
+def test_the_bench_times_captured_steps(capsys):
+    # the tank's steps as graphs: the steps and their rebuilds counted, the liquid as still as eagerly
+    bench = load_tool("bench")
+    bench.main(["--particles", "2000", "--steps", "30", "--warmup", "2", "--device", "cpu", "--graph"])
+    out = json.loads(capsys.readouterr().out)
+    assert out["graph"] is True and out["graph_rollbacks"] == 0
+    assert out["steps"] == 30 and out["particle_steps_per_second"] > 0.0
+    assert out["final_density_error"] < 0.05 and out["final_max_speed_m_s"] < 0.5

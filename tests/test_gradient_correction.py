@@ -33,9 +33,10 @@ def _block_rates(device, correction: bool, velocity_of=lambda x: x @ A.T, stress
     slots = model.contact_history_slots
     ns = model.solid_count
     out = (wp.full((slots, ns), -1, dtype=wp.int32, device=device), wp.zeros((slots, ns), dtype=wp.vec3, device=device))
+    solver.set_clock(0.0, sim.dt)
     solver._rates(st.particle_x, st.particle_v, st.particle_rho, st.particle_pressure, solver.wall_arrays(st),
                   st.solid_stress, st.solid_damage, contact_in=(st.contact_partner, st.contact_xi), contact_out=out,
-                  tau=0.0)
+                  fraction=0.0)
     mat0 = model.materials[mat]
     return (model.particle_q0, solver._drho.numpy(), solver._dS.numpy(), solver._acc.numpy(),
             model.particle_mass.numpy(), mat0)

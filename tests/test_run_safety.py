@@ -441,3 +441,31 @@ def test_a_resume_repairs_a_run_file_it_cannot_truncate_and_goes_on_bit_for_bit(
     run_meal(eb_scene, out=out, end_time=0.006, resume=True, log=lines.append, **TINY_RUN)
     assert len(calls) == 2 and any("was damaged" in ln and "into a fresh file" in ln for ln in lines)
     _same_final_state(os.path.join(out, "eb_ts0025.h5"), tiny_runs[0]["outputs"]["hdf5"])
+
+
+def test_a_checkpoint_every_n_outputs_and_at_the_last(eb_scene, tmp_path, monkeypatch):
+    """checkpoint_every=2: of the outputs at 0, 2, 4 and 6 ms the checkpoint is written at 0 and 4 ms and at the
+    last, 6 ms, which a resume continues from; 1 (the default) writes one at every output; 0 is refused."""
+    from warpgut.errors import InputError
+    from warpgut.stomach.recorder import Recorder, read_resume
+    from warpgut.stomach.run import RunConfig, run_meal
+
+    times = []
+    write = Recorder.checkpoint
+
+    def counted(self, t, *args, **kwargs):
+        times.append(t)
+        return write(self, t, *args, **kwargs)
+
+    monkeypatch.setattr(Recorder, "checkpoint", counted)
+    kw = {**TINY_RUN, "log": lambda *a: None}
+    summary = run_meal(eb_scene, out=str(tmp_path / "every2"), end_time=0.006, checkpoint_every=2, **kw)
+    assert times == pytest.approx([0.0, 0.004, 0.006], abs=3e-4)  # an output at the first step past its time
+    assert summary["output_s"] > 0.0 and summary["output_s"] < summary["wall_s"]
+    ckpt = read_resume(summary["outputs"]["hdf5"])[0]
+    assert ckpt[0] == pytest.approx(times[-1])
+    times.clear()
+    run_meal(eb_scene, out=str(tmp_path / "every1"), end_time=0.004, **kw)
+    assert times == pytest.approx([0.0, 0.002, 0.004], abs=3e-4)
+    with pytest.raises(InputError, match="checkpoint_every"):
+        RunConfig(scene=eb_scene, checkpoint_every=0).check()

@@ -203,10 +203,11 @@ def test_density_sum_is_compensated_over_many_steps(device):
     res = [wp.zeros(n, dtype=float, device=device), wp.zeros(n, dtype=float, device=device)]
     x_out, v_out = wp.zeros(n, dtype=wp.vec3, device=device), wp.zeros(n, dtype=wp.vec3, device=device)
     rate = wp.array(drho, dtype=float, device=device)
+    clock = wp.array([0.0, dt], dtype=wp.float64, device=device)
     for k in range(steps):
         a, b = k % 2, (k + 1) % 2
         wp.launch(integrate.midpoint_correct, dim=n,
-                  inputs=[zeros3, zeros3, rho[a], zeros3, rate, res[a], dt, wp.vec3(0.0), wp.vec3(0.0)],
+                  inputs=[zeros3, zeros3, rho[a], zeros3, rate, res[a], clock, wp.vec3(0.0), wp.vec3(0.0)],
                   outputs=[x_out, v_out, rho[b], res[b]], device=device)
     exact = 1000.0 + steps * (np.float32(dt) * drho.astype(np.float32)).astype(np.float64)
     got = rho[steps % 2].numpy().astype(np.float64)

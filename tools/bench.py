@@ -5,6 +5,7 @@ per-kernel breakdown (Warp's timing API on CUDA; host timers on CPU).
 
 usage: python tools/bench.py [--particles N] [--steps S] [--device DEV] [--dx DX]
        python tools/bench.py --scene scenes/liquid_only.usda --dx 0.0012 --steps 300 --device cuda:0 [--advance 1]
+       [--graph]: the timed steps as captured graphs (Simulation.graph; the breakdown is of eager steps)
 """
 
 from __future__ import annotations
@@ -66,6 +67,8 @@ def _parser() -> argparse.ArgumentParser:
     ap.add_argument("--particle-order", default=RUN_DEFAULTS["particle_order"], choices=PARTICLE_ORDERS,
                     help="cells: the liquid and a mesh wall's nodes in Morton order (ModelBuilder.sort_particles; the "
                          "run's default); added: as built")
+    ap.add_argument("--graph", action="store_true",
+                    help="time the steps as captured graphs (Simulation.graph; the kernel breakdown stays eager)")
     ap.add_argument("--sync-check", action="store_true",
                     help="read the neighbour-list displacement check at every step (default on a GPU: a step late)")
     return ap
@@ -98,15 +101,18 @@ def _start(args, device) -> tuple:
         while sim.time < args.advance:
             sim.step()
             advance_steps += 1
-    for _ in range(args.warmup):  # kernel compilation and first launches
+    sim.graph = args.graph
+    for _ in range(args.warmup):  # kernel compilation, first launches and the graphs' captures
         sim.step()
     wp.synchronize_device(device)
     return model, sim, settle_s, advance_steps, t_build
 
 
 def _kernel_breakdown(sim, device, steps: int) -> dict:
-    """Per-kernel time per step [ms] over ``steps`` more steps (Warp's timing API; empty off CUDA)."""
+    """Per-kernel time per step [ms] over ``steps`` more eager steps (Warp's timing API; empty off CUDA)."""
     breakdown = {}
+    sim.sync()
+    sim.graph, graph = False, sim.graph
     if device.is_cuda:
         wp.timing_begin(cuda_filter=wp.TIMING_ALL)
         for _ in range(steps):
@@ -115,6 +121,7 @@ def _kernel_breakdown(sim, device, steps: int) -> dict:
         for r in wp.timing_end():
             name = r.name.split("(")[0].replace("forward kernel ", "").strip()
             breakdown[name] = breakdown.get(name, 0.0) + r.elapsed / steps
+    sim.graph = graph
     return {k: round(v, 4) for k, v in sorted(breakdown.items(), key=lambda kv: -kv[1])}
 
 
@@ -131,6 +138,7 @@ def main(argv=None):
         sim.step()
     wp.synchronize_device(device)
     wall = time.perf_counter() - t0
+    sim.sync()
     rebuilds = sim.solver.rebuilds - rebuilds0
 
     breakdown = _kernel_breakdown(sim, device, min(20, args.steps))
@@ -156,6 +164,8 @@ def main(argv=None):
         "wall_seconds": wall,
         "neighbor_reuse": not args.no_reuse,
         "integrator": args.integrator,
+        "graph": args.graph,
+        "graph_rollbacks": sim.graph_rollbacks,
         "neighbor_rebuilds": rebuilds,
         "ms_per_step": 1e3 * wall / args.steps,
         "particle_steps_per_second": model.particle_count * args.steps / wall,

@@ -28,10 +28,16 @@ CASES = {
                            "--wall-spacing", "1.5", "--wall-layers", "2"],
     "ep_1.5mm": ["--scene", "scenes/ep_ys100.usda", "--dx", "0.0015", "--steps", "100", "--advance", "0.01"],
     "tank_1M": ["--particles", "1000000", "--steps", "300"],
+    "ep_0.6mm_graph": ["--scene", "scenes/ep_ys100.usda", "--dx", "0.0006", "--steps", "100", "--advance", "0.01",
+                       "--graph"],
+    "ep_1.5mm_graph": ["--scene", "scenes/ep_ys100.usda", "--dx", "0.0015", "--steps", "300", "--advance", "0.01",
+                       "--graph"],
+    "tank_1M_graph": ["--particles", "1000000", "--steps", "300", "--graph"],
 }
 """The cases of issue 29's bars: the EP baseline at the paper's dx (also with the wall sampled at spacing 2 and 1.5
 with 2 layers, docs/model.md "The wall's spacing") and at 1.5 mm, timed after 0.01 s of the moving antrum, and the
-1M tank of still liquid (tools/bench.py's arguments)."""
+1M tank of still liquid (tools/bench.py's arguments); "_graph": the same with each step one captured graph
+(Simulation.graph)."""
 
 
 def run_suite(cases: dict, integrators: list[str], device: str, out: str | None = None, timeout: float = 600.0,

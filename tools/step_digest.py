@@ -19,12 +19,13 @@ import time
 
 def digest(scene_path: str, dx: float, end_time: float, device=None, perturb: float = 0.0,
            integrator: str = "epec", wall_spacing: float = 1.0, wall_layers: int | None = None,
-           particle_order: str = "cells") -> dict:
+           particle_order: str = "cells", graph: bool = False) -> dict:
     """Build, settle and run scene_path at dx [m] to end_time [s] after the settle; the JSON object above. perturb
     [-]: every particle's start moved by perturb dx along x (1e-6: about the float32 rounding of a position), for
     how far rounding alone carries two runs apart; integrator: the Simulation's (settle included); wall_spacing,
     wall_layers: the antral wall's sampling (build_meal); particle_order: "cells" (Morton order, the run's default)
-    or "added" (the order built, as every digest before the setting existed)."""
+    or "added" (the order built, as every digest before the setting existed); graph: the steps as captured graphs
+    (Simulation.graph), which take the same arithmetic as the eager steps on the CPU."""
     import numpy as np
     import warp as wp
 
@@ -37,7 +38,7 @@ def digest(scene_path: str, dx: float, end_time: float, device=None, perturb: fl
     model, info = build_meal(scene, dx=dx, device=device, wall_spacing=wall_spacing, wall_layers=wall_layers,
                              sort_particles=particle_order == "cells")
     sim = wg.Simulation(model, check_interval=50, solid_density_tolerance=SOLID_DENSITY_TOLERANCE,
-                        integrator=integrator)
+                        integrator=integrator, graph=graph)
     if perturb:
         x = sim.state.particle_x.numpy()
         x[:, 0] += perturb * dx
@@ -51,7 +52,8 @@ def digest(scene_path: str, dx: float, end_time: float, device=None, perturb: fl
     arrays = sim.state.numpy()
     out = {"scene": scene_path, "dx_m": dx, "perturb": perturb, "integrator": integrator,
            "wall_spacing": wall_spacing, "wall_layers": wall_layers or 3, "particle_order": particle_order,
-           "wall_particles": model.wall_count,
+           "wall_particles": model.wall_count, "graph": graph, "graph_rollbacks": sim.graph_rollbacks,
+           "neighbor_rebuilds": sim.solver.rebuilds,
            "end_time_s": sim.time,
            "steps": sim.steps, "device": str(device), "warp": wp.__version__, "wall_seconds": wall,
            "sha256": {k: hashlib.sha256(np.ascontiguousarray(v).tobytes()).hexdigest()[:16]
@@ -87,13 +89,14 @@ def main(argv=None):
     ap.add_argument("--wall-layers", type=int, default=None, help="the wall's layers (default 3)")
     ap.add_argument("--particle-order", default=RUN_DEFAULTS["particle_order"], choices=PARTICLE_ORDERS,
                     help="cells: Morton order (the run's default); added: as built (every digest before the setting)")
+    ap.add_argument("--graph", action="store_true", help="the steps as captured graphs (Simulation.graph)")
     ap.add_argument("--out", default=None, help="JSON file")
     args = ap.parse_args(argv)
     import warp as wp
 
     wp.config.quiet = True
     out = digest(args.scene, args.dx, args.time, args.device, args.perturb, args.integrator, args.wall_spacing,
-                 args.wall_layers, args.particle_order)
+                 args.wall_layers, args.particle_order, args.graph)
     text = json.dumps(out, indent=1)
     print(text)
     if args.out:

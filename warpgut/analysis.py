@@ -5,7 +5,7 @@ computed from particles.  Every function takes plain numpy arrays (positions in 
 and per-particle arrays of length ``n``), so it works on a live :class:`~warpgut.State` copied to the host
 as well as on arrays read back from an output file.
 
-The module imports only numpy at import time.  ``scipy`` (fragments), ``warp`` (marching cubes) and
+The module imports only numpy at import time.  ``scipy`` (fragments), ``warp`` (the surface's kernel sum and marching cubes) and
 ``trimesh`` (mesh area and volume) are imported inside the functions that need them.
 
 Definitions (see ``docs/analysis.md``):
@@ -478,13 +478,12 @@ def _indicator_grid(x: np.ndarray, margin: float, gs: float) -> tuple[np.ndarray
 
 
 def _kernel_sum(
-    x: np.ndarray, weights: np.ndarray, h: float, lower: np.ndarray, shape: np.ndarray, gs: float
+    x: np.ndarray, weights: np.ndarray, h: float, lower: np.ndarray, shape: np.ndarray, gs: float, device="cpu"
 ) -> np.ndarray:
     """Step 1 of :func:`indicator_field`: ``c(g) = sum_j V_j W(|g - x_j|, h)`` on the grid nodes ``g``.
 
-    Each particle adds its kernel to the nodes within the support ``2 h`` of it (the stencil of node offsets
-    that can lie within ``2 h`` of a particle anywhere in its cell), in chunks of about 4 million
-    particle-node pairs.
+    Each node gathers the particles within the support ``2 h`` of it through a ``wp.HashGrid``
+    (``warpgut.kernels.geometry.indicator_kernel_sum``, float32, on ``device``).
 
     Args:
         x: positions [m], shape ``[n, 3]`` (n >= 1), inside the grid with at least ``2 h`` to spare.
@@ -493,34 +492,28 @@ def _kernel_sum(
         lower: position [m] of node ``(0, 0, 0)``, shape ``(3,)``.
         shape: number of nodes along each axis, shape ``(3,)``.
         gs: grid spacing [m].
+        device: the Warp device of the sum.
 
     Returns:
         ``c``, float64 array of the grid's ``shape`` (dimensionless, 1 inside the body).
     """
+    import warp as wp
+
+    from warpgut.kernels import geometry as gk
+
     support = 2.0 * h
-    nodes = int(np.prod(shape))
-    rel = (x - lower) / gs
-    base = np.floor(rel).astype(np.int64)
-    frac = rel - base
-    strides = np.array([shape[1] * shape[2], shape[2], 1], dtype=np.int64)
-    base_flat = base @ strides
-
-    m = int(math.ceil(support / gs))
-    o = np.arange(-m + 1, m + 1)
-    offs = np.stack(np.meshgrid(o, o, o, indexing="ij"), axis=-1).reshape(-1, 3)
-    nearest = np.maximum(0, np.maximum(offs - 1, -offs))  # closest approach of a node over frac in [0, 1)
-    offs = offs[(nearest**2).sum(axis=1) * gs * gs < support * support]
-    offs_flat = offs @ strides
-
-    c = np.zeros(nodes)
-    chunk = max(1, 4_000_000 // x.shape[0])
-    for s in range(0, offs.shape[0], chunk):
-        oc = offs[s : s + chunk]
-        d = (oc[None, :, :] - frac[:, None, :]) * gs
-        w = cubic_spline_kernel(np.sqrt((d * d).sum(axis=2)), h) * weights[:, None]
-        flat = base_flat[:, None] + offs_flat[None, s : s + chunk]
-        c += np.bincount(flat.ravel(), weights=w.ravel(), minlength=nodes)
-    return c.reshape(tuple(shape))
+    rel = np.ascontiguousarray(x - lower, dtype=np.float32)  # positions from node (0, 0, 0): float32 keeps dx / 1e4
+    extent = (np.asarray(shape) - 1) * gs
+    dims = [int(min(128, max(1, math.ceil(e / support)))) for e in extent]
+    with wp.ScopedDevice(device):
+        xw = wp.array(rel, dtype=wp.vec3)
+        vw = wp.array(np.asarray(weights, dtype=np.float32), dtype=float)
+        grid = wp.HashGrid(*dims)
+        grid.build(xw, support)
+        c = wp.empty(int(np.prod(shape)), dtype=float)
+        wp.launch(gk.indicator_kernel_sum, dim=len(c), inputs=[grid.id, xw, vw, float(h), float(gs), int(shape[1]),
+                                                              int(shape[2])], outputs=[c])
+        return c.numpy().astype(np.float64).reshape(tuple(int(v) for v in shape))
 
 
 def indicator_field(
@@ -531,6 +524,7 @@ def indicator_field(
     resolution: float | None = None,
     volume=None,
     smoothing: float = 0.5,
+    device="cpu",
 ) -> tuple[np.ndarray, np.ndarray, float]:
     """Curvature-corrected smoothed indicator of the particles on a regular grid.
 
@@ -554,6 +548,7 @@ def indicator_field(
         resolution: grid spacing [m] (default ``dx / 2``).
         volume: optional per-particle volume [m^3] (default ``dx^3``).
         smoothing: extra smoothing variance in units of ``dx^2`` (0 disables the binomial passes).
+        device: the Warp device of step 1 (default ``"cpu"``).
 
     Returns:
         ``(f, lower, spacing)``: the field (float64 array ``[nx, ny, nz]``, bulk value 1), the position
@@ -578,7 +573,7 @@ def indicator_field(
     # so the boundary nodes are empty and the surface closes
     margin = support + (passes + 3) * gs
     lower, shape = _indicator_grid(x, margin, gs)
-    c = _kernel_sum(x, weights, h, lower, shape, gs)
+    c = _kernel_sum(x, weights, h, lower, shape, gs, device)
 
     s_field = _binomial_smooth(c, passes)
     beta = CUBIC_SPLINE_PLANAR_MOMENT * h * h + passes * gs * gs / 2.0
@@ -612,8 +607,8 @@ def surface_mesh(
 ):
     """Triangle mesh (``trimesh.Trimesh``, metres) of the particles' surface.
 
-    The ``level`` iso-surface of :func:`indicator_field` extracted with Warp's marching cubes
-    (``warp.geometry.IsoSurfaceMarchingCubes``) on ``device`` (default ``"cpu"``).  ``level`` is a
+    The ``level`` iso-surface of :func:`indicator_field` (its kernel sum on ``device``) extracted with Warp's
+    marching cubes (``warp.geometry.IsoSurfaceMarchingCubes``) on ``device`` (default ``"cpu"``).  ``level`` is a
     fraction of the bulk field value 1; the default 0.5 puts the surface on the particle volume boundary.
     Arguments as :func:`indicator_field`.  The triangles are wound with outward normals.  No particles (or
     too few to reach the level, e.g. a single particle) give an empty mesh.
@@ -625,7 +620,8 @@ def surface_mesh(
         return trimesh.Trimesh(np.zeros((0, 3)), np.zeros((0, 3), dtype=np.int64), process=False)
     if not 0.0 < level < 1.0:
         raise ValueError(f"level must be in (0, 1), got {level}")
-    f, lower, gs = indicator_field(x, dx, h=h, resolution=resolution, volume=volume, smoothing=smoothing)
+    f, lower, gs = indicator_field(x, dx, h=h, resolution=resolution, volume=volume, smoothing=smoothing,
+                                   device=device)
     verts, faces = _extract(f, lower, gs, level, device)
     mesh = trimesh.Trimesh(verts, faces, process=True)
     if len(mesh.faces) and mesh.volume < 0.0:

@@ -97,11 +97,12 @@ def _run(args) -> int:
     config = run.RunConfig(scene=args.scene, out=args.out, device=args.device, dx=args.dx, end_time=args.end_time,
                            output_interval=args.output_interval, resume=args.resume, overwrite=args.overwrite,
                            fluid_stride=args.fluid_stride, snapshot_every=args.snapshot_every,
+                           checkpoint_every=args.checkpoint_every,
                            surface=not args.no_surface, progress=not args.json, min_gap=args.min_gap,
                            neck_gap=args.neck_gap, kernel=args.kernel, integrator=args.integrator,
                            wall_spacing=args.wall_spacing, wall_layers=args.wall_layers,
                            particle_order=args.particle_order, density_tolerance=args.density_tolerance,
-                           solid_density_tolerance=args.solid_density_tolerance)
+                           solid_density_tolerance=args.solid_density_tolerance, graph=args.graph)
     res = run.MealRun(config, log=(lambda *a: print(*a, file=sys.stderr)) if args.json else print).run()
     if args.json:
         print(json.dumps({"status": "ok", "message": f"{res['scene']} ran to t = {res['end_time']:.6g} s; outputs "
@@ -279,8 +280,13 @@ def _add_run_parser(sub):
     rp.add_argument("--particle-order", default=None, choices=PARTICLE_ORDERS,
                     help="cells: the liquid and the wall's nodes in Morton order, neighbours near in memory (default; "
                          "6 %% off the step at dx 0.6 mm); added: as built; a resume keeps the run's")
+    rp.add_argument("--graph", action="store_true",
+                    help="each step as one launch of a captured graph (the host waits inside no step; "
+                         "docs/model.md, 'The step as a graph')")
     rp.add_argument("--fluid-stride", type=int, default=4, help="every n-th fluid particle in the USD (0: none)")
     rp.add_argument("--snapshot-every", type=int, default=1, help="outputs between HDF5 particle snapshots")
+    rp.add_argument("--checkpoint-every", type=int, default=1,
+                    help="outputs between checkpoints, which a resume continues from (and at the last output)")
     rp.add_argument("--no-surface", action="store_true", help="skip the bead surface areas (marching cubes)")
     rp.add_argument("--json", action="store_true", help="print the run summary (or the error) as JSON")
 

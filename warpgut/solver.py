@@ -45,6 +45,9 @@ class SolverWCSPH:
         self.neighbor_reuse = bool(neighbor_reuse)
         self.integrator = integrator
         self._rates_ready = False  # "pec": self._acc, _drho, _dS hold the last corrector's rates
+        self.generation = 0
+        """Changes whenever an array that a captured step holds is allocated anew (a list or the per-pair arrays
+        grown): a graph captured before is stale then."""
         self._init_neighbor_lists()
         self.rate_hooks: list = []
         """Kinematic constraints on particles (held or driven ones), applied around every rate evaluation, the
@@ -68,8 +71,7 @@ class SolverWCSPH:
             self._stream = wp.get_stream(model.device)
         self._disp_pending = False
         self._built = False
-        self.rebuilds = 0
-        """Number of neighbour-list builds so far."""
+        self._host_rebuilds = 0
         self._init_stage_arrays()
         self._init_wall_motion_arrays()
         self.params = self._sph_params()
@@ -94,7 +96,6 @@ class SolverWCSPH:
         self._wall_nbr = wp.zeros((self._wall_capacity, n), dtype=wp.int32, device=dev)
         # the wall list's real pairs in a compact numbering (neighbors.pair_owners) and their terms
         self._wall_start = wp.zeros(n, dtype=wp.int32, device=dev)
-        self._wall_pairs = 0
         self._allocate_wall_pairs(1)
         self._pair_total = wp.zeros(1, dtype=wp.int32, device=dev)
         # wall -> fluid lists and the wall pressure of Adami et al. (2012)
@@ -104,6 +105,11 @@ class SolverWCSPH:
         self._wall_p = wp.zeros(nw, dtype=float, device=dev)
         self._wall_rho = wp.zeros(nw, dtype=float, device=dev)  # 0: dry (no fluid mirrored), until the Adami pass
         self._max_count = wp.zeros(1, dtype=wp.int32, device=dev)
+        # a captured step's: the lists' largest counts and the wall pairs since the last check, its rebuild decision
+        # and its rebuilds
+        self._list_peak = wp.zeros(4, dtype=wp.int32, device=dev)
+        self._rebuild_flag = wp.zeros(1, dtype=wp.int32, device=dev)
+        self._device_rebuilds = wp.zeros(1, dtype=wp.int32, device=dev)
         self._x_built = wp.zeros(n, dtype=wp.vec3, device=dev)
         self._wall_x_built = wp.zeros(nw, dtype=wp.vec3, device=dev)
         self._disp = wp.zeros(1, dtype=float, device=dev)
@@ -112,7 +118,8 @@ class SolverWCSPH:
         """Scratch of one step: the rates (accelerations [m/s^2], density rates [kg/(m^3 s)]), p / rho^2, the
         predictor's midpoint particle state (positions [m], velocities [m/s], densities [kg/m^3], pressures [Pa]),
         shape [particle_count], its wall arrays in update_walls' order, shape [wall_count] (the normals, areas and
-        volumes starting as the model's), and the time step's device minimum [s]."""
+        volumes starting as the model's), the time step's device minimum [s], the step's clock (t, dt) [s] and the
+        time of the wall's stage [s] (float64; kernels/integrate.py step_clock, stage_time)."""
         model = self.model
         dev = model.device
         n, nw = model.particle_count, model.wall_count
@@ -129,6 +136,8 @@ class SolverWCSPH:
         self._wall_area_half = wp.clone(model.wall_area)
         self._wall_volume_half = wp.clone(model.wall_volume)
         self._dt = wp.zeros(1, dtype=float, device=dev)
+        self._clock = wp.zeros(2, dtype=wp.float64, device=dev)
+        self._stage_t = wp.zeros(1, dtype=wp.float64, device=dev)
 
     def _init_wall_motion_arrays(self) -> None:
         """Device arrays of the prescribed wall motions that update_walls fills, each only where the model has that
@@ -150,11 +159,13 @@ class SolverWCSPH:
             self._ring_c = wp.zeros(rings, dtype=float, device=dev)
             self._ring_c_rate = wp.zeros(rings, dtype=float, device=dev)
             if model.wall_ring_motion.table_step > 0.0:
-                # the motion's table of ring states, uploaded when it is refilled, interpolated on the device
+                # the motion's table of ring states, uploaded when it is refilled, interpolated on the device: one
+                # copy for the predictor's stage and one for the corrector's, so that a step whose second stage
+                # refills the table reads the table each stage read eagerly, captured or not (prepare_stage)
                 shape = (model.wall_ring_motion.TABLE_ROWS, rings)
-                self._ring_tab_c = wp.zeros(shape, dtype=float, device=dev)
-                self._ring_tab_rate = wp.zeros(shape, dtype=float, device=dev)
-                self._ring_tab_serial = -1
+                self._ring_tabs = [{"c": wp.zeros(shape, dtype=float, device=dev),
+                                    "rate": wp.zeros(shape, dtype=float, device=dev),
+                                    "base": wp.zeros(1, dtype=wp.int32, device=dev), "serial": -1} for _ in range(2)]
         if model.wall_surface_count:
             # per-node sums of the moving surface's triangles (kernels/walls.py surface_accumulate)
             self._surf_n = wp.zeros(model.wall_surface_nodes, dtype=wp.vec3, device=dev)
@@ -219,7 +230,6 @@ class SolverWCSPH:
         sp.contact_stiffness = model.contact.stiffness
         sp.contact_zeta = model.contact.damping_ratio
         sp.friction = model.contact.friction
-        sp.max_damping_rate = 0.0
         self.solid_params = sp
         self._k_t = float(model.contact.effective_tangential_stiffness)
         self._zeta_t = float(model.contact.effective_tangential_damping_ratio)
@@ -243,8 +253,9 @@ class SolverWCSPH:
 
     @property
     def wall_pair_count(self) -> int:
-        """Particle-wall pairs in the wall neighbour list as of its last build (a host figure, no device read)."""
-        return self._wall_pairs
+        """Particle-wall pairs in the wall neighbour list as of its last build (one device read: a build inside a
+        captured step counts them on the device)."""
+        return int(self._pair_total.numpy()[0]) if self.model.particle_count else 0
 
     @property
     def contact_history_overflow(self) -> int:
@@ -267,11 +278,7 @@ class SolverWCSPH:
             outputs=[self._dt],
             device=m.device,
         )
-        dt = self.cfl * min(float(self._dt.numpy()[0]), m.contact_time_step)
-        if m.solid_count:
-            # the dashpot of one contact must not reverse a particle's velocity within a step
-            self.solid_params.max_damping_rate = 0.5 / dt
-        return dt
+        return self.cfl * min(float(self._dt.numpy()[0]), m.contact_time_step)
 
     def time_step_limits(self, state: State) -> dict:
         """Each limit of the step [s], times the CFL factor, as time_step combines them (host arrays, one read of
@@ -306,22 +313,38 @@ class SolverWCSPH:
                      wall_volume: wp.array) -> None:
         """Wall particle positions, velocities, normals, surface areas and volumes at time t [s] from the prescribed
         motions (the areas and volumes following the wall surface's stretch where Model.wall_stretch is set)."""
-        m = self.model
-        if m.wall_count == 0:
+        if self.model.wall_count == 0:
             return
+        self._stage_t.fill_(float(t))
+        self._move_walls(float(t), 1, wall_x, wall_v, wall_n, wall_area, wall_volume)
+
+    def _stage_walls(self, fraction: float, t: float, walls_out: tuple) -> None:
+        """The walls at the stage time t + fraction dt of the step's clock (update_walls' arrays walls_out); t: the
+        same time [s] on the host, for the motions' host parts (the ring table's rows, prepare_stage)."""
+        if self.model.wall_count == 0:
+            return
+        wp.launch(integrate.stage_time, dim=1, inputs=[self._clock, float(fraction)], outputs=[self._stage_t],
+                  device=self.model.device)
+        self._move_walls(t, 0 if fraction < 1.0 else 1, *walls_out)
+
+    def _move_walls(self, t: float, stage: int, wall_x: wp.array, wall_v: wp.array, wall_n: wp.array,
+                    wall_area: wp.array, wall_volume: wp.array) -> None:
+        """update_walls at the time self._stage_t holds on the device, t [s] on the host; stage: the ring table copy
+        (0: the predictor's, 1: the corrector's and update_walls')."""
+        m = self.model
         stretch = int(m.wall_stretch)
         wp.launch(
             walls.prescribed_wall_motion,
             dim=m.wall_count,
             inputs=[m.wall_rest_x, m.wall_group, m.wall_group_kind, m.wall_group_params, m.wall_normal, m.wall_depth,
-                    m.wall_area, m.wall_volume, stretch, float(t)],
+                    m.wall_area, m.wall_volume, stretch, self._stage_t],
             outputs=[wall_x, wall_v, wall_n, wall_area, wall_volume],
             device=m.device,
         )
         if m.wall_sampled_motion is not None and m.wall_sampled_count:
             self._sampled_wall_motion(t, wall_x, wall_v)
         if m.wall_ring_motion is not None and m.wall_rig_count:
-            self._ring_wall_motion(t, wall_x, wall_v)
+            self._ring_wall_motion(t, stage, wall_x, wall_v)
         if m.wall_surface_count:
             self._surface_normals(stretch, wall_x, wall_n, wall_area, wall_volume)
 
@@ -346,21 +369,17 @@ class SolverWCSPH:
             device=m.device,
         )
 
-    def _ring_wall_motion(self, t: float, wall_x: wp.array, wall_v: wp.array) -> None:
+    def _ring_wall_motion(self, t: float, stage: int, wall_x: wp.array, wall_v: wp.array) -> None:
         """The antral wall (paper §2.2.2) at time t [s]: the ring contractions [-] and rates [1/s] of
-        Model.wall_ring_motion (its table interpolated on the device, or the host evaluation), then
+        Model.wall_ring_motion (its table, the stage's copy, interpolated on the device, or the host evaluation), then
         walls.ring_rigged_wall_motion writing the rigged particles' positions [m] and velocities [m/s] into their
         rows of wall_x, wall_v (shape [wall_count])."""
         m = self.model
         mo = m.wall_ring_motion
         if mo.table_step > 0.0:
-            row, weight, c, rate, serial = mo.ring_table(t)
-            if serial != self._ring_tab_serial:
-                self._ring_tab_c.assign(c)  # float64 host -> float32 device, once per table
-                self._ring_tab_rate.assign(rate)
-                self._ring_tab_serial = serial
+            tab = self._ring_table_holding(t, stage)
             wp.launch(walls.interpolate_ring_table, dim=mo.ring_count,
-                      inputs=[self._ring_tab_c, self._ring_tab_rate, int(row), float(weight)],
+                      inputs=[tab["c"], tab["rate"], tab["base"], float(mo.table_step), self._stage_t],
                       outputs=[self._ring_c, self._ring_c_rate], device=m.device)
         else:
             c, rate = mo.ring_state(t)
@@ -375,6 +394,19 @@ class SolverWCSPH:
             outputs=[wall_x[a:b], wall_v[a:b]],
             device=m.device,
         )
+
+    def _ring_table_holding(self, t: float, stage: int) -> dict:
+        """The stage's device copy of the ring motion's table of ring states that holds time t [s] (its rows and its
+        first row's index, uploaded when the motion has refilled it; RingMotion.ring_table)."""
+        mo = self.model.wall_ring_motion
+        row, _, c, rate, serial = mo.ring_table(t)
+        tab = self._ring_tabs[stage]
+        if serial != tab["serial"]:
+            tab["c"].assign(c)  # float64 host -> float32 device, once per table
+            tab["rate"].assign(rate)
+            tab["base"].fill_(int(math.floor(float(t) / mo.table_step)) - int(row))
+            tab["serial"] = serial
+        return tab
 
     def _surface_normals(self, stretch: int, wall_x: wp.array, wall_n: wp.array, wall_area: wp.array,
                          wall_volume: wp.array) -> None:
@@ -398,18 +430,30 @@ class SolverWCSPH:
             device=m.device,
         )
 
-    def _build_list(self, grid, points, query, count, exclude_self, capacity_attr, list_attr):
+    LIST_SLOTS = (("_capacity", "_nbr"), ("_wall_capacity", "_wall_nbr"), ("_wf_capacity", "_wf_nbr"))
+    """The padded neighbour lists (capacity and array attributes) in the order of self._list_peak's first slots:
+    fluid-fluid, fluid-wall, wall-fluid (the fourth slot: the wall pairs)."""
+
+    def _build_list(self, grid, points, query, count, exclude_self, slot, captured=False):
+        """neighbors.build_neighbor_list of query against grid's points into count and the list of LIST_SLOTS[slot];
+        eagerly, grown and built again until it holds every neighbour (one device read a try); captured, at the
+        capacity it has, its largest count kept in self._list_peak[slot] (lists_overflowed)."""
         m = self.model
         nq = len(query)
+        capacity_attr, list_attr = self.LIST_SLOTS[slot]
         while True:
-            self._max_count.zero_()
+            peak = self._list_peak[slot:slot + 1] if captured else self._max_count
+            if not captured:
+                peak.zero_()
             wp.launch(
                 neighbors.build_neighbor_list,
                 dim=nq,
                 inputs=[grid.id, points, query, m.search_radius, wp.vec3(*m.period), exclude_self],
-                outputs=[count, getattr(self, list_attr), self._max_count],
+                outputs=[count, getattr(self, list_attr), peak],
                 device=m.device,
             )
+            if captured:
+                return
             need = int(self._max_count.numpy()[0])
             cap = getattr(self, capacity_attr)
             if need <= cap:
@@ -417,10 +461,12 @@ class SolverWCSPH:
             cap = int(need * 1.25) + 8
             setattr(self, capacity_attr, cap)
             setattr(self, list_attr, wp.zeros((cap, nq), dtype=wp.int32, device=m.device))
+            self.generation += 1
 
     def _allocate_wall_pairs(self, capacity: int) -> None:
         """Per-pair arrays of the wall list's compact numbering (fluid.wall_pair_terms), for capacity pairs."""
         dev = self.model.device
+        self.generation += 1
         self._wall_pair_owner = wp.zeros(capacity, dtype=wp.int32, device=dev)
         self._wall_like = wp.ones(capacity, dtype=float, device=dev)
         self._pair_volume_acc = wp.zeros(capacity, dtype=wp.vec3, device=dev)
@@ -431,29 +477,36 @@ class SolverWCSPH:
     def _allocate_solid_pairs(self, shape: tuple) -> None:
         """Per-slot arrays of solid.solid_pair_terms, shape (neighbour list capacity, solid count)."""
         dev = self.model.device
+        self.generation += 1
         self._solid_pair_drho = wp.zeros(shape, dtype=float, device=dev)
         self._solid_pair_acc = wp.zeros(shape, dtype=wp.vec3, device=dev)
         self._solid_pair_L = wp.zeros(shape, dtype=wp.mat33, device=dev)
         self._solid_pair_colour = wp.zeros(shape, dtype=wp.vec3, device=dev)
 
-    def _number_wall_pairs(self) -> None:
+    def _number_wall_pairs(self, captured=False) -> None:
         """The wall list's real pairs numbered compactly (wall_start: the exclusive scan of the counts; pair owners),
-        their count into self._wall_pairs (one device read, at a rebuild), the per-pair arrays grown to it."""
+        their count on the device (self._pair_total), eagerly the per-pair arrays grown to it (one device read, at a
+        rebuild); captured, at the arrays' length, the counts cut to it
+        (neighbors.clamp_pairs) and the count kept in self._list_peak[3] (lists_overflowed)."""
         m = self.model
         n = m.particle_count
         if n == 0:
-            self._wall_pairs = 0
             return
         wp.utils.array_scan(self._wall_nbr_count, self._wall_start, inclusive=False)
         # the total first, so that the owners' array can grow before it is filled
         wp.launch(neighbors.pair_total, dim=1, inputs=[self._wall_nbr_count, self._wall_start],
                   outputs=[self._pair_total], device=m.device)
-        total = int(self._pair_total.numpy()[0])
-        if total > len(self._wall_pair_owner):
-            self._allocate_wall_pairs(int(total * 1.25) + 64)
+        if captured:
+            wp.launch(neighbors.keep_peak, dim=1, inputs=[self._pair_total], outputs=[self._list_peak[3:4]],
+                      device=m.device)
+            wp.launch(neighbors.clamp_pairs, dim=n, inputs=[self._wall_start, len(self._wall_pair_owner)],
+                      outputs=[self._wall_nbr_count], device=m.device)
+        else:
+            total = int(self._pair_total.numpy()[0])
+            if total > len(self._wall_pair_owner):
+                self._allocate_wall_pairs(int(total * 1.25) + 64)
         wp.launch(neighbors.pair_owners, dim=n, inputs=[self._wall_nbr_count, self._wall_start],
                   outputs=[self._wall_pair_owner], device=m.device)
-        self._wall_pairs = total
 
     def _launch_displacement(self, state: State) -> None:
         m = self.model
@@ -487,27 +540,100 @@ class SolverWCSPH:
 
     def update_neighbors(self, state: State, force: bool = False) -> bool:
         """Rebuild the neighbour lists if needed (or if force); returns True when rebuilt."""
-        m = self.model
         if self._built and self.neighbor_reuse and not force:
             moved = self._lagged_displacement(state) if self.lagged_check else self._displacement(state)
             if 2.0 * moved <= self.REBUILD_FRACTION * self.skin:
                 return False
-        self.grid.build(state.particle_x, m.grid_cell)
-        self._build_list(self.grid, state.particle_x, state.particle_x, self._nbr_count, 1, "_capacity", "_nbr")
-        if m.wall_count:
-            self.wall_grid.build(state.wall_x, m.grid_cell)
-            self._build_list(self.wall_grid, state.wall_x, state.particle_x, self._wall_nbr_count, 0,
-                             "_wall_capacity", "_wall_nbr")
-            self._number_wall_pairs()
-            if m.wall_adami:
-                self._build_list(self.grid, state.particle_x, state.wall_x, self._wf_count, 0, "_wf_capacity",
-                                 "_wf_nbr")
-            wp.copy(self._wall_x_built, state.wall_x)
-        wp.copy(self._x_built, state.particle_x)
+        self._build_lists(state)
         self._built = True
         self._disp_pending = False
-        self.rebuilds += 1
+        self._host_rebuilds += 1
         return True
+
+    def _build_lists(self, state: State, captured: bool = False) -> None:
+        """The hash grids and the neighbour lists on state's positions, and the positions they were built on (for
+        the displacement check); captured: within a graph capture (_build_list, _number_wall_pairs), counted on the
+        device."""
+        m = self.model
+        self.grid.build(state.particle_x, m.grid_cell)
+        self._build_list(self.grid, state.particle_x, state.particle_x, self._nbr_count, 1, 0, captured)
+        if m.wall_count:
+            self.wall_grid.build(state.wall_x, m.grid_cell)
+            self._build_list(self.wall_grid, state.wall_x, state.particle_x, self._wall_nbr_count, 0, 1, captured)
+            self._number_wall_pairs(captured)
+            if m.wall_adami:
+                self._build_list(self.grid, state.particle_x, state.wall_x, self._wf_count, 0, 2, captured)
+            wp.copy(self._wall_x_built, state.wall_x)
+        wp.copy(self._x_built, state.particle_x)
+        if captured:
+            wp.launch(neighbors.count_build, dim=1, inputs=[self._device_rebuilds], device=m.device)
+
+    @property
+    def rebuilds(self) -> int:
+        """Number of neighbour-list builds so far (those inside captured steps counted on the device: one read)."""
+        return self._host_rebuilds + int(self._device_rebuilds.numpy()[0])
+
+    # --- the step as a graph -----------------------------------------------------------------------------------
+
+    def capture_refusal(self) -> str | None:
+        """Why the step cannot be captured as a graph (captured_step), or None where it can: kinematic rate hooks
+        and the sampled mesh motion run host code each stage, and so do a ring motion without its table and lists
+        rebuilt at every step (neighbor_reuse False)."""
+        m = self.model
+        if self.rate_hooks:
+            return "the solver has kinematic rate hooks (host code at every rate evaluation)"
+        if m.wall_sampled_motion is not None and m.wall_sampled_count:
+            return "the wall moves by time samples (their bracket is chosen on the host)"
+        if m.wall_ring_motion is not None and m.wall_rig_count and m.wall_ring_motion.table_step <= 0.0:
+            return "the ring motion has no table of ring states (its states are evaluated on the host)"
+        if not self.neighbor_reuse:
+            return "neighbor_reuse is off"
+        return None
+
+    def capture_ready(self) -> bool:
+        """Whether the next step can be captured: no capture_refusal, the lists built, and with "pec" the lagged rates
+        in place (the step that makes them evaluates twice)."""
+        return self._built and (self.integrator != "pec" or self._rates_ready) and self.capture_refusal() is None
+
+    def capture_key(self) -> tuple:
+        """What a captured step depends on besides its two states: the arrays' generation and the host switches
+        (material_failure; with "pec", whether the rates are ready)."""
+        return self.generation, self.material_failure, self._rates_ready
+
+    def set_clock(self, t: float, dt: float) -> None:
+        """The step's clock on the device: t, dt [s] (kernels/integrate.py step_clock), as step sets it."""
+        wp.launch(integrate.step_clock, dim=1, inputs=[float(t), float(dt)], outputs=[self._clock],
+                  device=self.model.device)
+
+    def prepare_stage(self, t: float, dt: float) -> None:
+        """The host part of a captured step from t over dt [s], before its graph is launched (or captured): the ring
+        motion's table holding both stage times uploaded, as step's stages upload it."""
+        m = self.model
+        if m.wall_count and m.wall_ring_motion is not None and m.wall_rig_count and m.wall_ring_motion.table_step > 0:
+            self._ring_table_holding(t + 0.5 * dt, 0)
+            self._ring_table_holding(t + dt, 1)
+
+    def captured_step(self, state_in: State, state_out: State, t: float, dt: float) -> None:
+        """The launches of one step for a graph capture (wp.ScopedCapture), with no host read: the displacement
+        check, the lists rebuilt on the device's decision (wp.capture_if) at the capacities they have, then advance.
+        The clock (set_clock) and prepare_stage come before each launch of the graph, state_out.time after it; t, dt
+        [s]: the step's at the capture (prepare_stage done for them). Needs built lists (update_neighbors) and no
+        capture_refusal."""
+        m = self.model
+        self._launch_displacement(state_in)
+        wp.launch(neighbors.rebuild_due, dim=1, inputs=[self._disp, float(self.REBUILD_FRACTION * self.skin)],
+                  outputs=[self._rebuild_flag], device=m.device)
+        wp.capture_if(self._rebuild_flag, on_true=lambda: self._build_lists(state_in, captured=True))
+        self.advance(state_in, state_out, t, dt)
+
+    def lists_overflowed(self) -> bool:
+        """Whether a captured rebuild since the last call found more neighbours (or wall pairs) than a list holds, so
+        that the steps since then ran without some (one device read; the peaks reset). The caller takes those steps
+        again after an eager rebuild (update_neighbors(force=True) grows the lists)."""
+        peak = self._list_peak.numpy().copy()  # on the CPU numpy() is a view of the array zeroed next
+        self._list_peak.zero_()
+        caps = [getattr(self, c) for c, _ in self.LIST_SLOTS] + [len(self._wall_pair_owner)]
+        return any(int(p) > c for p, c in zip(peak, caps))
 
     def _solid_rates(self, x, v, rho, S, wall_x, wall_v, wall_volume, wall_rho) -> None:
         """solid.solid_pair_terms, then solid.solid_rates into self._drho, self._acc, self._dS (the solid rows) and the
@@ -542,10 +668,10 @@ class SolverWCSPH:
         )
 
     def _rates(self, x, v, rho, pressure, walls_now, S=None, damage=None, *, contact_in=None, contact_out=None,
-               tau=0.0):
+               fraction=0.0):
         """Rates at (x, v, rho, walls) into self._acc, self._drho (and self._dS); walls_now: the wall particles'
         (positions, velocities, normals, areas, volumes) at the stage time; contact_in / contact_out are (partner,
-        xi) history arrays, read and written by the contact over tau [s] (solids only)."""
+        xi) history arrays, read and written by the contact over fraction dt of the step's clock (solids only)."""
         m = self.model
         wall_x, wall_v, _, _, wall_volume = walls_now
         self._stresses(rho, pressure, S, damage)
@@ -556,7 +682,7 @@ class SolverWCSPH:
             if m.gradient_correction:
                 self._gradient_correction(x, rho)
             self._solid_rates(x, v, rho, S, wall_x, wall_v, wall_volume, self._wall_rho)
-            self._contact_rates(x, v, walls_now, contact_in, contact_out, tau)
+            self._contact_rates(x, v, walls_now, contact_in, contact_out, fraction)
 
     def _stresses(self, rho, pressure, S, damage) -> None:
         """The pressures [Pa] of this stage into pressure from the densities rho [kg/m^3], shape [particle_count]:
@@ -601,11 +727,14 @@ class SolverWCSPH:
                 outputs=[self._wall_p, self._wall_rho],
                 device=m.device,
             )
-        if m.wall_count and self._wall_pairs:
+        if m.wall_count and m.particle_count:
+            # over the per-pair arrays' length, the pairs past the count idle: a captured step's count is the
+            # device's
             wp.launch(
                 fluid.wall_pair_terms,
-                dim=self._wall_pairs,
-                inputs=[self._wall_nbr_count, self._wall_nbr, self._wall_start, self._wall_pair_owner, x, v, rho,
+                dim=len(self._wall_pair_owner),
+                inputs=[self._wall_nbr_count, self._wall_nbr, self._wall_start, self._wall_pair_owner,
+                        self._pair_total, x, v, rho,
                         self._p_over_rho2, m.particle_material, m.material_mu, wall_x, wall_v, wall_n, wall_area,
                         wall_volume, m.wall_depth, self._wall_p, self._wall_rho,
                         self.solid_params.spacing if ns else 0.0, self.params],
@@ -647,12 +776,12 @@ class SolverWCSPH:
             device=m.device,
         )
 
-    def _contact_rates(self, x, v, walls_now, contact_in, contact_out, tau) -> None:
+    def _contact_rates(self, x, v, walls_now, contact_in, contact_out, fraction) -> None:
         """The contact of the solid bodies with each other and with the walls: contact.count_contacts into
         self._body_contacts, then contact.linear_spring_dashpot_contact adding its accelerations [m/s^2] into
         self._acc, with the solid rates of this stage already in place (_solid_rates: the colour gradients); x, v:
         positions [m] and velocities [m/s]; walls_now as in _rates; contact_in / contact_out: (partner, xi) history
-        arrays, read and written over tau [s]. Raises ValueError where either is None."""
+        arrays, read and written over fraction dt of the step's clock. Raises ValueError where either is None."""
         m = self.model
         ns = m.solid_count
         sp = self.solid_params
@@ -675,7 +804,8 @@ class SolverWCSPH:
             inputs=[self._nbr_count, self._nbr, x, v, m.particle_mass, m.particle_body, m.body_mass,
                     self._body_contacts, *walls_in, wall_v, wall_n, wall_area, m.wall_depth, self._wall_start,
                     self._wall_like,
-                    self._colour_grad, *contact_in, self.params, sp, self._k_t, self._zeta_t, float(tau)],
+                    self._colour_grad, *contact_in, self.params, sp, self._k_t, self._zeta_t, self._clock,
+                    float(fraction)],
             outputs=[self._acc, *contact_out, self._contact_overflow],
             device=m.device,
         )
@@ -690,11 +820,11 @@ class SolverWCSPH:
             if hasattr(hook, "after_rates"):
                 hook.after_rates(self, x, v, self._acc, self._drho)
 
-    def _solid_update(self, S_in, S_out, step, yield_stress, plastic_strain):
-        """S_out = S_in + step dS, then the radial return (eq 12-16) on it."""
+    def _solid_update(self, S_in, S_out, fraction, yield_stress, plastic_strain):
+        """S_out = S_in + fraction dt dS (dt the step's clock's), then the radial return (eq 12-16) on it."""
         m = self.model
-        wp.launch(solid.stress_advance, dim=m.solid_count, inputs=[S_in, self._dS, step], outputs=[S_out],
-                  device=m.device)
+        wp.launch(solid.stress_advance, dim=m.solid_count, inputs=[S_in, self._dS, self._clock, float(fraction)],
+                  outputs=[S_out], device=m.device)
         if not self.material_failure:
             return
         wp.launch(solid.radial_return, dim=m.solid_count,
@@ -704,10 +834,17 @@ class SolverWCSPH:
     def step(self, state_in: State, state_out: State, dt: float) -> None:
         """Advance state_in by dt [s] into state_out (the two must be distinct): rates at t (with "pec" the last
         step's corrector's), predictor to t + dt/2, rates there, corrector to t + dt (kernels/integrate.py)."""
-        m = self.model
         t = state_in.time
+        self.set_clock(t, dt)
         self.update_neighbors(state_in)
+        self.advance(state_in, state_out, t, float(dt))
+        state_out.time = t + dt
 
+    def advance(self, state_in: State, state_out: State, t: float, dt: float) -> None:
+        """step's work after the neighbour lists, over the step of the clock (set_clock: the kernels read t and dt
+        there, so that a captured advance replays at any time and step size); t, dt [s]: the same on the host, for
+        the wall motions' host parts (prepare_stage). Sets no state_out.time."""
+        m = self.model
         ns = m.solid_count
         S_in = state_in.solid_stress
         # contact history: both evaluations advance state_in's (over dt/2, then dt); the corrector's is the step's
@@ -718,32 +855,33 @@ class SolverWCSPH:
                                     state_in.particle_pressure, self.wall_arrays(state_in), S_in,
                                     state_in.solid_damage, contact_in=hist_in,
                                     contact_out=(self._contact_partner_half, self._contact_xi_half) if ns else None,
-                                    tau=0.5 * dt)
+                                    fraction=0.5)
         wp.launch(
             integrate.midpoint_predict,
             dim=m.particle_count,
-            inputs=[state_in.particle_x, state_in.particle_v, state_in.particle_rho, self._acc, self._drho, 0.5 * dt],
+            inputs=[state_in.particle_x, state_in.particle_v, state_in.particle_rho, self._acc, self._drho,
+                    self._clock],
             outputs=[self._x_half, self._v_half, self._rho_half],
             device=m.device,
         )
         if ns:
             wp.copy(self._yield_half, state_in.solid_yield_stress)
             wp.copy(self._eps_half, state_in.solid_plastic_strain)
-            self._solid_update(S_in, self._S_half, 0.5 * dt, self._yield_half, self._eps_half)
+            self._solid_update(S_in, self._S_half, 0.5, self._yield_half, self._eps_half)
         walls_half = (self._wall_x_half, self._wall_v_half, self._wall_n_half, self._wall_area_half,
                       self._wall_volume_half)
-        self.update_walls(t + 0.5 * dt, *walls_half)
+        self._stage_walls(0.5, t + 0.5 * dt, walls_half)
 
         # rates at t + dt/2, corrector to t + dt
         self._constrained_rates(self._x_half, self._v_half, self._rho_half, self._p_half, walls_half,
                                 self._S_half if ns else S_in, state_in.solid_damage, contact_in=hist_in,
-                                contact_out=(state_out.contact_partner, state_out.contact_xi), tau=dt)
+                                contact_out=(state_out.contact_partner, state_out.contact_xi), fraction=1.0)
         wp.launch(
             integrate.midpoint_correct,
             dim=m.particle_count,
             inputs=[
                 state_in.particle_x, state_in.particle_v, state_in.particle_rho, self._acc, self._drho,
-                state_in.particle_rho_residual, dt, self.params.period_lo, self.params.period,
+                state_in.particle_rho_residual, self._clock, self.params.period_lo, self.params.period,
             ],
             outputs=[state_out.particle_x, state_out.particle_v, state_out.particle_rho,
                      state_out.particle_rho_residual],
@@ -752,7 +890,7 @@ class SolverWCSPH:
         if ns:
             wp.copy(state_out.solid_yield_stress, state_in.solid_yield_stress)
             wp.copy(state_out.solid_plastic_strain, state_in.solid_plastic_strain)
-            self._solid_update(S_in, state_out.solid_stress, dt, state_out.solid_yield_stress,
+            self._solid_update(S_in, state_out.solid_stress, 1.0, state_out.solid_yield_stress,
                                state_out.solid_plastic_strain)
             wp.copy(state_out.solid_damage, state_in.solid_damage)
         if ns and self.material_failure:
@@ -761,7 +899,7 @@ class SolverWCSPH:
                 dim=ns,
                 inputs=[state_out.particle_rho, m.particle_material, m.material_kind, m.material_rho0, m.material_c,
                         m.material_modulus, m.material_threshold, m.material_weibull, m.material_alpha13,
-                        state_out.solid_stress, m.fluid_count, dt],
+                        state_out.solid_stress, m.fluid_count, self._clock],
                 outputs=[state_out.solid_damage],
                 device=m.device,
             )
@@ -771,8 +909,7 @@ class SolverWCSPH:
             self._rates_ready = True
         else:
             wp.copy(state_out.particle_pressure, state_in.particle_pressure)
-        self.update_walls(t + dt, *self.wall_arrays(state_out))
-        state_out.time = t + dt
+        self._stage_walls(1.0, t + dt, self.wall_arrays(state_out))
 
     LAGGED_RATES = {"rate_acc": "_acc", "rate_drho": "_drho", "rate_dS": "_dS"}
     """The rates a "pec" step takes from the last one, by checkpoint key: accelerations [m/s^2] and density rates

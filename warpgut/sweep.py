@@ -15,7 +15,8 @@ A study file (TOML)::
     # glob) makes it a run of that scene alone, where the others run over every scene of [study]
 
 A parameter is a run setting (SETTINGS: dx, end_time, output_interval, kernel, integrator, wall_spacing, wall_layers,
-particle_order, min_gap, neck_gap, density tolerances, settle, surface, fluid_stride, snapshot_every), a scene field
+particle_order, min_gap, neck_gap, density tolerances, settle, surface, fluid_stride, snapshot_every, checkpoint_every,
+graph), a scene field
 (fill_level, friction, restitution, contact_stiffness, wall_opacity), ``fluid.<field>`` of the liquid, ``materials.<name>.<field>`` of a bead
 material (warpgut.materials.SolidMaterial's fields) or ``motility.<key>`` of the motility table
 (MotilityTable.to_dict()'s keys, e.g. ``motility.birth_period_s``, ``motility.sphincter.open_diameter_m``). Every

@@ -39,7 +39,8 @@ PARTICLE_ORDERS = ("cells", "added")
 SETTINGS = {"dx": float, "end_time": float, "output_interval": float, "kernel": str, "integrator": str,
             "wall_spacing": float, "wall_layers": int, "particle_order": str,
             "min_gap": float, "neck_gap": float, "density_tolerance": float, "solid_density_tolerance": float,
-            "settle": bool, "surface": bool, "fluid_stride": int, "snapshot_every": int}
+            "settle": bool, "surface": bool, "fluid_stride": int, "snapshot_every": int, "checkpoint_every": int,
+            "graph": bool}
 """The RunConfig fields that a study (warpgut sweep) may set or vary, and their types."""
 
 
@@ -54,7 +55,8 @@ class RunConfig:
     <out>/<name>.h5 (same scene; dx, min_gap, neck_gap, kernel and the output interval default to the run's, and
     another dx, min_gap, kernel or interval is refused), truncating what was written after it; overwrite: replace
     a run in ``out`` once the new one writes its first output. fluid_stride: every n-th fluid particle in the USD
-    (0: none); snapshot_every: a particle snapshot every n outputs; surface: measure the beads' surface areas and
+    (0: none); snapshot_every: a particle snapshot every n outputs; checkpoint_every: the checkpoint (and the lists
+    rebuilt with it) every n outputs and at the last, which a resume continues from; surface: measure the beads' surface areas and
     write their meshes; settle: damp the start before t = 0 (meal.settle_meal; False starts from the lattice as
     built); progress: tqdm bars (else a ``log`` line each output). min_gap: the narrowest the wall closes [m]
     (default meal.MIN_GAP spacings; build_meal); neck_gap: the same for every ring but the sphincter's (the TAC's
@@ -65,7 +67,8 @@ class RunConfig:
     particle (default meal.SOLID_DENSITY_TOLERANCE). integrator: the step's scheme (warpgut.solver.INTEGRATORS;
     default "epec", the paper's, or a resume's run's; a resume keeps the run's). wall_spacing, wall_layers: the
     antral wall's sampling (build_meal; default 1 and 3, or a resume's run's; a resume keeps the run's).
-    particle_order: one of PARTICLE_ORDERS (default "cells", or a resume's run's; a resume keeps the run's)."""
+    particle_order: one of PARTICLE_ORDERS (default "cells", or a resume's run's; a resume keeps the run's). graph:
+    each step as one launch of a captured graph (Simulation.graph)."""
 
     scene: object = None
     out: str = "out"
@@ -77,6 +80,7 @@ class RunConfig:
     overwrite: bool = False
     fluid_stride: int = 4
     snapshot_every: int = 1
+    checkpoint_every: int = 1
     surface: bool = True
     settle: bool = True
     progress: bool = True
@@ -89,6 +93,7 @@ class RunConfig:
     particle_order: str | None = None
     density_tolerance: float = 0.1
     solid_density_tolerance: float | None = None
+    graph: bool = False
 
     def check(self) -> None:
         """InputError naming the first bad setting (before anything is read or built)."""
@@ -109,7 +114,10 @@ class RunConfig:
                     raise InputError(f"{name} must be a finite diameter >= 0 [m], got {value!r}: give "
                                      f"--{name.replace('_', '-')} in metres (0: as the motility table closes it)"
                                      ) from None
-        for value, name, lowest in ((self.snapshot_every, "snapshot_every", 1), (self.fluid_stride, "fluid_stride", 0)):
+        if not isinstance(self.graph, (bool, np.bool_)):
+            raise InputError(f"graph must be true or false, got {self.graph!r} (--graph)")
+        for value, name, lowest in ((self.snapshot_every, "snapshot_every", 1), (self.fluid_stride, "fluid_stride", 0),
+                                    (self.checkpoint_every, "checkpoint_every", 1)):
             if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < lowest:
                 raise InputError(f"{name} must be a whole number >= {lowest}, got {value!r} "
                                  f"(--{name.replace('_', '-')})")
@@ -317,15 +325,15 @@ def _health_text(e: InstabilityError, sim) -> str:
 
 class MealRun:
     """One meal run of a RunConfig: ``run()`` builds (or resumes), steps to the end time, measures and records
-    every output interval, and returns a summary (scene, device, dx, end time, steps, wall seconds, particles,
-    particle-steps/s, output paths, the last metrics row).
+    every output interval, and returns a summary (scene, device, dx, end time, steps, wall seconds and the part of
+    them spent in the outputs, particles, particle-steps/s, output paths, the last metrics row).
 
     Every output interval: the HDF5 metrics row (per bead: centroid, elongation, fragments, volume, surface area,
     average damage, peak plastic strain; flow: peak speed, sphincter and jet speeds, duodenal volume, transpyloric
     flux, fluid mass, leaks through the wall; warpgut.stomach.probes), a particle snapshot every
     ``snapshot_every`` outputs, a USD frame (wall, beads with damage / plastic strain / fragment primvars, centroid
-    paths, fluid points), and the checkpoint; the neighbour lists are rebuilt at every checkpoint so that a
-    resumed run repeats an uninterrupted one.
+    paths, fluid points), and every ``checkpoint_every`` outputs (and at the last) the checkpoint; the neighbour
+    lists are rebuilt at every checkpoint so that a resumed run repeats an uninterrupted one.
 
     Refused at construction, before any compute, with InputError naming the input and the remedy: a bad setting, a
     device that is not present, a scene that cannot be read, an output folder that is a file or cannot be written,
@@ -471,7 +479,8 @@ class MealRun:
             if bar is not None:
                 bar.close()
         self.sim = wg.Simulation(self.model, density_tolerance=self.config.density_tolerance,
-                                 solid_density_tolerance=self.solid_tolerance, integrator=self.integrator)
+                                 solid_density_tolerance=self.solid_tolerance, integrator=self.integrator,
+                                 graph=self.config.graph)
         self.recorder = Recorder(self.config.out, self.scene.name, model=self.model, info=self.info,
                                  scene=self.scene, fluid_stride=self.config.fluid_stride,
                                  snapshot_every=self.config.snapshot_every, state_bytes=state_bytes(self.sim.state),
@@ -487,6 +496,7 @@ class MealRun:
                 "min_gap": info.min_gap, "neck_gap": info.neck_gap, "kernel": self.kernel,
                 "integrator": self.integrator, "wall_spacing": self.wall_spacing, "wall_layers": self.wall_layers,
                 "particle_order": self.particle_order, "wall_crowding": bool(model.wall_crowding),
+                "graph": bool(self.config.graph),
                 "fluid_particles": model.fluid_count, "solid_particles": model.solid_count,
                 "wall_particles": model.wall_count, "scene_usda": self.scene_text,
                 "scene": json.dumps({"name": scene.name, "fill_level": scene.fill_level, "beads": [
@@ -568,14 +578,25 @@ class MealRun:
     # --- stepping and outputs ------------------------------------------------------------------------------------
 
     def output(self) -> dict:
-        """Measures and records the state now: the metrics row, snapshot and USD frame, then the checkpoint (with
-        fresh neighbour lists, here and in any run resumed from here); InstabilityError for an unstable state
-        (before it is written) or fluid through the wall (after). Returns the metrics row."""
+        """Measures and records the state now: the metrics row, snapshot and USD frame, then (every
+        config.checkpoint_every outputs and at the last) the checkpoint, with fresh neighbour lists here and in any
+        run resumed from here; InstabilityError for an unstable state
+        (before it is written) or fluid through the wall (after). Returns the metrics row. Its wall time adds to
+        self.output_s."""
+        t_out = _time.perf_counter()
+        try:
+            return self._output()
+        finally:
+            self.output_s += _time.perf_counter() - t_out
+
+    def _output(self) -> dict:
         sim, rec = self.sim, self.recorder
         sim.check()
         m = self.probes.measure(sim.time, sim.state)
         with whole_output():  # Ctrl-C waits for the output and its checkpoint
             rec.write(m, point_width=self.dx)
+            if (rec.frame - 1) % self.config.checkpoint_every and sim.time < self.end_time - 1e-9:
+                return self._leaks(m)
             sim.solver.update_neighbors(sim.state, force=True)
             rec.checkpoint(m.time, sim.steps, {**_state_arrays(sim.state), "particle_mass": self.masses,
                                                **sim.solver.lagged_rates()},
@@ -584,10 +605,14 @@ class MealRun:
                             "kernel": self.kernel, "integrator": self.integrator,
                             "wall_spacing": self.wall_spacing, "wall_layers": self.wall_layers,
                             "particle_order": self.particle_order})
+        return self._leaks(m)
+
+    def _leaks(self, m) -> dict:
+        """The metrics row of the output m just written, or InstabilityError for fluid through the wall."""
         if m.leaks:
             raise InstabilityError(f"{m.leaks} fluid particles went through the wall by t = {m.time:.4g} s "
                                    f"(farthest {m.farthest_leak * 1e3:.2f} mm outside); outputs kept in "
-                                   f"{self.config.out}", m.time, sim.steps)
+                                   f"{self.config.out}", m.time, self.sim.steps)
         return m.metrics
 
     def _rates(self) -> tuple:
@@ -604,7 +629,7 @@ class MealRun:
 
             bar = tqdm(total=self.end_time, initial=sim.time, unit="s", bar_format=
                        "{l_bar}{bar}| {n:.3f}/{total:.3g} s [{elapsed}<{remaining}{postfix}]")
-        self._wall0, self._steps0 = _time.perf_counter(), sim.steps
+        self._wall0, self._steps0, self.output_s = _time.perf_counter(), sim.steps, 0.0
         try:
             if self.ckpt is None:
                 last = self.output()
@@ -619,7 +644,8 @@ class MealRun:
                 if bar is None:  # a line an output instead of the bar (logs of unattended runs show how far they got)
                     wall, steps_s, psteps_s = self._rates()
                     self.log(f"warpgut: t = {sim.time:.4f} s, step {sim.steps}, {steps_s:.4g} steps/s "
-                             f"({psteps_s:.3g} particle-steps/s), {wall:.1f} s wall")
+                             f"({psteps_s:.3g} particle-steps/s), {wall:.1f} s wall ({self.output_s:.1f} s of it in "
+                             f"outputs)")
             failed = False
         except KeyboardInterrupt:
             hint = ": continue with --resume" if math.isfinite(self.recorder.t_ckpt) else ""
@@ -641,12 +667,13 @@ class MealRun:
         wall, _, psteps_s = self._rates()
         model, steps = self.model, self.sim.steps - self._steps0
         summary = {"scene": self.scene.name, "device": str(self.device), "dx": self.dx, "end_time": self.sim.time,
-                   "steps": steps, "wall_s": wall, "particles": model.particle_count, "fluid": model.fluid_count,
+                   "steps": steps, "wall_s": wall, "output_s": self.output_s, "particles": model.particle_count,
+                   "fluid": model.fluid_count,
                    "solid": model.solid_count, "walls": model.wall_count, "particle_steps_per_s": psteps_s,
                    "outputs": self.recorder.paths,
                    "last": {k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in last.items()}}
-        self.log(f"done: {steps} steps in {wall:.1f} s ({psteps_s:.3g} particle-steps/s); outputs {self.usd_path}, "
-                 f"{self.h5_path}")
+        self.log(f"done: {steps} steps in {wall:.1f} s ({psteps_s:.3g} particle-steps/s; {self.output_s:.1f} s of it "
+                 f"in outputs); outputs {self.usd_path}, {self.h5_path}")
         return summary
 
     # --- what a failed run says ----------------------------------------------------------------------------------

@@ -1,0 +1,90 @@
+"""The step as a captured graph (Simulation.graph; SolverWCSPH.captured_step): on the CPU (Warp's CPU graphs) the
+same arithmetic as the eager steps, the lists rebuilt inside the graph on the device's decision, and a list that a
+rebuild inside a graph outgrew taken again eagerly."""
+
+import numpy as np
+import pytest
+
+import warpgut as wg
+from warpgut.stomach.author import paper_scene
+from warpgut.stomach.meal import build_meal, open_to_min_gap
+
+
+def _pair(scene_name, dx, integrator, graph=(False, True)):
+    """Two simulations of one stomach scene built alike (no settle), the second with Simulation.graph as given."""
+    scene = paper_scene(scene_name, dx=dx)
+    sims = []
+    for g in graph:
+        model, info = build_meal(scene, dx=dx, device="cpu")
+        sim = wg.Simulation(model, integrator=integrator, graph=g)
+        open_to_min_gap(sim, info)
+        sims.append(sim)
+    return sims
+
+
+@pytest.mark.parametrize("scene_name, dx, integrator", [("liquid_only", 5e-3, "epec"), ("ep_ys100", 4e-3, "pec")])
+def test_captured_steps_are_the_eager_steps_bitwise(scene_name, dx, integrator):
+    """After 20 eager steps (the lists grown to what the start needs), 40 more steps as graphs equal 40 eager steps
+    bit for bit, the neighbour lists rebuilt inside the graphs (the ring table refilled between them, the liquid
+    alone or with beads, the contact and the one-evaluation scheme), no step taken again."""
+    eager, graphed = _pair(scene_name, dx, integrator, graph=(False, False))
+    for sim in (eager, graphed):
+        for _ in range(20):
+            sim.step()
+    graphed.graph = True
+    device_builds = int(graphed.solver._device_rebuilds.numpy()[0])
+    for sim in (eager, graphed):
+        for _ in range(40):
+            sim.step()
+        sim.sync()
+    assert graphed._graphs, "no step was captured"
+    assert int(graphed.solver._device_rebuilds.numpy()[0]) - device_builds >= 3  # rebuilds inside the graphs
+    assert graphed.graph_rollbacks == 0
+    assert eager.solver.rebuilds == graphed.solver.rebuilds
+    a, b = eager.state.numpy(), graphed.state.numpy()
+    assert a["time"] == b["time"]
+    for key, value in a.items():
+        if key != "time":
+            assert np.array_equal(value, b[key]), key
+
+
+def test_a_list_outgrown_inside_a_graph_is_taken_again_eagerly():
+    """From the lattice as built the liquid compresses and needs more fluid neighbours than the first build's 96
+    slots by step 16 (the eager run grows the list there): the graphs' rebuild cannot grow it, so the sync at step
+    20 takes steps 11-20 again eagerly after a rebuild at step 10, which grows it as the eager run did. The runs
+    then differ only by the order of the neighbours in the lists (float32 sums in another order): after 30 steps
+    within 1e-3 dx, 1e-5 rho0 and 1e-3 of the fastest speed."""
+    eager, graphed = _pair("liquid_only", 5e-3, "epec")
+    for _ in range(30):
+        eager.step()
+        graphed.step()
+    graphed.sync()
+    assert graphed.graph_rollbacks >= 1
+    assert graphed.solver.list_capacities == eager.solver.list_capacities
+    assert graphed.steps == eager.steps == 30
+    a, b = eager.state.numpy(), graphed.state.numpy()
+    assert a["time"] == b["time"]
+    assert np.abs(a["particle_x"] - b["particle_x"]).max() < 1e-3 * 5e-3
+    assert np.abs(a["particle_rho"] - b["particle_rho"]).max() < 1e-5 * 1000.0
+    speed = np.linalg.norm(a["particle_v"], axis=1).max()
+    assert np.abs(a["particle_v"] - b["particle_v"]).max() < 1e-3 * speed
+
+
+def test_a_solver_with_host_work_in_its_step_steps_eagerly():
+    """A kinematic rate hook runs host code at every rate evaluation: the solver refuses the capture, saying why,
+    and a graph simulation then takes the eager steps."""
+    (sim,) = _pair("liquid_only", 5e-3, "epec", graph=(True,))
+
+    class Hook:
+        calls = 0
+
+        def before_rates(self, solver, x, v):
+            Hook.calls += 1
+
+    assert sim.solver.capture_refusal() is None
+    sim.solver.rate_hooks.append(Hook())
+    assert "rate hooks" in sim.solver.capture_refusal()
+    for _ in range(3):
+        sim.step()
+    assert not sim._graphs
+    assert Hook.calls == 6  # two evaluations a step, each from the host
