@@ -185,8 +185,7 @@ class Simulation:
         t, dt = self.state.time, self.dt
         if self._backup is None:
             self._backup = self._keep()
-        s.prepare_stage(t, dt)
-        s.set_clock(t, dt)
+        s.prepare_captured_step(t, dt)
         key = (id(self.state), id(self._next), *s.capture_key())
         graph = self._graphs.get(key)
         if graph is None:

@@ -161,7 +161,7 @@ class SolverWCSPH:
             if model.wall_ring_motion.table_step > 0.0:
                 # the motion's table of ring states, uploaded when it is refilled, interpolated on the device: one
                 # copy for the predictor's stage and one for the corrector's, so that a step whose second stage
-                # refills the table reads the table each stage read eagerly, captured or not (prepare_stage)
+                # refills the table reads the table each stage read eagerly, captured or not (prepare_captured_step)
                 shape = (model.wall_ring_motion.TABLE_ROWS, rings)
                 self._ring_tabs = [{"c": wp.zeros(shape, dtype=float, device=dev),
                                     "rate": wp.zeros(shape, dtype=float, device=dev),
@@ -320,7 +320,7 @@ class SolverWCSPH:
 
     def _stage_walls(self, fraction: float, t: float, walls_out: tuple) -> None:
         """The walls at the stage time t + fraction dt of the step's clock (update_walls' arrays walls_out); t: the
-        same time [s] on the host, for the motions' host parts (the ring table's rows, prepare_stage)."""
+        same time [s] on the host, for the motions' host parts (the ring table's rows, prepare_captured_step)."""
         if self.model.wall_count == 0:
             return
         wp.launch(integrate.stage_time, dim=1, inputs=[self._clock, float(fraction)], outputs=[self._stage_t],
@@ -605,19 +605,22 @@ class SolverWCSPH:
         wp.launch(integrate.step_clock, dim=1, inputs=[float(t), float(dt)], outputs=[self._clock],
                   device=self.model.device)
 
-    def prepare_stage(self, t: float, dt: float) -> None:
-        """The host part of a captured step from t over dt [s], before its graph is launched (or captured): the ring
-        motion's table holding both stage times uploaded, as step's stages upload it."""
+    def prepare_captured_step(self, t: float, dt: float) -> None:
+        """The host part of a captured step from t over dt [s], before its graph is launched (or captured): the clock
+        set (set_clock), the ring motion's table holding both stage times uploaded as step's stages upload it, and
+        the lagged displacement check restarted (the next eager step reads no figure from before the graph's)."""
         m = self.model
+        self.set_clock(t, dt)
         if m.wall_count and m.wall_ring_motion is not None and m.wall_rig_count and m.wall_ring_motion.table_step > 0:
             self._ring_table_holding(t + 0.5 * dt, 0)
             self._ring_table_holding(t + dt, 1)
+        self._disp_pending = False
 
     def captured_step(self, state_in: State, state_out: State, t: float, dt: float) -> None:
         """The launches of one step for a graph capture (wp.ScopedCapture), with no host read: the displacement
         check, the lists rebuilt on the device's decision (wp.capture_if) at the capacities they have, then advance.
-        The clock (set_clock) and prepare_stage come before each launch of the graph, state_out.time after it; t, dt
-        [s]: the step's at the capture (prepare_stage done for them). Needs built lists (update_neighbors) and no
+        prepare_captured_step comes before each launch of the graph, state_out.time after it; t, dt [s]: the step's
+        at the capture (prepare_captured_step done for them). Needs built lists (update_neighbors) and no
         capture_refusal."""
         m = self.model
         self._launch_displacement(state_in)
@@ -843,7 +846,7 @@ class SolverWCSPH:
     def advance(self, state_in: State, state_out: State, t: float, dt: float) -> None:
         """step's work after the neighbour lists, over the step of the clock (set_clock: the kernels read t and dt
         there, so that a captured advance replays at any time and step size); t, dt [s]: the same on the host, for
-        the wall motions' host parts (prepare_stage). Sets no state_out.time."""
+        the wall motions' host parts (prepare_captured_step). Sets no state_out.time."""
         m = self.model
         ns = m.solid_count
         S_in = state_in.solid_stress
