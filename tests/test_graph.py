@@ -88,3 +88,21 @@ def test_a_solver_with_host_work_in_its_step_steps_eagerly():
         sim.step()
     assert not sim._graphs
     assert Hook.calls == 6  # two evaluations a step, each from the host
+
+
+def test_a_meal_run_of_captured_steps_is_the_eager_run(tiny_runs, eb_scene, tmp_path):
+    """`warpgut run --graph` on the tiny EB run (outputs, their checks and checkpoints between the graphs): its
+    final checkpoint holds the eager run's state bit for bit."""
+    from conftest import TINY_RUN
+
+    from warpgut.output import read_checkpoint
+    from warpgut.stomach.run import run_meal
+
+    full = tiny_runs[0]
+    graphed = run_meal(eb_scene, out=str(tmp_path / "graph"), end_time=0.006, graph=True,
+                       **{**TINY_RUN, "log": lambda *a: None})
+    a, b = read_checkpoint(full["outputs"]["hdf5"]), read_checkpoint(graphed["outputs"]["hdf5"])
+    assert (a[0], a[1]) == (b[0], b[1])  # time and step
+    assert a[2].keys() == b[2].keys()
+    for key, value in a[2].items():
+        assert np.array_equal(value, b[2][key]), key
