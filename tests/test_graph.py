@@ -91,18 +91,24 @@ def test_a_solver_with_host_work_in_its_step_steps_eagerly():
 
 
 def test_a_meal_run_of_captured_steps_is_the_eager_run(tiny_runs, eb_scene, tmp_path):
-    """`warpgut run --graph` on the tiny EB run (outputs, their checks and checkpoints between the graphs): its
-    final checkpoint holds the eager run's state bit for bit."""
+    """`warpgut run --graph` on the tiny EB run (outputs, their checks and checkpoints between the graphs), whole
+    and stopped after its first output and resumed: each final checkpoint holds the eager run's state bit for
+    bit."""
     from conftest import TINY_RUN
 
     from warpgut.output import read_checkpoint
     from warpgut.stomach.run import run_meal
 
     full = tiny_runs[0]
-    graphed = run_meal(eb_scene, out=str(tmp_path / "graph"), end_time=0.006, graph=True,
-                       **{**TINY_RUN, "log": lambda *a: None})
-    a, b = read_checkpoint(full["outputs"]["hdf5"]), read_checkpoint(graphed["outputs"]["hdf5"])
-    assert (a[0], a[1]) == (b[0], b[1])  # time and step
-    assert a[2].keys() == b[2].keys()
-    for key, value in a[2].items():
-        assert np.array_equal(value, b[2][key]), key
+    kw = {**TINY_RUN, "log": lambda *a: None, "graph": True}
+    graphed = run_meal(eb_scene, out=str(tmp_path / "graph"), end_time=0.006, **kw)
+    # and stopped after its first output, then resumed (a restore between the graphs)
+    run_meal(eb_scene, out=str(tmp_path / "cut"), end_time=0.002, **kw)
+    resumed = run_meal(eb_scene, out=str(tmp_path / "cut"), end_time=0.006, resume=True, **kw)
+    a = read_checkpoint(full["outputs"]["hdf5"])
+    for run in (graphed, resumed):
+        b = read_checkpoint(run["outputs"]["hdf5"])
+        assert (a[0], a[1]) == (b[0], b[1])  # time and step
+        assert a[2].keys() == b[2].keys()
+        for key, value in a[2].items():
+            assert np.array_equal(value, b[2][key]), key
