@@ -174,16 +174,15 @@ def linear_spring_dashpot_contact(
     touches a wall when its distance to the wall surface is below dx/2, weighted over the surface by
     A_w W2D(s) like the fluid penalty (with params.wall_crowding each node's weight divided by its like-normal
     surface weight wall_like, so crowded nodes of one wall count once). Normal: F_n = k_n delta - c_n v_n.
-    Tangential: the spring k_t with dashpot c_t, capped at mu max(F_n, 0) (cundall_strack1979_tangential). The
-    dashpots are c = 2 zeta sqrt(k m*) with the body masses shared over their contacts, m_a* = M_a / N_a,
-    m* = m_a* m_b* / (m_a* + m_b*) (m* = m_a* for a wall), so that a body touching with N particles rebounds
-    with the set restitution and its stick oscillation has the set tangential damping ratio; c / m is capped at
-    0.5 / dt with the lighter particle's mass m (explicit stability: one dashpot does not reverse a velocity within
-    a step; the pair's two forces stay equal and opposite). The wall contact of a particle is one contact: its normal force is the weighted sum over
-    wall nodes as before, its tangential spring has stiffness W k_t and dashpot W c_t with W = sum A_w W2D,
-    the weight-averaged normal and wall velocity, and the Coulomb limit mu max(sum_w A_w W2D F_n,w, 0).
-    A particle with more particle contacts than slots counts each unstored contact in overflow_out[0]
-    (its force is applied, its history lost).
+    Tangential: the spring k_t with dashpot c_t, capped at mu max(F_n, 0) (cundall_strack1979_tangential). The dashpots
+    are c = 2 zeta sqrt(k m*) with the body masses shared over their contacts, m_a* = M_a / N_a, m* = m_a* m_b* / (m_a*
+    + m_b*) (m* = m_a* for a wall), so that a body touching with N particles rebounds with the set restitution and its
+    stick oscillation has the set tangential damping ratio; c / m is capped at 0.5 / dt with the lighter particle's mass
+    m (explicit stability: one dashpot does not reverse a velocity within a step; the pair's two forces stay equal and
+    opposite). The wall contact of a particle is one contact: its normal force is the weighted sum over wall nodes as
+    before, its tangential spring has stiffness W k_t and dashpot W c_t with W = sum A_w W2D, the weight-averaged normal
+    and wall velocity, and the Coulomb limit mu max(sum_w A_w W2D F_n,w, 0). A particle with more particle contacts than
+    slots counts each unstored contact in overflow_out[0] (its force is applied, its history lost).
     """
     s = wp.tid()
     i = sp.n_fluid + s

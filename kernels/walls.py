@@ -41,11 +41,11 @@ def prescribed_wall_motion(
     area_out: wp.array(dtype=float),
     volume_out: wp.array(dtype=float),
 ):
-    """Wall particle positions [m], velocities [m/s], normals into the fluid [-], surface areas [m^2] and volumes
-    [m^3] at time t = stage_t[0] [s] from their rest positions and normals (rest_n; depth [m]: how far each lies behind the wall
-    surface) and their rest areas and volumes. The areas and volumes scale with the stretch J of the wall surface
-    (current over rest area) where the motion stretches it and stretch = 1 (the peristaltic material wall); else
-    they keep their rest values.
+    """Wall particle positions [m], velocities [m/s], normals into the fluid [-], surface areas [m^2] and volumes [m^3]
+    at time t = stage_t[0] [s] from their rest positions and normals (rest_n; depth [m]: how far each lies behind the
+    wall surface) and their rest areas and volumes. The areas and volumes scale with the stretch J of the wall surface
+    (current over rest area) where the motion stretches it and stretch = 1 (the peristaltic material wall); else they
+    keep their rest values.
 
     linear:      params (vx, vy, vz, t_start, t_stop): moves at v while t_start <= t < t_stop.
     oscillate:   params (ax, ay, az, omega, phase): x = x0 + a (sin(omega t + phase) - sin(phase)).

@@ -5,8 +5,8 @@ computed from particles.  Every function takes plain numpy arrays (positions in 
 and per-particle arrays of length ``n``), so it works on a live :class:`~warpgut.State` copied to the host
 as well as on arrays read back from an output file.
 
-The module imports only numpy at import time.  ``scipy`` (fragments), ``warp`` (the surface's kernel sum and marching cubes) and
-``trimesh`` (mesh area and volume) are imported inside the functions that need them.
+The module imports only numpy at import time.  ``scipy`` (fragments), ``warp`` (the surface's kernel sum and
+marching cubes) and ``trimesh`` (mesh area and volume) are imported inside the functions that need them.
 
 Definitions (see ``docs/analysis.md``):
 

@@ -50,23 +50,23 @@ class RunConfig:
 
     scene: a path to a USD stage, a MealScene, or None (the elastic-plastic baseline ep_ys100 on the best device,
     with CPU_PRESET on a CPU); out: the output folder, which gets <name>.usd, <name>.h5 and its XDMF sidecar
-    <name>.xdmf (ParaView; warpgut.xdmf); device: a Warp device or its name (None: the best present). dx [m],
-    end_time [s], output_interval [s]: the scene's unless given. resume: continue from the checkpoint in
-    <out>/<name>.h5 (same scene; dx, min_gap, neck_gap, kernel and the output interval default to the run's, and
-    another dx, min_gap, kernel or interval is refused), truncating what was written after it; overwrite: replace
-    a run in ``out`` once the new one writes its first output. fluid_stride: every n-th fluid particle in the USD
-    (0: none); snapshot_every: a particle snapshot every n outputs; checkpoint_every: the checkpoint (and the lists
-    rebuilt with it) every n outputs and at the last, which a resume continues from; surface: measure the beads' surface areas and
-    write their meshes; settle: damp the start before t = 0 (meal.settle_meal; False starts from the lattice as
-    built); progress: tqdm bars (else a ``log`` line each output). min_gap: the narrowest the wall closes [m]
-    (default meal.MIN_GAP spacings; build_meal); neck_gap: the same for every ring but the sphincter's (the TAC's
-    neck; default min_gap), the one setting of the wall a resume may change, where no ring is then narrower than
-    the old or the new neck_gap (the wall does not move at the resume). kernel: the smoothing kernel
-    (ModelBuilder; default meal.KERNEL). density_tolerance: the largest |rho / rho0 - 1| of a liquid particle
-    before the run stops as unstable (Simulation.density_tolerance); solid_density_tolerance: the same for a bead
-    particle (default meal.SOLID_DENSITY_TOLERANCE). integrator: the step's scheme (warpgut.solver.INTEGRATORS;
-    default "epec", the paper's, or a resume's run's; a resume keeps the run's). wall_spacing, wall_layers: the
-    antral wall's sampling (build_meal; default 1 and 3, or a resume's run's; a resume keeps the run's).
+    <name>.xdmf (ParaView; warpgut.xdmf); device: a Warp device or its name (None: the best present). dx [m], end_time
+    [s], output_interval [s]: the scene's unless given. resume: continue from the checkpoint in <out>/<name>.h5 (same
+    scene; dx, min_gap, neck_gap, kernel and the output interval default to the run's, and another dx, min_gap, kernel
+    or interval is refused), truncating what was written after it; overwrite: replace a run in ``out`` once the new one
+    writes its first output. fluid_stride: every n-th fluid particle in the USD (0: none); snapshot_every: a particle
+    snapshot every n outputs; checkpoint_every: the checkpoint (and the lists rebuilt with it) every n outputs and at
+    the last, which a resume continues from; surface: measure the beads' surface areas and write their meshes; settle:
+    damp the start before t = 0 (meal.settle_meal; False starts from the lattice as built); progress: tqdm bars (else a
+    ``log`` line each output). min_gap: the narrowest the wall closes [m] (default meal.MIN_GAP spacings; build_meal);
+    neck_gap: the same for every ring but the sphincter's (the TAC's neck; default min_gap), the one setting of the wall
+    a resume may change, where no ring is then narrower than the old or the new neck_gap (the wall does not move at the
+    resume). kernel: the smoothing kernel (ModelBuilder; default meal.KERNEL). density_tolerance: the largest |rho /
+    rho0 - 1| of a liquid particle before the run stops as unstable (Simulation.density_tolerance);
+    solid_density_tolerance: the same for a bead particle (default meal.SOLID_DENSITY_TOLERANCE). integrator: the step's
+    scheme (warpgut.solver.INTEGRATORS; default "epec", the paper's, or a resume's run's; a resume keeps the run's).
+    wall_spacing, wall_layers: the antral wall's sampling (build_meal; default 1 and 3, or a resume's run's; a resume
+    keeps the run's).
     particle_order: one of PARTICLE_ORDERS (default "cells", or a resume's run's; a resume keeps the run's). graph:
     each step as one launch of a captured graph (Simulation.graph)."""
 
