@@ -38,6 +38,7 @@ import dataclasses
 import glob
 import itertools
 import json
+import logging
 import math
 import os
 import re
@@ -365,8 +366,10 @@ def run_study(study: Study, out: str, *, scheduler: str | None = None, workers: 
     if todo:
         cluster = None
         if scheduler is None:
+            # the workers' own logs at ERROR: a worker stopped mid-run (Ctrl-C) warns of its cancelled task after
+            # the study's last line otherwise; each run reports its own outcome
             cluster = LocalCluster(n_workers=workers or default_workers(), threads_per_worker=1, processes=True,
-                                   dashboard_address=None)
+                                   dashboard_address=None, silence_logs=logging.ERROR)
         client = Client(scheduler or cluster)
         try:
             futures = {client.submit(run_one, r, os.path.abspath(out), study.settings, key=f"run-{r.name}",
@@ -378,7 +381,8 @@ def run_study(study: Study, out: str, *, scheduler: str | None = None, workers: 
                     + (f" ({s['message'][:120]})" if s["message"] else f", {s['wall_s']:.1f} s"))
         except KeyboardInterrupt:
             _quiet_dask()  # the workers are stopped mid-run: their shutdown's warnings are no news
-            ended = len(study.runs) - len(todo) + len(results)
+            # the runs whose summary is written, reported to this process yet or not
+            ended = sum(os.path.isfile(os.path.join(out, r.name, SUMMARY)) for r in study.runs)
             raise RunInterrupted(f"{ended} of {len(study.runs)} runs ended; the others go on from their last "
                                  f"checkpoints when the study runs again (warpgut sweep {study.path} --out {out})"
                                  ) from None
@@ -393,8 +397,6 @@ def run_study(study: Study, out: str, *, scheduler: str | None = None, workers: 
 
 def _quiet_dask() -> None:
     """Only distributed's and tornado's critical log records from here on (a cluster shut down under Ctrl-C)."""
-    import logging
-
     for name in ("distributed", "tornado"):
         logging.getLogger(name).setLevel(logging.CRITICAL)
 
