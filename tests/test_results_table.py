@@ -69,3 +69,21 @@ def test_scene_files_carry_the_papers_counts_at_the_papers_times(tiny_runs, tmp_
     data = json.loads(open(path).read())
     assert path.endswith("eb_ts0025.json") and data["end_time_s"] == row["t_end_s"] and data["dx_m"] == 0.003
     assert data["paper"]["fragments_bead1"] == 235 and data["measures"] == json.loads(json.dumps(row))
+
+
+def test_the_resolution_table_puts_each_dx_in_a_column_beside_the_paper(tmp_path):
+    # two runs of one EP scene at two dx, their first-TAC measures written as summarize gives them: the table has a
+    # column a dx from coarse to fine and the paper's figure; the figure is written
+    table = load_tool("results_table")
+    rows = [{"scene": "ep_ys100", "dx_mm": dx, "bead1_elongation_9.75": e, "bead1_elongation_peak": [e + 0.1, 9.7],
+             "bead1_detached_fragments_10": n} for dx, e, n in ((0.6, 1.5, 12), (1.5, 1.3, 4))]
+    got = table.resolution_rows(rows)["ep_ys100"]
+    assert got["bead1_elongation_9.75"] == [(1.5, 1.3), (0.6, 1.5)]
+    assert got["bead1_elongation_peak"] == [(1.5, 1.3 + 0.1), (0.6, 1.5 + 0.1)]  # the value of [value, time]
+    md = table.resolution_table(rows).splitlines()
+    assert md[2] == "| measure | dx 1.50 mm | dx 0.60 mm | paper |"
+    assert "| bead 1 elongation, 9.75 s | 1.3 | 1.5 | 1.6 |" in md
+    assert "| bead 1 fragments (the paper's count), 10 s | 4 | 12 | 15 |" in md
+    path = tmp_path / "res.png"
+    table.resolution_figure(rows, str(path))
+    assert path.stat().st_size > 10_000

@@ -2,6 +2,7 @@
 
     python tools/results_table.py runs/liquid_only/liquid_only.h5 runs/ep_ys100/ep_ys100.h5 runs/eb_ts0025/eb_ts0025.h5
     python tools/results_table.py runs/*/*.h5 --out-dir docs/results      # one <scene>.json a run as well
+    python tools/results_table.py runs/ep_*mm/ep_ys100.h5 --resolution res.md --resolution-figure res.png
 
 Liquid: the mean axial speed through the sphincter section around 3 s (paper 10-20 mm/s), the peak retrograde
 and forward axial speeds in the terminal 30 mm during the TAC, 9-12 s (paper ~70 and ~25 mm/s), the largest
@@ -130,6 +131,9 @@ def _bead_measures(f, t, beads) -> dict:
     out["bead1_area_change_pct"] = 100.0 * (float(a[-1]) / float(a[0]) - 1.0)
     out["bead1_average_damage_end"] = float(b1["average_damage"][-1])
     out["bead1_peak_plastic_strain_end"] = float(b1["peak_plastic_strain"][-1])
+    if t[-1] >= 10.0 - 0.05:  # the first TAC's end (the paper's Fig. 8 and 15 times)
+        out["bead1_average_damage_10"] = _at(t, b1["average_damage"][()], 10.0)[0]
+        out["bead1_peak_plastic_strain_10"] = _at(t, b1["peak_plastic_strain"][()], 10.0)[0]
     c = b1["centroid"][()]
     out["bead1_path_mm"] = {"start": (1e3 * c[0]).round(2).tolist(), "end": (1e3 * c[-1]).round(2).tolist()}
     out["fragments_end"] = {b: int(beads[b]["fragments"][-1]) for b in beads}
@@ -183,13 +187,110 @@ def write_scene_files(rows: list, folder: str) -> list:
     return paths
 
 
+RESOLUTION = {
+    "bead1_elongation_9.5": ("bead 1 elongation, 9.5 s", {"ep": 1.40}),
+    "bead1_elongation_9.75": ("bead 1 elongation, 9.75 s", {"ep": 1.60}),
+    "bead1_elongation_10.0": ("bead 1 elongation, 10 s", {"ep": 1.44}),
+    "bead1_elongation_peak": ("bead 1 peak elongation", {"eb": 1.16}),
+    "bead1_peak_plastic_strain_10": ("bead 1 peak plastic strain, 10 s", {"ep": 2.1}),
+    "bead1_average_damage_10": ("bead 1 average damage, 10 s", {"eb": 0.52}),
+    "bead1_detached_fragments_10": ("bead 1 fragments (the paper's count), 10 s", {"ep": 15, "eb": 235}),
+    "total_area_with_debris_cm2_10": ("all beads' area with debris, 10 s [cm^2]", {"ep": 41}),
+    "bead1_peak_plastic_strain_end": ("bead 1 peak plastic strain, end", {}),
+    "bead1_average_damage_end": ("bead 1 average damage, end", {}),
+    "bead1_detached_fragments_end": ("bead 1 fragments (the paper's count), end", {}),
+}
+"""The first TAC's bead-1 measures of issue 30's resolution table: summarize's key -> (label, the paper's figure
+by scene kind, "ep" or "eb", where REFERENCE §6 gives one: elongation Fig. 8 and 14, plastic strain, damage Fig. 15,
+fragments Fig. 10 and 15, the area at the first TAC's end Fig. 10B)."""
+
+
+def _value(v):
+    """A summary's measure as one number (of a [value, time] pair, the value)."""
+    return float(v[0] if isinstance(v, (list, tuple)) else v)
+
+
+def resolution_rows(rows: list) -> dict:
+    """{scene: {measure key: [(dx [mm], value), ...] from coarse to fine}} of summarize's rows, for RESOLUTION's
+    measures each run has."""
+    out: dict = {}
+    for r in sorted(rows, key=lambda r: -r["dx_mm"]):
+        for key in RESOLUTION:
+            if key in r:
+                out.setdefault(r["scene"], {}).setdefault(key, []).append((r["dx_mm"], _value(r[key])))
+    return out
+
+
+def _kind(scene: str) -> str:
+    return "eb" if scene.startswith("eb") else "ep"
+
+
+def resolution_table(rows: list) -> str:
+    """Markdown: a table a scene, a row a first-TAC measure (RESOLUTION), a column a dx from coarse to fine and one
+    for the paper's figure (at dx 0.6 mm)."""
+    lines = []
+    for scene, measures in resolution_rows(rows).items():
+        dxs = sorted({dx for series in measures.values() for dx, _ in series}, reverse=True)
+        lines += [f"### {scene}", "", "| measure | " + " | ".join(f"dx {dx:.2f} mm" for dx in dxs) + " | paper |",
+                  "|---|" + "---|" * (len(dxs) + 1)]
+        for key, series in measures.items():
+            label, paper = RESOLUTION[key]
+            got = dict(series)
+            cells = [f"{got[dx]:.4g}" if dx in got else "" for dx in dxs]
+            ref = paper.get(_kind(scene))
+            lines.append(f"| {label} | " + " | ".join(cells) + f" | {'' if ref is None else f'{ref:g}'} |")
+        lines.append("")
+    return "\n".join(lines)
+
+
+def resolution_figure(rows: list, path: str) -> None:
+    """PNG at path: each first-TAC measure (RESOLUTION) against dx, a line a scene, the paper's figure a dashed
+    line where it gives one."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    data = resolution_rows(rows)
+    keys = [k for k in RESOLUTION if any(k in m for m in data.values())]
+    cols = min(3, max(1, len(keys)))
+    nrows = max(1, -(-len(keys) // cols))
+    fig, axes = plt.subplots(nrows, cols, figsize=(4.2 * cols, 3.2 * nrows), squeeze=False)
+    for ax, key in zip(axes.flat, keys):
+        label, paper = RESOLUTION[key]
+        for scene, measures in data.items():
+            if key in measures:
+                dx, y = zip(*measures[key])
+                ax.plot(dx, y, "o-", label=scene)
+                ref = paper.get(_kind(scene))
+                if ref is not None:
+                    ax.axhline(ref, ls="--", lw=0.8, color=ax.lines[-1].get_color())
+        ax.set_title(label, fontsize=9)
+        ax.set_xlabel("dx [mm]")
+        ax.invert_xaxis()  # coarse to fine
+        ax.legend(fontsize=7)
+    for ax in list(axes.flat)[len(keys):]:
+        ax.axis("off")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("files", nargs="+")
     ap.add_argument("--json", default="", help="also write the summaries here")
     ap.add_argument("--out-dir", default="", help="also write one <scene>.json a run here (e.g. docs/results)")
+    ap.add_argument("--resolution", default="", help="also write the first TAC's bead-1 measures of the runs, a "
+                                                     "column a dx, as Markdown here (issue 30's resolution table)")
+    ap.add_argument("--resolution-figure", default="", help="and as a PNG here, each measure against dx")
     args = ap.parse_args(argv)
     rows = [summarize(p) for p in args.files]
+    if args.resolution:
+        with open(args.resolution, "w") as f:
+            f.write(resolution_table(rows) + "\n")
+    if args.resolution_figure:
+        resolution_figure(rows, args.resolution_figure)
     if args.out_dir:
         for path in write_scene_files(rows, args.out_dir):
             print(path)
