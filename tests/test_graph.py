@@ -112,3 +112,25 @@ def test_a_meal_run_of_captured_steps_is_the_eager_run(tiny_runs, eb_scene, tmp_
         assert a[2].keys() == b[2].keys()
         for key, value in a[2].items():
             assert np.array_equal(value, b[2][key]), key
+
+
+def test_a_wall_moved_by_time_samples_steps_eagerly():
+    """The sampled mesh motion picks its bracket of samples on the host each stage: refused, named, and a graph
+    simulation of it takes the eager steps, the same bits as one without graph."""
+    import trimesh
+
+    mesh = trimesh.creation.icosphere(subdivisions=2, radius=0.02)
+    sims = []
+    for g in (False, True):
+        b = wg.ModelBuilder(2e-3, gravity=(0.0, 0.0, -9.81), reference_speed=0.5)
+        fluid = b.add_fluid_material(wg.FluidMaterial(1000.0, 0.01))
+        b.add_fluid_block((-0.005, -0.005, -0.005), (0.005, 0.005, 0.005), fluid)
+        b.add_wall_sampled_mesh(mesh, (0.0, 1.0), np.stack([mesh.vertices, 0.9 * mesh.vertices]))
+        sims.append(wg.Simulation(b.finalize("cpu"), graph=g))
+    assert "time samples" in sims[1].solver.capture_refusal()
+    for sim in sims:
+        for _ in range(5):
+            sim.step()
+    assert not sims[1]._graphs
+    a, b_ = (s.state.numpy() for s in sims)
+    assert all(np.array_equal(a[k], b_[k]) for k in a if k != "time")
