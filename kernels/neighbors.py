@@ -68,6 +68,56 @@ def max_displacement(
     wp.atomic_max(out, 0, m)
 
 
+SCAN_BLOCK = wp.constant(256)
+"""Entries a thread takes in the blocked scan (block_sums, block_offsets, block_scan)."""
+
+
+@wp.kernel
+def block_sums(
+    count: wp.array(dtype=wp.int32),
+    # outputs
+    sums_out: wp.array(dtype=wp.int32),
+):
+    """sums_out[b] = the sum of count over block b (entries b SCAN_BLOCK to (b + 1) SCAN_BLOCK - 1). One thread a
+    block. With block_offsets and block_scan: an exclusive scan that allocates nothing, so that a captured rebuild
+    can run it inside a conditional graph node (wp.utils.array_scan takes CUB's scratch from the allocator)."""
+    b = wp.tid()
+    n = count.shape[0]
+    s = int(0)
+    for i in range(b * SCAN_BLOCK, wp.min((b + 1) * SCAN_BLOCK, n)):
+        s += count[i]
+    sums_out[b] = s
+
+
+@wp.kernel
+def block_offsets(
+    sums: wp.array(dtype=wp.int32),
+    # outputs
+    offsets_out: wp.array(dtype=wp.int32),
+):
+    """The exclusive scan of the block sums (block_sums). One thread."""
+    s = int(0)
+    for b in range(sums.shape[0]):
+        offsets_out[b] = s
+        s += sums[b]
+
+
+@wp.kernel
+def block_scan(
+    count: wp.array(dtype=wp.int32),
+    offsets: wp.array(dtype=wp.int32),
+    # outputs
+    start_out: wp.array(dtype=wp.int32),
+):
+    """start_out = the exclusive scan of count, block b from its offset (block_offsets). One thread a block."""
+    b = wp.tid()
+    n = count.shape[0]
+    s = offsets[b]
+    for i in range(b * SCAN_BLOCK, wp.min((b + 1) * SCAN_BLOCK, n)):
+        start_out[i] = s
+        s += count[i]
+
+
 @wp.kernel
 def pair_total(
     count: wp.array(dtype=wp.int32),

@@ -96,6 +96,9 @@ class SolverWCSPH:
         self._wall_nbr = wp.zeros((self._wall_capacity, n), dtype=wp.int32, device=dev)
         # the wall list's real pairs in a compact numbering (neighbors.pair_owners) and their terms
         self._wall_start = wp.zeros(n, dtype=wp.int32, device=dev)
+        blocks = max(1, -(-n // int(neighbors.SCAN_BLOCK)))  # the blocked scan's (neighbors.block_sums)
+        self._scan_sums = wp.zeros(blocks, dtype=wp.int32, device=dev)
+        self._scan_offsets = wp.zeros(blocks, dtype=wp.int32, device=dev)
         self._allocate_wall_pairs(1)
         self._pair_total = wp.zeros(1, dtype=wp.int32, device=dev)
         # wall -> fluid lists and the wall pressure of Adami et al. (2012)
@@ -484,7 +487,8 @@ class SolverWCSPH:
         self._solid_pair_colour = wp.zeros(shape, dtype=wp.vec3, device=dev)
 
     def _number_wall_pairs(self, captured=False) -> None:
-        """The wall list's real pairs numbered compactly (wall_start: the exclusive scan of the counts; pair owners),
+        """The wall list's real pairs numbered compactly (wall_start: the exclusive scan of the counts, by
+        neighbors.block_sums, block_offsets and block_scan, which allocate nothing; pair owners),
         their count on the device (self._pair_total), eagerly the per-pair arrays grown to it (one device read, at a
         rebuild); captured, at the arrays' length, the counts cut to it
         (neighbors.clamp_pairs) and the count kept in self._list_peak[3] (lists_overflowed)."""
@@ -492,7 +496,13 @@ class SolverWCSPH:
         n = m.particle_count
         if n == 0:
             return
-        wp.utils.array_scan(self._wall_nbr_count, self._wall_start, inclusive=False)
+        blocks = len(self._scan_sums)
+        wp.launch(neighbors.block_sums, dim=blocks, inputs=[self._wall_nbr_count], outputs=[self._scan_sums],
+                  device=m.device)
+        wp.launch(neighbors.block_offsets, dim=1, inputs=[self._scan_sums], outputs=[self._scan_offsets],
+                  device=m.device)
+        wp.launch(neighbors.block_scan, dim=blocks, inputs=[self._wall_nbr_count, self._scan_offsets],
+                  outputs=[self._wall_start], device=m.device)
         # the total first, so that the owners' array can grow before it is filled
         wp.launch(neighbors.pair_total, dim=1, inputs=[self._wall_nbr_count, self._wall_start],
                   outputs=[self._pair_total], device=m.device)
