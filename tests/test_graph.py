@@ -1,6 +1,5 @@
-"""The step as a captured graph (Simulation.graph; SolverWCSPH.captured_step): on the CPU (Warp's CPU graphs) the
-same arithmetic as the eager steps, the lists rebuilt inside the graph on the device's decision, and a list that a
-rebuild inside a graph outgrew taken again eagerly."""
+"""The step's advance as a captured graph (Simulation.graph; SolverWCSPH.advance): on the CPU (Warp's CPU graphs)
+the same arithmetic as the eager steps, whole runs included, and eager steps where the solver refuses the capture."""
 
 import numpy as np
 import pytest
@@ -24,50 +23,25 @@ def _pair(scene_name, dx, integrator, graph=(False, True)):
 
 @pytest.mark.parametrize("scene_name, dx, integrator", [("liquid_only", 5e-3, "epec"), ("ep_ys100", 4e-3, "pec")])
 def test_captured_steps_are_the_eager_steps_bitwise(scene_name, dx, integrator):
-    """After 20 eager steps (the lists grown to what the start needs), 40 more steps as graphs equal 40 eager steps
-    bit for bit, the neighbour lists rebuilt inside the graphs (the ring table refilled between them, the liquid
-    alone or with beads, the contact and the one-evaluation scheme), no step taken again."""
-    eager, graphed = _pair(scene_name, dx, integrator, graph=(False, False))
+    """60 steps from the lattice as built, each advance a graph launch, equal 60 eager steps bit for bit: the lists
+    rebuilt between the launches as eagerly (grown from the start's 96 fluid slots at step 16 of the liquid, which
+    captures the graphs anew), the ring table refilled between them, the liquid alone or with beads, the contact
+    and the one-evaluation scheme."""
+    eager, graphed = _pair(scene_name, dx, integrator)
+    generation = graphed.solver.generation
     for sim in (eager, graphed):
-        for _ in range(20):
+        for _ in range(60):
             sim.step()
-    graphed.graph = True
-    device_builds = int(graphed.solver._device_rebuilds.numpy()[0])
-    for sim in (eager, graphed):
-        for _ in range(40):
-            sim.step()
-        sim.sync()
     assert graphed._graphs, "no step was captured"
-    assert int(graphed.solver._device_rebuilds.numpy()[0]) - device_builds >= 3  # rebuilds inside the graphs
-    assert graphed.graph_rollbacks == 0
-    assert eager.solver.rebuilds == graphed.solver.rebuilds
+    assert eager.solver.rebuilds == graphed.solver.rebuilds >= 4
+    assert graphed.solver.list_capacities == eager.solver.list_capacities
+    if scene_name == "liquid_only":
+        assert graphed.solver.generation > generation and len(graphed._graphs) > 2  # grown, captured again
     a, b = eager.state.numpy(), graphed.state.numpy()
     assert a["time"] == b["time"]
     for key, value in a.items():
         if key != "time":
             assert np.array_equal(value, b[key]), key
-
-
-def test_a_list_outgrown_inside_a_graph_is_taken_again_eagerly():
-    """From the lattice as built the liquid compresses and needs more fluid neighbours than the first build's 96
-    slots by step 16 (the eager run grows the list there): the graphs' rebuild cannot grow it, so the sync at step
-    20 takes steps 11-20 again eagerly after a rebuild at step 10, which grows it as the eager run did. The runs
-    then differ only by the order of the neighbours in the lists (float32 sums in another order): after 30 steps
-    within 1e-3 dx, 1e-5 rho0 and 1e-3 of the fastest speed."""
-    eager, graphed = _pair("liquid_only", 5e-3, "epec")
-    for _ in range(30):
-        eager.step()
-        graphed.step()
-    graphed.sync()
-    assert graphed.graph_rollbacks >= 1
-    assert graphed.solver.list_capacities == eager.solver.list_capacities
-    assert graphed.steps == eager.steps == 30
-    a, b = eager.state.numpy(), graphed.state.numpy()
-    assert a["time"] == b["time"]
-    assert np.abs(a["particle_x"] - b["particle_x"]).max() < 1e-3 * 5e-3
-    assert np.abs(a["particle_rho"] - b["particle_rho"]).max() < 1e-5 * 1000.0
-    speed = np.linalg.norm(a["particle_v"], axis=1).max()
-    assert np.abs(a["particle_v"] - b["particle_v"]).max() < 1e-3 * speed
 
 
 def test_a_solver_with_host_work_in_its_step_steps_eagerly():
@@ -91,9 +65,9 @@ def test_a_solver_with_host_work_in_its_step_steps_eagerly():
 
 
 def test_a_meal_run_of_captured_steps_is_the_eager_run(tiny_runs, eb_scene, tmp_path):
-    """`warpgut run --graph` on the tiny EB run (outputs, their checks and checkpoints between the graphs), whole
-    and stopped after its first output and resumed: each final checkpoint holds the eager run's state bit for
-    bit."""
+    """`warpgut run --graph` on the tiny EB run (outputs, checks and checkpoints between the graph launches, the settle
+    skipped), whole and stopped after its first output and resumed: each final checkpoint holds the eager run's state
+    bit for bit."""
     from conftest import TINY_RUN
 
     from warpgut.output import read_checkpoint

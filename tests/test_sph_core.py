@@ -237,16 +237,3 @@ def test_time_step_limits_name_each_limit_and_combine_to_the_step(device):
     assert lim["contact"] == pytest.approx(0.8 * m.contact_time_step, rel=1e-12)
     assert lim["step"] == pytest.approx(sim.solver.time_step(sim.state), rel=1e-5)
 
-
-@pytest.mark.parametrize("n", [1, 255, 256, 1000, 70_001])
-def test_the_blocked_scan_is_the_exclusive_prefix_sum(device, n):
-    # neighbors.block_sums / block_offsets / block_scan, the wall pairs' numbering that allocates nothing
-    count = np.random.default_rng(n).integers(0, 40, n).astype(np.int32)
-    blocks = -(-n // int(neighbors.SCAN_BLOCK))
-    c = wp.array(count, dtype=wp.int32, device=device)
-    sums, offsets = (wp.zeros(blocks, dtype=wp.int32, device=device) for _ in range(2))
-    start = wp.zeros(n, dtype=wp.int32, device=device)
-    wp.launch(neighbors.block_sums, dim=blocks, inputs=[c], outputs=[sums], device=device)
-    wp.launch(neighbors.block_offsets, dim=1, inputs=[sums], outputs=[offsets], device=device)
-    wp.launch(neighbors.block_scan, dim=blocks, inputs=[c, offsets], outputs=[start], device=device)
-    assert np.array_equal(start.numpy(), np.concatenate([[0], np.cumsum(count)[:-1]]).astype(np.int32))

@@ -111,7 +111,6 @@ def _start(args, device) -> tuple:
 def _kernel_breakdown(sim, device, steps: int) -> dict:
     """Per-kernel time per step [ms] over ``steps`` more eager steps (Warp's timing API; empty off CUDA)."""
     breakdown = {}
-    sim.sync()
     sim.graph, graph = False, sim.graph
     if device.is_cuda:
         wp.timing_begin(cuda_filter=wp.TIMING_ALL)
@@ -138,7 +137,6 @@ def main(argv=None):
         sim.step()
     wp.synchronize_device(device)
     wall = time.perf_counter() - t0
-    sim.sync()
     rebuilds = sim.solver.rebuilds - rebuilds0
 
     breakdown = _kernel_breakdown(sim, device, min(20, args.steps))
@@ -165,7 +163,6 @@ def main(argv=None):
         "neighbor_reuse": not args.no_reuse,
         "integrator": args.integrator,
         "graph": args.graph,
-        "graph_rollbacks": sim.graph_rollbacks,
         "neighbor_rebuilds": rebuilds,
         "ms_per_step": 1e3 * wall / args.steps,
         "particle_steps_per_second": model.particle_count * args.steps / wall,

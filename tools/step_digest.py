@@ -52,7 +52,7 @@ def digest(scene_path: str, dx: float, end_time: float, device=None, perturb: fl
     arrays = sim.state.numpy()
     out = {"scene": scene_path, "dx_m": dx, "perturb": perturb, "integrator": integrator,
            "wall_spacing": wall_spacing, "wall_layers": wall_layers or 3, "particle_order": particle_order,
-           "wall_particles": model.wall_count, "graph": graph, "graph_rollbacks": sim.graph_rollbacks,
+           "wall_particles": model.wall_count, "graph": graph,
            "neighbor_rebuilds": sim.solver.rebuilds,
            "end_time_s": sim.time,
            "steps": sim.steps, "device": str(device), "warp": wp.__version__, "wall_seconds": wall,

@@ -281,8 +281,8 @@ def _add_run_parser(sub):
                     help="cells: the liquid and the wall's nodes in Morton order, neighbours near in memory (default; "
                          "6 %% off the step at dx 0.6 mm); added: as built; a resume keeps the run's")
     rp.add_argument("--graph", action="store_true",
-                    help="each step as one launch of a captured graph (the host waits inside no step; "
-                         "docs/model.md, 'The step as a graph')")
+                    help="each step's work after the neighbour lists as one launch of a captured graph "
+                         "(docs/model.md, 'The step as a graph')")
     rp.add_argument("--fluid-stride", type=int, default=4, help="every n-th fluid particle in the USD (0: none)")
     rp.add_argument("--snapshot-every", type=int, default=1, help="outputs between HDF5 particle snapshots")
     rp.add_argument("--checkpoint-every", type=int, default=1,

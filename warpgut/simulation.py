@@ -52,16 +52,11 @@ class Simulation:
         self._extrema = wp.zeros(3, dtype=float, device=model.device)
         self._warned_overflow = False
         self.graph = bool(graph)
-        """Take each step as one launch of a captured graph (SolverWCSPH.captured_step: the host reads nothing inside
-        a step; docs/model.md, "The step as a graph"), where the solver allows it (capture_refusal), outside settle,
-        and once a step has built the lists; a graph is captured per state pair and solver configuration. The
-        lists then grow only between steps: at each sync (every dt_interval steps and at every check) a rebuild
-        that outgrew one makes the steps since the last sync be taken again eagerly (graph_rollbacks)."""
-        self.graph_rollbacks = 0
-        """Times a sync found a captured rebuild that outgrew a list and took the steps since the last sync again."""
+        """Take each step's advance (SolverWCSPH.advance: everything after the neighbour lists) as one launch of a
+        captured graph, where the solver allows it (capture_refusal); the lists are checked and rebuilt between the
+        launches as in an eager step (docs/model.md, "The step as a graph"). A graph is captured per state pair and
+        solver configuration (SolverWCSPH.capture_key) at its first use."""
         self._graphs: dict = {}
-        self._backup: dict | None = None  # the state before the first captured step since the last sync
-        self._graph_off = False  # settle
 
     @property
     def time(self) -> float:
@@ -118,9 +113,7 @@ class Simulation:
 
     def check(self) -> dict:
         """Raise InstabilityError, naming what failed, if the current state is unhealthy; its report is health()'s,
-        with "worst_fluid" / "worst_solid" (where the failed density bound's worst particle is, as text) added.
-        Syncs the captured steps first (sync)."""
-        self.sync()
+        with "worst_fluid" / "worst_solid" (where the failed density bound's worst particle is, as text) added."""
         rep = self.health()
         msg = []
         if rep["nonfinite"]:
@@ -157,7 +150,6 @@ class Simulation:
     def step(self) -> None:
         """One step of the eq-4 size."""
         if self.steps % self.dt_interval == 0:
-            self.sync()
             self.dt = self.solver.time_step(self.state)
             if not math.isfinite(self.dt) or self.dt <= 0.0:
                 raise InstabilityError(
@@ -176,27 +168,25 @@ class Simulation:
     # --- captured steps ------------------------------------------------------------------------------------------
 
     def _graph_ready(self) -> bool:
-        return self.graph and not self._graph_off and self.solver.capture_ready()
+        return self.graph and self.solver.capture_ready()
 
     def _graph_step(self) -> None:
-        """This step as the launch of its graph (captured at its first use), the state before the window's first
-        captured step kept (sync)."""
+        """This step as SolverWCSPH.step takes it, its advance the launch of a graph (captured at its first use)."""
         s = self.solver
         t, dt = self.state.time, self.dt
-        if self._backup is None:
-            self._backup = self._keep()
-        s.prepare_captured_step(t, dt)
+        s.set_clock(t, dt)
+        s.update_neighbors(self.state)
+        s.prepare_stages(t, dt)
         key = (id(self.state), id(self._next), *s.capture_key())
         graph = self._graphs.get(key)
         if graph is None:
             try:
                 with wp.ScopedCapture(device=self.model.device) as capture:
-                    s.captured_step(self.state, self._next, t, dt)
-            except RuntimeError as e:  # a driver or device without what the capture needs (conditional nodes)
+                    s.advance(self.state, self._next, t, dt)
+            except RuntimeError as e:  # a driver or device without what the capture needs
                 warnings.warn(f"the step could not be captured as a graph on {self.model.device} ({e}); stepping "
                               f"eagerly", RuntimeWarning, stacklevel=3)
                 self.graph = False
-                s.update_neighbors(self.state)
                 s.advance(self.state, self._next, t, dt)
                 self._next.time = t + dt
                 return
@@ -204,45 +194,12 @@ class Simulation:
         wp.capture_launch(graph)
         self._next.time = t + dt
 
-    def _keep(self) -> dict:
-        """Device copies of what a window of captured steps changes: the state's arrays, the solver's lagged rates,
-        with the time, step count, step size and whether the rates are ready."""
-        s = self.solver
-        arrays = {k: wp.clone(a) for k, a in vars(self.state).items() if isinstance(a, wp.array)}
-        rates = {attr: wp.clone(getattr(s, attr)) for attr in s._lagged_keys().values()}
-        return {"arrays": arrays, "rates": rates, "time": self.state.time, "steps": self.steps, "dt": self.dt,
-                "ready": s._rates_ready}
-
-    def sync(self) -> None:
-        """Close the window of captured steps since the last sync: where a rebuild in them outgrew a list
-        (SolverWCSPH.lists_overflowed), the state goes back to before the window's first captured step, the lists
-        are built again eagerly (and grow), and the same steps are taken again eagerly (the step size is the
-        window's: a window ends at each re-evaluation). Every outside change of the state comes after one (check,
-        restore and settle call it)."""
-        b, self._backup = self._backup, None
-        if b is None or not self.solver.lists_overflowed():
-            return
-        s, target = self.solver, self.steps
-        for k, a in b["arrays"].items():
-            wp.copy(getattr(self.state, k), a)
-        for attr, a in b["rates"].items():
-            wp.copy(getattr(s, attr), a)
-        self.state.time, self.steps, self.dt, s._rates_ready = b["time"], b["steps"], b["dt"], b["ready"]
-        s.update_neighbors(self.state, force=True)
-        self._graphs.clear()
-        while self.steps < target:
-            s.step(self.state, self._next, self.dt)
-            self.state, self._next = self._next, self.state
-            self.steps += 1
-        self.graph_rollbacks += 1
-
     def restore(self, arrays: dict, time: float, steps: int, dt: float) -> None:
         """Continue from a checkpoint: the state's arrays (State.numpy() keys), its time [s], the step count and the
         step size dt [s] in use, so that the run goes on as it would have without the stop. With the "pec"
         integrator, arrays may hold the solver's lagged rates (SolverWCSPH.lagged_rates' keys) for a bitwise
         continuation; without them the first step evaluates its predictor's rates afresh, a change of the order of
         the scheme's truncation error."""
-        self.sync()
         rates = {k: a for k, a in arrays.items() if k in self.solver.LAGGED_RATES}
         for k, a in arrays.items():
             if k != "time" and k not in rates:
@@ -267,8 +224,6 @@ class Simulation:
 
         tau = relaxation_time or duration / 4.0
         start = self.time
-        self.sync()
-        self._graph_off = True  # its damping changes the state between the steps
         self.solver.material_failure = False
         bar = None
         if progress:
@@ -286,7 +241,6 @@ class Simulation:
                     bar.refresh()
         finally:
             self.solver.material_failure = True
-            self._graph_off = False
             if bar is not None:
                 bar.close()
         self.state.time = 0.0

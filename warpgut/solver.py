@@ -46,7 +46,7 @@ class SolverWCSPH:
         self.integrator = integrator
         self._rates_ready = False  # "pec": self._acc, _drho, _dS hold the last corrector's rates
         self.generation = 0
-        """Changes whenever an array that a captured step holds is allocated anew (a list or the per-pair arrays
+        """Changes whenever an array that a captured advance holds is allocated anew (a list or the per-pair arrays
         grown): a graph captured before is stale then."""
         self._init_neighbor_lists()
         self.rate_hooks: list = []
@@ -71,7 +71,8 @@ class SolverWCSPH:
             self._stream = wp.get_stream(model.device)
         self._disp_pending = False
         self._built = False
-        self._host_rebuilds = 0
+        self.rebuilds = 0
+        """Number of neighbour-list builds so far."""
         self._init_stage_arrays()
         self._init_wall_motion_arrays()
         self.params = self._sph_params()
@@ -96,9 +97,6 @@ class SolverWCSPH:
         self._wall_nbr = wp.zeros((self._wall_capacity, n), dtype=wp.int32, device=dev)
         # the wall list's real pairs in a compact numbering (neighbors.pair_owners) and their terms
         self._wall_start = wp.zeros(n, dtype=wp.int32, device=dev)
-        blocks = max(1, -(-n // int(neighbors.SCAN_BLOCK)))  # the blocked scan's (neighbors.block_sums)
-        self._scan_sums = wp.zeros(blocks, dtype=wp.int32, device=dev)
-        self._scan_offsets = wp.zeros(blocks, dtype=wp.int32, device=dev)
         self._allocate_wall_pairs(1)
         self._pair_total = wp.zeros(1, dtype=wp.int32, device=dev)
         # wall -> fluid lists and the wall pressure of Adami et al. (2012)
@@ -108,11 +106,6 @@ class SolverWCSPH:
         self._wall_p = wp.zeros(nw, dtype=float, device=dev)
         self._wall_rho = wp.zeros(nw, dtype=float, device=dev)  # 0: dry (no fluid mirrored), until the Adami pass
         self._max_count = wp.zeros(1, dtype=wp.int32, device=dev)
-        # a captured step's: the lists' largest counts and the wall pairs since the last check, its rebuild decision
-        # and its rebuilds
-        self._list_peak = wp.zeros(4, dtype=wp.int32, device=dev)
-        self._rebuild_flag = wp.zeros(1, dtype=wp.int32, device=dev)
-        self._device_rebuilds = wp.zeros(1, dtype=wp.int32, device=dev)
         self._x_built = wp.zeros(n, dtype=wp.vec3, device=dev)
         self._wall_x_built = wp.zeros(nw, dtype=wp.vec3, device=dev)
         self._disp = wp.zeros(1, dtype=float, device=dev)
@@ -164,7 +157,7 @@ class SolverWCSPH:
             if model.wall_ring_motion.table_step > 0.0:
                 # the motion's table of ring states, uploaded when it is refilled, interpolated on the device: one
                 # copy for the predictor's stage and one for the corrector's, so that a step whose second stage
-                # refills the table reads the table each stage read eagerly, captured or not (prepare_captured_step)
+                # refills the table reads the table each stage read eagerly, captured or not (prepare_stages)
                 shape = (model.wall_ring_motion.TABLE_ROWS, rings)
                 self._ring_tabs = [{"c": wp.zeros(shape, dtype=float, device=dev),
                                     "rate": wp.zeros(shape, dtype=float, device=dev),
@@ -256,9 +249,8 @@ class SolverWCSPH:
 
     @property
     def wall_pair_count(self) -> int:
-        """Particle-wall pairs in the wall neighbour list as of its last build (one device read: a build inside a
-        captured step counts them on the device)."""
-        return int(self._pair_total.numpy()[0]) if self.model.particle_count else 0
+        """Particle-wall pairs in the wall neighbour list as of its last build (a host figure, no device read)."""
+        return self._wall_pairs
 
     @property
     def contact_history_overflow(self) -> int:
@@ -323,7 +315,7 @@ class SolverWCSPH:
 
     def _stage_walls(self, fraction: float, t: float, walls_out: tuple) -> None:
         """The walls at the stage time t + fraction dt of the step's clock (update_walls' arrays walls_out); t: the
-        same time [s] on the host, for the motions' host parts (the ring table's rows, prepare_captured_step)."""
+        same time [s] on the host, for the motions' host parts (the ring table's rows, prepare_stages)."""
         if self.model.wall_count == 0:
             return
         wp.launch(integrate.stage_time, dim=1, inputs=[self._clock, float(fraction)], outputs=[self._stage_t],
@@ -433,30 +425,18 @@ class SolverWCSPH:
             device=m.device,
         )
 
-    LIST_SLOTS = (("_capacity", "_nbr"), ("_wall_capacity", "_wall_nbr"), ("_wf_capacity", "_wf_nbr"))
-    """The padded neighbour lists (capacity and array attributes) in the order of self._list_peak's first slots:
-    fluid-fluid, fluid-wall, wall-fluid (the fourth slot: the wall pairs)."""
-
-    def _build_list(self, grid, points, query, count, exclude_self, slot, captured=False):
-        """neighbors.build_neighbor_list of query against grid's points into count and the list of LIST_SLOTS[slot];
-        eagerly, grown and built again until it holds every neighbour (one device read a try); captured, at the
-        capacity it has, its largest count kept in self._list_peak[slot] (lists_overflowed)."""
+    def _build_list(self, grid, points, query, count, exclude_self, capacity_attr, list_attr):
         m = self.model
         nq = len(query)
-        capacity_attr, list_attr = self.LIST_SLOTS[slot]
         while True:
-            peak = self._list_peak[slot:slot + 1] if captured else self._max_count
-            if not captured:
-                peak.zero_()
+            self._max_count.zero_()
             wp.launch(
                 neighbors.build_neighbor_list,
                 dim=nq,
                 inputs=[grid.id, points, query, m.search_radius, wp.vec3(*m.period), exclude_self],
-                outputs=[count, getattr(self, list_attr), peak],
+                outputs=[count, getattr(self, list_attr), self._max_count],
                 device=m.device,
             )
-            if captured:
-                return
             need = int(self._max_count.numpy()[0])
             cap = getattr(self, capacity_attr)
             if need <= cap:
@@ -486,37 +466,25 @@ class SolverWCSPH:
         self._solid_pair_L = wp.zeros(shape, dtype=wp.mat33, device=dev)
         self._solid_pair_colour = wp.zeros(shape, dtype=wp.vec3, device=dev)
 
-    def _number_wall_pairs(self, captured=False) -> None:
-        """The wall list's real pairs numbered compactly (wall_start: the exclusive scan of the counts, by
-        neighbors.block_sums, block_offsets and block_scan, which allocate nothing; pair owners),
-        their count on the device (self._pair_total), eagerly the per-pair arrays grown to it (one device read, at a
-        rebuild); captured, at the arrays' length, the counts cut to it
-        (neighbors.clamp_pairs) and the count kept in self._list_peak[3] (lists_overflowed)."""
+    def _number_wall_pairs(self) -> None:
+        """The wall list's real pairs numbered compactly (wall_start: the exclusive scan of the counts; pair owners),
+        their count on the device (self._pair_total, which fluid.wall_pair_terms reads) and into self._wall_pairs
+        (one device read, at a rebuild), the per-pair arrays grown to it."""
         m = self.model
         n = m.particle_count
         if n == 0:
+            self._wall_pairs = 0
             return
-        blocks = len(self._scan_sums)
-        wp.launch(neighbors.block_sums, dim=blocks, inputs=[self._wall_nbr_count], outputs=[self._scan_sums],
-                  device=m.device)
-        wp.launch(neighbors.block_offsets, dim=1, inputs=[self._scan_sums], outputs=[self._scan_offsets],
-                  device=m.device)
-        wp.launch(neighbors.block_scan, dim=blocks, inputs=[self._wall_nbr_count, self._scan_offsets],
-                  outputs=[self._wall_start], device=m.device)
+        wp.utils.array_scan(self._wall_nbr_count, self._wall_start, inclusive=False)
         # the total first, so that the owners' array can grow before it is filled
         wp.launch(neighbors.pair_total, dim=1, inputs=[self._wall_nbr_count, self._wall_start],
                   outputs=[self._pair_total], device=m.device)
-        if captured:
-            wp.launch(neighbors.keep_peak, dim=1, inputs=[self._pair_total], outputs=[self._list_peak[3:4]],
-                      device=m.device)
-            wp.launch(neighbors.clamp_pairs, dim=n, inputs=[self._wall_start, len(self._wall_pair_owner)],
-                      outputs=[self._wall_nbr_count], device=m.device)
-        else:
-            total = int(self._pair_total.numpy()[0])
-            if total > len(self._wall_pair_owner):
-                self._allocate_wall_pairs(int(total * 1.25) + 64)
+        total = int(self._pair_total.numpy()[0])
+        if total > len(self._wall_pair_owner):
+            self._allocate_wall_pairs(int(total * 1.25) + 64)
         wp.launch(neighbors.pair_owners, dim=n, inputs=[self._wall_nbr_count, self._wall_start],
                   outputs=[self._wall_pair_owner], device=m.device)
+        self._wall_pairs = total
 
     def _launch_displacement(self, state: State) -> None:
         m = self.model
@@ -550,45 +518,33 @@ class SolverWCSPH:
 
     def update_neighbors(self, state: State, force: bool = False) -> bool:
         """Rebuild the neighbour lists if needed (or if force); returns True when rebuilt."""
+        m = self.model
         if self._built and self.neighbor_reuse and not force:
             moved = self._lagged_displacement(state) if self.lagged_check else self._displacement(state)
             if 2.0 * moved <= self.REBUILD_FRACTION * self.skin:
                 return False
-        self._build_lists(state)
-        self._built = True
-        self._disp_pending = False
-        self._host_rebuilds += 1
-        return True
-
-    def _build_lists(self, state: State, captured: bool = False) -> None:
-        """The hash grids and the neighbour lists on state's positions, and the positions they were built on (for
-        the displacement check); captured: within a graph capture (_build_list, _number_wall_pairs), counted on the
-        device."""
-        m = self.model
         self.grid.build(state.particle_x, m.grid_cell)
-        self._build_list(self.grid, state.particle_x, state.particle_x, self._nbr_count, 1, 0, captured)
+        self._build_list(self.grid, state.particle_x, state.particle_x, self._nbr_count, 1, "_capacity", "_nbr")
         if m.wall_count:
             self.wall_grid.build(state.wall_x, m.grid_cell)
-            self._build_list(self.wall_grid, state.wall_x, state.particle_x, self._wall_nbr_count, 0, 1, captured)
-            self._number_wall_pairs(captured)
+            self._build_list(self.wall_grid, state.wall_x, state.particle_x, self._wall_nbr_count, 0,
+                             "_wall_capacity", "_wall_nbr")
+            self._number_wall_pairs()
             if m.wall_adami:
-                self._build_list(self.grid, state.particle_x, state.wall_x, self._wf_count, 0, 2, captured)
+                self._build_list(self.grid, state.particle_x, state.wall_x, self._wf_count, 0, "_wf_capacity",
+                                 "_wf_nbr")
             wp.copy(self._wall_x_built, state.wall_x)
         wp.copy(self._x_built, state.particle_x)
-        if captured:
-            wp.launch(neighbors.count_build, dim=1, inputs=[self._device_rebuilds], device=m.device)
-
-    @property
-    def rebuilds(self) -> int:
-        """Number of neighbour-list builds so far (those inside captured steps counted on the device: one read)."""
-        return self._host_rebuilds + int(self._device_rebuilds.numpy()[0])
+        self._built = True
+        self._disp_pending = False
+        self.rebuilds += 1
+        return True
 
     # --- the step as a graph -----------------------------------------------------------------------------------
 
     def capture_refusal(self) -> str | None:
-        """Why the step cannot be captured as a graph (captured_step), or None where it can: kinematic rate hooks
-        and the sampled mesh motion run host code each stage, and so do a ring motion without its table and lists
-        rebuilt at every step (neighbor_reuse False)."""
+        """Why advance cannot be captured as a graph, or None where it can: kinematic rate hooks and the sampled mesh
+        motion run host code in every stage, and so does a ring motion without its table."""
         m = self.model
         if self.rate_hooks:
             return "the solver has kinematic rate hooks (host code at every rate evaluation)"
@@ -596,17 +552,15 @@ class SolverWCSPH:
             return "the wall moves by time samples (their bracket is chosen on the host)"
         if m.wall_ring_motion is not None and m.wall_rig_count and m.wall_ring_motion.table_step <= 0.0:
             return "the ring motion has no table of ring states (its states are evaluated on the host)"
-        if not self.neighbor_reuse:
-            return "neighbor_reuse is off"
         return None
 
     def capture_ready(self) -> bool:
-        """Whether the next step can be captured: no capture_refusal, the lists built, and with "pec" the lagged rates
-        in place (the step that makes them evaluates twice)."""
-        return self._built and (self.integrator != "pec" or self._rates_ready) and self.capture_refusal() is None
+        """Whether the next step's advance can be captured: no capture_refusal, and with "pec" the lagged rates in
+        place (the step that makes them evaluates twice)."""
+        return (self.integrator != "pec" or self._rates_ready) and self.capture_refusal() is None
 
     def capture_key(self) -> tuple:
-        """What a captured step depends on besides its two states: the arrays' generation and the host switches
+        """What a captured advance depends on besides its two states: the arrays' generation and the host switches
         (material_failure; with "pec", whether the rates are ready)."""
         return self.generation, self.material_failure, self._rates_ready
 
@@ -615,38 +569,13 @@ class SolverWCSPH:
         wp.launch(integrate.step_clock, dim=1, inputs=[float(t), float(dt)], outputs=[self._clock],
                   device=self.model.device)
 
-    def prepare_captured_step(self, t: float, dt: float) -> None:
-        """The host part of a captured step from t over dt [s], before its graph is launched (or captured): the clock
-        set (set_clock), the ring motion's table holding both stage times uploaded as step's stages upload it, and
-        the lagged displacement check restarted (the next eager step reads no figure from before the graph's)."""
+    def prepare_stages(self, t: float, dt: float) -> None:
+        """The host part of advance from t over dt [s] where its graph is launched instead: the ring motion's table
+        holding both stage times uploaded, as advance's stages upload it."""
         m = self.model
-        self.set_clock(t, dt)
         if m.wall_count and m.wall_ring_motion is not None and m.wall_rig_count and m.wall_ring_motion.table_step > 0:
             self._ring_table_holding(t + 0.5 * dt, 0)
             self._ring_table_holding(t + dt, 1)
-        self._disp_pending = False
-
-    def captured_step(self, state_in: State, state_out: State, t: float, dt: float) -> None:
-        """The launches of one step for a graph capture (wp.ScopedCapture), with no host read: the displacement
-        check, the lists rebuilt on the device's decision (wp.capture_if) at the capacities they have, then advance.
-        prepare_captured_step comes before each launch of the graph, state_out.time after it; t, dt [s]: the step's
-        at the capture (prepare_captured_step done for them). Needs built lists (update_neighbors) and no
-        capture_refusal."""
-        m = self.model
-        self._launch_displacement(state_in)
-        wp.launch(neighbors.rebuild_due, dim=1, inputs=[self._disp, float(self.REBUILD_FRACTION * self.skin)],
-                  outputs=[self._rebuild_flag], device=m.device)
-        wp.capture_if(self._rebuild_flag, on_true=lambda: self._build_lists(state_in, captured=True))
-        self.advance(state_in, state_out, t, dt)
-
-    def lists_overflowed(self) -> bool:
-        """Whether a captured rebuild since the last call found more neighbours (or wall pairs) than a list holds, so
-        that the steps since then ran without some (one device read; the peaks reset). The caller takes those steps
-        again after an eager rebuild (update_neighbors(force=True) grows the lists)."""
-        peak = self._list_peak.numpy().copy()  # on the CPU numpy() is a view of the array zeroed next
-        self._list_peak.zero_()
-        caps = [getattr(self, c) for c, _ in self.LIST_SLOTS] + [len(self._wall_pair_owner)]
-        return any(int(p) > c for p, c in zip(peak, caps))
 
     def _solid_rates(self, x, v, rho, S, wall_x, wall_v, wall_volume, wall_rho) -> None:
         """solid.solid_pair_terms, then solid.solid_rates into self._drho, self._acc, self._dS (the solid rows) and the
@@ -741,8 +670,8 @@ class SolverWCSPH:
                 device=m.device,
             )
         if m.wall_count and m.particle_count:
-            # over the per-pair arrays' length, the pairs past the count idle: a captured step's count is the
-            # device's
+            # over the per-pair arrays' length, the pairs past the device's count idle, so that a captured advance
+            # holds no launch size of the last rebuild
             wp.launch(
                 fluid.wall_pair_terms,
                 dim=len(self._wall_pair_owner),
@@ -856,7 +785,7 @@ class SolverWCSPH:
     def advance(self, state_in: State, state_out: State, t: float, dt: float) -> None:
         """step's work after the neighbour lists, over the step of the clock (set_clock: the kernels read t and dt
         there, so that a captured advance replays at any time and step size); t, dt [s]: the same on the host, for
-        the wall motions' host parts (prepare_captured_step). Sets no state_out.time."""
+        the wall motions' host parts (prepare_stages). Sets no state_out.time."""
         m = self.model
         ns = m.solid_count
         S_in = state_in.solid_stress
