@@ -535,6 +535,8 @@ class SolverWCSPH:
                                  "_wf_nbr")
             wp.copy(self._wall_x_built, state.wall_x)
         wp.copy(self._x_built, state.particle_x)
+        if m.solid_count and self._solid_pair_acc.shape != (self._capacity, m.solid_count):
+            self._allocate_solid_pairs((self._capacity, m.solid_count))  # here, not inside a captured advance
         self._built = True
         self._disp_pending = False
         self.rebuilds += 1
