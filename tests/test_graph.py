@@ -108,3 +108,28 @@ def test_a_wall_moved_by_time_samples_steps_eagerly():
     assert not sims[1]._graphs
     a, b_ = (s.state.numpy() for s in sims)
     assert all(np.array_equal(a[k], b_[k]) for k in a if k != "time")
+
+
+def test_a_graph_captured_on_a_step_that_refills_the_ring_table_holds_later():
+    """A step whose corrector stage refills the ring motion's table, captured anew there (as a grown list or the
+    first graph step would have it): its graph must not keep that moment's table upload, which it would replay at
+    every later launch, past the old table's rows 0.02 s on. 0.045 s of graph steps equal the eager steps."""
+    import math
+
+    eager, graphed = _pair("liquid_only", 4e-3, "epec")
+    mo = graphed.model.wall_ring_motion
+    recaptured = False
+    while graphed.time < 0.045:
+        dt = graphed.dt if graphed.steps % graphed.dt_interval else graphed.solver.time_step(graphed.state)
+        row = math.floor((graphed.time + dt) / mo.table_step)
+        if not recaptured and not (mo._table[0] <= row <= mo._table[0] + mo.TABLE_ROWS - 2):
+            graphed._graphs.clear()  # this step captures anew
+            recaptured = True
+        eager.step()
+        graphed.step()
+    assert recaptured
+    a, b = eager.state.numpy(), graphed.state.numpy()
+    assert a["time"] == b["time"]
+    for key, value in a.items():
+        if key != "time":
+            assert np.array_equal(value, b[key]), key

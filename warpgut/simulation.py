@@ -180,6 +180,7 @@ class Simulation:
         key = (id(self.state), id(self._next), *s.capture_key())
         graph = self._graphs.get(key)
         if graph is None:
+            s.capturing = True
             try:
                 with wp.ScopedCapture(device=self.model.device) as capture:
                     s.advance(self.state, self._next, t, dt)
@@ -187,9 +188,12 @@ class Simulation:
                 warnings.warn(f"the step could not be captured as a graph on {self.model.device} ({e}); stepping "
                               f"eagerly", RuntimeWarning, stacklevel=3)
                 self.graph = False
+                s.capturing = False
                 s.advance(self.state, self._next, t, dt)
                 self._next.time = t + dt
                 return
+            finally:
+                s.capturing = False
             graph = self._graphs[key] = capture.graph
         wp.capture_launch(graph)
         self._next.time = t + dt

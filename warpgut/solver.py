@@ -48,6 +48,9 @@ class SolverWCSPH:
         self.generation = 0
         """Changes whenever an array that a captured advance holds is allocated anew (a list or the per-pair arrays
         grown): a graph captured before is stale then."""
+        self.capturing = False
+        """True while advance is being captured as a graph (Simulation): its host parts then change nothing that the
+        graph would keep (prepare_stages did them)."""
         self._init_neighbor_lists()
         self.rate_hooks: list = []
         """Kinematic constraints on particles (held or driven ones), applied around every rate evaluation, the
@@ -199,7 +202,7 @@ class SolverWCSPH:
         """The solids' scratch arrays, shape [solid_count]: sigma / rho^2 and the artificial stress, the
         kernel-gradient correction (grad_norm I until a material asks for Bonet and Lok's), and, only when the model
         has solid particles, the stress rates, the predictor's midpoint stress, yield stress [Pa] and plastic
-        strain, the bodies' contact counts, the colour gradients, the per-slot pair arrays (sized at first use),
+        strain, the bodies' contact counts, the colour gradients, the per-slot pair arrays (sized at each list build),
         the solid.SolidParams of the contact, the tangential spring's stiffness and damping ratio, and the
         predictor's contact history, shape (history slots, solid_count). Needs self.params (_sph_params)."""
         model = self.model
@@ -219,7 +222,7 @@ class SolverWCSPH:
         self._eps_half = wp.zeros(ns, dtype=float, device=dev)
         self._body_contacts = wp.zeros(model.body_count, dtype=float, device=dev)
         self._colour_grad = wp.zeros(ns, dtype=wp.vec3, device=dev)
-        self._allocate_solid_pairs((0, 0))  # sized at first use (_solid_rates)
+        self._allocate_solid_pairs((0, 0))  # sized at each list build (update_neighbors)
         sp = solid.SolidParams()
         sp.n_fluid = int(model.fluid_count)
         sp.spacing = model.dx
@@ -392,10 +395,14 @@ class SolverWCSPH:
 
     def _ring_table_holding(self, t: float, stage: int) -> dict:
         """The stage's device copy of the ring motion's table of ring states that holds time t [s] (its rows and its
-        first row's index, uploaded when the motion has refilled it; RingMotion.ring_table)."""
+        first row's index, uploaded when the motion has refilled it; RingMotion.ring_table). While advance is being
+        captured (self.capturing), the copy as prepare_stages left it: no table is refilled or uploaded, since the
+        graph would replay the upload of that moment at every launch."""
+        tab = self._ring_tabs[stage]
+        if self.capturing:
+            return tab
         mo = self.model.wall_ring_motion
         row, _, c, rate, serial = mo.ring_table(t)
-        tab = self._ring_tabs[stage]
         if serial != tab["serial"]:
             tab["c"].assign(c)  # float64 host -> float32 device, once per table
             tab["rate"].assign(rate)
@@ -572,8 +579,8 @@ class SolverWCSPH:
                   device=self.model.device)
 
     def prepare_stages(self, t: float, dt: float) -> None:
-        """The host part of advance from t over dt [s] where its graph is launched instead: the ring motion's table
-        holding both stage times uploaded, as advance's stages upload it."""
+        """The host part of advance from t over dt [s] where its graph is launched (or captured) instead: the ring
+        motion's table holding both stage times uploaded, as advance's stages upload it eagerly."""
         m = self.model
         if m.wall_count and m.wall_ring_motion is not None and m.wall_rig_count and m.wall_ring_motion.table_step > 0:
             self._ring_table_holding(t + 0.5 * dt, 0)

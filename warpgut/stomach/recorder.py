@@ -84,8 +84,9 @@ class Recorder:
 
     ``start`` makes them for a new run, ``reopen`` continues a run's from its checkpoint; then each output is
     ``write`` (metrics row, a snapshot every ``snapshot_every`` outputs, a USD frame with every ``fluid_stride``-th
-    fluid particle) followed by ``checkpoint``; ``close`` ends them. ``t_ckpt`` is the time of the last complete
-    output [s] (NaN before the first), ``frame`` the number of outputs written. model, info: build_meal's;
+    fluid particle), followed by ``checkpoint`` where the run writes one (every ``checkpoint_every`` outputs and at
+    the last); ``close`` ends them. ``t_ckpt`` is the time of the last checkpoint [s], which a resume continues from
+    (NaN before the first), ``frame`` the number of outputs written. model, info: build_meal's;
     state_bytes: the size of the run's state (the checkpoint's)."""
 
     def __init__(self, out: str, name: str, *, model, info, scene, fluid_stride: int, snapshot_every: int,

@@ -680,8 +680,8 @@ class MealRun:
 
     def _kept(self) -> str:
         t = self.recorder.t_ckpt
-        return (f"the outputs up to t = {t:.6g} s are kept in {self.config.out}" if math.isfinite(t)
-                else f"no output was complete ({self.config.out} holds a partial one)")
+        return (f"the outputs up to t = {t:.6g} s (the last checkpoint) are kept in {self.config.out}"
+                if math.isfinite(t) else f"no output was complete ({self.config.out} holds a partial one)")
 
     def _go_on(self, flags: str) -> str:
         """How to continue with other flags: from the checkpoint, or from the start."""
