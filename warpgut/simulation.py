@@ -184,18 +184,17 @@ class Simulation:
             try:
                 with wp.ScopedCapture(device=self.model.device) as capture:
                     s.advance(self.state, self._next, t, dt)
+                graph = self._graphs[key] = capture.graph
             except RuntimeError as e:  # a driver or device without what the capture needs
                 warnings.warn(f"the step could not be captured as a graph on {self.model.device} ({e}); stepping "
                               f"eagerly", RuntimeWarning, stacklevel=3)
                 self.graph = False
-                s.capturing = False
-                s.advance(self.state, self._next, t, dt)
-                self._next.time = t + dt
-                return
             finally:
                 s.capturing = False
-            graph = self._graphs[key] = capture.graph
-        wp.capture_launch(graph)
+        if graph is None:
+            s.advance(self.state, self._next, t, dt)
+        else:
+            wp.capture_launch(graph)
         self._next.time = t + dt
 
     def restore(self, arrays: dict, time: float, steps: int, dt: float) -> None:

@@ -580,9 +580,8 @@ class MealRun:
     def output(self) -> dict:
         """Measures and records the state now: the metrics row, snapshot and USD frame, then (every
         config.checkpoint_every outputs and at the last) the checkpoint, with fresh neighbour lists here and in any
-        run resumed from here; InstabilityError for an unstable state
-        (before it is written) or fluid through the wall (after). Returns the metrics row. Its wall time adds to
-        self.output_s."""
+        run resumed from here; InstabilityError for an unstable state (before it is written) or fluid through the
+        wall (after). Returns the metrics row. Its wall time adds to self.output_s."""
         t_out = _time.perf_counter()
         try:
             return self._output()
@@ -595,7 +594,7 @@ class MealRun:
         m = self.probes.measure(sim.time, sim.state)
         with whole_output():  # Ctrl-C waits for the output and its checkpoint
             rec.write(m, point_width=self.dx)
-            if (rec.frame - 1) % self.config.checkpoint_every and sim.time < self.end_time - 1e-9:
+            if (rec.frame - 1) % self.config.checkpoint_every and not self._ended():
                 return self._leaks(m)
             sim.solver.update_neighbors(sim.state, force=True)
             rec.checkpoint(m.time, sim.steps, {**_state_arrays(sim.state), "particle_mass": self.masses,
@@ -606,6 +605,10 @@ class MealRun:
                             "wall_spacing": self.wall_spacing, "wall_layers": self.wall_layers,
                             "particle_order": self.particle_order})
         return self._leaks(m)
+
+    def _ended(self) -> bool:
+        """Whether the run has reached its end time (the loop's end, and the output that always checkpoints)."""
+        return self.sim.time >= self.end_time - 1e-9
 
     def _leaks(self, m) -> dict:
         """The metrics row of the output m just written, or InstabilityError for fluid through the wall."""
@@ -633,7 +636,7 @@ class MealRun:
         try:
             if self.ckpt is None:
                 last = self.output()
-            while sim.time < self.end_time - 1e-9:
+            while not self._ended():
                 t_next = min(self.recorder.frame * self.interval, self.end_time)
                 while sim.time < t_next - 1e-9:
                     sim.step()
