@@ -97,6 +97,31 @@ def tait_eos(
     p_over_rho2_out[i] = p / (r * r)
 
 
+@wp.kernel
+def pack_neighbor_state(
+    x: wp.array(dtype=wp.vec3),
+    v: wp.array(dtype=wp.vec3),
+    rho: wp.array(dtype=float),
+    p_over_rho2: wp.array(dtype=float),
+    mass: wp.array(dtype=float),
+    material: wp.array(dtype=wp.int32),
+    mat_mu: wp.array(dtype=float),
+    # outputs
+    xm_out: wp.array(dtype=wp.vec4),
+    vrho_out: wp.array(dtype=wp.vec4),
+    pmu_out: wp.array(dtype=wp.vec2),
+):
+    """What wcsph_rates reads of each neighbour, packed so that a gather touches three records instead of seven
+    arrays: xm_out = (x [m], mass [kg]), vrho_out = (v [m/s], rho [kg/m^3]), pmu_out = (P / rho^2
+    [m^5/(kg s^2)], the material's viscosity mu [Pa s]); one thread per particle, the values copied unchanged."""
+    i = wp.tid()
+    xi = x[i]
+    vi = v[i]
+    xm_out[i] = wp.vec4(xi[0], xi[1], xi[2], mass[i])
+    vrho_out[i] = wp.vec4(vi[0], vi[1], vi[2], rho[i])
+    pmu_out[i] = wp.vec2(p_over_rho2[i], mat_mu[material[i]])
+
+
 @wp.func
 def cleary_viscous_coefficient(xi: float, mu_a: float, mu_b: float, rho_a: float, rho_b: float) -> float:
     """xi / (rho_a rho_b) * 4 mu_a mu_b / (mu_a + mu_b) of Cleary's viscous term (eq 2) [m^6/(kg s)]."""
@@ -247,50 +272,8 @@ def lennard_jones_wall(dd: float, params: SPHParams) -> float:
     return params.wall_strength * (wp.pow(q, params.wall_p1) - wp.pow(q, params.wall_p2)) / dd_
 
 
-@wp.func
-def like_normal_surface_weight(
-    xi_: wp.vec3,
-    i: int,
-    n: wp.vec3,
-    wall_nbr_count: wp.array(dtype=wp.int32),
-    wall_nbr: wp.array2d(dtype=wp.int32),
-    wall_x: wp.array(dtype=wp.vec3),
-    wall_n: wp.array(dtype=wp.vec3),
-    wall_area: wp.array(dtype=float),
-    params: SPHParams,
-) -> float:
-    """max(1, sum_w A_w W2D(s_w)) [-] over the wall nodes near particle i at xi_ [m] (tangential distance s_w and
-    normal distance below 2h) whose normals lie within 60 degrees of n: the surface weight of one wall, about 1
-    where its nodes keep their rest spacing (the 2D kernel integrates to one), more where a contraction bunches
-    nodes that carry their rest areas. Dividing a node's penalty by it counts the wall once
-    (SPHParams.wall_crowding)."""
-    like = float(0.0)
-    support = 2.0 * params.h
-    for k in range(wall_nbr_count[i]):
-        w = wall_nbr[k, i]
-        n2 = wall_n[w]
-        area = wall_area[w]
-        if area > 0.0 and wp.dot(n2, n) > LIKE_NORMAL_COS:
-            r_aw = min_image(xi_ - wall_x[w], params.period)
-            d = wp.dot(r_aw, n2)
-            if d < support and d > -support:
-                like += area * cubic_spline_w2d(wp.length(r_aw - d * n2), params.h)
-    return wp.max(like, 1.0)
-
-
 @wp.kernel
-def wall_pair_terms(
-    wall_nbr_count: wp.array(dtype=wp.int32),
-    wall_nbr: wp.array2d(dtype=wp.int32),
-    wall_start: wp.array(dtype=wp.int32),
-    pair_owner: wp.array(dtype=wp.int32),
-    pair_total: wp.array(dtype=wp.int32),
-    x: wp.array(dtype=wp.vec3),
-    v: wp.array(dtype=wp.vec3),
-    rho: wp.array(dtype=float),
-    p_over_rho2: wp.array(dtype=float),
-    material: wp.array(dtype=wp.int32),
-    mat_mu: wp.array(dtype=float),
+def pack_wall_state(
     wall_x: wp.array(dtype=wp.vec3),
     wall_v: wp.array(dtype=wp.vec3),
     wall_n: wp.array(dtype=wp.vec3),
@@ -299,6 +282,94 @@ def wall_pair_terms(
     wall_depth: wp.array(dtype=float),
     wall_p: wp.array(dtype=float),
     wall_rho: wp.array(dtype=float),
+    # outputs
+    xa_out: wp.array(dtype=wp.vec4),
+    nv_out: wp.array(dtype=wp.vec4),
+    vd_out: wp.array(dtype=wp.vec4),
+    pr_out: wp.array(dtype=wp.vec2),
+):
+    """What the wall pair kernels read of each wall particle, packed so that a pair's gather touches four records
+    instead of eight arrays: xa_out = (x [m], area [m^2]), nv_out = (normal [-], volume [m^3]), vd_out = (v [m/s],
+    depth [m]), pr_out = (the Adami pressure [Pa], density [kg/m^3]); one thread per wall particle, the values
+    copied unchanged."""
+    w = wp.tid()
+    x = wall_x[w]
+    n = wall_n[w]
+    v = wall_v[w]
+    xa_out[w] = wp.vec4(x[0], x[1], x[2], wall_area[w])
+    nv_out[w] = wp.vec4(n[0], n[1], n[2], wall_volume[w])
+    vd_out[w] = wp.vec4(v[0], v[1], v[2], wall_depth[w])
+    pr_out[w] = wp.vec2(wall_p[w], wall_rho[w])
+
+
+@wp.kernel
+def wall_pair_surface_terms(
+    pair_owner: wp.array(dtype=wp.int32),
+    pair_node: wp.array(dtype=wp.int32),
+    pair_total: wp.array(dtype=wp.int32),
+    x: wp.array(dtype=wp.vec3),
+    wall_xa: wp.array(dtype=wp.vec4),
+    wall_nv: wp.array(dtype=wp.vec4),
+    params: SPHParams,
+    # outputs
+    surface_out: wp.array(dtype=wp.vec4),
+):
+    """Each real wall pair's share of like_normal_surface_weight, one thread a pair of the wall list's compact
+    numbering (neighbors.pair_owners; pairs p >= pair_total[0] do nothing): surface_out[p] = (n_w, A_w W2D(s_w)),
+    the node's normal [-] and its surface weight [-] seen from the pair's particle (s_w [m] the tangential distance
+    to the node), the weight 0 where the node carries no surface or lies 2h or more from the particle along n_w;
+    wall_xa, wall_nv as pack_wall_state packs them."""
+    p = wp.tid()
+    if p >= pair_total[0]:
+        return
+    w = pair_node[p]
+    xa = wall_xa[w]
+    nv = wall_nv[w]
+    n = wp.vec3(nv[0], nv[1], nv[2])
+    area = xa[3]
+    weight = float(0.0)
+    if area > 0.0:
+        support = 2.0 * params.h
+        r_aw = min_image(x[pair_owner[p]] - wp.vec3(xa[0], xa[1], xa[2]), params.period)
+        d = wp.dot(r_aw, n)
+        if d < support and d > -support:
+            weight = area * cubic_spline_w2d(wp.length(r_aw - d * n), params.h)
+    surface_out[p] = wp.vec4(n[0], n[1], n[2], weight)
+
+
+@wp.func
+def like_normal_surface_weight(s0: int, count: int, n: wp.vec3, pair_surface: wp.array(dtype=wp.vec4)) -> float:
+    """max(1, sum_w A_w W2D(s_w)) [-] over a particle's wall pairs s0 .. s0 + count - 1 of the compact numbering
+    whose nodes' normals lie within 60 degrees of n, from their (n_w, A_w W2D(s_w)) of wall_pair_surface_terms:
+    the surface weight of one wall, about 1 where its nodes keep their rest spacing (the 2D kernel integrates to
+    one), more where a contraction bunches nodes that carry their rest areas. Dividing a node's penalty by it
+    counts the wall once (SPHParams.wall_crowding)."""
+    like = float(0.0)
+    for q in range(s0, s0 + count):
+        t = pair_surface[q]
+        if wp.dot(wp.vec3(t[0], t[1], t[2]), n) > LIKE_NORMAL_COS:
+            like += t[3]
+    return wp.max(like, 1.0)
+
+
+@wp.kernel
+def wall_pair_terms(
+    wall_nbr_count: wp.array(dtype=wp.int32),
+    wall_start: wp.array(dtype=wp.int32),
+    pair_owner: wp.array(dtype=wp.int32),
+    pair_node: wp.array(dtype=wp.int32),
+    pair_total: wp.array(dtype=wp.int32),
+    pair_surface: wp.array(dtype=wp.vec4),
+    x: wp.array(dtype=wp.vec3),
+    v: wp.array(dtype=wp.vec3),
+    rho: wp.array(dtype=float),
+    p_over_rho2: wp.array(dtype=float),
+    material: wp.array(dtype=wp.int32),
+    mat_mu: wp.array(dtype=float),
+    wall_xa: wp.array(dtype=wp.vec4),
+    wall_nv: wp.array(dtype=wp.vec4),
+    wall_vd: wp.array(dtype=wp.vec4),
+    wall_pr: wp.array(dtype=wp.vec2),
     contact_spacing: float,
     params: SPHParams,
     # outputs
@@ -310,9 +381,11 @@ def wall_pair_terms(
 ):
     """What each real wall pair (particle a, its wall neighbour k, node w) gives a (paper §2.1.6), one thread a pair
     over the pairs' compact numbering (neighbors.pair_owners: pair p = wall_start[a] + k belongs to a =
-    pair_owner[p]; pairs p >= pair_total[0] do nothing, so that the launch may cover the arrays' capacity), so that
-    a particle beside a crowded wall costs its warp no more than one beside a plain one (wcsph_rates then sums the
-    pair's entries in order):
+    pair_owner[p], its node is pair_node[p]; pairs p >= pair_total[0] do nothing, so that the launch may cover the
+    arrays' capacity), so that a particle beside a crowded wall costs its warp no more than one beside a plain one
+    (wcsph_rates then sums the pair's entries in order); the wall particles' state as pack_wall_state packs it
+    (wall_xa, wall_nv, wall_vd, wall_pr), each pair's like-normal inputs from wall_pair_surface_terms
+    (pair_surface):
 
     - like_out [-]: like_normal_surface_weight where the node is within reach of the particle (a fluid particle's
       penalty, wall_penalty_weight; a solid particle's contact of diameter contact_spacing [m],
@@ -330,15 +403,21 @@ def wall_pair_terms(
     if p >= pair_total[0]:
         return
     i = pair_owner[p]
-    k = p - wall_start[i]
-    w = wall_nbr[k, i]
+    w = pair_node[p]
+    s0 = wall_start[i]
+    m = wall_nbr_count[i]
     xi_ = x[i]
-    n = wall_n[w]
-    r_aw = min_image(xi_ - wall_x[w], params.period)
+    xa = wall_xa[w]
+    nv = wall_nv[w]
+    vd = wall_vd[w]
+    n = wp.vec3(nv[0], nv[1], nv[2])
+    area = xa[3]
+    depth = vd[3]
+    r_aw = min_image(xi_ - wp.vec3(xa[0], xa[1], xa[2]), params.period)
     if i >= params.n_fluid:
         like = float(1.0)
-        if wall_contact_overlap(r_aw, n, wall_depth[w], wall_area[w], contact_spacing, params.h)[1] > 0.0:
-            like = like_normal_surface_weight(xi_, i, n, wall_nbr_count, wall_nbr, wall_x, wall_n, wall_area, params)
+        if wall_contact_overlap(r_aw, n, depth, area, contact_spacing, params.h)[1] > 0.0:
+            like = like_normal_surface_weight(s0, m, n, pair_surface)
         like_out[p] = like
         return
     h = params.h
@@ -349,33 +428,34 @@ def wall_pair_terms(
     acc = wp.vec3(0.0)
     drho = float(0.0)
     sw = float(0.0)
+    v_w = wp.vec3(vd[0], vd[1], vd[2])
     if r < 2.0 * h:
-        vol = wall_volume[w]
+        vol = nv[3]
         sw = vol * sph_w(r, h, params.kernel)
         if r > 1.0e-12:
             grad = sph_grad(r_aw, r, h, params.kernel)
             # Morris et al. (1997): extrapolate the velocity difference across the wall surface for no slip
-            depth = wall_depth[w]
             beta = 1.0 + depth / wp.max(d - depth, params.beta_floor)
-            v_aw = beta * (vi - wall_v[w])
+            v_aw = beta * (vi - v_w)
             visc = params.xi / rhoi * 2.0 * mat_mu[material[i]] * wp.dot(v_aw, r_aw) / (r * r + params.eta2)
             acc = vol * visc * grad
-            if params.wall_adami != 0 and wall_rho[w] > 0.0:
-                drho_w, acc_w = adami2012_wall_pair(vi - wall_v[w], grad, p_over_rho2[i], wall_p[w], wall_rho[w], vol,
+            pr = wall_pr[w]
+            if params.wall_adami != 0 and pr[1] > 0.0:
+                drho_w, acc_w = adami2012_wall_pair(vi - v_w, grad, p_over_rho2[i], pr[0], pr[1], vol,
                                                     params.grad_norm)
                 drho = drho_w
                 acc += acc_w
     like = float(1.0)
     pen = wp.vec3(0.0)
-    a_w = wall_penalty_weight(r_aw, n, wall_area[w], params)
+    a_w = wall_penalty_weight(r_aw, n, area, params)
     if a_w > 0.0:
         if params.wall_crowding != 0:
             # the surface weight of the nodes that face the same way: more than one where the nodes crowd
             # (a contracted ring keeps its rest areas on a shorter circumference)
-            like = like_normal_surface_weight(xi_, i, n, wall_nbr_count, wall_nbr, wall_x, wall_n, wall_area, params)
+            like = like_normal_surface_weight(s0, m, n, pair_surface)
             a_w = a_w / like
         dd = wall_patch_distance(d, wp.length(r_aw - d * n), params.spacing)
-        pen = (a_w * (lennard_jones_wall(dd, params) - params.wall_damping * wp.dot(vi - wall_v[w], n))) * n
+        pen = (a_w * (lennard_jones_wall(dd, params) - params.wall_damping * wp.dot(vi - v_w, n))) * n
     like_out[p] = like
     volume_acc_out[p] = acc
     volume_drho_out[p] = drho
@@ -387,15 +467,12 @@ def wall_pair_terms(
 def wcsph_rates(
     nbr_count: wp.array(dtype=wp.int32),
     nbr: wp.array2d(dtype=wp.int32),
-    x: wp.array(dtype=wp.vec3),
-    v: wp.array(dtype=wp.vec3),
-    rho: wp.array(dtype=float),
-    p_over_rho2: wp.array(dtype=float),
-    mass: wp.array(dtype=float),
+    xm: wp.array(dtype=wp.vec4),
+    vrho: wp.array(dtype=wp.vec4),
+    pmu: wp.array(dtype=wp.vec2),
     material: wp.array(dtype=wp.int32),
     mat_rho0: wp.array(dtype=float),
     mat_c: wp.array(dtype=float),
-    mat_mu: wp.array(dtype=float),
     wall_nbr_count: wp.array(dtype=wp.int32),
     wall_start: wp.array(dtype=wp.int32),
     pair_volume_acc: wp.array(dtype=wp.vec3),
@@ -409,7 +486,9 @@ def wcsph_rates(
     drho_out: wp.array(dtype=float),
     acc_out: wp.array(dtype=wp.vec3),
 ):
-    """Continuity density rate (eq 1) [kg/(m^3 s)] and acceleration (eq 2) [m/s^2] of each fluid particle.
+    """Continuity density rate (eq 1) [kg/(m^3 s)] and acceleration (eq 2) [m/s^2] of each fluid particle, from
+    the particles' positions, masses, velocities, densities, P / rho^2 and viscosities as pack_neighbor_state
+    packs them (xm, vrho, pmu).
 
     Fluid-fluid pairs: pressure and Cleary's viscous term. Fluid-solid pairs: the solid's pressure
     -tr(sigma_b) / 3 against the fluid's, Gray's artificial stress of the solid, and Cleary's term with the
@@ -429,12 +508,15 @@ def wcsph_rates(
     modes that the symmetric pressure gradient cannot see, without disturbing a hydrostatic column.
     """
     i = wp.tid()
-    xi_ = x[i]
-    vi = v[i]
-    rhoi = rho[i]
-    pi = p_over_rho2[i]
+    xmi = xm[i]
+    vrhoi = vrho[i]
+    xi_ = wp.vec3(xmi[0], xmi[1], xmi[2])
+    vi = wp.vec3(vrhoi[0], vrhoi[1], vrhoi[2])
+    rhoi = vrhoi[3]
+    pmui = pmu[i]
+    pi = pmui[0]
     mat_i = material[i]
-    mui = mat_mu[mat_i]
+    mui = pmui[1]
     ci = mat_c[mat_i]
     rho0i = mat_rho0[mat_i]
     ddt = params.delta * params.h * ci
@@ -448,23 +530,28 @@ def wcsph_rates(
     drho = float(0.0)
     acc = params.gravity
 
-    # the fluid's Shepard sum S_f for wall_fill_factor, a itself included
-    fluid_fill = mass[i] / rhoi * sph_w(0.0, h, params.kernel)
+    # the fluid's Shepard sum S_f for wall_fill_factor, a itself included, where a has wall neighbours (elsewhere the
+    # wall adds nothing)
+    n_wall = wall_nbr_count[i]
+    need_fill = n_wall > 0 and params.wall_fill > 0.0
+    fluid_fill = xmi[3] / rhoi * sph_w(0.0, h, params.kernel)
 
     for k in range(nbr_count[i]):
         j = nbr[k, i]
-        r_ab = min_image(xi_ - x[j], params.period)
+        xmj = xm[j]
+        r_ab = min_image(xi_ - wp.vec3(xmj[0], xmj[1], xmj[2]), params.period)
         r2 = wp.dot(r_ab, r_ab)
         if r2 < support2:
             r = wp.sqrt(r2)
-            mj = mass[j]
-            rhoj = rho[j]
-            if r < support:
+            mj = xmj[3]
+            vrhoj = vrho[j]
+            rhoj = vrhoj[3]
+            if need_fill and r < support:
                 fluid_fill += mj / rhoj * sph_w(r, h, params.kernel)
             if r2 <= 1.0e-24:
                 continue
             f = sph_dwdr(r, h, params.kernel) / r  # grad W = f r_ab
-            v_ab = vi - v[j]
+            v_ab = vi - wp.vec3(vrhoj[0], vrhoj[1], vrhoj[2])
             vr = wp.dot(v_ab, r_ab)
             inv_r2 = 1.0 / (r2 + eta2)
             drho += gn * mj * f * vr
@@ -482,25 +569,26 @@ def wcsph_rates(
                 # Fourtakas et al. (2019): diffuse the departure from the hydrostatic density difference
                 rho_ba = rhoj - rhoi + wp.dot(g_c2, r_ab)
                 drho -= ddt * (mj / rhoj) * 2.0 * rho_ba * f * r2 * inv_r2
-            visc = cleary_viscous_coefficient(params.xi, mui, mat_mu[material[j]], rhoi, rhoj) * vr * inv_r2
-            acc -= (mj * (gn * (pi + p_over_rho2[j]) - visc) * f) * r_ab
+            pmuj = pmu[j]
+            visc = cleary_viscous_coefficient(params.xi, mui, pmuj[1], rhoi, rhoj) * vr * inv_r2
+            acc -= (mj * (gn * (pi + pmuj[0]) - visc) * f) * r_ab
 
     # the wall pairs' terms (wall_pair_terms), in the pairs' order; those that scale with the nodes' volumes once
     # more scaled where the wall overfills the kernel (wall_fill_factor)
-    s0 = wall_start[i]
-    wall_acc = wp.vec3(0.0)
-    wall_drho = float(0.0)
-    wall_fill = float(0.0)
-    penalty = wp.vec3(0.0)
-    for k in range(wall_nbr_count[i]):
-        q = s0 + k
-        wall_acc += pair_volume_acc[q]
-        wall_drho += pair_volume_drho[q]
-        wall_fill += pair_fill[q]
-        penalty += pair_penalty[q]
-    fill = wall_fill_factor(fluid_fill, wall_fill, params)
-    acc += fill * wall_acc + penalty
-    drho += fill * wall_drho
+    if n_wall > 0:
+        s0 = wall_start[i]
+        wall_acc = wp.vec3(0.0)
+        wall_drho = float(0.0)
+        wall_fill = float(0.0)
+        penalty = wp.vec3(0.0)
+        for q in range(s0, s0 + n_wall):
+            wall_acc += pair_volume_acc[q]
+            wall_drho += pair_volume_drho[q]
+            wall_fill += pair_fill[q]
+            penalty += pair_penalty[q]
+        fill = wall_fill_factor(fluid_fill, wall_fill, params)
+        acc += fill * wall_acc + penalty
+        drho += fill * wall_drho
 
     drho_out[i] = drho
     acc_out[i] = acc

@@ -24,7 +24,8 @@ def build_neighbor_list(
     """For each query point i: the points j of ``grid`` within ``radius`` [m] (minimum image on periodic axes).
 
     list_out has shape [capacity, n] (column k of every particle contiguous, for coalesced reads);
-    max_count_out[0] receives the largest count found, so that the caller can grow the capacity.
+    max_count_out[0] (zeroed before the launch) receives the largest count found where some count exceeds the
+    capacity, so that the caller can grow it, and stays 0 where all fit (no thread then makes an atomic).
     """
     i = wp.tid()
     xi = query[i]
@@ -39,7 +40,8 @@ def build_neighbor_list(
                     list_out[c, i] = j
                 c += 1
     count_out[i] = wp.min(c, capacity)
-    wp.atomic_max(max_count_out, 0, c)
+    if c > capacity:
+        wp.atomic_max(max_count_out, 0, c)
 
 
 DISPLACEMENT_THREADS = 16384
@@ -83,15 +85,25 @@ def pair_total(
 
 @wp.kernel
 def pair_owners(
-    count: wp.array(dtype=wp.int32),
     start: wp.array(dtype=wp.int32),
+    nbr: wp.array2d(dtype=wp.int32),
     # outputs
     owner_out: wp.array(dtype=wp.int32),
+    entry_out: wp.array(dtype=wp.int32),
 ):
-    """The compact (CSR) numbering of a padded neighbour list's real pairs: pair start[i] + k (k < count[i], start
-    the exclusive scan of count) belongs to query point i, owner_out[start[i] + k] = i. One thread per query point;
-    owner_out holds at least pair_total's count."""
-    i = wp.tid()
-    s = start[i]
-    for k in range(count[i]):
-        owner_out[s + k] = i
+    """The compact (CSR) numbering of a padded neighbour list's real pairs: pair p = start[i] + k (k < count[i], start
+    the exclusive scan of the list's counts) belongs to query point i, owner_out[p] = i, and holds its neighbour, entry_out[p] =
+    nbr[k, i], so that a launch over the pairs reads its neighbours contiguously. One thread a pair, launched with
+    dim = pair_total's count: i is the last point whose start is at most p (a binary search of start), so that the
+    writes are contiguous and a point with many pairs holds up no warp."""
+    p = wp.tid()
+    lo = int(0)
+    hi = start.shape[0] - 1
+    while lo < hi:
+        mid = (lo + hi + 1) // 2
+        if start[mid] <= p:
+            lo = mid
+        else:
+            hi = mid - 1
+    owner_out[p] = lo
+    entry_out[p] = nbr[p - start[lo], lo]

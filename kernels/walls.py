@@ -184,27 +184,35 @@ def moved_surface_point(x: wp.array(dtype=wp.vec3), rest_x: wp.array(dtype=wp.ve
 
 
 @wp.kernel
-def surface_accumulate(
+def surface_gather(
+    node_face_start: wp.array(dtype=wp.int32),
+    node_faces: wp.array(dtype=wp.int32),
     faces: wp.array(dtype=wp.vec3i),
     x: wp.array(dtype=wp.vec3),
     rest_x: wp.array(dtype=wp.vec3),
     rest_surface: wp.array(dtype=wp.vec3),
     # outputs
-    n_acc: wp.array(dtype=wp.vec3),
-    area_acc: wp.array(dtype=float),
+    n_out: wp.array(dtype=wp.vec3),
+    area_out: wp.array(dtype=float),
 ):
-    """Per-node sums over the triangles faces (node ids) of a moving mesh wall's surface, whose nodes are the
+    """Per-node sums over the triangles at each node of a moving mesh wall's surface (faces: node ids; node k's
+    triangles node_faces[node_face_start[k] : node_face_start[k + 1]], in increasing order), whose nodes are the
     surface points of its first-layer particles (x, rest_x: current and rest positions [m]; rest_surface: rest
-    surface points [m]): each face's area vector cross(p1 - p0, p2 - p0) [m^2] into n_acc and a third of its area
-    [m^2] into area_acc, for surface_normals_stretch; one thread per face, the outputs zeroed first."""
-    f = faces[wp.tid()]
-    p0 = moved_surface_point(x, rest_x, rest_surface, f[0])
-    cr = wp.cross(moved_surface_point(x, rest_x, rest_surface, f[1]) - p0,
-                  moved_surface_point(x, rest_x, rest_surface, f[2]) - p0)
-    third = wp.length(cr) / 6.0
-    for k in range(3):
-        wp.atomic_add(n_acc, f[k], cr)
-        wp.atomic_add(area_acc, f[k], third)
+    surface points [m]): the faces' area vectors cross(p1 - p0, p2 - p0) [m^2] into n_out and a third of their areas
+    [m^2] into area_out, for surface_normals_stretch. One thread per node, summing its faces in face order: no
+    atomics, so the sums are the same on every device and every run."""
+    k = wp.tid()
+    n = wp.vec3(0.0)
+    area = float(0.0)
+    for q in range(node_face_start[k], node_face_start[k + 1]):
+        f = faces[node_faces[q]]
+        p0 = moved_surface_point(x, rest_x, rest_surface, f[0])
+        cr = wp.cross(moved_surface_point(x, rest_x, rest_surface, f[1]) - p0,
+                      moved_surface_point(x, rest_x, rest_surface, f[2]) - p0)
+        n += cr
+        area += wp.length(cr) / 6.0
+    n_out[k] = n
+    area_out[k] = area
 
 
 @wp.kernel
@@ -225,7 +233,7 @@ def surface_normals_stretch(
 ):
     """Normals [-], areas [m^2] and volumes [m^3] of a moving mesh wall group whose first n_surface particles sit
     under the nodes of a triangle mesh (its surface; the layers behind follow in the same order, particle i
-    belonging to node i mod n_surface), from surface_accumulate's sums at the current positions: the node's
+    belonging to node i mod n_surface), from surface_gather's sums at the current positions: the node's
     area-weighted normal, turned by sign (+1 or -1) to the fluid's side, and (stretch = 1) the rest area and volume
     times J = current over rest node area (rest_vertex_area [m^2]), so that particles bunched by a contraction
     share the surface they cover (stretch = 0: rest values). A node whose faces have (nearly) collapsed, the closed
@@ -269,7 +277,7 @@ def sampled_mesh_wall_motion(
     The particle moves with its surface point on the linearly interpolated triangle (the layers behind the
     surface with it, as the ring rig moves them), x = rest_x + sum b_i (p_i - rest_p_i), with
     v = sum b_i (p1_i - p0_i) inv_dt [m/s]; the normals and areas follow from the moved particles
-    (surface_accumulate, surface_normals_stretch).
+    (surface_gather, surface_normals_stretch).
     """
     i = wp.tid()
     f = face[i]

@@ -184,7 +184,7 @@ def test_tabulated_ring_state_matches_the_motility(geometry):
 @pytest.mark.parametrize("t", [T_PEAK, 5.0])
 def test_wall_normals_and_areas_follow_the_moving_surface(antrum, t):
     """The rigged wall's normals and areas come from its moving surface (the particles' surface points, refined to
-    dx; kernels/walls.py surface_accumulate): they match the host's area-weighted normals and node areas of that
+    dx; kernels/walls.py surface_gather): they match the host's area-weighted normals and node areas of that
     surface (walls.surface_normals_areas) to float32, every layer takes its node's, the areas sum to the moved
     surface's area (the rest sum to the rest mesh's), which the rest areas overstate at the TAC peak by > 5 %;
     volumes scale as the areas; the static plate keeps its own."""

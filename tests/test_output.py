@@ -76,6 +76,28 @@ def test_geometry_beads_snapshots(tmp_path):
         assert f["snapshots/000001"].attrs["time"] == 0.05
 
 
+def test_snapshot_chunks_compressed_in_threads_read_back_exactly(tmp_path, monkeypatch):
+    """The chunks that _gz shuffles and deflates itself read back bit for bit through HDF5's own filters, the edge
+    chunk included, with the filters a reader expects (gzip, shuffle)."""
+    import warpgut.output as output
+
+    monkeypatch.setattr(output, "GZIP_CHUNK_BYTES", 1000)  # many chunks and a partial last one
+    rng = np.random.default_rng(3)
+    arrays = {"x": rng.standard_normal((1001, 3)), "rho": 1000.0 + rng.random(777), "body": rng.integers(-1, 6, 999,
+              dtype=np.int32), "kind": rng.integers(0, 3, 10, dtype=np.int8), "one": np.ones(1)}
+    path = tmp_path / "run.h5"
+    with RunHDF5(str(path), {}) as h:
+        h.write_snapshot(0.0, arrays)
+    with h5py.File(path, "r") as f:
+        s = f["snapshots/000000"]
+        for k, a in arrays.items():
+            want = a.astype(np.float32) if a.dtype.kind == "f" else a
+            assert s[k].dtype == want.dtype and np.array_equal(s[k][()], want), k
+            if a.size > 1:
+                rows = min(len(a), 1000 // want[:1].nbytes)  # whole rows of GZIP_CHUNK_BYTES: 83 of x's float32
+                assert s[k].compression == "gzip" and s[k].shuffle and s[k].chunks[0] == rows, k
+
+
 def test_checkpoint_roundtrip_and_replace(tmp_path):
     path = str(tmp_path / "run.h5")
     rng = np.random.default_rng(1)

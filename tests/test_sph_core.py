@@ -109,11 +109,33 @@ def test_neighbor_list_matches_brute_force_anywhere(device, offset):
     mx = wp.zeros(1, dtype=wp.int32, device=device)
     wp.launch(neighbors.build_neighbor_list, dim=len(pts),
               inputs=[grid.id, x, x, radius, wp.vec3(0.0), 1], outputs=[count, lst, mx], device=device)
-    c, l = count.numpy(), lst.numpy()
+    c, l = count.numpy().copy(), lst.numpy()  # a copy: on the CPU numpy() is a view, and count is reused below
     d = np.linalg.norm(pts[:, None] - pts[None], axis=2)
     for i in range(len(pts)):
         expect = set(np.flatnonzero((d[i] < radius) & (np.arange(len(pts)) != i)))
         assert set(l[: c[i], i]) == expect
+    assert mx.numpy()[0] == 0  # every count fit the capacity: no largest count reported
+    small = wp.zeros((3, len(pts)), dtype=wp.int32, device=device)
+    wp.launch(neighbors.build_neighbor_list, dim=len(pts),
+              inputs=[grid.id, x, x, radius, wp.vec3(0.0), 1], outputs=[count, small, mx], device=device)
+    assert mx.numpy()[0] == c.max() > 3 and count.numpy().max() == 3  # too small: the largest count, to grow to
+
+
+def test_pair_owners_number_the_real_pairs_compactly(device):
+    # points with no pairs first, between and last: each pair's owner and neighbour, in the list's order
+    counts = np.array([0, 0, 3, 0, 1, 5, 0, 2, 0, 0], np.int32)
+    cap = 6
+    nbr = np.arange(cap * len(counts), dtype=np.int32).reshape(cap, len(counts)) + 100
+    start = np.concatenate([[0], np.cumsum(counts)[:-1]]).astype(np.int32)
+    total = int(counts.sum())
+    owner = wp.zeros(total, dtype=wp.int32, device=device)
+    entry = wp.zeros(total, dtype=wp.int32, device=device)
+    wp.launch(neighbors.pair_owners, dim=total, inputs=[wp.array(start, dtype=wp.int32, device=device),
+                                                         wp.array(nbr, dtype=wp.int32, device=device)],
+              outputs=[owner, entry], device=device)
+    want_owner = np.repeat(np.arange(len(counts)), counts)
+    want_entry = [nbr[k, i] for i in range(len(counts)) for k in range(counts[i])]
+    assert owner.numpy().tolist() == want_owner.tolist() and entry.numpy().tolist() == want_entry
 
 
 @pytest.mark.parametrize("n", [5, neighbors.DISPLACEMENT_THREADS + 7, 3 * neighbors.DISPLACEMENT_THREADS + 1])

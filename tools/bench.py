@@ -69,6 +69,9 @@ def _parser() -> argparse.ArgumentParser:
                          "run's default); added: as built")
     ap.add_argument("--graph", action="store_true",
                     help="time the steps as captured graphs (Simulation.graph; the kernel breakdown stays eager)")
+    ap.add_argument("--grid-cell", type=float, default=1.0,
+                    help="the neighbour search's hash-grid cell over the search radius (the model's 1; finer cells "
+                         "test fewer candidates in more cells)")
     ap.add_argument("--sync-check", action="store_true",
                     help="read the neighbour-list displacement check at every step (default on a GPU: a step late)")
     return ap
@@ -92,6 +95,11 @@ def _start(args, device) -> tuple:
         model = build(args.particles, args.dx, device, args.smoothing_ratio, args.wall_pressure,
                       args.particle_order == "cells")
     t_build = time.perf_counter() - t_build
+    if args.grid_cell != 1.0:
+        if any(p > 0.0 for p in model.period):
+            raise SystemExit("--grid-cell: the periodic box's cells are set by its period")
+        model.grid_cell = model.search_radius * args.grid_cell
+        model.grid_dims = tuple(min(256, math.ceil(d / args.grid_cell)) for d in model.grid_dims)
     sim = wg.Simulation(model, check_interval=0, neighbor_reuse=not args.no_reuse, integrator=args.integrator)
     sim.solver.lagged_check = sim.solver.lagged_check and not args.sync_check
     settle_s = advance_steps = 0
@@ -152,6 +160,7 @@ def main(argv=None):
         "wall_spacing": args.wall_spacing if args.scene else None,
         "wall_layers": (args.wall_layers or 3) if args.scene else None,
         "particle_order": args.particle_order,
+        "grid_cell_m": model.grid_cell,
         "steps": args.steps,
         "settle_s": settle_s,
         "advance_steps": advance_steps,

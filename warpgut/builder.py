@@ -411,7 +411,7 @@ class ModelBuilder:
         refined mesh, whose faces it carries), moved by motion: a walls.RingMotion with its rig (the antrum of
         warpgut.stomach.add_antrum_wall) or a walls.SampledMeshMotion embedded in the samples
         (add_wall_sampled_mesh). The wall's normals and areas then follow the moved surface at every stage
-        (kernels/walls.py surface_accumulate). One moving mesh wall per model. Returns the wall group id."""
+        (kernels/walls.py surface_gather). One moving mesh wall per model. Returns the wall group id."""
         self.check_no_moving_wall()
         if not isinstance(motion, (RingMotion, SampledMeshMotion)):
             raise InputError(f"add_wall_moving_mesh needs a RingMotion or a SampledMeshMotion, got "
@@ -453,7 +453,7 @@ class ModelBuilder:
     def moving_wall_frame(self, t: float) -> tuple:
         """Host positions [m], unit normals into the fluid [-] and surface areas [m^2] at time t [s] of the particles
         of the model's moving mesh wall, shapes [n, 3], [n, 3], [n]: the host twin of SolverWCSPH.update_walls
-        (kernels/walls.py surface_accumulate, surface_normals_stretch: each node's area-weighted normal over the
+        (kernels/walls.py surface_gather, surface_normals_stretch: each node's area-weighted normal over the
         moved surface, a collapsed node keeping its rest normal; areas times the stretch with wall_stretch)."""
         if self._antrum is None:
             raise InputError("moving_wall_frame: the model has no antral or sampled-mesh wall")
@@ -707,6 +707,12 @@ class ModelBuilder:
         m.wall_surface_start, m.wall_surface_count = start, count
         m.wall_surface_nodes = len(vertex_area)
         m.wall_surface_faces = wp.array(faces, dtype=wp.vec3i, device=dev)
+        corners = np.asarray(faces, np.int64).reshape(-1)
+        by_node = np.argsort(corners, kind="stable")  # each node's faces in increasing order
+        face_start = np.zeros(len(vertex_area) + 1, np.int32)
+        face_start[1:] = np.cumsum(np.bincount(corners, minlength=len(vertex_area)))
+        m.wall_surface_node_face_start = wp.array(face_start, dtype=wp.int32, device=dev)
+        m.wall_surface_node_faces = wp.array((by_node // 3).astype(np.int32), dtype=wp.int32, device=dev)
         m.wall_surface_rest_points = wp.array(surface, dtype=wp.vec3, device=dev)
         m.wall_surface_rest_area = wp.array(vertex_area, dtype=float, device=dev)
         m.wall_surface_sign = float(sign)

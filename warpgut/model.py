@@ -231,6 +231,11 @@ class Model:
         self.wall_surface_nodes: int = 0
         self.wall_surface_faces: wp.array | None = None
         """Triangles over the surface nodes (ids local to the group), shape [F, 3]."""
+        self.wall_surface_node_face_start: wp.array | None = None
+        self.wall_surface_node_faces: wp.array | None = None
+        """The triangles at each surface node (CSR): node k's are wall_surface_node_faces[start[k] : start[k + 1]] in
+        increasing order, start of shape [wall_surface_nodes + 1], the faces [3 F] (kernels/walls.py
+        surface_gather)."""
         self.wall_surface_rest_points: wp.array | None = None
         """Rest surface point of each surface node (the first-layer particle's, on the mesh) [m], shape
         [wall_surface_nodes, 3]."""

@@ -87,15 +87,66 @@ def _json_default(o):
     return o.tolist() if hasattr(o, "tolist") else str(o)
 
 
+GZIP_CHUNK_BYTES = 1 << 18
+"""Raw bytes per chunk (whole rows along the first axis) of a compressed dataset: a snapshot's 659 154 positions at
+dx 0.6 mm are 31 chunks, compressed side by side (_gz)."""
+
+GZIP_LEVEL = 4
+"""The deflate level of the compressed datasets (HDF5's and h5py's default)."""
+
+_POOL = None
+
+
+def _compression_pool():
+    """The thread pool that shuffles and deflates chunks (zlib releases the GIL while it compresses), made at first
+    use with one thread per CPU core up to 16."""
+    global _POOL
+    if _POOL is None:
+        from concurrent.futures import ThreadPoolExecutor
+
+        _POOL = ThreadPoolExecutor(max_workers=max(1, min(16, os.cpu_count() or 1)),
+                                   thread_name_prefix="warpgut-gzip")
+    return _POOL
+
+
+def _shuffle_deflate(chunk: np.ndarray) -> bytes:
+    """One chunk (C-contiguous, the whole chunk's shape) as HDF5's shuffle then deflate filters store it: the bytes
+    of equal rank in each element gathered (byte j of element i at j * n + i), then zlib at GZIP_LEVEL."""
+    import zlib
+
+    raw = chunk.reshape(-1).view(np.uint8)
+    size = chunk.dtype.itemsize
+    if size > 1:
+        raw = np.ascontiguousarray(raw.reshape(-1, size).T)
+    return zlib.compress(raw.tobytes(), GZIP_LEVEL)
+
+
 def _gz(group, name: str, a: np.ndarray, store_f32: bool = False, unit: str | None = None):
     """A dataset of ``a`` with the shuffle filter and gzip (shuffle puts the bytes of equal rank together: the
     float32 positions of a snapshot then compress to about 0.76 of raw instead of 0.90, the densities to 0.58
-    instead of 0.71) and its ``unit`` attribute."""
+    instead of 0.71) and its ``unit`` attribute. The chunks (GZIP_CHUNK_BYTES of whole rows) are filtered in a
+    thread pool and written as they are (h5py write_direct_chunk), so that a snapshot's compression takes the
+    machine's cores instead of one; the file is the one HDF5's own filters would write, read by any HDF5 reader."""
     a = np.asarray(a)
     if store_f32 and a.dtype.kind == "f":
         a = a.astype(np.float32)
-    big = a.size > 1
-    d = group.create_dataset(name, data=a, compression="gzip" if big else None, shuffle=big)
+    if a.size <= 1 or a.dtype.kind not in "biuf":
+        d = group.create_dataset(name, data=a)
+    else:
+        a = np.ascontiguousarray(a)
+        row_bytes = max(1, a[:1].nbytes)
+        rows = int(max(1, min(len(a), GZIP_CHUNK_BYTES // row_bytes)))
+        d = group.create_dataset(name, shape=a.shape, dtype=a.dtype, chunks=(rows,) + a.shape[1:],
+                                 compression="gzip", compression_opts=GZIP_LEVEL, shuffle=True)
+        pieces = []
+        for start in range(0, len(a), rows):
+            piece = a[start:start + rows]
+            if len(piece) < rows:  # the edge chunk is stored whole, its rows past the end as the fill value 0
+                piece = np.concatenate([piece, np.zeros((rows - len(piece),) + a.shape[1:], a.dtype)])
+            pieces.append(piece)
+        zero = (0,) * (a.ndim - 1)
+        for k, blob in enumerate(_compression_pool().map(_shuffle_deflate, pieces)):
+            d.id.write_direct_chunk((k * rows,) + zero, blob)
     d.attrs["unit"] = unit or unit_of(name)
     return d
 

@@ -108,6 +108,11 @@ class SolverWCSPH:
         self._wf_nbr = wp.zeros((self._wf_capacity, nw), dtype=wp.int32, device=dev)
         self._wall_p = wp.zeros(nw, dtype=float, device=dev)
         self._wall_rho = wp.zeros(nw, dtype=float, device=dev)  # 0: dry (no fluid mirrored), until the Adami pass
+        # what the wall pair kernels gather of each wall particle, packed (fluid.pack_wall_state)
+        self._wall_xa = wp.zeros(nw, dtype=wp.vec4, device=dev)
+        self._wall_nv = wp.zeros(nw, dtype=wp.vec4, device=dev)
+        self._wall_vd = wp.zeros(nw, dtype=wp.vec4, device=dev)
+        self._wall_pr = wp.zeros(nw, dtype=wp.vec2, device=dev)
         self._max_count = wp.zeros(1, dtype=wp.int32, device=dev)
         self._x_built = wp.zeros(n, dtype=wp.vec3, device=dev)
         self._wall_x_built = wp.zeros(nw, dtype=wp.vec3, device=dev)
@@ -125,6 +130,10 @@ class SolverWCSPH:
         self._acc = wp.zeros(n, dtype=wp.vec3, device=dev)
         self._drho = wp.zeros(n, dtype=float, device=dev)
         self._p_over_rho2 = wp.zeros(n, dtype=float, device=dev)
+        # what the fluid's rates gather of each neighbour, packed (fluid.pack_neighbor_state)
+        self._xm = wp.zeros(n, dtype=wp.vec4, device=dev)
+        self._vrho = wp.zeros(n, dtype=wp.vec4, device=dev)
+        self._pmu = wp.zeros(n, dtype=wp.vec2, device=dev)
         self._x_half = wp.zeros(n, dtype=wp.vec3, device=dev)
         self._v_half = wp.zeros(n, dtype=wp.vec3, device=dev)
         self._rho_half = wp.zeros(n, dtype=float, device=dev)
@@ -166,7 +175,7 @@ class SolverWCSPH:
                                     "rate": wp.zeros(shape, dtype=float, device=dev),
                                     "base": wp.zeros(1, dtype=wp.int32, device=dev), "serial": -1} for _ in range(2)]
         if model.wall_surface_count:
-            # per-node sums of the moving surface's triangles (kernels/walls.py surface_accumulate)
+            # per-node sums of the moving surface's triangles (kernels/walls.py surface_gather)
             self._surf_n = wp.zeros(model.wall_surface_nodes, dtype=wp.vec3, device=dev)
             self._surf_area = wp.zeros(model.wall_surface_nodes, dtype=float, device=dev)
 
@@ -413,15 +422,14 @@ class SolverWCSPH:
     def _surface_normals(self, stretch: int, wall_x: wp.array, wall_n: wp.array, wall_area: wp.array,
                          wall_volume: wp.array) -> None:
         """The moving mesh wall's normals, areas [m^2] and volumes [m^3] from its surface particles as they now stand
-        in wall_x [m]: walls.surface_accumulate's per-node sums over the surface's triangles, then
+        in wall_x [m]: walls.surface_gather's per-node sums over the surface's triangles, then
         walls.surface_normals_stretch into the surface rows of wall_n, wall_area, wall_volume (shape [wall_count]);
         stretch: int(Model.wall_stretch)."""
         m = self.model
         a, b = m.wall_surface_start, m.wall_surface_start + m.wall_surface_count
-        self._surf_n.zero_()
-        self._surf_area.zero_()
-        wp.launch(walls.surface_accumulate, dim=len(m.wall_surface_faces),
-                  inputs=[m.wall_surface_faces, wall_x[a:b], m.wall_rest_x[a:b], m.wall_surface_rest_points],
+        wp.launch(walls.surface_gather, dim=m.wall_surface_nodes,
+                  inputs=[m.wall_surface_node_face_start, m.wall_surface_node_faces, m.wall_surface_faces, wall_x[a:b],
+                          m.wall_rest_x[a:b], m.wall_surface_rest_points],
                   outputs=[self._surf_n, self._surf_area], device=m.device)
         wp.launch(
             walls.surface_normals_stretch,
@@ -458,6 +466,8 @@ class SolverWCSPH:
         dev = self.model.device
         self.generation += 1
         self._wall_pair_owner = wp.zeros(capacity, dtype=wp.int32, device=dev)
+        self._wall_pair_node = wp.zeros(capacity, dtype=wp.int32, device=dev)
+        self._pair_surface = wp.zeros(capacity, dtype=wp.vec4, device=dev)
         self._wall_like = wp.ones(capacity, dtype=float, device=dev)
         self._pair_volume_acc = wp.zeros(capacity, dtype=wp.vec3, device=dev)
         self._pair_volume_drho = wp.zeros(capacity, dtype=float, device=dev)
@@ -489,8 +499,9 @@ class SolverWCSPH:
         total = int(self._pair_total.numpy()[0])
         if total > len(self._wall_pair_owner):
             self._allocate_wall_pairs(int(total * 1.25) + 64)
-        wp.launch(neighbors.pair_owners, dim=n, inputs=[self._wall_nbr_count, self._wall_start],
-                  outputs=[self._wall_pair_owner], device=m.device)
+        if total:
+            wp.launch(neighbors.pair_owners, dim=total, inputs=[self._wall_start, self._wall_nbr],
+                      outputs=[self._wall_pair_owner, self._wall_pair_node], device=m.device)
         self._wall_pairs = total
 
     def _launch_displacement(self, state: State) -> None:
@@ -662,8 +673,9 @@ class SolverWCSPH:
     def _wall_terms(self, x, v, rho, pressure, walls_now) -> None:
         """The wall's part of this stage, with the pressures already in place (_stresses): the wall pressure of
         Adami et al. (2012) into self._wall_p [Pa] and self._wall_rho [kg/m^3] (with Model.wall_adami and some
-        fluid), then fluid.wall_pair_terms over the wall list's compact pairs into the per-pair arrays (the
-        like-normal surface weights, the volume terms, the Shepard fill and the penalty of §2.1.6); x, v, rho,
+        fluid), then fluid.wall_pair_surface_terms (where the like-normal weights are needed) and
+        fluid.wall_pair_terms over the wall list's compact pairs into the per-pair arrays (the like-normal surface
+        weights, the volume terms, the Shepard fill and the penalty of §2.1.6); x, v, rho,
         pressure: the particles' positions [m], velocities [m/s], densities [kg/m^3] and pressures [Pa]; walls_now
         as in _rates."""
         m = self.model
@@ -682,13 +694,28 @@ class SolverWCSPH:
             # over the per-pair arrays' length, the pairs past the device's count idle, so that a captured advance
             # holds no launch size of the last rebuild
             wp.launch(
+                fluid.pack_wall_state,
+                dim=m.wall_count,
+                inputs=[wall_x, wall_v, wall_n, wall_area, wall_volume, m.wall_depth, self._wall_p, self._wall_rho],
+                outputs=[self._wall_xa, self._wall_nv, self._wall_vd, self._wall_pr],
+                device=m.device,
+            )
+            if m.wall_crowding or ns:  # the like-normal weights' inputs (fluid.like_normal_surface_weight)
+                wp.launch(
+                    fluid.wall_pair_surface_terms,
+                    dim=len(self._wall_pair_owner),
+                    inputs=[self._wall_pair_owner, self._wall_pair_node, self._pair_total, x, self._wall_xa,
+                            self._wall_nv, self.params],
+                    outputs=[self._pair_surface],
+                    device=m.device,
+                )
+            wp.launch(
                 fluid.wall_pair_terms,
                 dim=len(self._wall_pair_owner),
-                inputs=[self._wall_nbr_count, self._wall_nbr, self._wall_start, self._wall_pair_owner,
-                        self._pair_total, x, v, rho,
-                        self._p_over_rho2, m.particle_material, m.material_mu, wall_x, wall_v, wall_n, wall_area,
-                        wall_volume, m.wall_depth, self._wall_p, self._wall_rho,
-                        self.solid_params.spacing if ns else 0.0, self.params],
+                inputs=[self._wall_nbr_count, self._wall_start, self._wall_pair_owner, self._wall_pair_node,
+                        self._pair_total, self._pair_surface, x, v, rho,
+                        self._p_over_rho2, m.particle_material, m.material_mu, self._wall_xa, self._wall_nv,
+                        self._wall_vd, self._wall_pr, self.solid_params.spacing if ns else 0.0, self.params],
                 outputs=[self._wall_like, self._pair_volume_acc, self._pair_volume_drho, self._pair_fill,
                          self._pair_penalty],
                 device=m.device,
@@ -701,11 +728,18 @@ class SolverWCSPH:
         [kg/m^3], shape [particle_count]."""
         m = self.model
         wp.launch(
+            fluid.pack_neighbor_state,
+            dim=m.particle_count,
+            inputs=[x, v, rho, self._p_over_rho2, m.particle_mass, m.particle_material, m.material_mu],
+            outputs=[self._xm, self._vrho, self._pmu],
+            device=m.device,
+        )
+        wp.launch(
             fluid.wcsph_rates,
             dim=m.fluid_count,
             inputs=[
-                self._nbr_count, self._nbr, x, v, rho, self._p_over_rho2, m.particle_mass, m.particle_material,
-                m.material_rho0, m.material_c, m.material_mu, self._wall_nbr_count, self._wall_start,
+                self._nbr_count, self._nbr, self._xm, self._vrho, self._pmu, m.particle_material,
+                m.material_rho0, m.material_c, self._wall_nbr_count, self._wall_start,
                 self._pair_volume_acc, self._pair_volume_drho, self._pair_fill, self._pair_penalty,
                 self._sigma_rho2, self._art, self.params,
             ],

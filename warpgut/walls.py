@@ -445,7 +445,7 @@ def sample_mesh(mesh, dx: float, *, fluid_side: str = "inside", layers: int = 1,
 def surface_sums(points, faces) -> tuple:
     """Per-vertex sums over the triangles faces [F, 3] over points [V, 3] [m]: the incident faces' area vectors
     cross(p1 - p0, p2 - p0) [m^2], shape [V, 3], and a third of their areas [m^2], shape [V]; the host twin of
-    kernels/walls.py surface_accumulate."""
+    kernels/walls.py surface_gather."""
     p = np.asarray(points, np.float64)
     f = np.asarray(faces, np.int64)
     cr = np.cross(p[f[:, 1]] - p[f[:, 0]], p[f[:, 2]] - p[f[:, 0]])
@@ -460,7 +460,7 @@ def surface_sums(points, faces) -> tuple:
 def surface_normals_areas(points, faces, reference_normals=None):
     """Unit normals (sums of the incident faces' area vectors) and areas (a third of each incident face) of the
     vertices of the triangles faces [F, 3] over points [V, 3] [m], the host twin of kernels/walls.py
-    surface_accumulate and surface_normals_stretch; with reference_normals [V, 3] the normals are turned to their side
+    surface_gather and surface_normals_stretch; with reference_normals [V, 3] the normals are turned to their side
     (the fluid's). Returns (normals [V, 3], areas [V] [m^2], sign: +1 or -1, the orientation taken)."""
     acc, area = surface_sums(points, faces)
     n = acc / np.maximum(np.linalg.norm(acc, axis=1), 1e-300)[:, None]
