@@ -463,7 +463,13 @@ def wall_pair_terms(
     penalty_out[p] = pen
 
 
-@wp.kernel
+RATES_LAUNCH_BOUNDS = (256, 4)
+"""CUDA launch bounds of wcsph_rates: 256 threads a block, at least 4 blocks an SM, which caps its registers at 64 a
+thread (80 unbounded, which held it to 37.5 % occupancy). On an H100 at dx 0.6 mm the kernel fell from 1.29 to 1.16
+ms a step and on the 1M tank from 1.47 to 1.26; 5 blocks (51 registers) gained less (docs/performance.md)."""
+
+
+@wp.kernel(launch_bounds=RATES_LAUNCH_BOUNDS)
 def wcsph_rates(
     nbr_count: wp.array(dtype=wp.int32),
     nbr: wp.array2d(dtype=wp.int32),
