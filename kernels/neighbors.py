@@ -92,10 +92,10 @@ def pair_owners(
     entry_out: wp.array(dtype=wp.int32),
 ):
     """The compact (CSR) numbering of a padded neighbour list's real pairs: pair p = start[i] + k (k < count[i], start
-    the exclusive scan of the list's counts) belongs to query point i, owner_out[p] = i, and holds its neighbour, entry_out[p] =
-    nbr[k, i], so that a launch over the pairs reads its neighbours contiguously. One thread a pair, launched with
-    dim = pair_total's count: i is the last point whose start is at most p (a binary search of start), so that the
-    writes are contiguous and a point with many pairs holds up no warp."""
+    the exclusive scan of the list's counts) belongs to query point i, owner_out[p] = i, and holds its neighbour,
+    entry_out[p] = nbr[k, i], so that a launch over the pairs reads its neighbours contiguously. One thread a pair,
+    launched with dim = pair_total's count: i is the last point whose start is at most p (a binary search of start),
+    so that the writes are contiguous and a point with many pairs holds up no warp."""
     p = wp.tid()
     lo = int(0)
     hi = start.shape[0] - 1

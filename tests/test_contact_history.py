@@ -98,6 +98,7 @@ def _reverse_lists(solver):
         for i in range(len(c)):
             nb[: c[i], i] = nb[: c[i], i][::-1].copy()
         getattr(solver, lst).assign(nb)
+    solver._number_wall_pairs()  # the compact pairs (their nodes) follow the reversed wall list, as after a rebuild
 
 
 def _clear_history(state):

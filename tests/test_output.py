@@ -84,7 +84,8 @@ def test_snapshot_chunks_compressed_in_threads_read_back_exactly(tmp_path, monke
     monkeypatch.setattr(output, "GZIP_CHUNK_BYTES", 1000)  # many chunks and a partial last one
     rng = np.random.default_rng(3)
     arrays = {"x": rng.standard_normal((1001, 3)), "rho": 1000.0 + rng.random(777), "body": rng.integers(-1, 6, 999,
-              dtype=np.int32), "kind": rng.integers(0, 3, 10, dtype=np.int8), "one": np.ones(1)}
+              dtype=np.int32), "kind": rng.integers(0, 3, 10, dtype=np.int8), "one": np.ones(1),
+              "big_endian": np.arange(1001, dtype=">i4")}
     path = tmp_path / "run.h5"
     with RunHDF5(str(path), {}) as h:
         h.write_snapshot(0.0, arrays)
@@ -92,7 +93,7 @@ def test_snapshot_chunks_compressed_in_threads_read_back_exactly(tmp_path, monke
         s = f["snapshots/000000"]
         for k, a in arrays.items():
             want = a.astype(np.float32) if a.dtype.kind == "f" else a
-            assert s[k].dtype == want.dtype and np.array_equal(s[k][()], want), k
+            assert s[k].dtype == want.dtype.newbyteorder("=") and np.array_equal(s[k][()], want), k
             if a.size > 1:
                 rows = min(len(a), 1000 // want[:1].nbytes)  # whole rows of GZIP_CHUNK_BYTES: 83 of x's float32
                 assert s[k].compression == "gzip" and s[k].shuffle and s[k].chunks[0] == rows, k

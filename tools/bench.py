@@ -96,6 +96,8 @@ def _start(args, device) -> tuple:
                       args.particle_order == "cells")
     t_build = time.perf_counter() - t_build
     if args.grid_cell != 1.0:
+        if not args.grid_cell > 0.0:
+            raise SystemExit(f"--grid-cell must be positive, got {args.grid_cell}")
         if any(p > 0.0 for p in model.period):
             raise SystemExit("--grid-cell: the periodic box's cells are set by its period")
         model.grid_cell = model.search_radius * args.grid_cell

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import os
+import threading
 
 import numpy as np
 
@@ -95,18 +96,20 @@ GZIP_LEVEL = 4
 """The deflate level of the compressed datasets (HDF5's and h5py's default)."""
 
 _POOL = None
+_POOL_LOCK = threading.Lock()
 
 
 def _compression_pool():
     """The thread pool that shuffles and deflates chunks (zlib releases the GIL while it compresses), made at first
-    use with one thread per CPU core up to 16."""
+    use with one thread per CPU core this process may use, up to 16."""
     global _POOL
-    if _POOL is None:
-        from concurrent.futures import ThreadPoolExecutor
+    with _POOL_LOCK:
+        if _POOL is None:
+            from concurrent.futures import ThreadPoolExecutor
 
-        _POOL = ThreadPoolExecutor(max_workers=max(1, min(16, os.cpu_count() or 1)),
-                                   thread_name_prefix="warpgut-gzip")
-    return _POOL
+            cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
+            _POOL = ThreadPoolExecutor(max_workers=max(1, min(16, cores)), thread_name_prefix="warpgut-gzip")
+        return _POOL
 
 
 def _shuffle_deflate(chunk: np.ndarray) -> bytes:
@@ -130,10 +133,12 @@ def _gz(group, name: str, a: np.ndarray, store_f32: bool = False, unit: str | No
     a = np.asarray(a)
     if store_f32 and a.dtype.kind == "f":
         a = a.astype(np.float32)
-    if a.size <= 1 or a.dtype.kind not in "biuf":
+    if a.size <= 1:
         d = group.create_dataset(name, data=a)
+    elif a.dtype.kind not in "biuf":  # text and records: HDF5's own filters
+        d = group.create_dataset(name, data=a, compression="gzip", compression_opts=GZIP_LEVEL, shuffle=True)
     else:
-        a = np.ascontiguousarray(a)
+        a = np.ascontiguousarray(a, dtype=a.dtype.newbyteorder("="))  # native order: the chunks' bytes as stored
         row_bytes = max(1, a[:1].nbytes)
         rows = int(max(1, min(len(a), GZIP_CHUNK_BYTES // row_bytes)))
         d = group.create_dataset(name, shape=a.shape, dtype=a.dtype, chunks=(rows,) + a.shape[1:],

@@ -700,7 +700,7 @@ class SolverWCSPH:
                 outputs=[self._wall_xa, self._wall_nv, self._wall_vd, self._wall_pr],
                 device=m.device,
             )
-            if m.wall_crowding or ns:  # the like-normal weights' inputs (fluid.like_normal_surface_weight)
+            if self.params.wall_crowding or ns:  # the like-normal weights' inputs (like_normal_surface_weight)
                 wp.launch(
                     fluid.wall_pair_surface_terms,
                     dim=len(self._wall_pair_owner),
