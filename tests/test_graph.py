@@ -79,6 +79,11 @@ def test_a_meal_run_of_captured_steps_is_the_eager_run(tiny_runs, eb_scene, tmp_
     # and stopped after its first output, then resumed (a restore between the graphs)
     run_meal(eb_scene, out=str(tmp_path / "cut"), end_time=0.002, **kw)
     resumed = run_meal(eb_scene, out=str(tmp_path / "cut"), end_time=0.006, resume=True, **kw)
+    import h5py
+
+    for run, captured in ((full, False), (graphed, True)):  # the default (graph None) on the CPU: eager steps
+        with h5py.File(run["outputs"]["hdf5"], "r") as f:
+            assert bool(f.attrs["graph"]) is captured
     a = read_checkpoint(full["outputs"]["hdf5"])
     for run in (graphed, resumed):
         b = read_checkpoint(run["outputs"]["hdf5"])

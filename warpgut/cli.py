@@ -280,9 +280,9 @@ def _add_run_parser(sub):
     rp.add_argument("--particle-order", default=None, choices=PARTICLE_ORDERS,
                     help="cells: the liquid and the wall's nodes in Morton order, neighbours near in memory (default; "
                          "6 %% off the step at dx 0.6 mm); added: as built; a resume keeps the run's")
-    rp.add_argument("--graph", action="store_true",
+    rp.add_argument("--graph", action=argparse.BooleanOptionalAction, default=None,
                     help="each step's work after the neighbour lists as one launch of a captured graph "
-                         "(docs/model.md, 'The step as a graph')")
+                         "(docs/model.md, 'The step as a graph'; default: on a GPU, not on the CPU)")
     rp.add_argument("--fluid-stride", type=int, default=4, help="every n-th fluid particle in the USD (0: none)")
     rp.add_argument("--snapshot-every", type=int, default=1, help="outputs between HDF5 particle snapshots")
     rp.add_argument("--checkpoint-every", type=int, default=1,

@@ -68,7 +68,9 @@ class RunConfig:
     wall_spacing, wall_layers: the antral wall's sampling (build_meal; default 1 and 3, or a resume's run's; a resume
     keeps the run's).
     particle_order: one of PARTICLE_ORDERS (default "cells", or a resume's run's; a resume keeps the run's). graph:
-    each step as one launch of a captured graph (Simulation.graph)."""
+    each step as one launch of a captured graph (Simulation.graph); None (the default): on a CUDA device, where
+    it took the step at dx 1.5 mm from 2.87 to 1.01 ms (docs/performance.md), and not on the CPU, where it buys
+    nothing."""
 
     scene: object = None
     out: str = "out"
@@ -93,7 +95,7 @@ class RunConfig:
     particle_order: str | None = None
     density_tolerance: float = 0.1
     solid_density_tolerance: float | None = None
-    graph: bool = False
+    graph: bool | None = None
 
     def check(self) -> None:
         """InputError naming the first bad setting (before anything is read or built)."""
@@ -114,8 +116,8 @@ class RunConfig:
                     raise InputError(f"{name} must be a finite diameter >= 0 [m], got {value!r}: give "
                                      f"--{name.replace('_', '-')} in metres (0: as the motility table closes it)"
                                      ) from None
-        if not isinstance(self.graph, (bool, np.bool_)):
-            raise InputError(f"graph must be true or false, got {self.graph!r} (--graph)")
+        if self.graph is not None and not isinstance(self.graph, (bool, np.bool_)):
+            raise InputError(f"graph must be true or false, got {self.graph!r} (--graph / --no-graph)")
         for value, name, lowest in ((self.snapshot_every, "snapshot_every", 1), (self.fluid_stride, "fluid_stride", 0),
                                     (self.checkpoint_every, "checkpoint_every", 1)):
             if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < lowest:
@@ -349,6 +351,7 @@ class MealRun:
         self.log = log
         cfg.check()
         self.device = _device(cfg.device)
+        self.graph = bool(self.device.is_cuda if cfg.graph is None else cfg.graph)
         self.scene, self.scene_text = _load_scene(cfg.scene, self.device)
         self.h5_path, self.usd_path = run_paths(cfg.out, self.scene.name)
         self._made = _prepare_out(cfg.out, self.h5_path, self.usd_path, resume=cfg.resume, overwrite=cfg.overwrite)
@@ -480,7 +483,7 @@ class MealRun:
                 bar.close()
         self.sim = wg.Simulation(self.model, density_tolerance=self.config.density_tolerance,
                                  solid_density_tolerance=self.solid_tolerance, integrator=self.integrator,
-                                 graph=self.config.graph)
+                                 graph=self.graph)
         self.recorder = Recorder(self.config.out, self.scene.name, model=self.model, info=self.info,
                                  scene=self.scene, fluid_stride=self.config.fluid_stride,
                                  snapshot_every=self.config.snapshot_every, state_bytes=state_bytes(self.sim.state),
@@ -496,7 +499,7 @@ class MealRun:
                 "min_gap": info.min_gap, "neck_gap": info.neck_gap, "kernel": self.kernel,
                 "integrator": self.integrator, "wall_spacing": self.wall_spacing, "wall_layers": self.wall_layers,
                 "particle_order": self.particle_order, "wall_crowding": bool(model.wall_crowding),
-                "graph": bool(self.config.graph),
+                "graph": self.graph,
                 "fluid_particles": model.fluid_count, "solid_particles": model.solid_count,
                 "wall_particles": model.wall_count, "scene_usda": self.scene_text,
                 "scene": json.dumps({"name": scene.name, "fill_level": scene.fill_level, "beads": [
