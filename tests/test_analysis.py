@@ -140,6 +140,29 @@ def test_indicator_kernel_sum_is_the_direct_sum():
     assert c.reshape(-1)[pick[-1]] == pytest.approx(1.0, abs=0.01)  # the centre node: the bulk value 1
 
 
+def test_smoothing_stencils_equal_the_rolled_ones_where_the_faces_are_empty():
+    """The binomial pass and the Laplacian of indicator_field sum each node's two neighbours along an axis; on a
+    grid whose outer nodes hold 0 (the margin's), bit for bit what np.roll's periodic sums give."""
+    from warpgut.analysis import _binomial_smooth, _laplacian
+
+    rng = np.random.default_rng(5)
+    f = np.zeros((23, 19, 27))
+    f[6:-6, 6:-6, 6:-6] = rng.random((11, 7, 15))
+
+    def rolled(g, passes):
+        for _ in range(passes):
+            for ax in range(3):
+                g = 0.5 * g + 0.25 * (np.roll(g, 1, ax) + np.roll(g, -1, ax))
+        return g
+
+    s = rolled(f, 4)
+    lap = -6.0 * s
+    for ax in range(3):
+        lap += np.roll(s, 1, ax) + np.roll(s, -1, ax)
+    assert np.array_equal(_binomial_smooth(f, 4), s)
+    assert np.array_equal(_laplacian(s, 0.3), lap / 0.09)
+
+
 def test_kernel_normalisation():
     """The cubic spline integrates to 1 over 3D space."""
     h = 1.3e-3

@@ -440,17 +440,28 @@ def cubic_spline_kernel(r, h: float) -> np.ndarray:
     return w / (math.pi * h**3)
 
 
+def _neighbour_sum(f: np.ndarray, ax: int) -> np.ndarray:
+    """f[i - 1] + f[i + 1] along axis ax, 0 beyond the ends: np.roll's sum where the grid's faces hold 0, as the
+    indicator grid's margin leaves them, without rolling copies of the field."""
+    t = np.zeros_like(f)
+    hi = tuple(slice(1, None) if k == ax else slice(None) for k in range(f.ndim))
+    lo = tuple(slice(None, -1) if k == ax else slice(None) for k in range(f.ndim))
+    t[hi] = f[lo]
+    t[lo] += f[hi]
+    return t
+
+
 def _binomial_smooth(f: np.ndarray, passes: int) -> np.ndarray:
     for _ in range(passes):
         for ax in range(3):
-            f = 0.5 * f + 0.25 * (np.roll(f, 1, ax) + np.roll(f, -1, ax))
+            f = 0.5 * f + 0.25 * _neighbour_sum(f, ax)
     return f
 
 
 def _laplacian(f: np.ndarray, spacing: float) -> np.ndarray:
     lap = -6.0 * f
     for ax in range(3):
-        lap += np.roll(f, 1, ax) + np.roll(f, -1, ax)
+        lap += _neighbour_sum(f, ax)
     return lap / (spacing * spacing)
 
 
