@@ -100,6 +100,7 @@ class SolverWCSPH:
         self._wall_nbr = wp.zeros((self._wall_capacity, n), dtype=wp.int32, device=dev)
         # the wall list's real pairs in a compact numbering (neighbors.pair_owners) and their terms
         self._wall_start = wp.zeros(n, dtype=wp.int32, device=dev)
+        self._wall_pairs = 0  # the real pairs' count as of the last build (wall_pair_count)
         self._allocate_wall_pairs(1)
         self._pair_total = wp.zeros(1, dtype=wp.int32, device=dev)
         # wall -> fluid lists and the wall pressure of Adami et al. (2012)
@@ -691,8 +692,6 @@ class SolverWCSPH:
                 device=m.device,
             )
         if m.wall_count and m.particle_count:
-            # over the per-pair arrays' length, the pairs past the device's count idle, so that a captured advance
-            # holds no launch size of the last rebuild
             wp.launch(
                 fluid.pack_wall_state,
                 dim=m.wall_count,
@@ -700,6 +699,8 @@ class SolverWCSPH:
                 outputs=[self._wall_xa, self._wall_nv, self._wall_vd, self._wall_pr],
                 device=m.device,
             )
+            # the pair kernels run over the per-pair arrays' length, the pairs past the device's count idle, so that a
+            # captured advance holds no launch size of the last rebuild
             if self.params.wall_crowding or ns:  # the like-normal weights' inputs (like_normal_surface_weight)
                 wp.launch(
                     fluid.wall_pair_surface_terms,

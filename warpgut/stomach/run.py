@@ -66,11 +66,10 @@ class RunConfig:
     solid_density_tolerance: the same for a bead particle (default meal.SOLID_DENSITY_TOLERANCE). integrator: the step's
     scheme (warpgut.solver.INTEGRATORS; default "epec", the paper's, or a resume's run's; a resume keeps the run's).
     wall_spacing, wall_layers: the antral wall's sampling (build_meal; default 1 and 3, or a resume's run's; a resume
-    keeps the run's).
-    particle_order: one of PARTICLE_ORDERS (default "cells", or a resume's run's; a resume keeps the run's). graph:
-    each step as one launch of a captured graph (Simulation.graph); None (the default): on a CUDA device, where
-    it took the step at dx 1.5 mm from 2.87 to 1.01 ms (docs/performance.md), and not on the CPU, where it buys
-    nothing."""
+    keeps the run's). particle_order: one of PARTICLE_ORDERS (default "cells", or a resume's run's; a resume keeps the
+    run's). graph: each step as one launch of a captured graph (Simulation.graph); None (the default): on a CUDA
+    device, where it took the step at dx 1.5 mm from 2.87 to 1.01 ms (docs/performance.md), and not on the CPU, where
+    it buys nothing."""
 
     scene: object = None
     out: str = "out"
