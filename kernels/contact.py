@@ -30,9 +30,36 @@ CONTACT_WALL = wp.constant(-2)
 
 
 @wp.kernel
+def other_body_neighbours(
+    nbr_count: wp.array(dtype=wp.int32),
+    nbr: wp.array2d(dtype=wp.int32),
+    body: wp.array(dtype=wp.int32),
+    n_fluid: int,
+    # outputs
+    near_out: wp.array(dtype=wp.int32),
+):
+    """near_out[s] = 1 where solid particle n_fluid + s lists a particle of another body among its neighbours, else
+    0; at each list build, whose skin holds every contact until the next (a contact needs r < dx, the list 2.3 h),
+    so that count_contacts and linear_spring_dashpot_contact skip the neighbour loop of a particle with none (most
+    of a bead's particles), which adds nothing there."""
+    s = wp.tid()
+    i = n_fluid + s
+    bi = body[i]
+    near = int(0)
+    for k in range(nbr_count[i]):
+        j = nbr[k, i]
+        if j >= n_fluid:
+            if body[j] != bi:
+                near = 1
+                break
+    near_out[s] = near
+
+
+@wp.kernel
 def count_contacts(
     nbr_count: wp.array(dtype=wp.int32),
     nbr: wp.array2d(dtype=wp.int32),
+    near_other: wp.array(dtype=wp.int32),
     x: wp.array(dtype=wp.vec3),
     body: wp.array(dtype=wp.int32),
     wall_nbr_count: wp.array(dtype=wp.int32),
@@ -59,7 +86,10 @@ def count_contacts(
     xi_ = x[i]
     dc = sp.spacing
     cnt = float(0.0)
-    for k in range(nbr_count[i]):
+    pairs = int(0)
+    if near_other[s] != 0:  # other_body_neighbours
+        pairs = nbr_count[i]
+    for k in range(pairs):
         j = nbr[k, i]
         if j >= sp.n_fluid:
             if body[j] != bi:
@@ -135,6 +165,7 @@ def cundall_strack1979_tangential(
 def linear_spring_dashpot_contact(
     nbr_count: wp.array(dtype=wp.int32),
     nbr: wp.array2d(dtype=wp.int32),
+    near_other: wp.array(dtype=wp.int32),
     x: wp.array(dtype=wp.vec3),
     v: wp.array(dtype=wp.vec3),
     mass: wp.array(dtype=float),
@@ -200,7 +231,10 @@ def linear_spring_dashpot_contact(
     ma = body_mass[bi] / wp.max(body_contacts[bi], 1.0)
     f = wp.vec3(0.0)
     nslot = int(1)
-    for k in range(nbr_count[i]):
+    pairs = int(0)
+    if near_other[s] != 0:  # other_body_neighbours
+        pairs = nbr_count[i]
+    for k in range(pairs):
         j = nbr[k, i]
         if j >= sp.n_fluid:
             bj = body[j]

@@ -44,30 +44,31 @@ def build_neighbor_list(
         wp.atomic_max(max_count_out, 0, c)
 
 
-DISPLACEMENT_THREADS = 16384
-"""Threads of a max_displacement launch (at most): each takes every DISPLACEMENT_THREADS-th point and makes one
-atomic, so that a million points do not queue a million atomics on one address."""
-
-
 @wp.kernel
 def max_displacement(
     x: wp.array(dtype=wp.vec3),
     x_ref: wp.array(dtype=wp.vec3),
+    wall_x: wp.array(dtype=wp.vec3),
+    wall_x_ref: wp.array(dtype=wp.vec3),
     period: wp.vec3,
-    stride: int,
     # outputs
-    out: wp.array(dtype=float),
+    partial_out: wp.array(dtype=float),
 ):
-    """out[0] = max_i |x_i - x_ref_i| [m] (atomic maximum; zero it before launch). Launched with ``stride``
-    threads (min(n, DISPLACEMENT_THREADS)), thread t taking points t, t + stride, ..."""
+    """partial_out[t] = max |x_i - x_ref_i| [m] over points i = t, t + T, ... of the particles and of the wall (T =
+    partial_out.shape[0] threads, reduce.partial_threads; either set may be empty); reduce.max_reduce then takes the
+    maximum of the T."""
     t = wp.tid()
-    n = x.shape[0]
+    stride = partial_out.shape[0]
     m = float(0.0)
     i = t
-    while i < n:
+    while i < x.shape[0]:
         m = wp.max(m, wp.length(min_image(x[i] - x_ref[i], period)))
         i += stride
-    wp.atomic_max(out, 0, m)
+    i = t
+    while i < wall_x.shape[0]:
+        m = wp.max(m, wp.length(min_image(wall_x[i] - wall_x_ref[i], period)))
+        i += stride
+    partial_out[t] = m
 
 
 @wp.kernel

@@ -174,6 +174,12 @@ def brackbill1992_colour_gradient_pair(m_b: float, rho_b: float, grad: wp.vec3) 
     return -(m_b / rho_b) * grad
 
 
+SOLID_PAIR_LANES = 8
+"""Threads a solid particle of solid_pair_terms: lane l sums the particle's neighbours l, l + 8, l + 16, ... of its
+list, so that a bead particle's ~100 listed pairs run as 8 serial loops of ~13 in parallel (the card filled by
+the 30 000 bead particles at dx 0.6 mm) and each lane's 16 sums, not each pair's terms, go through memory."""
+
+
 @wp.kernel
 def solid_pair_terms(
     nbr_count: wp.array(dtype=wp.int32),
@@ -195,83 +201,84 @@ def solid_pair_terms(
     params: SPHParams,
     sp: SolidParams,
     # outputs
-    pair_drho_out: wp.array2d(dtype=float),
-    pair_acc_out: wp.array2d(dtype=wp.vec3),
-    pair_L_out: wp.array2d(dtype=wp.mat33),
-    pair_colour_out: wp.array2d(dtype=wp.vec3),
+    lane_drho_out: wp.array2d(dtype=float),
+    lane_acc_out: wp.array2d(dtype=wp.vec3),
+    lane_L_out: wp.array2d(dtype=wp.mat33),
+    lane_colour_out: wp.array2d(dtype=wp.vec3),
 ):
-    """What neighbour k of solid particle s = nf + s' gives it, into [k, s'] of the outputs (solid_rates sums them in
-    order; its docstring states the terms): the density rate [kg/(m^3 s)], the acceleration [m/s^2] and the velocity
-    gradient [1/s] of the pair, and its share -V_b grad W_ab [1/m] of the body's colour gradient
-    (brackbill1992_colour_gradient_pair), zeros for a pair beyond the support or with another body. One thread a
-    (k, s') slot, launched with dim = (list capacity, solid count): a bead particle's ~80 pairs in parallel instead
-    of one long serial loop per thread (a scene has few solid particles, so the serial loop left the card idle)."""
-    k, s = wp.tid()
+    """What the neighbours k = l, l + lanes, l + 2 lanes, ... (lanes = the outputs' first dimension,
+    SOLID_PAIR_LANES) of solid particle s = nf + s' give it, summed in that order into [l, s'] of the outputs
+    (solid_rates adds the lanes in order; its docstring states the terms): the density rate [kg/(m^3 s)], the
+    acceleration [m/s^2] and the velocity gradient [1/s] of those pairs, and their share -sum V_b grad W_ab [1/m] of
+    the body's colour gradient (brackbill1992_colour_gradient_pair); pairs beyond the support or with another body
+    give nothing. One thread a (l, s') lane, launched with dim = (lanes, solid count)."""
+    l, s = wp.tid()
+    lanes = lane_drho_out.shape[0]
     i = sp.n_fluid + s
-    if k >= nbr_count[i]:
-        return
-    j = nbr[k, i]
     xi_ = x[i]
-    r_ab = min_image(xi_ - x[j], params.period)
-    r2 = wp.dot(r_ab, r_ab)
+    vi = v[i]
+    rhoi = rho[i]
+    mat_i = material[i]
+    bi = body[i]
+    sig_i = sigma_rho2[s]
+    R_i = art_stress[s]
+    C_i = corr[s]
+    ps_i = isotropic_pressure_over_rho2(sig_i)
     h = params.h
+    gn = params.grad_norm
+    w_dx = sph_w(sp.spacing, h, params.kernel)
     drho = float(0.0)
     acc = wp.vec3(0.0)
     L = wp.mat33(0.0)
     colour = wp.vec3(0.0)
-    if r2 < 4.0 * h * h and r2 > 1.0e-24:
-        vi = v[i]
-        rhoi = rho[i]
-        mat_i = material[i]
-        sig_i = sigma_rho2[s]
-        R_i = art_stress[s]
-        gn = params.grad_norm
-        w_dx = sph_w(sp.spacing, h, params.kernel)
-        r = wp.sqrt(r2)
-        grad = sph_grad(r_ab, r, h, params.kernel)
-        v_ab = vi - v[j]
-        mj = mass[j]
-        if j < sp.n_fluid:
-            # fluid neighbour: its pressure against this solid's isotropic stress, and the fluid's viscosity
-            ps_i = isotropic_pressure_over_rho2(sig_i)
-            pf = p_over_rho2[j]
-            drho = gn * mj * wp.dot(v_ab, grad)
-            acc = -(gn * mj * (ps_i + pf)) * grad
-            fwf = sph_w(r, h, params.kernel) / w_dx
-            fwf2 = fwf * fwf
-            acc += (mj * fwf2 * fwf2) * (R_i * grad)
-            visc = params.xi / (rhoi * rho[j]) * 2.0 * mat_mu[material[j]] * wp.dot(v_ab, r_ab) / (r2 + params.eta2)
-            acc += mj * visc * grad
-        elif body[j] == body[i]:
-            sj = j - sp.n_fluid
-            colour = brackbill1992_colour_gradient_pair(mj, rho[j], grad)
-            g_i = corr[s] * grad
-            drho = mj * wp.dot(v_ab, g_i)
-            L = -(mj / rho[j]) * wp.outer(v_ab, g_i)
-            acc = mj * (sig_i * g_i + sigma_rho2[sj] * (corr[sj] * grad))
-            vr = wp.dot(v_ab, r_ab)
-            if vr < 0.0:
-                mu_ab = h * vr / (r2 + params.eta2)
-                c_ab = 0.5 * (mat_c[mat_i] + mat_c[material[j]])
-                rho_ab = 0.5 * (rhoi + rho[j])
-                pi_ab = (-mat_av_alpha[mat_i] * c_ab * mu_ab + mat_av_beta[mat_i] * mu_ab * mu_ab) / rho_ab
-                acc -= mj * pi_ab * grad
-            fw = sph_w(r, h, params.kernel) / w_dx
-            fw2 = fw * fw
-            acc += (mj * fw2 * fw2) * ((R_i + art_stress[sj]) * grad)
-    pair_drho_out[k, s] = drho
-    pair_acc_out[k, s] = acc
-    pair_L_out[k, s] = L
-    pair_colour_out[k, s] = colour
+    for k in range(l, nbr_count[i], lanes):
+        j = nbr[k, i]
+        r_ab = min_image(xi_ - x[j], params.period)
+        r2 = wp.dot(r_ab, r_ab)
+        if r2 < 4.0 * h * h and r2 > 1.0e-24:
+            r = wp.sqrt(r2)
+            grad = sph_grad(r_ab, r, h, params.kernel)
+            v_ab = vi - v[j]
+            mj = mass[j]
+            if j < sp.n_fluid:
+                # fluid neighbour: its pressure against this solid's isotropic stress, and the fluid's viscosity
+                drho += gn * mj * wp.dot(v_ab, grad)
+                a = -(gn * mj * (ps_i + p_over_rho2[j])) * grad
+                fwf = sph_w(r, h, params.kernel) / w_dx
+                fwf2 = fwf * fwf
+                a += (mj * fwf2 * fwf2) * (R_i * grad)
+                visc = params.xi / (rhoi * rho[j]) * 2.0 * mat_mu[material[j]] * wp.dot(v_ab, r_ab) / (r2 + params.eta2)
+                acc += a + mj * visc * grad
+            elif body[j] == bi:
+                sj = j - sp.n_fluid
+                rhoj = rho[j]
+                colour += brackbill1992_colour_gradient_pair(mj, rhoj, grad)
+                g_i = C_i * grad
+                drho += mj * wp.dot(v_ab, g_i)
+                L += -(mj / rhoj) * wp.outer(v_ab, g_i)
+                a = mj * (sig_i * g_i + sigma_rho2[sj] * (corr[sj] * grad))
+                vr = wp.dot(v_ab, r_ab)
+                if vr < 0.0:
+                    mu_ab = h * vr / (r2 + params.eta2)
+                    c_ab = 0.5 * (mat_c[mat_i] + mat_c[material[j]])
+                    rho_ab = 0.5 * (rhoi + rhoj)
+                    pi_ab = (-mat_av_alpha[mat_i] * c_ab * mu_ab + mat_av_beta[mat_i] * mu_ab * mu_ab) / rho_ab
+                    a -= mj * pi_ab * grad
+                fw = sph_w(r, h, params.kernel) / w_dx
+                fw2 = fw * fw
+                acc += a + (mj * fw2 * fw2) * ((R_i + art_stress[sj]) * grad)
+    lane_drho_out[l, s] = drho
+    lane_acc_out[l, s] = acc
+    lane_L_out[l, s] = L
+    lane_colour_out[l, s] = colour
 
 
 @wp.kernel
 def solid_rates(
-    nbr_count: wp.array(dtype=wp.int32),
-    pair_drho: wp.array2d(dtype=float),
-    pair_acc: wp.array2d(dtype=wp.vec3),
-    pair_L: wp.array2d(dtype=wp.mat33),
-    pair_colour: wp.array2d(dtype=wp.vec3),
+    lane_drho: wp.array2d(dtype=float),
+    lane_acc: wp.array2d(dtype=wp.vec3),
+    lane_L: wp.array2d(dtype=wp.mat33),
+    lane_colour: wp.array2d(dtype=wp.vec3),
     x: wp.array(dtype=wp.vec3),
     v: wp.array(dtype=wp.vec3),
     material: wp.array(dtype=wp.int32),
@@ -316,12 +323,12 @@ def solid_rates(
     (the EB baseline's bead 1 in the TAC, to 1.51 rho0; docs/results.md, 2026-12-16, commit 5f09473). And they
     push only: a particle in tension (P_a < 0) would be drawn into the wall by the pair's
     (P_a / rho_a^2 + P_w / rho_w^2), with no continuity term to raise its pressure as it closed in (the EP baseline's
-    bead 1 in the TAC, a surface particle pulled 1.4 -> 0.14 dx to the wall in 5 ms while its density fell
-    0.92 -> 0.43 rho0; 2026-12-16, commit afaba2e). Dry nodes act through the contact only.
-    The particle pairs' terms come from solid_pair_terms (pair_* [k, s]), summed here in the list's order; the wall
-    pairs are evaluated here. colour_grad_out: the outward colour gradient g_a = -sum_b V_b grad W_ab [1/m] over the
-    particle's own body (Brackbill, Kothe & Zemach 1992), which the contact between bodies takes its direction
-    from (contact.linear_spring_dashpot_contact): up to |g| ~ 0.7 / h along the outward normal on a body's surface,
+    bead 1 in the TAC, a surface particle pulled 1.4 -> 0.14 dx to the wall in 5 ms while its density fell 0.92 -> 0.43
+    rho0; 2026-12-16, commit afaba2e). Dry nodes act through the contact only. The particle pairs' terms come from
+    solid_pair_terms (lane_* [l, s], each lane's sum), added here in lane order; the wall pairs are evaluated here.
+    colour_grad_out: the outward colour gradient g_a = -sum_b V_b grad W_ab [1/m] over the particle's own body
+    (Brackbill, Kothe & Zemach 1992), which the contact between bodies takes its direction from
+    (contact.linear_spring_dashpot_contact): up to |g| ~ 0.7 / h along the outward normal on a body's surface,
     near zero inside it and for a lone particle.
     """
     s = wp.tid()
@@ -331,11 +338,11 @@ def solid_rates(
     acc = params.gravity
     L = wp.mat33(0.0)
     g = wp.vec3(0.0)
-    for k in range(nbr_count[i]):
-        drho += pair_drho[k, s]
-        acc += pair_acc[k, s]
-        L += pair_L[k, s]
-        g += pair_colour[k, s]
+    for l in range(lane_drho.shape[0]):
+        drho += lane_drho[l, s]
+        acc += lane_acc[l, s]
+        L += lane_L[l, s]
+        g += lane_colour[l, s]
 
     if params.wall_adami != 0:
         xi_ = x[i]

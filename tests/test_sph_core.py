@@ -8,7 +8,7 @@ import warp as wp
 
 import warpgut as wg
 from warpgut.builder import _lattice, gradient_normalisation
-from warpgut.kernels import neighbors, smoothing
+from warpgut.kernels import fluid, neighbors, reduce, smoothing
 
 
 def test_cubic_spline_lattice_sum_is_normalised():
@@ -138,19 +138,26 @@ def test_pair_owners_number_the_real_pairs_compactly(device):
     assert owner.numpy().tolist() == want_owner.tolist() and entry.numpy().tolist() == want_entry
 
 
-@pytest.mark.parametrize("n", [5, neighbors.DISPLACEMENT_THREADS + 7, 3 * neighbors.DISPLACEMENT_THREADS + 1])
-def test_max_displacement_matches_numpy(device, n):
-    # fewer points than threads, and more (each thread striding over several), the largest anywhere in the array
-    rng = np.random.default_rng(n)
-    ref = rng.uniform(-0.1, 0.1, size=(n, 3))
-    moved = ref + rng.normal(0.0, 1e-4, size=(n, 3))
-    moved[n // 2] += 3e-3
-    x, x_ref = wp.array(moved, dtype=wp.vec3, device=device), wp.array(ref, dtype=wp.vec3, device=device)
-    out = wp.zeros(1, dtype=float, device=device)
-    threads = min(n, neighbors.DISPLACEMENT_THREADS)
-    wp.launch(neighbors.max_displacement, dim=threads, inputs=[x, x_ref, wp.vec3(0.0), threads], outputs=[out],
+@pytest.mark.parametrize("n, nw, in_wall", [(5, 0, False), (5, 3, True), (reduce.PARTIAL_THREADS + 7, 11, False),
+                                            (3 * reduce.PARTIAL_THREADS + 1, reduce.PARTIAL_THREADS - 2,
+                                             True)])
+def test_max_displacement_matches_numpy(device, n, nw, in_wall):
+    # fewer points than threads, and more (each thread striding over several), the largest anywhere in either set
+    rng = np.random.default_rng(n + nw)
+    ref = rng.uniform(-0.1, 0.1, size=(n + nw, 3))
+    moved = ref + rng.normal(0.0, 1e-4, size=(n + nw, 3))
+    moved[n + nw // 2 if in_wall else n // 2] += 3e-3
+    arrays = [wp.array(a, dtype=wp.vec3, device=device) for a in (moved[:n], ref[:n], moved[n:], ref[n:])]
+    threads = min(n + nw, reduce.PARTIAL_THREADS)
+    partial = wp.zeros(threads, dtype=float, device=device)
+    wp.launch(neighbors.max_displacement, dim=threads, inputs=[*arrays, wp.vec3(0.0)], outputs=[partial],
               device=device)
-    expect = np.max(np.linalg.norm(x.numpy().astype(np.float64) - x_ref.numpy(), axis=1))
+    out = wp.zeros(1, dtype=float, device=device)
+    wp.launch(reduce.max_reduce, dim=min(threads, reduce.REDUCE_THREADS),
+              inputs=[partial, min(threads, reduce.REDUCE_THREADS)], outputs=[out], device=device)
+    x = np.concatenate([arrays[0].numpy(), arrays[2].numpy()]).astype(np.float64)
+    expect = np.max(np.linalg.norm(x - np.concatenate([arrays[1].numpy(), arrays[3].numpy()]), axis=1))
+    assert expect > 2e-3
     assert out.numpy()[0] == pytest.approx(expect, rel=1e-5)
 
 
@@ -259,3 +266,24 @@ def test_time_step_limits_name_each_limit_and_combine_to_the_step(device):
     assert lim["contact"] == pytest.approx(0.8 * m.contact_time_step, rel=1e-12)
     assert lim["step"] == pytest.approx(sim.solver.time_step(sim.state), rel=1e-5)
 
+
+
+def test_time_step_is_the_eq4_minimum_over_every_particle(device):
+    # fluid.cleary_time_step's partial minima and reduce.min_reduce: the smallest 0.5 h / (c + 2 xi mu / (h rho)),
+    # here the densest particle's, wherever it lies among more particles than the kernel has threads
+    n = reduce.PARTIAL_THREADS * 2 + 5
+    rng = np.random.default_rng(5)
+    rho = rng.uniform(990.0, 1010.0, n).astype(np.float32)
+    rho[n - 3] = 0.5  # a particle this light has the viscous limit far below the others
+    h, xi, c, mu = 1.3e-3, 4.96, 10.0, 0.2
+    partial = wp.zeros(reduce.partial_threads(n), dtype=float, device=device)
+    wp.launch(fluid.cleary_time_step, dim=len(partial),
+              inputs=[wp.array(rho, device=device), wp.zeros(n, dtype=wp.int32, device=device),
+                      wp.array([c], dtype=float, device=device), wp.array([mu], dtype=float, device=device), h, xi],
+              outputs=[partial], device=device)
+    out = wp.array([1.0e30], dtype=float, device=device)
+    wp.launch(reduce.min_reduce, dim=reduce.REDUCE_THREADS, inputs=[partial, reduce.REDUCE_THREADS], outputs=[out],
+              device=device)
+    expect = np.min(0.5 * h / (c + 2.0 * xi * mu / (h * rho.astype(np.float64))))
+    assert out.numpy()[0] == pytest.approx(expect, rel=1e-5)
+    assert expect < 0.1 * 0.5 * h / c

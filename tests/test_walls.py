@@ -130,3 +130,47 @@ def test_the_penalty_dashpot_takes_energy_out_of_a_particle_thrown_at_the_wall(d
     elastic, damped = _rebound_speed(device, 0.0), _rebound_speed(device, 1.0)
     assert elastic == pytest.approx(0.3, rel=0.05)  # the Lennard-Jones penalty alone gives back what it stored
     assert 0.0 <= damped < 0.7 * elastic
+
+
+def test_like_normal_cones_give_the_loop_s_weight_bit_for_bit(device):
+    # kernels/fluid.py like_normal_weight: the particle's total of shares where its weighted nodes lie in one cone
+    # (a smooth wall), the per-node loop elsewhere (a fold); both must give like_normal_surface_weight's bits
+    import warp as wp
+
+    from warpgut.kernels import fluid
+
+    @wp.kernel
+    def both(count: wp.array(dtype=wp.int32), start: wp.array(dtype=wp.int32), surface: wp.array(dtype=wp.vec4),
+             cone: wp.array(dtype=wp.vec4), loop_out: wp.array(dtype=float), cone_out: wp.array(dtype=float)):
+        p, a = wp.tid()
+        if p < count[a]:
+            t = surface[start[a] + p]
+            n = wp.vec3(t[0], t[1], t[2])
+            loop_out[start[a] + p] = fluid.like_normal_surface_weight(start[a], count[a], n, surface)
+            cone_out[start[a] + p] = fluid.like_normal_weight(cone[a], start[a], count[a], n, surface)
+
+    rng = np.random.default_rng(3)
+    rows, counts = [], []
+    for spread in (0.05, 0.3, 0.45, 0.8, 1.6, 3.0):  # the normals' spread about +z [rad]: one cone, then folds
+        for _ in range(8):
+            m = int(rng.integers(1, 40))
+            theta = spread * np.sqrt(rng.uniform(0.0, 1.0, m))
+            phi = rng.uniform(0.0, 2.0 * np.pi, m)
+            n = np.stack([np.sin(theta) * np.cos(phi), np.sin(theta) * np.sin(phi), np.cos(theta)], axis=1)
+            w = rng.uniform(0.0, 0.2, m) * (rng.uniform(size=m) > 0.2)  # some nodes carry no share
+            rows.append(np.column_stack([n, w]))
+            counts.append(m)
+    surface = np.concatenate(rows).astype(np.float32)
+    start = np.concatenate([[0], np.cumsum(counts)[:-1]]).astype(np.int32)
+    arrays = dict(count=wp.array(np.array(counts, np.int32), device=device), start=wp.array(start, device=device),
+                  surface=wp.array(surface, dtype=wp.vec4, device=device))
+    cone = wp.zeros(len(counts), dtype=wp.vec4, device=device)
+    wp.launch(fluid.like_normal_cones, dim=len(counts), inputs=[arrays["count"], arrays["start"], arrays["surface"]],
+              outputs=[cone], device=device)
+    loop, fast = (wp.zeros(len(surface), dtype=float, device=device) for _ in range(2))
+    wp.launch(both, dim=(max(counts), len(counts)), inputs=[*arrays.values(), cone], outputs=[loop, fast],
+              device=device)
+    in_cone = cone.numpy()[:, 3] > 0.0
+    assert 0 < in_cone.sum() < len(counts)  # both paths taken
+    assert np.array_equal(loop.numpy(), fast.numpy())
+    assert loop.numpy().min() >= 1.0

@@ -10,7 +10,7 @@ import numpy as np
 import warp as wp
 
 from warpgut.errors import InstabilityError
-from warpgut.kernels import diagnostics
+from warpgut.kernels import diagnostics, reduce
 from warpgut.model import Model
 from warpgut.solver import SolverWCSPH
 from warpgut.state import State
@@ -50,6 +50,8 @@ class Simulation:
         self.dt = self.solver.time_step(self.state)
         self._counts = wp.zeros(2, dtype=wp.int32, device=model.device)
         self._extrema = wp.zeros(3, dtype=float, device=model.device)
+        self._health_partial = wp.zeros((3, reduce.partial_threads(model.particle_count)), dtype=float,
+                                        device=model.device)
         self._warned_overflow = False
         self.graph = bool(graph)
         """Take each step's advance (SolverWCSPH.advance: everything after the neighbour lists) as one launch of a
@@ -76,12 +78,16 @@ class Simulation:
         self._extrema.zero_()
         wp.launch(
             diagnostics.particle_health,
-            dim=m.particle_count,
+            dim=self._health_partial.shape[1],
             inputs=[s.particle_x, s.particle_v, s.particle_rho, m.particle_material, m.material_rho0, s.solid_damage,
                     m.fluid_count, wp.vec3(*m.bounds_lo), wp.vec3(*m.bounds_hi)],
-            outputs=[self._counts, self._extrema],
+            outputs=[self._counts, self._health_partial],
             device=m.device,
         )
+        threads = min(self._health_partial.shape[1], reduce.REDUCE_THREADS)
+        for k in range(3):
+            wp.launch(reduce.max_reduce, dim=threads, inputs=[self._health_partial[k], threads],
+                      outputs=[self._extrema[k:k + 1]], device=m.device)
         c, e = self._counts.numpy(), self._extrema.numpy()
         return {"nonfinite": int(c[0]), "escaped": int(c[1]), "density_error": float(max(e[0], e[2])),
                 "fluid_density_error": float(e[0]), "solid_density_error": float(e[2]), "max_speed": float(e[1]),

@@ -9,7 +9,7 @@ import os
 import numpy as np
 import warp as wp
 
-from warpgut.kernels import contact, fluid, integrate, neighbors, solid, walls
+from warpgut.kernels import contact, fluid, integrate, neighbors, reduce, solid, walls
 from warpgut.model import Model, kernel_id
 from warpgut.state import State
 
@@ -100,6 +100,7 @@ class SolverWCSPH:
         self._wall_nbr = wp.zeros((self._wall_capacity, n), dtype=wp.int32, device=dev)
         # the wall list's real pairs in a compact numbering (neighbors.pair_owners) and their terms
         self._wall_start = wp.zeros(n, dtype=wp.int32, device=dev)
+        self._like_cone = wp.zeros(n, dtype=wp.vec4, device=dev)  # fluid.like_normal_cones, each stage
         self._wall_pairs = 0  # the real pairs' count as of the last build (wall_pair_count)
         self._allocate_wall_pairs(1)
         self._pair_total = wp.zeros(1, dtype=wp.int32, device=dev)
@@ -118,13 +119,15 @@ class SolverWCSPH:
         self._x_built = wp.zeros(n, dtype=wp.vec3, device=dev)
         self._wall_x_built = wp.zeros(nw, dtype=wp.vec3, device=dev)
         self._disp = wp.zeros(1, dtype=float, device=dev)
+        self._disp_partial = wp.zeros(reduce.partial_threads(n + nw), dtype=float, device=dev)
 
     def _init_stage_arrays(self) -> None:
         """Scratch of one step: the rates (accelerations [m/s^2], density rates [kg/(m^3 s)]), p / rho^2, the
-        predictor's midpoint particle state (positions [m], velocities [m/s], densities [kg/m^3], pressures [Pa]),
-        shape [particle_count], its wall arrays in update_walls' order, shape [wall_count] (the normals, areas and
-        volumes starting as the model's), the time step's device minimum [s], the step's clock (t, dt) [s] and the
-        time of the wall's stage [s] (float64; kernels/integrate.py step_clock, stage_time)."""
+        predictor's midpoint particle state (positions [m], velocities [m/s], densities [kg/m^3], pressures [Pa]), shape
+        [particle_count], its wall arrays in update_walls' order, shape [wall_count] (the normals, areas and volumes
+        starting as the model's), the time step's device minimum [s] (and its per-thread partial minima), the step's
+        clock (t, dt) [s] and the time of the wall's stage [s] (float64; kernels/integrate.py step_clock,
+        stage_time)."""
         model = self.model
         dev = model.device
         n, nw = model.particle_count, model.wall_count
@@ -145,6 +148,7 @@ class SolverWCSPH:
         self._wall_area_half = wp.clone(model.wall_area)
         self._wall_volume_half = wp.clone(model.wall_volume)
         self._dt = wp.zeros(1, dtype=float, device=dev)
+        self._dt_partial = wp.zeros(reduce.partial_threads(n), dtype=float, device=dev)  # fluid.cleary_time_step
         self._clock = wp.zeros(2, dtype=wp.float64, device=dev)
         self._stage_t = wp.zeros(1, dtype=wp.float64, device=dev)
 
@@ -212,7 +216,7 @@ class SolverWCSPH:
         """The solids' scratch arrays, shape [solid_count]: sigma / rho^2 and the artificial stress, the
         kernel-gradient correction (grad_norm I until a material asks for Bonet and Lok's), and, only when the model
         has solid particles, the stress rates, the predictor's midpoint stress, yield stress [Pa] and plastic
-        strain, the bodies' contact counts, the colour gradients, the per-slot pair arrays (sized at each list build),
+        strain, the bodies' contact counts, the colour gradients, the per-lane pair sums (solid_pair_terms),
         the solid.SolidParams of the contact, the tangential spring's stiffness and damping ratio, and the
         predictor's contact history, shape (history slots, solid_count). Needs self.params (_sph_params)."""
         model = self.model
@@ -232,7 +236,8 @@ class SolverWCSPH:
         self._eps_half = wp.zeros(ns, dtype=float, device=dev)
         self._body_contacts = wp.zeros(model.body_count, dtype=float, device=dev)
         self._colour_grad = wp.zeros(ns, dtype=wp.vec3, device=dev)
-        self._allocate_solid_pairs((0, 0))  # sized at each list build (update_neighbors)
+        self._near_other = wp.zeros(ns, dtype=wp.int32, device=dev)  # contact.other_body_neighbours, at list builds
+        self._allocate_solid_pairs((solid.SOLID_PAIR_LANES, ns))
         sp = solid.SolidParams()
         sp.n_fluid = int(model.fluid_count)
         sp.spacing = model.dx
@@ -281,11 +286,14 @@ class SolverWCSPH:
         self._dt.fill_(1.0e30)
         wp.launch(
             fluid.cleary_time_step,
-            dim=m.particle_count,
+            dim=len(self._dt_partial),
             inputs=[state.particle_rho, m.particle_material, m.material_wave_speed, m.material_mu, m.h, m.xi],
-            outputs=[self._dt],
+            outputs=[self._dt_partial],
             device=m.device,
         )
+        threads = min(len(self._dt_partial), reduce.REDUCE_THREADS)
+        wp.launch(reduce.min_reduce, dim=threads, inputs=[self._dt_partial, threads], outputs=[self._dt],
+                  device=m.device)
         return self.cfl * min(float(self._dt.numpy()[0]), m.contact_time_step)
 
     def time_step_limits(self, state: State) -> dict:
@@ -476,7 +484,7 @@ class SolverWCSPH:
         self._pair_penalty = wp.zeros(capacity, dtype=wp.vec3, device=dev)
 
     def _allocate_solid_pairs(self, shape: tuple) -> None:
-        """Per-slot arrays of solid.solid_pair_terms, shape (neighbour list capacity, solid count)."""
+        """Per-lane sums of solid.solid_pair_terms, shape (lanes, solid count)."""
         dev = self.model.device
         self.generation += 1
         self._solid_pair_drho = wp.zeros(shape, dtype=float, device=dev)
@@ -506,13 +514,16 @@ class SolverWCSPH:
         self._wall_pairs = total
 
     def _launch_displacement(self, state: State) -> None:
+        """self._disp[0] = the largest displacement [m] of any particle or wall node since the last build, on the
+        device (neighbors.max_displacement, then reduce.max_reduce)."""
         m = self.model
         self._disp.zero_()
-        for x, x_ref in ((state.particle_x, self._x_built), (state.wall_x, self._wall_x_built)):
-            if len(x):
-                threads = min(len(x), neighbors.DISPLACEMENT_THREADS)
-                wp.launch(neighbors.max_displacement, dim=threads, inputs=[x, x_ref, wp.vec3(*m.period), threads],
-                          outputs=[self._disp], device=m.device)
+        wp.launch(neighbors.max_displacement, dim=len(self._disp_partial),
+                  inputs=[state.particle_x, self._x_built, state.wall_x, self._wall_x_built, wp.vec3(*m.period)],
+                  outputs=[self._disp_partial], device=m.device)
+        threads = min(len(self._disp_partial), reduce.REDUCE_THREADS)
+        wp.launch(reduce.max_reduce, dim=threads, inputs=[self._disp_partial, threads], outputs=[self._disp],
+                  device=m.device)
 
     def _displacement(self, state: State) -> float:
         """Largest displacement [m] of any particle or wall node since the last build (one device read)."""
@@ -544,6 +555,10 @@ class SolverWCSPH:
                 return False
         self.grid.build(state.particle_x, m.grid_cell)
         self._build_list(self.grid, state.particle_x, state.particle_x, self._nbr_count, 1, "_capacity", "_nbr")
+        if m.solid_count:
+            wp.launch(contact.other_body_neighbours, dim=m.solid_count,
+                      inputs=[self._nbr_count, self._nbr, m.particle_body, m.fluid_count], outputs=[self._near_other],
+                      device=m.device)
         if m.wall_count:
             self.wall_grid.build(state.wall_x, m.grid_cell)
             self._build_list(self.wall_grid, state.wall_x, state.particle_x, self._wall_nbr_count, 0,
@@ -554,8 +569,6 @@ class SolverWCSPH:
                                  "_wf_nbr")
             wp.copy(self._wall_x_built, state.wall_x)
         wp.copy(self._x_built, state.particle_x)
-        if m.solid_count and self._solid_pair_acc.shape != (self._capacity, m.solid_count):
-            self._allocate_solid_pairs((self._capacity, m.solid_count))  # here, not inside a captured advance
         self._built = True
         self._disp_pending = False
         self.rebuilds += 1
@@ -603,12 +616,9 @@ class SolverWCSPH:
         bodies' colour gradients self._colour_grad, with the stresses, corrections and wall pressures of this stage
         already in place (_rates); wall_rho: the wall nodes' mirrored density, 0 where dry."""
         m = self.model
-        shape = (self._nbr.shape[0], m.solid_count)
-        if self._solid_pair_acc.shape != shape:
-            self._allocate_solid_pairs(shape)
         wp.launch(
             solid.solid_pair_terms,
-            dim=shape,
+            dim=self._solid_pair_acc.shape,
             inputs=[
                 self._nbr_count, self._nbr, x, v, rho, self._p_over_rho2, m.particle_mass, m.particle_material,
                 m.particle_body, m.material_c, m.material_mu, m.material_av_alpha, m.material_av_beta,
@@ -621,8 +631,7 @@ class SolverWCSPH:
             solid.solid_rates,
             dim=m.solid_count,
             inputs=[
-                self._nbr_count, self._solid_pair_drho, self._solid_pair_acc, self._solid_pair_L,
-                self._solid_pair_colour, x, v,
+                self._solid_pair_drho, self._solid_pair_acc, self._solid_pair_L, self._solid_pair_colour, x, v,
                 m.particle_material, m.material_G, S, self._sigma_rho2, self._wall_nbr_count, self._wall_nbr, wall_x,
                 wall_v, wall_volume, self._wall_p, wall_rho, self.params, self.solid_params,
             ],
@@ -672,13 +681,12 @@ class SolverWCSPH:
             )
 
     def _wall_terms(self, x, v, rho, pressure, walls_now) -> None:
-        """The wall's part of this stage, with the pressures already in place (_stresses): the wall pressure of
-        Adami et al. (2012) into self._wall_p [Pa] and self._wall_rho [kg/m^3] (with Model.wall_adami and some
-        fluid), then fluid.wall_pair_surface_terms (where the like-normal weights are needed) and
+        """The wall's part of this stage, with the pressures already in place (_stresses): the wall pressure of Adami et
+        al. (2012) into self._wall_p [Pa] and self._wall_rho [kg/m^3] (with Model.wall_adami and some fluid), then
+        fluid.wall_pair_surface_terms and fluid.like_normal_cones (where the like-normal weights are needed) and
         fluid.wall_pair_terms over the wall list's compact pairs into the per-pair arrays (the like-normal surface
-        weights, the volume terms, the Shepard fill and the penalty of §2.1.6); x, v, rho,
-        pressure: the particles' positions [m], velocities [m/s], densities [kg/m^3] and pressures [Pa]; walls_now
-        as in _rates."""
+        weights, the volume terms, the Shepard fill and the penalty of §2.1.6); x, v, rho, pressure: the particles'
+        positions [m], velocities [m/s], densities [kg/m^3] and pressures [Pa]; walls_now as in _rates."""
         m = self.model
         nf, ns = m.fluid_count, m.solid_count
         wall_x, wall_v, wall_n, wall_area, wall_volume = walls_now
@@ -710,11 +718,18 @@ class SolverWCSPH:
                     outputs=[self._pair_surface],
                     device=m.device,
                 )
+                wp.launch(
+                    fluid.like_normal_cones,
+                    dim=m.particle_count,
+                    inputs=[self._wall_nbr_count, self._wall_start, self._pair_surface],
+                    outputs=[self._like_cone],
+                    device=m.device,
+                )
             wp.launch(
                 fluid.wall_pair_terms,
                 dim=len(self._wall_pair_owner),
                 inputs=[self._wall_nbr_count, self._wall_start, self._wall_pair_owner, self._wall_pair_node,
-                        self._pair_total, self._pair_surface, x, v, rho,
+                        self._pair_total, self._pair_surface, self._like_cone, x, v, rho,
                         self._p_over_rho2, m.particle_material, m.material_mu, self._wall_xa, self._wall_nv,
                         self._wall_vd, self._wall_pr, self.solid_params.spacing if ns else 0.0, self.params],
                 outputs=[self._wall_like, self._pair_volume_acc, self._pair_volume_drho, self._pair_fill,
@@ -777,7 +792,7 @@ class SolverWCSPH:
         wp.launch(
             contact.count_contacts,
             dim=ns,
-            inputs=[self._nbr_count, self._nbr, x, m.particle_body, *walls_in, wall_n, wall_area,
+            inputs=[self._nbr_count, self._nbr, self._near_other, x, m.particle_body, *walls_in, wall_n, wall_area,
                     m.wall_depth, self._wall_start, self._wall_like, self.params, sp],
             outputs=[self._body_contacts],
             device=m.device,
@@ -787,7 +802,7 @@ class SolverWCSPH:
         wp.launch(
             contact.linear_spring_dashpot_contact,
             dim=ns,
-            inputs=[self._nbr_count, self._nbr, x, v, m.particle_mass, m.particle_body, m.body_mass,
+            inputs=[self._nbr_count, self._nbr, self._near_other, x, v, m.particle_mass, m.particle_body, m.body_mass,
                     self._body_contacts, *walls_in, wall_v, wall_n, wall_area, m.wall_depth, self._wall_start,
                     self._wall_like,
                     self._colour_grad, *contact_in, self.params, sp, self._k_t, self._zeta_t, self._clock,
