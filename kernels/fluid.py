@@ -337,56 +337,6 @@ def wall_pair_surface_terms(
     surface_out[p] = wp.vec4(n[0], n[1], n[2], weight)
 
 
-LIKE_NORMAL_CONE_COS = wp.constant(0.875)
-"""cos 28.96 deg: two unit normals within this cone's half-angle of one axis lie within 57.9 deg of each other, inside
-the 60 deg of LIKE_NORMAL_COS (cos 57.9 deg = 0.531) with a margin far beyond float32 rounding (like_normal_cones)."""
-
-
-@wp.kernel
-def like_normal_cones(
-    wall_nbr_count: wp.array(dtype=wp.int32),
-    wall_start: wp.array(dtype=wp.int32),
-    pair_surface: wp.array(dtype=wp.vec4),
-    # outputs
-    cone_out: wp.array(dtype=wp.vec4),
-):
-    """For each particle a, from its wall pairs' (n_w, A_w W2D(s_w)) of wall_pair_surface_terms: cone_out[a] = (axis,
-    total), total [-] the sum of all its pairs' weights in the pairs' order and axis the unit mean normal of the
-    nodes that carry weight, where every such normal lies within LIKE_NORMAL_CONE_COS of the axis (or none carries
-    weight: axis 0); else (0, 0, 0, -1). Then for a node whose own normal also lies in the cone every node of weight
-    passes like_normal_surface_weight's 60 degree test, so its sum, the same additions in the same order (a pair
-    left out there adds 0 here), is max(total, 1) without the per-node loop (like_normal_weight)."""
-    a = wp.tid()
-    s0 = wall_start[a]
-    m = wall_nbr_count[a]
-    total = float(0.0)
-    axis = wp.vec3(0.0)
-    for q in range(s0, s0 + m):
-        t = pair_surface[q]
-        total += t[3]
-        if t[3] > 0.0:
-            axis += wp.vec3(t[0], t[1], t[2])
-    out = wp.vec4(0.0, 0.0, 0.0, total)
-    if total > 0.0:
-        al = wp.length(axis)
-        ok = int(0)
-        if al > 0.0:
-            axis = axis / al
-            ok = int(1)
-            for q in range(s0, s0 + m):
-                t = pair_surface[q]
-                if t[3] > 0.0:
-                    n = wp.vec3(t[0], t[1], t[2])
-                    if wp.dot(n, axis) <= LIKE_NORMAL_CONE_COS or wp.dot(n, n) > 1.001:
-                        ok = 0
-                        break
-        if ok == 1:
-            out = wp.vec4(axis[0], axis[1], axis[2], total)
-        else:
-            out = wp.vec4(0.0, 0.0, 0.0, -1.0)
-    cone_out[a] = out
-
-
 @wp.func
 def like_normal_surface_weight(s0: int, count: int, n: wp.vec3, pair_surface: wp.array(dtype=wp.vec4)) -> float:
     """max(1, sum_w A_w W2D(s_w)) [-] over a particle's wall pairs s0 .. s0 + count - 1 of the compact numbering
@@ -402,19 +352,12 @@ def like_normal_surface_weight(s0: int, count: int, n: wp.vec3, pair_surface: wp
     return wp.max(like, 1.0)
 
 
-@wp.func
-def like_normal_weight(cone: wp.vec4, s0: int, count: int, n: wp.vec3, pair_surface: wp.array(dtype=wp.vec4)) -> float:
-    """like_normal_surface_weight, the same bits: max(total, 1) from the particle's like_normal_cones entry cone
-    where that holds for the node's normal n [-] (the nodes of weight all in one cone with it), else the loop."""
-    if cone[3] == 0.0:
-        return 1.0
-    if cone[3] > 0.0 and wp.dot(n, n) <= 1.001:
-        if wp.dot(n, wp.vec3(cone[0], cone[1], cone[2])) > LIKE_NORMAL_CONE_COS:
-            return wp.max(cone[3], 1.0)
-    return like_normal_surface_weight(s0, count, n, pair_surface)
+WALL_PAIR_LAUNCH_BOUNDS = (256, 4)
+"""CUDA launch bounds of wall_pair_terms (at most 64 registers a thread, as RATES_LAUNCH_BOUNDS): on an H200 at dx 0.6
+mm the kernel fell by 17 % with them (docs/performance.md)."""
 
 
-@wp.kernel
+@wp.kernel(launch_bounds=WALL_PAIR_LAUNCH_BOUNDS)
 def wall_pair_terms(
     wall_nbr_count: wp.array(dtype=wp.int32),
     wall_start: wp.array(dtype=wp.int32),
@@ -422,7 +365,6 @@ def wall_pair_terms(
     pair_node: wp.array(dtype=wp.int32),
     pair_total: wp.array(dtype=wp.int32),
     pair_surface: wp.array(dtype=wp.vec4),
-    cone: wp.array(dtype=wp.vec4),
     x: wp.array(dtype=wp.vec3),
     v: wp.array(dtype=wp.vec3),
     rho: wp.array(dtype=float),
@@ -448,7 +390,7 @@ def wall_pair_terms(
     arrays' capacity), so that a particle beside a crowded wall costs its warp no more than one beside a plain one
     (wcsph_rates then sums the pair's entries in order); the wall particles' state as pack_wall_state packs it
     (wall_xa, wall_nv, wall_vd, wall_pr), each pair's like-normal inputs from wall_pair_surface_terms
-    (pair_surface) and each particle's from like_normal_cones (cone):
+    (pair_surface):
 
     - like_out [-]: like_normal_surface_weight where the node is within reach of the particle (a fluid particle's
       penalty, wall_penalty_weight; a solid particle's contact of diameter contact_spacing [m],
@@ -480,7 +422,7 @@ def wall_pair_terms(
     if i >= params.n_fluid:
         like = float(1.0)
         if wall_contact_overlap(r_aw, n, depth, area, contact_spacing, params.h)[1] > 0.0:
-            like = like_normal_weight(cone[i], s0, m, n, pair_surface)
+            like = like_normal_surface_weight(s0, m, n, pair_surface)
         like_out[p] = like
         return
     h = params.h
@@ -515,7 +457,7 @@ def wall_pair_terms(
         if params.wall_crowding != 0:
             # the surface weight of the nodes that face the same way: more than one where the nodes crowd
             # (a contracted ring keeps its rest areas on a shorter circumference)
-            like = like_normal_weight(cone[i], s0, m, n, pair_surface)
+            like = like_normal_surface_weight(s0, m, n, pair_surface)
             a_w = a_w / like
         dd = wall_patch_distance(d, wp.length(r_aw - d * n), params.spacing)
         pen = (a_w * (lennard_jones_wall(dd, params) - params.wall_damping * wp.dot(vi - v_w, n))) * n

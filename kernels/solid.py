@@ -180,7 +180,12 @@ list, so that a bead particle's ~100 listed pairs run as 8 serial loops of ~13 i
 the 30 000 bead particles at dx 0.6 mm) and each lane's 16 sums, not each pair's terms, go through memory."""
 
 
-@wp.kernel
+SOLID_PAIR_LAUNCH_BOUNDS = (256, 4)
+"""CUDA launch bounds of solid_pair_terms (at most 64 registers a thread): on an H200 at dx 0.6 mm the kernel fell
+from 0.33 to 0.27 ms a step with them (docs/performance.md)."""
+
+
+@wp.kernel(launch_bounds=SOLID_PAIR_LAUNCH_BOUNDS)
 def solid_pair_terms(
     nbr_count: wp.array(dtype=wp.int32),
     nbr: wp.array2d(dtype=wp.int32),

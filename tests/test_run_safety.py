@@ -101,6 +101,30 @@ def test_a_run_into_a_folder_holding_a_run_is_refused_and_overwrite_replaces_it(
         assert len(f["metrics/time"]) == 2  # the new run's outputs at 0 and 2 ms, not the old run's 4
 
 
+def test_outputs_written_while_the_run_steps_on_are_the_outputs_written_in_line(scene_file, tmp_path, monkeypatch):
+    """With a checkpoint every 3 outputs the second and third outputs' files are written in the worker thread
+    (Recorder.write with overlap) while the run steps to the next: every metric, every snapshot array and the end
+    state are those of the same run writing in line, bit for bit."""
+    _no_settle(monkeypatch)
+    h5 = {}
+    for flag in ("--overlap-outputs", "--no-overlap-outputs"):
+        out = tmp_path / flag
+        assert main(["run", scene_file, "--out", str(out), *FLAGS, "--checkpoint-every", "3", flag]) == 0
+        h5[flag] = str(out / "eb_ts0025.h5")
+    a, b = h5.values()
+    _same_final_state(a, b)
+    with h5py.File(a, "r") as fa, h5py.File(b, "r") as fb:
+        series = []
+        fa["metrics"].visit(lambda k: series.append(k) if isinstance(fa["metrics"][k], h5py.Dataset) else None)
+        assert len(series) > 10
+        for k in series:
+            assert np.array_equal(fa["metrics"][k][()], fb["metrics"][k][()], equal_nan=True), k
+        assert len(fa["snapshots"]) == 4
+        for snap in fa["snapshots"]:
+            for k in fa["snapshots"][snap]:
+                assert np.array_equal(fa["snapshots"][snap][k][()], fb["snapshots"][snap][k][()]), (snap, k)
+
+
 @pytest.mark.parametrize("where", ["snapshot", "checkpoint"])
 def test_a_full_disk_stops_the_run_with_exit_2_and_resume_reaches_the_uninterrupted_state(
         where, scene_file, cli_reference, tmp_path, capsys, monkeypatch):

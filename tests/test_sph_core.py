@@ -139,8 +139,7 @@ def test_pair_owners_number_the_real_pairs_compactly(device):
 
 
 @pytest.mark.parametrize("n, nw, in_wall", [(5, 0, False), (5, 3, True), (reduce.PARTIAL_THREADS + 7, 11, False),
-                                            (3 * reduce.PARTIAL_THREADS + 1, reduce.PARTIAL_THREADS - 2,
-                                             True)])
+                                            (3 * reduce.PARTIAL_THREADS + 1, reduce.PARTIAL_THREADS - 2, True)])
 def test_max_displacement_matches_numpy(device, n, nw, in_wall):
     # fewer points than threads, and more (each thread striding over several), the largest anywhere in either set
     rng = np.random.default_rng(n + nw)
@@ -148,13 +147,12 @@ def test_max_displacement_matches_numpy(device, n, nw, in_wall):
     moved = ref + rng.normal(0.0, 1e-4, size=(n + nw, 3))
     moved[n + nw // 2 if in_wall else n // 2] += 3e-3
     arrays = [wp.array(a, dtype=wp.vec3, device=device) for a in (moved[:n], ref[:n], moved[n:], ref[n:])]
-    threads = min(n + nw, reduce.PARTIAL_THREADS)
+    threads = reduce.partial_threads(n + nw)
     partial = wp.zeros(threads, dtype=float, device=device)
     wp.launch(neighbors.max_displacement, dim=threads, inputs=[*arrays, wp.vec3(0.0)], outputs=[partial],
               device=device)
     out = wp.zeros(1, dtype=float, device=device)
-    wp.launch(reduce.max_reduce, dim=min(threads, reduce.REDUCE_THREADS),
-              inputs=[partial, min(threads, reduce.REDUCE_THREADS)], outputs=[out], device=device)
+    reduce.launch_max(partial, out, device)
     x = np.concatenate([arrays[0].numpy(), arrays[2].numpy()]).astype(np.float64)
     expect = np.max(np.linalg.norm(x - np.concatenate([arrays[1].numpy(), arrays[3].numpy()]), axis=1))
     assert expect > 2e-3
@@ -282,8 +280,7 @@ def test_time_step_is_the_eq4_minimum_over_every_particle(device):
                       wp.array([c], dtype=float, device=device), wp.array([mu], dtype=float, device=device), h, xi],
               outputs=[partial], device=device)
     out = wp.array([1.0e30], dtype=float, device=device)
-    wp.launch(reduce.min_reduce, dim=reduce.REDUCE_THREADS, inputs=[partial, reduce.REDUCE_THREADS], outputs=[out],
-              device=device)
+    reduce.launch_min(partial, out, device)
     expect = np.min(0.5 * h / (c + 2.0 * xi * mu / (h * rho.astype(np.float64))))
     assert out.numpy()[0] == pytest.approx(expect, rel=1e-5)
     assert expect < 0.1 * 0.5 * h / c

@@ -102,7 +102,8 @@ def _run(args) -> int:
                            neck_gap=args.neck_gap, kernel=args.kernel, integrator=args.integrator,
                            wall_spacing=args.wall_spacing, wall_layers=args.wall_layers,
                            particle_order=args.particle_order, density_tolerance=args.density_tolerance,
-                           solid_density_tolerance=args.solid_density_tolerance, graph=args.graph)
+                           solid_density_tolerance=args.solid_density_tolerance, graph=args.graph,
+                           overlap_outputs=args.overlap_outputs)
     res = run.MealRun(config, log=(lambda *a: print(*a, file=sys.stderr)) if args.json else print).run()
     if args.json:
         print(json.dumps({"status": "ok", "message": f"{res['scene']} ran to t = {res['end_time']:.6g} s; outputs "
@@ -283,6 +284,8 @@ def _add_run_parser(sub):
     rp.add_argument("--graph", action=argparse.BooleanOptionalAction, default=None,
                     help="each step's work after the neighbour lists as one launch of a captured graph "
                          "(docs/model.md, 'The step as a graph'; default: on a GPU, not on the CPU)")
+    rp.add_argument("--overlap-outputs", action=argparse.BooleanOptionalAction, default=True,
+                    help="write each output's files in a worker thread while the run steps on (default: on)")
     rp.add_argument("--fluid-stride", type=int, default=4, help="every n-th fluid particle in the USD (0: none)")
     rp.add_argument("--snapshot-every", type=int, default=1, help="outputs between HDF5 particle snapshots")
     rp.add_argument("--checkpoint-every", type=int, default=1,

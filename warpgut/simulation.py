@@ -84,10 +84,8 @@ class Simulation:
             outputs=[self._counts, self._health_partial],
             device=m.device,
         )
-        threads = min(self._health_partial.shape[1], reduce.REDUCE_THREADS)
         for k in range(3):
-            wp.launch(reduce.max_reduce, dim=threads, inputs=[self._health_partial[k], threads],
-                      outputs=[self._extrema[k:k + 1]], device=m.device)
+            reduce.launch_max(self._health_partial[k], self._extrema[k:k + 1], m.device)
         c, e = self._counts.numpy(), self._extrema.numpy()
         return {"nonfinite": int(c[0]), "escaped": int(c[1]), "density_error": float(max(e[0], e[2])),
                 "fluid_density_error": float(e[0]), "solid_density_error": float(e[2]), "max_speed": float(e[1]),

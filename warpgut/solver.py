@@ -100,7 +100,6 @@ class SolverWCSPH:
         self._wall_nbr = wp.zeros((self._wall_capacity, n), dtype=wp.int32, device=dev)
         # the wall list's real pairs in a compact numbering (neighbors.pair_owners) and their terms
         self._wall_start = wp.zeros(n, dtype=wp.int32, device=dev)
-        self._like_cone = wp.zeros(n, dtype=wp.vec4, device=dev)  # fluid.like_normal_cones, each stage
         self._wall_pairs = 0  # the real pairs' count as of the last build (wall_pair_count)
         self._allocate_wall_pairs(1)
         self._pair_total = wp.zeros(1, dtype=wp.int32, device=dev)
@@ -291,9 +290,7 @@ class SolverWCSPH:
             outputs=[self._dt_partial],
             device=m.device,
         )
-        threads = min(len(self._dt_partial), reduce.REDUCE_THREADS)
-        wp.launch(reduce.min_reduce, dim=threads, inputs=[self._dt_partial, threads], outputs=[self._dt],
-                  device=m.device)
+        reduce.launch_min(self._dt_partial, self._dt, m.device)
         return self.cfl * min(float(self._dt.numpy()[0]), m.contact_time_step)
 
     def time_step_limits(self, state: State) -> dict:
@@ -521,9 +518,7 @@ class SolverWCSPH:
         wp.launch(neighbors.max_displacement, dim=len(self._disp_partial),
                   inputs=[state.particle_x, self._x_built, state.wall_x, self._wall_x_built, wp.vec3(*m.period)],
                   outputs=[self._disp_partial], device=m.device)
-        threads = min(len(self._disp_partial), reduce.REDUCE_THREADS)
-        wp.launch(reduce.max_reduce, dim=threads, inputs=[self._disp_partial, threads], outputs=[self._disp],
-                  device=m.device)
+        reduce.launch_max(self._disp_partial, self._disp, m.device)
 
     def _displacement(self, state: State) -> float:
         """Largest displacement [m] of any particle or wall node since the last build (one device read)."""
@@ -683,7 +678,7 @@ class SolverWCSPH:
     def _wall_terms(self, x, v, rho, pressure, walls_now) -> None:
         """The wall's part of this stage, with the pressures already in place (_stresses): the wall pressure of Adami et
         al. (2012) into self._wall_p [Pa] and self._wall_rho [kg/m^3] (with Model.wall_adami and some fluid), then
-        fluid.wall_pair_surface_terms and fluid.like_normal_cones (where the like-normal weights are needed) and
+        fluid.wall_pair_surface_terms (where the like-normal weights are needed) and
         fluid.wall_pair_terms over the wall list's compact pairs into the per-pair arrays (the like-normal surface
         weights, the volume terms, the Shepard fill and the penalty of §2.1.6); x, v, rho, pressure: the particles'
         positions [m], velocities [m/s], densities [kg/m^3] and pressures [Pa]; walls_now as in _rates."""
@@ -718,18 +713,11 @@ class SolverWCSPH:
                     outputs=[self._pair_surface],
                     device=m.device,
                 )
-                wp.launch(
-                    fluid.like_normal_cones,
-                    dim=m.particle_count,
-                    inputs=[self._wall_nbr_count, self._wall_start, self._pair_surface],
-                    outputs=[self._like_cone],
-                    device=m.device,
-                )
             wp.launch(
                 fluid.wall_pair_terms,
                 dim=len(self._wall_pair_owner),
                 inputs=[self._wall_nbr_count, self._wall_start, self._wall_pair_owner, self._wall_pair_node,
-                        self._pair_total, self._pair_surface, self._like_cone, x, v, rho,
+                        self._pair_total, self._pair_surface, x, v, rho,
                         self._p_over_rho2, m.particle_material, m.material_mu, self._wall_xa, self._wall_nv,
                         self._wall_vd, self._wall_pr, self.solid_params.spacing if ns else 0.0, self.params],
                 outputs=[self._wall_like, self._pair_volume_acc, self._pair_volume_drho, self._pair_fill,

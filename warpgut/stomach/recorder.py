@@ -7,6 +7,7 @@ the last complete output left them."""
 from __future__ import annotations
 
 import contextlib
+import copy
 import json
 import math
 import os
@@ -96,6 +97,7 @@ class Recorder:
         self.fluid_stride, self.snapshot_every = int(fluid_stride), int(snapshot_every)
         self.h5 = self.usd = None
         self.t_ckpt, self.frame = math.nan, 0
+        self._pool = self._pending = None  # write's worker thread and the output it is writing
         nf, ns, nv = model.fluid_count, model.solid_count, len(info.geometry.mesh.vertices)
         # the room an output takes on disk, at most (checkpoint in full precision beside the last one, a float32
         # snapshot, the USD frame and the part of the USD its save rewrites, a margin): checked before each output
@@ -191,11 +193,35 @@ class Recorder:
             self.usd = self._new_usd()
             self.log(f"warpgut: no {self.usd_path}: a new one from t = {t0:.4g} s (the HDF5 keeps the run from t = 0)")
 
-    def write(self, m, point_width: float) -> None:
+    def write(self, m, point_width: float, overlap: bool = False) -> None:
         """One output of the Measurement m (warpgut.stomach.probes): its metrics row, a snapshot where due, the USD
-        frame at the output's exact time (frame x interval, at most the end time); point_width [m]."""
+        frame at the output's exact time (frame x interval, at most the end time); point_width [m]. With overlap
+        the writing goes to a worker thread, on a copy of m, and this returns once the room is checked: the run
+        steps on while the snapshot is compressed and the frame written. What such a write raises comes out of the
+        next write, flush or checkpoint (each waits for the last write first), so a checkpoint follows its
+        outputs on disk."""
+        self.flush()
         snapshot = self.snapshot_due()
         self.room(snapshot)
+        frame = self.frame
+        self.frame += 1
+        if not overlap:
+            self._write(m, point_width, snapshot, frame)
+            return
+        if self._pool is None:
+            from concurrent.futures import ThreadPoolExecutor
+
+            self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="warpgut-output")
+        self._pending = self._pool.submit(self._write, copy.deepcopy(m), point_width, snapshot, frame)
+
+    def flush(self) -> None:
+        """Waits for the output being written in the background (write with overlap), raising what it raised."""
+        pending, self._pending = self._pending, None
+        if pending is not None:
+            pending.result()
+
+    def _write(self, m, point_width: float, snapshot: bool, frame: int) -> None:
+        """write's files: output number ``frame`` of m, with its snapshot where ``snapshot``."""
         nf = self.model.fluid_count
         with writing(self.h5_path):
             self.h5.write_metrics(m.time, m.metrics)
@@ -206,24 +232,38 @@ class Recorder:
             self.usd.add_frame(m.time, wall_points=m.wall_vertices, beads=m.beads,
                                fluid_points=x[:nf:self.fluid_stride] if self.fluid_stride else None,
                                point_width=point_width,
-                               frame_time=min(self.frame * float(self.scene.output_interval),
+                               frame_time=min(frame * float(self.scene.output_interval),
                                               float(self.scene.end_time)))
-        self.frame += 1
 
     def checkpoint(self, t: float, steps: int, arrays: dict, extra: dict) -> None:
-        """The checkpoint of the output just written (state ``arrays``; ``extra`` with the next frame added)."""
+        """The checkpoint of the output just written (state ``arrays``; ``extra`` with the next frame added), after
+        that output's files (flush)."""
+        self.flush()
         with writing(self.h5_path):
             self.h5.write_checkpoint(t, steps, arrays, {**extra, "frame": self.frame})
         self.t_ckpt = t
 
     def close(self, failed: bool) -> None:
-        """Saves the USD (unless the run failed: it keeps its last save) and closes the HDF5."""
+        """Waits for the output being written (flush; what it raised is raised here unless the run failed, whose own
+        error stands), saves the USD (unless the run failed: it keeps its last save) and closes the HDF5."""
+        error = None
+        try:
+            self.flush()
+        except OutputError as e:
+            error = None if failed else e
+            failed = True
+        finally:
+            if self._pool is not None:
+                self._pool.shutdown()
+                self._pool = None
         try:
             if self.usd is not None:
                 self.usd.close(save=not failed)
         finally:
             if self.h5 is not None:
                 self.h5.close(quiet=failed)
+        if error is not None:
+            raise error
 
 
 def read_resume(h5_path: str) -> tuple:

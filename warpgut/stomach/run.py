@@ -40,7 +40,7 @@ SETTINGS = {"dx": float, "end_time": float, "output_interval": float, "kernel": 
             "wall_spacing": float, "wall_layers": int, "particle_order": str,
             "min_gap": float, "neck_gap": float, "density_tolerance": float, "solid_density_tolerance": float,
             "settle": bool, "surface": bool, "fluid_stride": int, "snapshot_every": int, "checkpoint_every": int,
-            "graph": bool}
+            "graph": bool, "overlap_outputs": bool}
 """The RunConfig fields that a study (warpgut sweep) may set or vary, and their types."""
 
 
@@ -69,7 +69,9 @@ class RunConfig:
     keeps the run's). particle_order: one of PARTICLE_ORDERS (default "cells", or a resume's run's; a resume keeps the
     run's). graph: each step as one launch of a captured graph (Simulation.graph); None (the default): on a CUDA
     device, where it took the step at dx 1.5 mm from 2.87 to 1.01 ms (docs/performance.md), and not on the CPU, where
-    it buys nothing."""
+    it buys nothing. overlap_outputs: write each output's files (the snapshot's compression, the USD frame) in a
+    worker thread while the run steps on to the next (Recorder.write); its measures and the checkpoint stay in line.
+    """
 
     scene: object = None
     out: str = "out"
@@ -95,6 +97,7 @@ class RunConfig:
     density_tolerance: float = 0.1
     solid_density_tolerance: float | None = None
     graph: bool | None = None
+    overlap_outputs: bool = True
 
     def check(self) -> None:
         """InputError naming the first bad setting (before anything is read or built)."""
@@ -117,6 +120,9 @@ class RunConfig:
                                      ) from None
         if self.graph is not None and not isinstance(self.graph, (bool, np.bool_)):
             raise InputError(f"graph must be true or false, got {self.graph!r} (--graph / --no-graph)")
+        if not isinstance(self.overlap_outputs, (bool, np.bool_)):
+            raise InputError(f"overlap_outputs must be true or false, got {self.overlap_outputs!r} "
+                             f"(--overlap-outputs / --no-overlap-outputs)")
         for value, name, lowest in ((self.snapshot_every, "snapshot_every", 1), (self.fluid_stride, "fluid_stride", 0),
                                     (self.checkpoint_every, "checkpoint_every", 1)):
             if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < lowest:
@@ -595,7 +601,7 @@ class MealRun:
         sim.check()
         m = self.probes.measure(sim.time, sim.state)
         with whole_output():  # Ctrl-C waits for the output and its checkpoint
-            rec.write(m, point_width=self.dx)
+            rec.write(m, point_width=self.dx, overlap=self.config.overlap_outputs)
             if (rec.frame - 1) % self.config.checkpoint_every and not self._ended():
                 return self._leaks(m)
             sim.solver.update_neighbors(sim.state, force=True)
