@@ -353,8 +353,8 @@ def like_normal_surface_weight(s0: int, count: int, n: wp.vec3, pair_surface: wp
 
 
 WALL_PAIR_LAUNCH_BOUNDS = (256, 4)
-"""CUDA launch bounds of wall_pair_terms (at most 64 registers a thread, as RATES_LAUNCH_BOUNDS): on an H200 at dx 0.6
-mm the kernel fell by 17 % with them (docs/performance.md)."""
+"""CUDA launch bounds of wall_pair_terms (at most 64 registers a thread, as RATES_LAUNCH_BOUNDS): on an H100 at dx 0.6
+mm the kernel fell from 0.561 to 0.531 ms a step with them (docs/performance.md)."""
 
 
 @wp.kernel(launch_bounds=WALL_PAIR_LAUNCH_BOUNDS)

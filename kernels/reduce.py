@@ -1,8 +1,8 @@
 """Reductions to one value without a queue of atomics on one address: a kernel of up to PARTIAL_THREADS threads
 (partial_threads) writes each thread's partial maximum or minimum over a stride of the points into its own slot,
 then max_reduce or min_reduce folds the slots, a block of TILE a tile reduction and one atomic. One atomic a point
-took ~0.045 ms for the 660 000 particles of dx 0.6 mm on an H200 (cleary_time_step), one a thread of 16 384 ~0.03
-ms a launch (max_displacement), and 256 threads each folding 256 slots in turn ~0.05 ms."""
+took ~0.4 ms a launch for the 660 000 particles of dx 0.6 mm on an H200 (cleary_time_step), one a thread of 16 384
+~0.03 ms (max_displacement), and 256 threads each folding 256 slots in turn ~0.05 ms; the tiles' fold ~0.008."""
 
 import warp as wp
 

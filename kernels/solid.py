@@ -176,13 +176,14 @@ def brackbill1992_colour_gradient_pair(m_b: float, rho_b: float, grad: wp.vec3) 
 
 SOLID_PAIR_LANES = 8
 """Threads a solid particle of solid_pair_terms: lane l sums the particle's neighbours l, l + 8, l + 16, ... of its
-list, so that a bead particle's ~100 listed pairs run as 8 serial loops of ~13 in parallel (the card filled by
-the 30 000 bead particles at dx 0.6 mm) and each lane's 16 sums, not each pair's terms, go through memory."""
+list, so that a bead particle's listed pairs run as 8 serial loops in parallel and each lane's 16 sums, not each
+pair's terms (one row a slot of the list's capacity), go through memory (4 and 16 lanes measured no better,
+docs/performance.md)."""
 
 
 SOLID_PAIR_LAUNCH_BOUNDS = (256, 4)
-"""CUDA launch bounds of solid_pair_terms (at most 64 registers a thread): on an H200 at dx 0.6 mm the kernel fell
-from 0.33 to 0.27 ms a step with them (docs/performance.md)."""
+"""CUDA launch bounds of solid_pair_terms (at most 64 registers a thread): on an H200 at dx 0.6 mm the kernel took
+0.27 ms a step with them against 0.33 without (docs/performance.md)."""
 
 
 @wp.kernel(launch_bounds=SOLID_PAIR_LAUNCH_BOUNDS)

@@ -249,7 +249,7 @@ class Recorder:
         error = None
         try:
             self.flush()
-        except OutputError as e:
+        except Exception as e:  # the files are closed first; a failed run's own error stands
             error = None if failed else e
             failed = True
         finally:
