@@ -54,3 +54,28 @@ def test_a_particle_between_four_face_particles_is_pushed_out_of_the_body(device
     assert 0.9 * full < a[2] <= 1.0001 * full, (a, full)
     assert a[2] > 5.0 * along_pairs
     assert np.hypot(a[0], a[1]) < 1e-3 * a[2]  # the square is the block's middle: the pushes in the plane cancel
+
+
+def test_the_contact_loop_is_taken_by_exactly_the_particles_that_list_another_body(device):
+    # contact.other_body_neighbours at a list build: 1 where a bead particle's list holds a particle of another body
+    # (the blocks' facing layers, within the 2.3 h list radius of each other), 0 elsewhere (the far faces and the
+    # lone particle far away); the contact kernels skip the neighbour loop where it is 0
+    b = wg.ModelBuilder(DX, smoothing_ratio=1.3, gravity=(0.0, 0.0, 0.0))
+    mat = b.add_solid_material(wg.SolidMaterial(density=RHO, bulk_modulus=2.1e4, poisson_ratio=0.45))
+    g = (np.arange(4) - 1.5) * DX
+    block = np.stack(np.meshgrid(g, g, np.arange(6) * DX, indexing="ij"), -1).reshape(-1, 3)
+    b.add_solid_particles(block, mat)
+    b.add_solid_particles(block + (0.0, 0.0, 7.0 * DX), mat)
+    b.add_solid_particles(np.array([[20.0 * DX, 0.0, 0.0]]), mat)
+    b.set_contact(wg.ContactParams(stiffness=K_N, friction=0.0))
+    m = b.finalize(device)
+    sim = wg.Simulation(m)
+    s = sim.solver
+    s.update_neighbors(sim.state, force=True)
+    count, nbr, body = s._nbr_count.numpy(), s._nbr.numpy(), m.particle_body.numpy()
+    nf = m.fluid_count
+    want = np.array([any(nbr[k, i] >= nf and body[nbr[k, i]] != body[i] for k in range(count[i]))
+                     for i in range(nf, nf + m.solid_count)], dtype=np.int32)
+    assert 0 < want.sum() < m.solid_count - 1
+    assert want[-1] == 0
+    assert np.array_equal(s._near_other.numpy(), want)
