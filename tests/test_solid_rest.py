@@ -102,3 +102,28 @@ def test_a_wet_wall_never_draws_a_bead_in_tension_towards_it():
         shares[sign] = acc_wet[:, 2] - acc_dry[:, 2]  # the wall lies below, its normal +z
     assert shares[1.0].min() >= 0.0, shares[1.0].min()
     assert (shares[-1.0][near] > 0.0).all()
+
+
+def test_the_bead_pairs_summed_in_lanes_are_the_serial_sum_to_rounding():
+    # solid.solid_pair_terms: SOLID_PAIR_LANES threads a bead particle, each summing every lanes-th listed pair, then
+    # solid_rates adding the lanes, against one lane (the list's serial sum): the same density rates, accelerations
+    # and stress rates of every bead particle to float32 rounding of ~100-term sums (a lane's dropped pair: order 1)
+    import numpy as np
+
+    from warpgut.kernels import solid
+
+    p, sim, info, walls, rates = _rest_column_rates()
+    so, st, m = sim.solver, sim.state, sim.model
+    wall_rho = so._wall_rho.numpy().copy()
+    out = {}
+    for lanes in (solid.SOLID_PAIR_LANES, 1):
+        so._allocate_solid_pairs((lanes, m.solid_count))
+        drho, acc = rates(wall_rho)
+        out[lanes] = (drho, acc, so._dS.numpy().copy())
+    assert solid.SOLID_PAIR_LANES > 1
+    (drho, acc, dS), (drho1, acc1, dS1) = out[solid.SOLID_PAIR_LANES], out[1]
+    for a, b in ((drho, drho1), (dS, dS1)):
+        assert np.abs(b).max() > 0.0
+        assert np.abs(a - b).max() <= 1e-5 * np.abs(b).max()
+    # the accelerations are sums of pressure terms of order g that cancel to ~0.02 g at rest: rounding of those terms
+    assert np.abs(acc - acc1).max() <= 1e-5 * 9.81
