@@ -77,6 +77,34 @@ def test_runs_that_name_their_scene_run_it_alone(tmp_path, eb_scene):
         ("liquid_only.usda", "cubic", 0.0012), ("ep_ys100.usda", None, 0.0015), ("eb_ts0025.usda", None, 0.0015)]
 
 
+@pytest.mark.parametrize("study, field, scenes", [
+    ("study_yield_stress.toml", "yield_stress", ["ep_ys100.usda", "ep_ys250.usda", "ep_ys500.usda"]),
+    ("study_threshold_strain.toml", "threshold_strain", ["eb_ts001.usda", "eb_ts0025.usda", "eb_ts005.usda"]),
+])
+def test_the_paper_sets_vary_the_baseline_scene_as_the_papers_scenes_do(study, field, scenes):
+    """Each run of the YS and TS studies (a grid of one material attribute on the baseline scene) is the paper's scene
+    of that value: the same beads and materials but for the material's name, the same settings."""
+    import dataclasses
+
+    from warpgut.stomach.scene import read_scene
+
+    here = os.path.join(os.path.dirname(__file__), "..", "scenes")
+    runs = sweep.read_study(os.path.join(here, study)).runs
+    assert len(runs) == len(scenes)
+
+    def content(scene):
+        (name, mat), = scene.materials.items()
+        return (dataclasses.replace(mat, name=""), [dataclasses.replace(b, material="") for b in scene.beads],
+                scene.fluid, scene.fill_level, scene.motility_table().to_dict())
+
+    for run, named in zip(sorted(runs, key=lambda r: next(iter(r.params.values()))), scenes):
+        edited, kw = sweep.apply_params(read_scene(run.scene), run.params)
+        paper = read_scene(os.path.join(here, named))
+        assert getattr(next(iter(paper.materials.values())), field) == next(iter(run.params.values()))
+        assert content(edited) == content(paper)
+        assert kw == {}
+
+
 @pytest.mark.parametrize("body, words", [
     ('[study]\nscenes = ["eb.usda"]\n[grid]\nyield = [1, 2]\n', "unknown parameter 'yield'"),
     ('[study]\nscenes = ["nothing*.usda"]\n', "no scene file matches"),
