@@ -45,6 +45,7 @@ def tiny_runs(tmp_path_factory, eb_scene):
     lines = []
     full = run_meal(eb_scene, out=str(root / "full"), end_time=0.006, **{**kw, "log": lines.append})
     full["log"] = lines
-    run_meal(eb_scene, out=str(root / "cut"), end_time=0.002, **kw)
+    cut = run_meal(eb_scene, out=str(root / "cut"), end_time=0.002, **kw)
     resumed = run_meal(eb_scene, out=str(root / "cut"), end_time=0.006, resume=True, **kw)
+    resumed["first_call"] = cut  # the summary of the call the resume went on from
     return full, resumed

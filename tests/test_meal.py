@@ -227,6 +227,24 @@ def test_resumed_run_repeats_the_uninterrupted_one(tiny_runs):
         assert len(a["snapshots"]) == len(b["snapshots"]) == 4
 
 
+def test_a_resumed_runs_wall_time_is_the_sum_of_its_calls(tiny_runs):
+    """run_wall_s: an uninterrupted run's is its call's wall time; a resumed run's is its call's plus the wall time
+    its checkpoint recorded, which the first call wrote at its last output, before its summary."""
+    import json
+
+    import h5py
+
+    full, resumed = tiny_runs
+    first = resumed["first_call"]
+    assert full["run_wall_s"] == full["wall_s"] > 0 and first["run_wall_s"] == first["wall_s"] > 0
+    before = resumed["run_wall_s"] - resumed["wall_s"]  # what the resume read from the first call's checkpoint
+    assert 0 < before <= first["wall_s"]
+    assert before > 0.2 * first["wall_s"]  # the first call's stepping and outputs, not only its start
+    with h5py.File(resumed["outputs"]["hdf5"], "r") as f:  # the final checkpoint's sum: all but the summary's end
+        ckpt = json.loads(f["checkpoint"].attrs["extra"])["wall_s"]
+    assert before + 0.2 * resumed["wall_s"] < ckpt <= resumed["run_wall_s"]
+
+
 def test_the_run_keeps_its_min_gap_kernel_and_interval_and_resume_refuses_others(tiny_runs, eb_scene):
     import os
 

@@ -210,7 +210,7 @@ def test_an_unstable_run_is_reported_once_and_not_run_again(tmp_path, eb_scene):
     cmd = [sys.executable, "-m", "warpgut.cli", "sweep", path, "--workers", "1", "--json", "--set", "end_time=0.016"]
     first = subprocess.run(cmd, capture_output=True, text=True, timeout=300, check=False)
     assert first.returncode == 3, first.stderr
-    out = json.loads(first.stdout.strip().splitlines()[-1])
+    out = json.loads(first.stdout)  # stdout the one JSON object: the workers' Warp says nothing there
     assert out["status"] == "unstable" and out["unstable"] == ["eb__friction=0.25"]
     folder = tmp_path / "study_runs" / "eb__friction=0.25"
     summary = json.loads((folder / sweep.SUMMARY).read_text())

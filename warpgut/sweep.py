@@ -256,7 +256,8 @@ def run_one(spec: RunSpec, out_root: str, settings: dict) -> dict:
     exists; resumed from its checkpoint where its HDF5 has one; otherwise started (over a partial first output).
     Writes and returns the summary: name, params, status ("done", "unstable"), message, wall_s, and for a done run
     its final metrics row and the device, particles, steps and particle-steps/s of its stepping (since the
-    checkpoint for a resumed run). A task of run_study; on a GPU worker the device is the worker's card."""
+    checkpoint for a resumed run) and run_wall_s, the whole run's stepping and outputs' wall seconds over every
+    call (MealRun). A task of run_study; on a GPU worker the device is the worker's card."""
     import warp as wp
 
     from warpgut.output import read_checkpoint
@@ -265,6 +266,7 @@ def run_one(spec: RunSpec, out_root: str, settings: dict) -> dict:
     from warpgut.stomach.scene import read_scene
 
     wp.config.quiet = True
+    wp.config.log_level = wp.LOG_WARNING  # as the CLI's: the worker shares the study's stdout (its --json)
     folder = os.path.join(out_root, spec.name)
     summary_path = os.path.join(folder, SUMMARY)
     if os.path.isfile(summary_path):
@@ -292,7 +294,7 @@ def run_one(spec: RunSpec, out_root: str, settings: dict) -> dict:
                                progress=False, **run_kw)
             res = MealRun(config, log=lines.append).run()
             # the stepping of this call (a resumed run's: since its checkpoint)
-            out.update({k: res[k] for k in ("device", "particles", "steps", "particle_steps_per_s")})
+            out.update({k: res[k] for k in ("device", "particles", "steps", "particle_steps_per_s", "run_wall_s")})
         out.update(status="done", message="", metrics=_last_row(h5))
     except InstabilityError as e:
         out.update(status="unstable", message=str(e))
@@ -403,13 +405,14 @@ def _quiet_dask() -> None:
 
 def write_table(study: Study, summaries: list, out: str) -> None:
     """``<out>/study.json`` (the summaries) and ``<out>/study.csv``: a row a run, its parameters, status, end time,
-    device, wall time [s], particle-steps/s and every final metric (``beads/<bead>/<measure>``, ``flow/<measure>``;
-    vectors left out)."""
+    device, wall time [s] (this call's, and run_wall_s: the whole run's), particle-steps/s and every final metric
+    (``beads/<bead>/<measure>``, ``flow/<measure>``; vectors left out)."""
     rows, keys = [], []
     for s in summaries:
         row = {"name": s["name"], "scene": os.path.basename(s["scene"]), **s["params"], "status": s["status"],
                "end_time": (s.get("metrics") or {}).get("time"), "device": s.get("device"),
-               "wall_s": s.get("wall_s"), "particle_steps_per_s": s.get("particle_steps_per_s")}
+               "wall_s": s.get("wall_s"), "run_wall_s": s.get("run_wall_s"),
+               "particle_steps_per_s": s.get("particle_steps_per_s")}
         row.update({k: v for k, v in (s.get("metrics") or {}).items() if not isinstance(v, list) and k != "time"})
         rows.append(row)
         keys += [k for k in row if k not in keys]
@@ -441,7 +444,7 @@ def plot_study(out: str, measure: str, against: str | None = None, dest: str | N
     if not rows or measure not in rows[0]:
         known = [k for k in (rows[0] if rows else {}) if "/" in k]
         raise InputError(f"{path}: no measure {measure!r} (known: {', '.join(known[:12])}, ...)")
-    fixed = {"name", "status", "end_time", "device", "wall_s", "particle_steps_per_s"} | {k for k in rows[0] if "/" in k}
+    fixed = {"name", "status", "end_time", "device", "wall_s", "run_wall_s", "particle_steps_per_s"} | {k for k in rows[0] if "/" in k}
     params = [k for k in rows[0] if k not in fixed and len({r[k] for r in rows}) > 1]
     against = against or (params[0] if params else "scene")
     if against not in rows[0]:

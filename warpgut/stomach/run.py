@@ -333,7 +333,10 @@ def _health_text(e: InstabilityError, sim) -> str:
 class MealRun:
     """One meal run of a RunConfig: ``run()`` builds (or resumes), steps to the end time, measures and records
     every output interval, and returns a summary (scene, device, dx, end time, steps, wall seconds and the part of
-    them spent in the outputs, particles, particle-steps/s, output paths, the last metrics row).
+    them spent in the outputs, particles, particle-steps/s, output paths, the last metrics row; all of this call's,
+    a resumed run's since its checkpoint; and ``run_wall_s``, the stepping and outputs' wall seconds of the whole
+    run from t = 0, over every call that ran it: each checkpoint holds the sum up to it, so the steps an interrupted
+    call made after its last checkpoint, which the resume makes again, count once).
 
     Every output interval: the HDF5 metrics row (per bead: centroid, elongation, fragments, volume, surface area,
     average damage, peak plastic strain; flow: peak speed, sphincter and jet speeds, duodenal volume, transpyloric
@@ -608,6 +611,7 @@ class MealRun:
             rec.checkpoint(m.time, sim.steps, {**_state_arrays(sim.state), "particle_mass": self.masses,
                                                **sim.solver.lagged_rates()},
                            {"dt": sim.dt, "prev": self.probes.prev, "particles": self.model.particle_count,
+                            "wall_s": self._wall_prior + _time.perf_counter() - self._wall0,
                             "dx": self.dx, "min_gap": self.info.min_gap, "neck_gap": self.info.neck_gap,
                             "kernel": self.kernel, "integrator": self.integrator,
                             "wall_spacing": self.wall_spacing, "wall_layers": self.wall_layers,
@@ -641,6 +645,8 @@ class MealRun:
             bar = tqdm(total=self.end_time, initial=sim.time, unit="s", bar_format=
                        "{l_bar}{bar}| {n:.3f}/{total:.3g} s [{elapsed}<{remaining}{postfix}]")
         self._wall0, self._steps0, self.output_s = _time.perf_counter(), sim.steps, 0.0
+        # the whole run's wall seconds before this call: its checkpoint's (0 for one written before they were kept)
+        self._wall_prior = float(self.ckpt[3].get("wall_s", 0.0)) if self.ckpt is not None else 0.0
         try:
             if self.ckpt is None:
                 last = self.output()
@@ -678,7 +684,8 @@ class MealRun:
         wall, _, psteps_s = self._rates()
         model, steps = self.model, self.sim.steps - self._steps0
         summary = {"scene": self.scene.name, "device": str(self.device), "dx": self.dx, "end_time": self.sim.time,
-                   "steps": steps, "wall_s": wall, "output_s": self.output_s, "particles": model.particle_count,
+                   "steps": steps, "wall_s": wall, "run_wall_s": self._wall_prior + wall, "output_s": self.output_s,
+                   "particles": model.particle_count,
                    "fluid": model.fluid_count,
                    "solid": model.solid_count, "walls": model.wall_count, "particle_steps_per_s": psteps_s,
                    "outputs": self.recorder.paths,
