@@ -4,6 +4,7 @@ uninterrupted run (bitwise, CPU), and the study run again doing nothing."""
 
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -207,18 +208,42 @@ def test_an_unstable_run_is_reported_once_and_not_run_again(tmp_path, eb_scene):
     # the unsettled tiny start goes past the 20 % bound at 14 ms: a result of the study (exit 3, its message in the
     # run's summary), and a second sweep reports it again without running it
     path = _study(tmp_path, eb_scene, end=0.012, grid="friction = [0.25]\n")  # --set makes it 16 ms
-    cmd = [sys.executable, "-m", "warpgut.cli", "sweep", path, "--workers", "1", "--json", "--set", "end_time=0.016"]
+    cmd = [sys.executable, "-m", "warpgut.cli", "sweep", path, "--workers", "1", "--json", "--set", "end_time=0.016",
+           "--status-every", "0.2"]
     first = subprocess.run(cmd, capture_output=True, text=True, timeout=300, check=False)
     assert first.returncode == 3, first.stderr
     out = json.loads(first.stdout)  # stdout the one JSON object: the workers' Warp says nothing there
     assert out["status"] == "unstable" and out["unstable"] == ["eb__friction=0.25"]
     folder = tmp_path / "study_runs" / "eb__friction=0.25"
+    # the study's progress lines on stderr (not a terminal), the run's own lines and last output in its folder
+    assert re.search(r"warpgut sweep: [0-9.e-]+ of 0.016 simulated s \(\d+ %\); 0 of 1 runs ended", first.stderr)
+    progress = json.loads((folder / sweep.PROGRESS).read_text())
+    assert progress["end_time"] == pytest.approx(0.016) and 0.0 < progress["time"] < 0.016 and progress["step"] > 0
+    assert f"t = {progress['time']:.4f} s, step {progress['step']}," in (folder / sweep.RUN_LOG).read_text()
     summary = json.loads((folder / sweep.SUMMARY).read_text())
     assert summary["status"] == "unstable" and "density departs" in summary["message"]
     stamp = os.path.getmtime(folder / sweep.SUMMARY)
     second = subprocess.run(cmd, capture_output=True, text=True, timeout=300, check=False)
     assert second.returncode == 3 and "1 runs, 1 already ended" in second.stderr
     assert os.path.getmtime(folder / sweep.SUMMARY) == stamp
+
+
+def test_study_progress_sums_the_ended_and_running_runs(tmp_path):
+    """StudyProgress from the run folders: an ended run counts its end time, a running one the time of its last
+    output (capped at its end), one not started nothing."""
+    (tmp_path / "a").mkdir()
+    (tmp_path / "a" / sweep.SUMMARY).write_text("{}")
+    (tmp_path / "b").mkdir()
+    (tmp_path / "b" / sweep.PROGRESS).write_text(json.dumps({"time": 0.5, "end_time": 2.0, "step": 7}))
+    (tmp_path / "d").mkdir()
+    (tmp_path / "d" / sweep.PROGRESS).write_text(json.dumps({"time": 4.2, "end_time": 4.0, "step": 9}))
+    lines = []
+    p = sweep.StudyProgress(str(tmp_path), {"a": 1.0, "b": 2.0, "c": 3.0, "d": 4.0}, lines.append, tty=False)
+    assert p.status() == (1.0 + 0.5 + 4.0, 10.0, 1, {"b": (0.5, 2.0), "d": (4.0, 4.0)})
+    assert p.line() == ("warpgut sweep: 5.5 of 10 simulated s (55 %); 1 of 4 runs ended; running: b t = 0.5 / 2 s, "
+                        "d t = 4 / 4 s")
+    p.write("x")
+    assert lines == ["x"]
 
 
 def test_ctrl_c_stops_the_study_with_one_line_and_a_second_sweep_finishes_it(tmp_path, eb_scene):

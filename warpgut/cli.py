@@ -228,7 +228,10 @@ def _sweep(args) -> int:
     if args.workers is not None and args.workers < 1:
         raise InputError(f"--workers must be at least 1, got {args.workers}")
     log = (lambda *a: print(*a, file=sys.stderr)) if args.json else print
-    summaries = run_study(study, out, scheduler=args.scheduler, workers=args.workers, log=log)
+    if args.status_every <= 0:
+        raise InputError(f"--status-every must be positive, got {args.status_every}")
+    summaries = run_study(study, out, scheduler=args.scheduler, workers=args.workers, log=log,
+                          status_every=args.status_every)
     unstable = [s for s in summaries if s["status"] != "done"]
     if args.json:
         print(json.dumps({"status": "ok" if not unstable else "unstable", "study": study.name, "out": out,
@@ -358,6 +361,9 @@ def _add_sweep_parser(sub):
                                                     "that varies)")
     sp.add_argument("--set", action="append", default=None, metavar="KEY=VALUE",
                     help="a run setting over the study file's [settings] (repeat), e.g. --set dx=0.004")
+    sp.add_argument("--status-every", type=float, default=60.0, metavar="SECONDS",
+                    help="seconds between the study's progress lines (simulated seconds done, the runs ended and "
+                         "running) where stderr is not a terminal, which shows a bar instead (default 60)")
     sp.add_argument("--json", action="store_true", help="print the outcome as JSON")
 
 

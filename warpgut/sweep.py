@@ -55,6 +55,10 @@ SUMMARY = "summary.json"
 """A run's result file in its folder: written when the run ends (done or unstable)."""
 WORKER = "worker.json"
 """The process that runs (or last ran) a run, in its folder: pid, host, start time."""
+PROGRESS = "progress.json"
+"""How far a run is, in its folder, rewritten after each output: time and end_time [s], step, written (Unix s)."""
+RUN_LOG = "run.log"
+"""A run's log lines, in its folder (each call that runs it appends its own)."""
 
 
 @dataclasses.dataclass
@@ -287,12 +291,22 @@ def run_one(spec: RunSpec, out_root: str, settings: dict) -> dict:
     end = float(run_kw.get("end_time", scene.end_time))
     t0 = time.perf_counter()
     lines = []
+
+    def log(line, *_):
+        lines.append(line)
+        with open(os.path.join(folder, RUN_LOG), "a") as f:
+            print(line, file=f)
+
+    def on_output(t, step, end_time):
+        _write_json(os.path.join(folder, PROGRESS), {"time": t, "end_time": end_time, "step": step,
+                                                     "written": time.time()})
+
     out = {"name": spec.name, "scene": spec.scene, "params": spec.params, "resumed": t_ckpt is not None}
     try:
         if t_ckpt is None or t_ckpt < end - 1e-9:  # else: killed between its last checkpoint and its summary
             config = RunConfig(scene, out=folder, resume=t_ckpt is not None, overwrite=t_ckpt is None,
                                progress=False, **run_kw)
-            res = MealRun(config, log=lines.append).run()
+            res = MealRun(config, log=log, on_output=on_output).run()
             # the stepping of this call (a resumed run's: since its checkpoint)
             out.update({k: res[k] for k in ("device", "particles", "steps", "particle_steps_per_s", "run_wall_s")})
         out.update(status="done", message="", metrics=_last_row(h5))
@@ -300,11 +314,16 @@ def run_one(spec: RunSpec, out_root: str, settings: dict) -> dict:
         out.update(status="unstable", message=str(e))
     out["wall_s"] = time.perf_counter() - t0
     out["log"] = lines[-5:]
-    tmp = summary_path + ".tmp"
-    with open(tmp, "w") as f:
-        json.dump(out, f, indent=1, default=str)
-    os.replace(tmp, summary_path)
+    _write_json(summary_path, out)
     return out
+
+
+def _write_json(path: str, obj) -> None:
+    """obj as JSON at path, whole or not at all (written beside it, then moved over it)."""
+    tmp = path + ".tmp"
+    with open(tmp, "w") as f:
+        json.dump(obj, f, indent=1, default=str)
+    os.replace(tmp, path)
 
 
 def _worker_device():
@@ -335,13 +354,13 @@ def default_workers() -> int:
     return wp.get_cuda_device_count() or (os.cpu_count() or 1)
 
 
-def check_runs(study: Study) -> None:
+def check_runs(study: Study) -> dict:
     """Every run's scene read and its edits applied and checked (check_scene), and its run settings checked
-    (RunConfig.check), before any run starts."""
+    (RunConfig.check), before any run starts. Returns each run's end time [s] by name."""
     from warpgut.stomach.run import RunConfig
     from warpgut.stomach.scene import check_scene, read_scene
 
-    scenes = {}
+    scenes, ends = {}, {}
     for r in study.runs:
         if r.scene not in scenes:
             scenes[r.scene] = read_scene(r.scene)
@@ -349,17 +368,20 @@ def check_runs(study: Study) -> None:
         scene, kw = apply_params(scenes[r.scene], params)
         RunConfig(**kw).check()
         check_scene(scene, dx=kw.get("dx"))
+        ends[r.name] = float(kw.get("end_time", scene.end_time))
+    return ends
 
 
 def run_study(study: Study, out: str, *, scheduler: str | None = None, workers: int | None = None,
-              log=print) -> list:
+              log=print, status_every: float = 60.0) -> list:
     """Every run of the study as a task on Dask distributed: a LocalCluster of ``workers`` processes (default
     default_workers(), one thread each) or the cluster at ``scheduler``; a worker that dies has its run started
     again on another, which goes on from the run's checkpoint. Returns the summaries (run_one's) in the study's
-    order and writes ``<out>/study.csv`` and ``<out>/study.json``."""
+    order and writes ``<out>/study.csv`` and ``<out>/study.json``. While the runs go on, StudyProgress shows how
+    far they are: a bar on a terminal, else a line through ``log`` every ``status_every`` seconds."""
     from distributed import Client, LocalCluster, as_completed
 
-    check_runs(study)
+    ends = check_runs(study)
     os.makedirs(out, exist_ok=True)
     todo = [r for r in study.runs if not os.path.isfile(os.path.join(out, r.name, SUMMARY))]
     log(f"warpgut sweep: {study.name}: {len(study.runs)} runs, {len(study.runs) - len(todo)} already ended "
@@ -373,14 +395,16 @@ def run_study(study: Study, out: str, *, scheduler: str | None = None, workers: 
             cluster = LocalCluster(n_workers=workers or default_workers(), threads_per_worker=1, processes=True,
                                    dashboard_address=None, silence_logs=logging.ERROR)
         client = Client(scheduler or cluster)
+        progress = StudyProgress(out, ends, log, status_every)
         try:
             futures = {client.submit(run_one, r, os.path.abspath(out), study.settings, key=f"run-{r.name}",
                                      pure=False): r for r in todo}
+            progress.start()
             for k, fut in enumerate(as_completed(futures), 1):
                 s = fut.result()
                 results[s["name"]] = s
-                log(f"warpgut sweep: [{k}/{len(todo)}] {s['name']}: {s['status']}"
-                    + (f" ({s['message'][:120]})" if s["message"] else f", {s['wall_s']:.1f} s"))
+                progress.write(f"warpgut sweep: [{k}/{len(todo)}] {s['name']}: {s['status']}"
+                               + (f" ({s['message'][:120]})" if s["message"] else f", {s['wall_s']:.1f} s"))
         except KeyboardInterrupt:
             _quiet_dask()  # the workers are stopped mid-run: their shutdown's warnings are no news
             # the runs whose summary is written, reported to this process yet or not
@@ -389,12 +413,88 @@ def run_study(study: Study, out: str, *, scheduler: str | None = None, workers: 
                                  f"checkpoints when the study runs again (warpgut sweep {study.path} --out {out})"
                                  ) from None
         finally:
+            progress.stop()
             client.close()
             if cluster is not None:
                 cluster.close()
     summaries = [results.get(r.name) or run_one(r, out, study.settings) for r in study.runs]
     write_table(study, summaries, out)
     return summaries
+
+
+class StudyProgress:
+    """How far a study's runs are, from each run's PROGRESS file (run_one rewrites it after every output): on a
+    terminal (stderr) a tqdm bar of the simulated seconds, all runs together; elsewhere (a log) a line through
+    ``log`` every ``every`` seconds: the seconds simulated of the study's total, the runs ended, each running
+    run's time. ``ends``: every run's end time [s] by name."""
+
+    def __init__(self, out: str, ends: dict, log, every: float = 60.0, tty: bool | None = None):
+        import sys
+        import threading
+
+        self.out, self.ends, self.log, self.every = out, ends, log, max(float(every), 0.05)
+        self.tty = sys.stderr.isatty() if tty is None else tty
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._watch, daemon=True)
+        self._bar = None
+
+    def status(self) -> tuple:
+        """(simulated seconds done over all runs, their total, runs ended, {running run: (time, end_time)})."""
+        done, ended, running = 0.0, 0, {}
+        for name, end in self.ends.items():
+            folder = os.path.join(self.out, name)
+            if os.path.isfile(os.path.join(folder, SUMMARY)):
+                ended += 1
+                done += end
+                continue
+            try:
+                with open(os.path.join(folder, PROGRESS)) as f:
+                    t = min(float(json.load(f)["time"]), end)
+            except (OSError, ValueError, KeyError):  # not started, or caught between two writes
+                continue
+            done += t
+            running[name] = (t, end)
+        return done, sum(self.ends.values()), ended, running
+
+    def line(self) -> str:
+        done, total, ended, running = self.status()
+        now = ", ".join(f"{n} t = {t:.3g} / {e:.3g} s" for n, (t, e) in running.items()) or "none"
+        return (f"warpgut sweep: {done:.4g} of {total:.4g} simulated s ({100 * done / max(total, 1e-30):.0f} %); "
+                f"{ended} of {len(self.ends)} runs ended; running: {now}")
+
+    def start(self) -> None:
+        if self.tty:
+            from tqdm import tqdm
+
+            self._bar = tqdm(total=sum(self.ends.values()), unit="s", bar_format=
+                             "{l_bar}{bar}| {n:.3g}/{total:.3g} simulated s [{elapsed}<{remaining}{postfix}]")
+        self._thread.start()
+
+    def write(self, line: str) -> None:
+        """A line of the study's log, above the bar where there is one."""
+        if self._bar is not None:
+            self._bar.write(line)
+        else:
+            self.log(line)
+
+    def _watch(self) -> None:
+        last = time.monotonic()
+        while not self._stop.wait(min(1.0, self.every)):
+            if self._bar is not None:
+                done, _, ended, running = self.status()
+                self._bar.n = done
+                self._bar.set_postfix_str(f"{ended}/{len(self.ends)} ended, {len(running)} running")
+            elif time.monotonic() - last >= self.every:
+                last = time.monotonic()
+                self.log(self.line())
+
+    def stop(self) -> None:
+        self._stop.set()
+        if self._thread.is_alive():
+            self._thread.join()
+        if self._bar is not None:
+            self._bar.n = self.status()[0]
+            self._bar.close()
 
 
 def _quiet_dask() -> None:

@@ -354,9 +354,12 @@ class MealRun:
     outputs cannot be written (disk full: checked before each output, which is then not begun) and RunInterrupted
     for Ctrl-C; in each case the files keep every complete output, and a resume goes on from the last one."""
 
-    def __init__(self, config: RunConfig | None = None, log=print):
+    def __init__(self, config: RunConfig | None = None, log=print, on_output=None):
+        """log: called with each line the run reports; on_output: called as on_output(t [s], step, end_time [s])
+        after each output is written (a caller's progress display; warpgut.sweep)."""
         self.config = cfg = config if config is not None else RunConfig()
         self.log = log
+        self.on_output = on_output
         cfg.check()
         self.device = _device(cfg.device)
         self.graph = bool(self.device.is_cuda if cfg.graph is None else cfg.graph)
@@ -618,6 +621,11 @@ class MealRun:
                             "particle_order": self.particle_order})
         return self._leaks(m)
 
+    def _reported(self) -> None:
+        """The output just written, to the caller's on_output."""
+        if self.on_output is not None:
+            self.on_output(self.sim.time, self.sim.steps, self.end_time)
+
     def _ended(self) -> bool:
         """Whether the run has reached its end time (the loop's end, and the output that always checkpoints)."""
         return self.sim.time >= self.end_time - 1e-9
@@ -650,6 +658,7 @@ class MealRun:
         try:
             if self.ckpt is None:
                 last = self.output()
+                self._reported()
             while not self._ended():
                 t_next = min(self.recorder.frame * self.interval, self.end_time)
                 while sim.time < t_next - 1e-9:
@@ -658,6 +667,7 @@ class MealRun:
                         bar.n = min(sim.time, bar.total)
                         bar.set_postfix_str(f"dt {sim.dt:.2g} s, {self._rates()[2]:.3g} particle-steps/s")
                 last = self.output()
+                self._reported()
                 if bar is None:  # a line an output instead of the bar (logs of unattended runs show how far they got)
                     wall, steps_s, psteps_s = self._rates()
                     self.log(f"warpgut: t = {sim.time:.4f} s, step {sim.steps}, {steps_s:.4g} steps/s "
