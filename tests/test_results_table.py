@@ -69,6 +69,11 @@ def test_scene_files_carry_the_papers_counts_at_the_papers_times(tiny_runs, tmp_
     data = json.loads(open(path).read())
     assert path.endswith("eb_ts0025.json") and data["end_time_s"] == row["t_end_s"] and data["dx_m"] == 0.003
     assert data["paper"]["fragments_bead1"] == 235 and data["measures"] == json.loads(json.dumps(row))
+    # the wall time: the last checkpoint's (the final output's), which a compacted copy keeps as an attribute
+    assert 0 < data["wall_s"] <= full["run_wall_s"]
+    small = tmp_path / "small.h5"
+    load_tool("compact_run").main([full["outputs"]["hdf5"], str(small)])
+    assert table.summarize(str(small))["run_wall_s"] == data["wall_s"]
 
 
 def test_the_resolution_table_puts_each_dx_in_a_column_beside_the_paper(tmp_path):

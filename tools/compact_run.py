@@ -1,4 +1,5 @@
-"""Copy a run's HDF5 file without the bulk: every group but the snapshots and the checkpoint as they are, and in
+"""Copy a run's HDF5 file without the bulk: every group but the snapshots and the checkpoint as they are (of the
+checkpoint, the run's wall seconds up to it as the attribute run_wall_s), and in
 each snapshot the solid particles and only the fluid particles within a slab around the bend plane through the
 pylorus (what `warpgut plot` draws). For bringing runs back from a remote GPU. --resume-only instead writes the
 least that `warpgut run --resume` goes on from (to carry a run to a GPU): the metrics, geometry and beads, the
@@ -10,6 +11,7 @@ same arrays), and no snapshots (the resumed run's start at 0 again).
 """
 
 import argparse
+import json
 import os
 
 import h5py
@@ -19,9 +21,12 @@ from warpgut.output import open_h5
 
 
 def _copy_all_but_bulk(a, b) -> None:
-    """The file's attributes and every group but the snapshots and the checkpoint, as they are."""
+    """The file's attributes and every group but the snapshots and the checkpoint, as they are; and, from the
+    checkpoint (runs written since 2026-12-25), the run's wall seconds up to it as the attribute ``run_wall_s``."""
     for k, v in a.attrs.items():
         b.attrs[k] = v
+    if "checkpoint" in a and "wall_s" in json.loads(a["checkpoint"].attrs.get("extra", "{}")):
+        b.attrs["run_wall_s"] = float(json.loads(a["checkpoint"].attrs["extra"])["wall_s"])
     for name in a:
         if name not in ("snapshots", "checkpoint"):
             a.copy(name, b)

@@ -157,12 +157,25 @@ def _bead_measures(f, t, beads) -> dict:
     return out
 
 
+def run_wall_seconds(f) -> float | None:
+    """The run's wall seconds of stepping and outputs from t = 0 to its last checkpoint, over every call that ran it
+    (warpgut.stomach.run.MealRun): its checkpoint's, or the attribute tools/compact_run.py keeps of it; None for a
+    run written before they were kept."""
+    if "run_wall_s" in f.attrs:
+        return float(f.attrs["run_wall_s"])
+    if "checkpoint" in f:
+        value = json.loads(f["checkpoint"].attrs.get("extra", "{}")).get("wall_s")
+        return None if value is None else float(value)
+    return None
+
+
 def summarize(path: str) -> dict:
     with open_h5(path) as f:
         m = f["metrics"]
         t = m["time"][()]
         out = {"file": path, "scene": f.attrs.get("scene_name", ""), "dx_mm": 1e3 * float(f.attrs["dx"]),
-               "device": f.attrs.get("device", ""), "t_end_s": float(t[-1]), "outputs": len(t)}
+               "device": f.attrs.get("device", ""), "t_end_s": float(t[-1]), "outputs": len(t),
+               "run_wall_s": run_wall_seconds(f)}
         out.update(_flow_measures(t, m["flow"]))
         if "beads" in m:
             out.update(_bead_measures(f, t, m["beads"]))
@@ -170,9 +183,9 @@ def summarize(path: str) -> dict:
 
 
 def write_scene_files(rows: list, folder: str) -> list:
-    """One JSON file a run, ``<folder>/<scene>.json``: its summary (summarize), the file it came from, its end time
-    and dx, and the paper's figures of its kind (PAPER) beside them, for tables and checks to read. Returns the
-    paths."""
+    """One JSON file a run, ``<folder>/<scene>.json``: its summary (summarize), the file it came from, its end time,
+    dx and wall seconds (run_wall_seconds), and the paper's figures of its kind (PAPER) beside them, for tables and
+    checks to read. Returns the paths."""
     import os
 
     os.makedirs(folder, exist_ok=True)
@@ -182,7 +195,8 @@ def write_scene_files(rows: list, folder: str) -> list:
         path = os.path.join(folder, f"{r['scene']}.json")
         with open(path, "w") as f:
             json.dump({"scene": r["scene"], "dx_m": 1e-3 * r["dx_mm"], "device": r["device"],
-                       "end_time_s": r["t_end_s"], "measures": r, "paper": PAPER[kind]}, f, indent=1)
+                       "end_time_s": r["t_end_s"], "wall_s": r["run_wall_s"], "measures": r, "paper": PAPER[kind]},
+                      f, indent=1)
         paths.append(path)
     return paths
 
