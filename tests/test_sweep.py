@@ -240,7 +240,7 @@ def test_study_progress_sums_the_ended_and_running_runs(tmp_path):
     lines = []
     p = sweep.StudyProgress(str(tmp_path), {"a": 1.0, "b": 2.0, "c": 3.0, "d": 4.0}, lines.append, tty=False)
     assert p.status() == (1.0 + 0.5 + 4.0, 10.0, 1, {"b": (0.5, 2.0), "d": (4.0, 4.0)})
-    assert p.line() == ("warpgut sweep: 5.5 of 10 simulated s (55 %); 1 of 4 runs ended; running: b t = 0.5 / 2 s, "
+    assert p.line() == ("warpgut sweep: 5.5 of 10 simulated s (55 %); 1 of 4 runs ended; under way: b t = 0.5 / 2 s, "
                         "d t = 4 / 4 s")
     p.write("x")
     assert lines == ["x"]

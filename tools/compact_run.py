@@ -1,9 +1,10 @@
 """Copy a run's HDF5 file without the bulk: every group but the snapshots and the checkpoint as they are (of the
-checkpoint, the run's wall seconds up to it as the attribute run_wall_s), and in each snapshot the solid particles
-and only the fluid particles within a slab around the bend plane through the pylorus (what `warpgut plot` draws). For bringing runs back from a remote GPU. --resume-only instead writes the
-least that `warpgut run --resume` goes on from (to carry a run to a GPU): the metrics, geometry and beads, the
-checkpoint without the wall's arrays (a resume puts the wall where its motion has it at the checkpoint's time, the
-same arrays), and no snapshots (the resumed run's start at 0 again).
+checkpoint, the run's wall seconds up to it as the attribute run_wall_s), and in each snapshot the solid particles and
+only the fluid particles within a slab around the bend plane through the pylorus (what `warpgut plot` draws). For
+bringing runs back from a remote GPU. --resume-only instead writes the least that `warpgut run --resume` goes on from
+(to carry a run to a GPU): the metrics, geometry and beads, the checkpoint without the wall's arrays (a resume puts the
+wall where its motion has it at the checkpoint's time, the same arrays), and no snapshots (the resumed run's start at 0
+again).
 
     python tools/compact_run.py runs/ep/ep_ys100.h5 small/ep_ys100.h5 [--slab 2] [--keep-checkpoint]
     python tools/compact_run.py runs/eb/eb_ts0025.h5 carry/eb/eb_ts0025.h5 --resume-only

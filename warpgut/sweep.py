@@ -425,8 +425,9 @@ def run_study(study: Study, out: str, *, scheduler: str | None = None, workers: 
 class StudyProgress:
     """How far a study's runs are, from each run's PROGRESS file (run_one rewrites it after every output): on a
     terminal (stderr) a tqdm bar of the simulated seconds, all runs together; elsewhere (a log) a line through
-    ``log`` every ``every`` seconds: the seconds simulated of the study's total, the runs ended, each running
-    run's time. ``ends``: every run's end time [s] by name."""
+    ``log`` every ``every`` seconds: the seconds simulated of the study's total, the runs ended, the time of each
+    run under way (started, here or on an earlier call, and not ended). ``ends``: every run's end time [s] by
+    name."""
 
     def __init__(self, out: str, ends: dict, log, every: float = 60.0, tty: bool | None = None):
         import sys
@@ -439,7 +440,8 @@ class StudyProgress:
         self._bar = None
 
     def status(self) -> tuple:
-        """(simulated seconds done over all runs, their total, runs ended, {running run: (time, end_time)})."""
+        """(simulated seconds done over all runs (an ended run's end time), their total, runs ended, {run under way:
+        (time, end_time)})."""
         done, ended, running = 0.0, 0, {}
         for name, end in self.ends.items():
             folder = os.path.join(self.out, name)
@@ -460,7 +462,7 @@ class StudyProgress:
         done, total, ended, running = self.status()
         now = ", ".join(f"{n} t = {t:.3g} / {e:.3g} s" for n, (t, e) in running.items()) or "none"
         return (f"warpgut sweep: {done:.4g} of {total:.4g} simulated s ({100 * done / max(total, 1e-30):.0f} %); "
-                f"{ended} of {len(self.ends)} runs ended; running: {now}")
+                f"{ended} of {len(self.ends)} runs ended; under way: {now}")
 
     def start(self) -> None:
         if self.tty:
@@ -483,7 +485,7 @@ class StudyProgress:
             if self._bar is not None:
                 done, _, ended, running = self.status()
                 self._bar.n = done
-                self._bar.set_postfix_str(f"{ended}/{len(self.ends)} ended, {len(running)} running")
+                self._bar.set_postfix_str(f"{ended}/{len(self.ends)} ended, {len(running)} under way")
             elif time.monotonic() - last >= self.every:
                 last = time.monotonic()
                 self.log(self.line())
