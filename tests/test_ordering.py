@@ -29,6 +29,23 @@ def test_morton_order_is_a_stable_permutation_that_puts_neighbours_next_to_each_
     assert len(morton_order(np.zeros((0, 3)), 1.0)) == 0
 
 
+def test_order_locality_counts_the_index_gaps_of_neighbour_pairs():
+    """tools/order_locality.py: a row of points 1 mm apart, pairs within 1.5 mm: every gap 1 in order; reversed
+    the same; in a shuffled order the gaps of the same pairs."""
+    tool = load_tool("order_locality")
+    row = np.stack([np.arange(1000) * 1.0e-3, np.zeros(1000), np.zeros(1000)], -1)
+    got = tool.locality(row, 1.5e-3)
+    assert got == {"pairs": 999, "median_gap": 1.0, "within_32": 1.0, "within_256": 1.0}
+    assert tool.locality(row[::-1], 1.5e-3) == got
+    perm = np.random.default_rng(5).permutation(1000)
+    shuffled = tool.locality(row[perm], 1.5e-3)
+    inv = np.argsort(perm)  # the index of point k in the shuffled order
+    gaps = np.abs(inv[1:] - inv[:-1])
+    assert shuffled == {"pairs": 999, "median_gap": float(np.median(gaps)), "within_32": float(np.mean(gaps < 32)),
+                        "within_256": float(np.mean(gaps < 256))}
+    assert shuffled["median_gap"] > 200
+
+
 def test_a_mesh_wall_sampled_in_morton_order_is_the_same_wall():
     import trimesh
 
