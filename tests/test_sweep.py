@@ -246,6 +246,20 @@ def test_study_progress_sums_the_ended_and_running_runs(tmp_path):
     assert lines == ["x"]
 
 
+def test_two_studies_on_one_machine_take_different_ports_without_a_warning():
+    """Two LocalClusters at once (two studies on one host): each scheduler on its own ports, no "port 8787 is already
+    in use" warning (their HTTP servers on free ports)."""
+    import warnings
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        with sweep.local_cluster(1) as a, sweep.local_cluster(1) as b:
+            assert a.scheduler_address != b.scheduler_address
+            ports = {c.scheduler.http_server.port for c in (a, b)}
+    assert len(ports) == 2 and 8787 not in ports
+    assert not [w for w in caught if "already in use" in str(w.message)]
+
+
 def test_ctrl_c_stops_the_study_with_one_line_and_a_second_sweep_finishes_it(tmp_path, eb_scene):
     """SIGINT to `warpgut sweep` once one of two runs has ended: exit 130 and a last line saying how many ended and
     how to go on, no traceback; the same command again runs the other (from its checkpoint) and ends the study."""

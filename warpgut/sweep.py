@@ -372,6 +372,16 @@ def check_runs(study: Study) -> dict:
     return ends
 
 
+def local_cluster(workers: int):
+    """A Dask LocalCluster of ``workers`` processes of one thread each, its workers' logs at ERROR, no dashboard, and
+    the scheduler's own HTTP server (health and metrics routes) on a free port of this host, so that two studies on
+    one machine do not both reach for port 8787."""
+    from distributed import LocalCluster
+
+    return LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None,
+                        silence_logs=logging.ERROR, scheduler_kwargs={"dashboard_address": "127.0.0.1:0"})
+
+
 def run_study(study: Study, out: str, *, scheduler: str | None = None, workers: int | None = None,
               log=print, status_every: float = 60.0) -> list:
     """Every run of the study as a task on Dask distributed: a LocalCluster of ``workers`` processes (default
@@ -379,7 +389,7 @@ def run_study(study: Study, out: str, *, scheduler: str | None = None, workers: 
     again on another, which goes on from the run's checkpoint. Returns the summaries (run_one's) in the study's
     order and writes ``<out>/study.csv`` and ``<out>/study.json``. While the runs go on, StudyProgress shows how
     far they are: a bar on a terminal, else a line through ``log`` every ``status_every`` seconds."""
-    from distributed import Client, LocalCluster, as_completed
+    from distributed import Client, as_completed
 
     ends = check_runs(study)
     os.makedirs(out, exist_ok=True)
@@ -392,8 +402,7 @@ def run_study(study: Study, out: str, *, scheduler: str | None = None, workers: 
         if scheduler is None:
             # the workers' own logs at ERROR: a worker stopped mid-run (Ctrl-C) warns of its cancelled task after
             # the study's last line otherwise; each run reports its own outcome
-            cluster = LocalCluster(n_workers=workers or default_workers(), threads_per_worker=1, processes=True,
-                                   dashboard_address=None, silence_logs=logging.ERROR)
+            cluster = local_cluster(workers or default_workers())
         client = Client(scheduler or cluster)
         progress = StudyProgress(out, ends, log, status_every)
         try:
