@@ -2,9 +2,11 @@
 affine stretch of known ratio, with a loose particle that stretches the whole body's extent."""
 
 import json
+import os
 
 import h5py
 import numpy as np
+import pytest
 from _tools import load_tool
 
 DX = 2.0e-3
@@ -74,6 +76,12 @@ def test_scene_files_carry_the_papers_counts_at_the_papers_times(tiny_runs, tmp_
     small = tmp_path / "small.h5"
     load_tool("compact_run").main([full["outputs"]["hdf5"], str(small)])
     assert table.summarize(str(small))["run_wall_s"] == data["wall_s"]
+    # two runs of one scene (a study's, in their run folders): each its own file, named by its folder
+    twins = [{**row, "file": str(tmp_path / d / "eb_ts0025.h5")} for d in ("eb__friction=0.2", "eb__friction=0.3")]
+    paths = table.write_scene_files(twins, str(tmp_path / "study"))
+    assert [os.path.basename(p) for p in paths] == ["eb__friction=0.2.json", "eb__friction=0.3.json"]
+    with pytest.raises(SystemExit, match="would write one file"):
+        table.write_scene_files([twins[0], twins[0]], str(tmp_path / "study"))
 
 
 def test_the_resolution_table_puts_each_dx_in_a_column_beside_the_paper(tmp_path):

@@ -185,14 +185,21 @@ def summarize(path: str) -> dict:
 def write_scene_files(rows: list, folder: str) -> list:
     """One JSON file a run, ``<folder>/<scene>.json``: its summary (summarize), the file it came from, its end time,
     dx and wall seconds (run_wall_seconds), and the paper's figures of its kind (PAPER) beside them, for tables and
-    checks to read. Returns the paths."""
+    checks to read. Runs of one scene (a study's, `warpgut sweep`) are named by their folders instead,
+    ``<folder>/<run folder>.json``, so that none overwrites another. Returns the paths."""
     import os
+    from collections import Counter
 
     os.makedirs(folder, exist_ok=True)
+    shared = {k for k, n in Counter(r["scene"] for r in rows).items() if n > 1}
+    names = [os.path.basename(os.path.dirname(os.path.abspath(r["file"]))) if r["scene"] in shared else r["scene"]
+             for r in rows]
+    if len(set(names)) < len(names):
+        raise SystemExit(f"--out-dir: two of the runs would write one file ({sorted(names)}): give them apart")
     paths = []
-    for r in rows:
+    for r, name in zip(rows, names):
         kind = "liquid" if "bead1_elongation_peak" not in r else ("eb" if r["scene"].startswith("eb") else "ep")
-        path = os.path.join(folder, f"{r['scene']}.json")
+        path = os.path.join(folder, f"{name}.json")
         with open(path, "w") as f:
             json.dump({"scene": r["scene"], "dx_m": 1e-3 * r["dx_mm"], "device": r["device"],
                        "end_time_s": r["t_end_s"], "wall_s": r["run_wall_s"], "measures": r, "paper": PAPER[kind]},
