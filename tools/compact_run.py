@@ -11,13 +11,12 @@ again).
 """
 
 import argparse
-import json
 import os
 
 import h5py
 import numpy as np
 
-from warpgut.output import open_h5
+from warpgut.output import open_h5, run_wall_seconds
 
 
 def _copy_all_but_bulk(a, b) -> None:
@@ -25,8 +24,9 @@ def _copy_all_but_bulk(a, b) -> None:
     checkpoint (runs written since 2026-12-25), the run's wall seconds up to it as the attribute ``run_wall_s``."""
     for k, v in a.attrs.items():
         b.attrs[k] = v
-    if "checkpoint" in a and "wall_s" in json.loads(a["checkpoint"].attrs.get("extra", "{}")):
-        b.attrs["run_wall_s"] = float(json.loads(a["checkpoint"].attrs["extra"])["wall_s"])
+    wall = run_wall_seconds(a)
+    if wall is not None:
+        b.attrs["run_wall_s"] = wall
     for name in a:
         if name not in ("snapshots", "checkpoint"):
             a.copy(name, b)

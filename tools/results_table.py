@@ -21,7 +21,7 @@ import json
 import numpy as np
 
 from warpgut import analysis
-from warpgut.output import open_h5
+from warpgut.output import open_h5, run_wall_seconds
 
 PAPER = {
     "ep": {"elongation_9.5": 1.40, "elongation_9.75": 1.60, "elongation_10": 1.44, "fragments_bead1": 15,
@@ -157,18 +157,6 @@ def _bead_measures(f, t, beads) -> dict:
     return out
 
 
-def run_wall_seconds(f) -> float | None:
-    """The run's wall seconds of stepping and outputs from t = 0 to its last checkpoint, over every call that ran it
-    (warpgut.stomach.run.MealRun): its checkpoint's, or the attribute tools/compact_run.py keeps of it; None for a
-    run written before they were kept."""
-    if "run_wall_s" in f.attrs:
-        return float(f.attrs["run_wall_s"])
-    if "checkpoint" in f:
-        value = json.loads(f["checkpoint"].attrs.get("extra", "{}")).get("wall_s")
-        return None if value is None else float(value)
-    return None
-
-
 def summarize(path: str) -> dict:
     with open_h5(path) as f:
         m = f["metrics"]
@@ -184,8 +172,8 @@ def summarize(path: str) -> dict:
 
 def write_scene_files(rows: list, folder: str) -> list:
     """One JSON file a run, ``<folder>/<scene>.json``: its summary (summarize), the file it came from, its end time,
-    dx and wall seconds (run_wall_seconds), and the paper's figures of its kind (PAPER) beside them, for tables and
-    checks to read. Runs of one scene (a study's, `warpgut sweep`) are named by their folders instead,
+    dx and wall seconds (warpgut.output.run_wall_seconds), and the paper's figures of its kind (PAPER) beside them,
+    for tables and checks to read. Runs of one scene (a study's, `warpgut sweep`) are named by their folders instead,
     ``<folder>/<run folder>.json``, so that none overwrites another. Returns the paths."""
     import os
     from collections import Counter

@@ -363,7 +363,7 @@ def _add_sweep_parser(sub):
                     help="a run setting over the study file's [settings] (repeat), e.g. --set dx=0.004")
     sp.add_argument("--status-every", type=float, default=60.0, metavar="SECONDS",
                     help="seconds between the study's progress lines (simulated seconds done, the runs ended and "
-                         "running) where stderr is not a terminal, which shows a bar instead (default 60)")
+                         "under way) where stderr is not a terminal, which shows a bar instead (default 60)")
     sp.add_argument("--json", action="store_true", help="print the outcome as JSON")
 
 

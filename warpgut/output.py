@@ -197,6 +197,19 @@ def read_checkpoint(path: str):
                          f"start the run again with --overwrite")
 
 
+def run_wall_seconds(f) -> float | None:
+    """The run's wall seconds of stepping and outputs from t = 0 to its last checkpoint, over every call that ran it
+    (warpgut.stomach.run.MealRun keeps them in the checkpoint), of an open run file f: its checkpoint's, or the
+    attribute ``run_wall_s`` a copy without the checkpoint keeps (tools/compact_run.py); None for a run written
+    before they were kept."""
+    if "run_wall_s" in f.attrs:
+        return float(f.attrs["run_wall_s"])
+    if "checkpoint" in f:
+        value = json.loads(f["checkpoint"].attrs.get("extra", "{}")).get("wall_s")
+        return None if value is None else float(value)
+    return None
+
+
 def recover_truncated(path: str) -> bool:
     """Makes an HDF5 file that a failed write left shorter than its own end-of-file address openable again: extends
     it with zeros to that address (the bytes that never reached the disk belong to the output being written when the
