@@ -119,3 +119,102 @@ def test_a_run_is_in_morton_order_and_its_resume_keeps_its_order(tmp_path):
         assert g.attrs["particle_order"] == "added" and g["checkpoint"].attrs["time"] >= 0.004 - 1e-9
     with pytest.raises(InputError, match="--particle-order"):
         RunConfig(particle_order="morton").check()
+
+
+def test_the_devices_morton_keys_are_the_hosts_and_its_radix_sort_their_stable_order():
+    """kernels/ordering.py morton_cell_keys against warpgut.ordering.morton_keys (points at cell centres, so that
+    float32 and float64 agree on every cell), and Warp's radix sort of the (key, row) pairs against numpy's stable
+    argsort; ordering.gather permutes by the sorted rows."""
+    import warp as wp
+
+    from warpgut.kernels import ordering as kord
+    from warpgut.ordering import morton_keys
+
+    side, lo = 2.0e-3, np.array([-0.03, 0.01, -0.02])
+    rng = np.random.default_rng(11)
+    cells = rng.integers(0, 40, size=(3000, 3))
+    cells[:5] = [[-3, 0, 0], [0, 1100, 2], [1023, 1023, 1023], [0, 0, 0], [0, 0, 0]]  # clamped, the last cell, ties
+    pts = lo + (cells + 0.5) * side
+    want = morton_keys(pts, lo, side)
+    n = len(pts)
+    x = wp.array(pts.astype(np.float32), dtype=wp.vec3, device="cpu")
+    keys, rows = wp.zeros(2 * n, dtype=wp.int32, device="cpu"), wp.zeros(2 * n, dtype=wp.int32, device="cpu")
+    wp.launch(kord.morton_cell_keys, dim=n, inputs=[x, wp.vec3(*lo.tolist()), 1.0 / side], outputs=[keys, rows],
+              device="cpu")
+    assert np.array_equal(keys.numpy()[:n], want)
+    assert want[0] == morton_keys(lo + 0.5 * side, lo, side)[0] == 0  # below the corner: cell 0
+    wp.utils.radix_sort_pairs(keys, rows, n)
+    order = rows.numpy()[:n]
+    assert np.array_equal(order, np.argsort(want, kind="stable"))
+    out = wp.zeros(n, dtype=wp.vec3, device="cpu")
+    wp.launch(kord.gather, dim=n, inputs=[x, rows[:n]], outputs=[out], device="cpu")
+    assert np.array_equal(out.numpy(), pts.astype(np.float32)[order])
+
+
+def test_a_liquid_sorted_at_its_rebuilds_is_the_same_liquid_moving_the_same_way():
+    """SolverWCSPH.sort_liquid on the tank of tools/bench.py built in the order added: the forced rebuild's sort is
+    a permutation of every liquid row (the state, the model's masses and materials, read by particle id, bitwise
+    as before; the rows in key order), and 30 steps later the sorted tank's particles, by id, are where the unsorted
+    tank's are (to 1e-4 dx: float32 sums in another order)."""
+    from warpgut.ordering import by_id, morton_keys
+
+    bench = load_tool("bench")
+    dx = 1.0e-3
+    sims = [wg.Simulation(bench.build(1500, dx, "cpu", sort_particles=False), check_interval=0) for _ in range(2)]
+    for s in sims:
+        s.run(steps=2)
+    sim = sims[1]
+    m, solver = sim.model, sim.solver
+    nf = m.fluid_count
+    before = {k: v.copy() for k, v in sim.state.numpy().items()  # copies: on the CPU numpy() is a view
+              if isinstance(v, np.ndarray) and len(v) == m.particle_count}
+    mass0, mat0 = m.particle_mass.numpy().copy(), m.particle_material.numpy().copy()
+    solver.sort_liquid = True
+    assert solver.update_neighbors(sim.state, force=True) and solver.sorts == 1
+    ids = sim.state.particle_id.numpy()
+    assert sorted(ids[:nf]) == list(range(nf)) and np.array_equal(ids[nf:], np.arange(nf, m.particle_count))
+    assert not np.array_equal(ids, np.arange(m.particle_count))
+    after = sim.state.numpy()
+    for k, v in before.items():
+        if k != "particle_id":
+            assert np.array_equal(by_id(after[k], ids), v), k
+    assert np.array_equal(by_id(m.particle_mass.numpy(), ids), mass0)
+    assert np.array_equal(by_id(m.particle_material.numpy(), ids), mat0)
+    lo = np.asarray(m.bounds_lo)
+    side = max(m.h, float(np.max(np.asarray(m.bounds_hi) - lo)) / 1023.0)
+    assert np.all(np.diff(morton_keys(after["particle_x"][:nf].astype(np.float64), lo, side)) >= 0)
+    for s in sims:
+        s.run(steps=30)
+    x = [by_id(s.state.particle_x.numpy(), s.state.particle_id.numpy()) for s in sims]
+    assert np.max(np.abs(x[1] - x[0])) < 1e-4 * dx
+    assert np.max(np.abs(x[0] - sims[0].model.particle_q0)) > 1e-3 * dx  # they moved (settling in the tank)
+    assert np.array_equal(sims[0].state.particle_id.numpy(), np.arange(m.particle_count))  # unsorted: in order
+
+
+def test_a_sorted_run_writes_its_outputs_in_id_order_and_resumes_bitwise(tmp_path, eb_scene):
+    """`--particle-order sorted` on the tiny EB scene: its snapshots hold the particles in id order (the rows of
+    the "cells" run, to 1e-4 dx), its checkpoint the sorted rows with their ids, and a run stopped at its first
+    checkpoint and resumed ends bitwise where the unbroken run does."""
+    import h5py
+    from conftest import TINY_DX
+
+    from warpgut.stomach.run import run_meal
+
+    kw = {"device": "cpu", "output_interval": 0.002, "settle": False, "progress": False, "density_tolerance": 0.2,
+          "log": lambda *a: None}
+    cells = run_meal(eb_scene, out=str(tmp_path / "cells"), end_time=0.004, **kw)["outputs"]["hdf5"]
+    full = run_meal(eb_scene, out=str(tmp_path / "full"), end_time=0.004, particle_order="sorted",
+                    **kw)["outputs"]["hdf5"]
+    run_meal(eb_scene, out=str(tmp_path / "cut"), end_time=0.002, particle_order="sorted", **kw)
+    cut = run_meal(eb_scene, out=str(tmp_path / "cut"), end_time=0.004, resume=True, **kw)["outputs"]["hdf5"]
+    with h5py.File(cells, "r") as c, h5py.File(full, "r") as a, h5py.File(cut, "r") as b:
+        assert a.attrs["particle_order"] == b.attrs["particle_order"] == "sorted"
+        ids = a["checkpoint/particle_id"][()]
+        assert not np.array_equal(ids, np.arange(len(ids)))  # sorted away from the build's order
+        for k in a["checkpoint"]:
+            assert np.array_equal(a["checkpoint"][k][()], b["checkpoint"][k][()]), k
+        last = sorted(a["snapshots"], key=float)[-1]
+        assert last == sorted(c["snapshots"], key=float)[-1]
+        np.testing.assert_allclose(a["snapshots"][last]["x"][()], c["snapshots"][last]["x"][()], rtol=0,
+                                   atol=1e-4 * TINY_DX)
+        assert np.array_equal(a["snapshots"][last]["body"][()], c["snapshots"][last]["body"][()])

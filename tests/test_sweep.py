@@ -286,3 +286,24 @@ def test_ctrl_c_stops_the_study_with_one_line_and_a_second_sweep_finishes_it(tmp
     with open(os.path.join(out, "study.json")) as f:
         runs = json.load(f)["runs"]
     assert [r["status"] for r in runs] == ["done", "done"]
+
+
+def test_the_sync_cancel_race_of_a_ctrl_c_is_dropped_from_tornados_log_and_nothing_else():
+    """distributed's sync cancel callback can fail in the IO loop's thread on Ctrl-C (NameError, before its future
+    exists): sweep._SyncCancelFilter drops that record of tornado's application logger, and only that one."""
+    import io
+    import logging
+
+    sweep._drop_sync_cancel_errors()
+    sweep._drop_sync_cancel_errors()  # once
+    log = logging.getLogger("tornado.application")
+    assert sum(isinstance(f, sweep._SyncCancelFilter) for f in log.filters) == 1
+    buf = io.StringIO()
+    handler = logging.StreamHandler(buf)
+    log.addHandler(handler)
+    try:
+        log.error("Exception in callback %r", "functools.partial(<function sync.<locals>.cancel at 0x7f>)")
+        log.error("Exception in callback %r", "functools.partial(<function other at 0x7f>)")
+    finally:
+        log.removeHandler(handler)
+    assert buf.getvalue() == "Exception in callback 'functools.partial(<function other at 0x7f>)'\n"

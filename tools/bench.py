@@ -66,7 +66,8 @@ def _parser() -> argparse.ArgumentParser:
                     help="with --scene: the antral wall's layers (default 3; ModelBuilder.mesh_wall_layers)")
     ap.add_argument("--particle-order", default=RUN_DEFAULTS["particle_order"], choices=PARTICLE_ORDERS,
                     help="cells: the liquid and a mesh wall's nodes in Morton order (ModelBuilder.sort_particles; the "
-                         "run's default); added: as built")
+                         "run's default); added: as built; sorted: cells, and the liquid sorted again at every neighbour-list "
+                         "rebuild (SolverWCSPH.sort_liquid)")
     ap.add_argument("--graph", action="store_true",
                     help="time the steps as captured graphs (Simulation.graph; the kernel breakdown stays eager)")
     ap.add_argument("--grid-cell", type=float, default=1.0,
@@ -90,10 +91,10 @@ def _start(args, device) -> tuple:
         scene = read_scene(args.scene)
         model, info = build_meal(scene, dx=args.dx, device=device, wall_spacing=args.wall_spacing,
                                  wall_layers=args.wall_layers,
-                                 sort_particles=args.particle_order == "cells")
+                                 sort_particles=args.particle_order != "added")
     else:
         model = build(args.particles, args.dx, device, args.smoothing_ratio, args.wall_pressure,
-                      args.particle_order == "cells")
+                      args.particle_order != "added")
     t_build = time.perf_counter() - t_build
     if args.grid_cell != 1.0:
         if not args.grid_cell > 0.0:
@@ -104,6 +105,7 @@ def _start(args, device) -> tuple:
         model.grid_dims = tuple(min(256, math.ceil(d / args.grid_cell)) for d in model.grid_dims)
     sim = wg.Simulation(model, check_interval=0, neighbor_reuse=not args.no_reuse, integrator=args.integrator)
     sim.solver.lagged_check = sim.solver.lagged_check and not args.sync_check
+    sim.solver.sort_liquid = args.particle_order == "sorted"
     settle_s = advance_steps = 0
     if args.scene:
         settle_s = settle_meal(sim, args.dx, scene.gravity, info)
@@ -141,13 +143,13 @@ def main(argv=None):
     device = wp.get_device(args.device) if args.device else wp.get_preferred_device()
     model, sim, settle_s, advance_steps, t_build = _start(args, device)
 
-    rebuilds0, t_timed = sim.solver.rebuilds, sim.time
+    rebuilds0, sorts0, t_timed = sim.solver.rebuilds, sim.solver.sorts, sim.time
     t0 = time.perf_counter()
     for _ in range(args.steps):
         sim.step()
     wp.synchronize_device(device)
     wall = time.perf_counter() - t0
-    rebuilds = sim.solver.rebuilds - rebuilds0
+    rebuilds, sorts = sim.solver.rebuilds - rebuilds0, sim.solver.sorts - sorts0
 
     breakdown = _kernel_breakdown(sim, device, min(20, args.steps))
     health = sim.health()
@@ -175,6 +177,8 @@ def main(argv=None):
         "integrator": args.integrator,
         "graph": args.graph,
         "neighbor_rebuilds": rebuilds,
+        "liquid_sorts": sorts,
+        "liquid_sorts_before": sorts0,
         "ms_per_step": 1e3 * wall / args.steps,
         "particle_steps_per_second": model.particle_count * args.steps / wall,
         "device": device.name if device.is_cuda else f"cpu ({device.name})",

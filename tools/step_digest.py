@@ -24,21 +24,24 @@ def digest(scene_path: str, dx: float, end_time: float, device=None, perturb: fl
     [-]: every particle's start moved by perturb dx along x (1e-6: about the float32 rounding of a position), for
     how far rounding alone carries two runs apart; integrator: the Simulation's (settle included); wall_spacing,
     wall_layers: the antral wall's sampling (build_meal); particle_order: "cells" (Morton order, the run's default)
-    or "added" (the order built, as every digest before the setting existed); graph: the steps as captured graphs
+    or "added" (the order built, as every digest before the setting existed) or "sorted" (the liquid sorted again at
+    every rebuild); the per-particle arrays are digested in particle-id order; graph: the steps as captured graphs
     (Simulation.graph), which take the same arithmetic as the eager steps on the CPU."""
     import numpy as np
     import warp as wp
 
     import warpgut as wg
     from warpgut.stomach.meal import SOLID_DENSITY_TOLERANCE, build_meal, open_to_min_gap, settle_meal
+    from warpgut.ordering import by_id
     from warpgut.stomach.scene import read_scene
 
     device = wp.get_device(device) if device else wp.get_preferred_device()
     scene = read_scene(scene_path)
     model, info = build_meal(scene, dx=dx, device=device, wall_spacing=wall_spacing, wall_layers=wall_layers,
-                             sort_particles=particle_order == "cells")
+                             sort_particles=particle_order != "added")
     sim = wg.Simulation(model, check_interval=50, solid_density_tolerance=SOLID_DENSITY_TOLERANCE,
                         integrator=integrator, graph=graph)
+    sim.solver.sort_liquid = particle_order == "sorted"
     if perturb:
         x = sim.state.particle_x.numpy()
         x[:, 0] += perturb * dx
@@ -50,6 +53,9 @@ def digest(scene_path: str, dx: float, end_time: float, device=None, perturb: fl
         sim.step()
     wall = time.perf_counter() - t0
     arrays = sim.state.numpy()
+    ids = arrays["particle_id"]  # the particles' rows in id order: the same digest in any memory order
+    arrays = {k: by_id(v, ids) if isinstance(v, np.ndarray) and len(v) == model.particle_count and k != "particle_id"
+              else v for k, v in arrays.items()}
     out = {"scene": scene_path, "dx_m": dx, "perturb": perturb, "integrator": integrator,
            "wall_spacing": wall_spacing, "wall_layers": wall_layers or 3, "particle_order": particle_order,
            "wall_particles": model.wall_count, "graph": graph,
@@ -88,7 +94,8 @@ def main(argv=None):
     ap.add_argument("--wall-spacing", type=float, default=1.0, help="the wall mesh's longest refined edge over dx")
     ap.add_argument("--wall-layers", type=int, default=None, help="the wall's layers (default 3)")
     ap.add_argument("--particle-order", default=RUN_DEFAULTS["particle_order"], choices=PARTICLE_ORDERS,
-                    help="cells: Morton order (the run's default); added: as built (every digest before the setting)")
+                    help="cells: Morton order (the run's default); added: as built (every digest before the setting); "
+                         "sorted: cells, the liquid sorted again at every rebuild (digests of the rows in id order)")
     ap.add_argument("--graph", action="store_true", help="the steps as captured graphs (Simulation.graph)")
     ap.add_argument("--out", default=None, help="JSON file")
     args = ap.parse_args(argv)

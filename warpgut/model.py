@@ -282,6 +282,7 @@ class Model:
         s.particle_rho = wp.array(self.particle_rho0, dtype=float, device=self.device)
         s.particle_rho_residual = wp.zeros(self.particle_count, dtype=float, device=self.device)
         s.particle_pressure = wp.zeros(self.particle_count, dtype=float, device=self.device)
+        s.particle_id = wp.array(np.arange(self.particle_count, dtype=np.int32), dtype=wp.int32, device=self.device)
         ns = self.solid_count
         s.solid_stress = wp.zeros(ns, dtype=wp.mat33, device=self.device)
         s.solid_plastic_strain = wp.zeros(ns, dtype=float, device=self.device)

@@ -1,5 +1,6 @@
 """Particle orderings: neighbours in space near in memory, so that a kernel's gathers over its neighbours share
-cache lines (the cell sorting of DualSPHysics, Dominguez et al. 2011, done once when the model is built)."""
+cache lines (the cell sorting of DualSPHysics, Dominguez et al. 2011), done when the model is built and, with
+SolverWCSPH.sort_liquid, for the liquid again at every neighbour-list rebuild (kernels/ordering.py)."""
 
 from __future__ import annotations
 
@@ -29,6 +30,25 @@ def morton_order(points, cell: float) -> np.ndarray:
     lo = p.min(axis=0)
     span = float(np.max(p.max(axis=0) - lo))
     side = max(float(cell), span / float(2**MORTON_BITS - 1), np.finfo(float).tiny)
-    q = np.minimum(((p - lo) / side).astype(np.int64), 2**MORTON_BITS - 1)
-    key = _spread_bits(q[:, 0]) | (_spread_bits(q[:, 1]) << 1) | (_spread_bits(q[:, 2]) << 2)
-    return np.argsort(key, kind="stable")
+    return np.argsort(morton_keys(p, lo, side), kind="stable")
+
+
+def morton_keys(points, lo, side: float) -> np.ndarray:
+    """The Morton key [int64] of each point's cubic cell of side ``side`` [m] counted from the corner ``lo`` [m]
+    (shape [3]), each axis's cell clamped to [0, 2^MORTON_BITS - 1]: the key kernels/ordering.py morton_cell_keys
+    computes on the device (there in float32)."""
+    p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    q = np.clip(np.floor((p - np.asarray(lo, dtype=np.float64)) / float(side)), 0, 2**MORTON_BITS - 1).astype(np.int64)
+    return _spread_bits(q[:, 0]) | (_spread_bits(q[:, 1]) << 1) | (_spread_bits(q[:, 2]) << 2)
+
+
+def by_id(values, ids) -> np.ndarray:
+    """The rows of ``values`` (shape [n, ...], in memory order) in particle-id order: row k of the result is the
+    row of the particle whose id is k (State.particle_id, a permutation of 0..n-1, shape [n]); ``values`` itself
+    where the ids are in order."""
+    values, ids = np.asarray(values), np.asarray(ids)
+    if len(ids) == 0 or np.array_equal(ids, np.arange(len(ids))):
+        return values
+    out = np.empty_like(values)
+    out[ids] = values
+    return out

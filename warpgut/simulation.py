@@ -180,6 +180,7 @@ class Simulation:
         t, dt = self.state.time, self.dt
         s.set_clock(t, dt)
         s.update_neighbors(self.state)
+        s.carry_order(self.state, self._next)
         s.prepare_stages(t, dt)
         key = (id(self.state), id(self._next), *s.capture_key())
         graph = self._graphs.get(key)
@@ -212,6 +213,9 @@ class Simulation:
             if k != "time" and k not in rates:
                 getattr(self.state, k).assign(a)
         self.state.time, self.steps, self.dt = float(time), int(steps), float(dt)
+        # a sorted checkpoint's order (SolverWCSPH.sort_liquid): the model's rows and the other state's ids with it
+        self.solver.adopt_order(self.state)
+        wp.copy(self._next.particle_id, self.state.particle_id)
         # the walls at that time (a checkpoint written before State held wall areas and volumes lacks them)
         self.solver.update_walls(self.state.time, *self.solver.wall_arrays(self.state))
         self.solver.update_neighbors(self.state, force=True)

@@ -9,7 +9,7 @@ import os
 import numpy as np
 import warp as wp
 
-from warpgut.kernels import contact, fluid, integrate, neighbors, reduce, solid, walls
+from warpgut.kernels import contact, fluid, integrate, neighbors, ordering, reduce, solid, walls
 from warpgut.model import Model, kernel_id
 from warpgut.state import State
 
@@ -76,6 +76,15 @@ class SolverWCSPH:
         self._built = False
         self.rebuilds = 0
         """Number of neighbour-list builds so far."""
+        self.sort_liquid = False
+        """True sorts the liquid's rows along a Morton curve of cells of side h (kernels/ordering.py) at every
+        neighbour-list build after the first, so that neighbours stay near in memory as the flow mixes them: the
+        state's per-particle arrays (particle_id with them), the lagged rates and the model's particle_mass and
+        particle_material are permuted in place, the solids' rows never move. Not with rate_hooks (they name
+        particles by row)."""
+        self.sorts = 0
+        """Number of liquid sorts so far (sort_liquid)."""
+        self._carry_ids = False  # a sort's ids still to be copied into the next step's output state (carry_order)
         self._init_stage_arrays()
         self._init_wall_motion_arrays()
         self.params = self._sph_params()
@@ -542,12 +551,15 @@ class SolverWCSPH:
         return moved
 
     def update_neighbors(self, state: State, force: bool = False) -> bool:
-        """Rebuild the neighbour lists if needed (or if force); returns True when rebuilt."""
+        """Rebuild the neighbour lists if needed (or if force); returns True when rebuilt. With sort_liquid, every
+        build but the first sorts the liquid's rows of state first (_sort_liquid)."""
         m = self.model
         if self._built and self.neighbor_reuse and not force:
             moved = self._lagged_displacement(state) if self.lagged_check else self._displacement(state)
             if 2.0 * moved <= self.REBUILD_FRACTION * self.skin:
                 return False
+        if self.sort_liquid and self._built:
+            self._sort_liquid(state)
         self.grid.build(state.particle_x, m.grid_cell)
         self._build_list(self.grid, state.particle_x, state.particle_x, self._nbr_count, 1, "_capacity", "_nbr")
         if m.solid_count:
@@ -568,6 +580,80 @@ class SolverWCSPH:
         self._disp_pending = False
         self.rebuilds += 1
         return True
+
+    # --- the liquid's order ------------------------------------------------------------------------------------
+
+    def _init_sort_arrays(self) -> None:
+        """The sort's keys and row indices (2 fluid_count each, as wp.utils.radix_sort_pairs needs), a scratch row
+        of each element type it permutes, and the Morton cells' corner [m] and inverse side [1/m]: side h, coarsened
+        where the domain spans more than 1024 cells an axis (warpgut.ordering.morton_order's rule)."""
+        m = self.model
+        nf, dev = m.fluid_count, m.device
+        self._sort_keys = wp.zeros(2 * nf, dtype=wp.int32, device=dev)
+        self._sort_rows = wp.zeros(2 * nf, dtype=wp.int32, device=dev)
+        self._sort_scratch = {wp.vec3: wp.zeros(nf, dtype=wp.vec3, device=dev),
+                              wp.float32: wp.zeros(nf, dtype=float, device=dev),
+                              wp.int32: wp.zeros(nf, dtype=wp.int32, device=dev)}
+        lo, hi = np.asarray(m.bounds_lo, np.float64), np.asarray(m.bounds_hi, np.float64)
+        side = max(float(m.h), float(np.max(hi - lo)) / 1023.0)
+        self._sort_lo, self._sort_inv_side = wp.vec3(*lo.tolist()), 1.0 / side
+
+    def _permuted_rows(self, state: State) -> list:
+        """The arrays whose liquid rows (the first fluid_count) a sort permutes: the state's particle arrays, the
+        lagged rates and the model's particle masses and materials (the liquid's bodies are all -1)."""
+        m = self.model
+        return [state.particle_x, state.particle_v, state.particle_rho, state.particle_rho_residual,
+                state.particle_pressure, state.particle_id, self._acc, self._drho, m.particle_mass,
+                m.particle_material]
+
+    def _permute_liquid(self, rows: wp.array, arrays: list) -> None:
+        """Row i of the liquid in each of arrays (shape [particle_count]) becomes its row rows[i], in place."""
+        m = self.model
+        nf = m.fluid_count
+        for a in arrays:
+            tmp = self._sort_scratch[a.dtype]
+            wp.launch(ordering.gather, dim=nf, inputs=[a[:nf], rows], outputs=[tmp], device=m.device)
+            wp.copy(a, tmp, count=nf)
+
+    def _sort_liquid(self, state: State) -> None:
+        """The liquid's rows of state (and of the lagged rates and the model's masses and materials) in the Morton
+        order of their cells, stable (rows of one cell keep their order; kernels/ordering.py, then Warp's radix
+        sort)."""
+        m = self.model
+        nf = m.fluid_count
+        if nf < 2:
+            return
+        if self.rate_hooks:
+            raise RuntimeError("sort_liquid with rate_hooks: the hooks name particles by row")
+        if not hasattr(self, "_sort_keys"):
+            self._init_sort_arrays()
+        wp.launch(ordering.morton_cell_keys, dim=nf, inputs=[state.particle_x, self._sort_lo, self._sort_inv_side],
+                  outputs=[self._sort_keys, self._sort_rows], device=m.device)
+        wp.utils.radix_sort_pairs(self._sort_keys, self._sort_rows, nf)
+        self._permute_liquid(self._sort_rows[:nf], self._permuted_rows(state))
+        self.sorts += 1
+        self._carry_ids = True
+
+    def carry_order(self, state_in: State, state_out: State) -> None:
+        """After update_neighbors sorted state_in: its particle ids into state_out, which the step then fills in the
+        new order (the step writes every other permuted array); nothing otherwise."""
+        if self._carry_ids:
+            wp.copy(state_out.particle_id, state_in.particle_id)
+            self._carry_ids = False
+
+    def adopt_order(self, state: State) -> None:
+        """The model's liquid masses and materials, in the order they were built, put in the order of state's
+        particle ids (a restored sorted state); only before this solver has sorted (RuntimeError otherwise)."""
+        m = self.model
+        nf = m.fluid_count
+        ids = state.particle_id.numpy()[:nf]
+        if np.array_equal(ids, np.arange(nf)):
+            return
+        if self.sorts:
+            raise RuntimeError("adopt_order after a sort: the model's rows are no longer in build order")
+        if not hasattr(self, "_sort_keys"):
+            self._init_sort_arrays()
+        self._permute_liquid(state.particle_id[:nf], [m.particle_mass, m.particle_material])
 
     # --- the step as a graph -----------------------------------------------------------------------------------
 
@@ -826,6 +912,7 @@ class SolverWCSPH:
         t = state_in.time
         self.set_clock(t, dt)
         self.update_neighbors(state_in)
+        self.carry_order(state_in, state_out)
         self.advance(state_in, state_out, t, float(dt))
         state_out.time = t + dt
 

@@ -21,6 +21,10 @@ class State:
         self.particle_rho_residual: wp.array | None = None
         """What float32 rounded off the density's sum over the steps so far [kg/m^3] (below one unit in the last
         place of particle_rho; kernels/integrate.py kahan1965_compensated_sum), shape [particle_count]."""
+        self.particle_id: wp.array | None = None
+        """Stable id of each particle [-], shape [particle_count]: its index when the model was built, which the
+        liquid's rows keep while SolverWCSPH.sort_liquid reorders them (fluid rows stay in [0, fluid_count), solid
+        rows never move); outputs and analysis read the rows in id order (warpgut.ordering.by_id)."""
         self.particle_pressure: wp.array | None = None
         """Particle pressures [Pa] (eq 3), shape [particle_count]: with the "epec" integrator as evaluated at the start
         of the step that made this state, with "pec" at this state's densities."""

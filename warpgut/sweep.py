@@ -404,6 +404,7 @@ def run_study(study: Study, out: str, *, scheduler: str | None = None, workers: 
             # the study's last line otherwise; each run reports its own outcome
             cluster = local_cluster(workers or default_workers())
         client = Client(scheduler or cluster)
+        _drop_sync_cancel_errors()
         progress = StudyProgress(out, ends, log, status_every)
         try:
             futures = {client.submit(run_one, r, os.path.abspath(out), study.settings, key=f"run-{r.name}",
@@ -506,6 +507,22 @@ class StudyProgress:
         if self._bar is not None:
             self._bar.n = self.status()[0]
             self._bar.close()
+
+
+class _SyncCancelFilter(logging.Filter):
+    """Drops tornado's record of distributed's ``sync`` cancel callback failing: on Ctrl-C in a blocking call (the
+    study's wait) that callback can run before its future exists and raise NameError in the IO loop's thread,
+    racing the study's own shutdown (distributed 2026.11); anything else passes."""
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        return "sync.<locals>.cancel" not in record.getMessage()
+
+
+def _drop_sync_cancel_errors() -> None:
+    """_SyncCancelFilter on tornado's application logger, once."""
+    log = logging.getLogger("tornado.application")
+    if not any(isinstance(f, _SyncCancelFilter) for f in log.filters):
+        log.addFilter(_SyncCancelFilter())
 
 
 def _quiet_dask() -> None:

@@ -9,6 +9,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from warpgut.ordering import by_id
+
 LEAK_TOLERANCE = 0.5
 """A fluid particle farther than this many dx outside the moving wall surface has gone through it."""
 
@@ -110,23 +112,27 @@ class Measurement:
 class MealProbes:
     """The measures of a meal run at each output (flow, leaks, beads), kept between outputs where a measure needs
     the last one (the transpyloric flux). model, info: build_meal's; surface: measure the beads' surface areas
-    (marching cubes, as the paper's area)."""
+    (marching cubes, as the paper's area); ids: State.particle_id of the order the model's rows are in now (None:
+    the build's). Every per-particle measure and snapshot is in id order (warpgut.ordering.by_id)."""
 
-    def __init__(self, model, info, dx: float, *, surface: bool = True, prev: dict | None = None):
+    def __init__(self, model, info, dx: float, *, surface: bool = True, prev: dict | None = None, ids=None):
         self.model, self.info, self.dx, self.surface = model, info, float(dx), surface
         nf = model.fluid_count
+        ids = np.arange(model.particle_count) if ids is None else np.asarray(ids)
+        mass, mat = by_id(model.particle_mass.numpy(), ids), by_id(model.particle_material.numpy(), ids)
         self.body = model.particle_body_np[nf:]
         self.diameters = dict(zip(info.bead_bodies, info.bead_diameters))
-        self.solid_volume = model.particle_mass.numpy()[nf:] / model.particle_rho0[nf:]
-        self.rho0 = model.material_rho0.numpy()[model.particle_material.numpy()]  # each particle's reference density
+        self.solid_volume = mass[nf:] / model.particle_rho0[nf:]
+        self.rho0 = model.material_rho0.numpy()[mat]  # each particle's reference density
         self.leak = LeakMeter(model, info)
         self.prev = prev if prev is not None else {"t": 0.0, "t_prev": 0.0, "duo": 0.0}
-        self.fluid_mass = float(model.particle_mass.numpy()[:nf].astype(np.float64).sum())
+        self.fluid_mass = float(mass[:nf].astype(np.float64).sum())
 
     def measure(self, t: float, state) -> Measurement:
         """The measures of ``state`` (a warpgut State) at time t [s]."""
         nf = self.model.fluid_count
-        x, v = state.particle_x.numpy(), state.particle_v.numpy()
+        ids = state.particle_id.numpy()
+        x, v = by_id(state.particle_x.numpy(), ids), by_id(state.particle_v.numpy(), ids)
         self.prev["t_prev"], self.prev["t"] = self.prev["t"], t
         metrics = flow_metrics(self.model, self.info, x, v, self.dx, self.prev)
         self.prev["duo"] = metrics["flow/duodenal_volume"]
@@ -134,7 +140,7 @@ class MealProbes:
         leaks, worst = self.leak(t, state.particle_x, self.dx, vertices=wall_t)
         metrics.update({"flow/fluid_mass": self.fluid_mass, "flow/leaked_particles": leaks,
                         "flow/max_outside_m": worst})
-        snap = {"x": x, "v": v, "rho": state.particle_rho.numpy(), "wall_vertices": wall_t}
+        snap = {"x": x, "v": v, "rho": by_id(state.particle_rho.numpy(), ids), "wall_vertices": wall_t}
         ratio = snap["rho"] / self.rho0  # how far the health check's density bound is (trapped liquid, a squeezed bead)
         metrics["flow/peak_density_ratio"] = float(ratio[:nf].max()) if nf else math.nan
         m = Measurement(t, metrics, snap, wall_vertices=wall_t, leaks=leaks, farthest_leak=worst)

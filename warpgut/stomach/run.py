@@ -19,6 +19,7 @@ import time as _time
 import numpy as np
 
 from warpgut.errors import InputError, InstabilityError, OutputError, RunInterrupted
+from warpgut.ordering import by_id
 from warpgut.stomach.recorder import run_paths, whole_output
 
 CPU_PRESET = {"dx": 2.5e-3, "end_time": 0.05, "output_interval": 0.01}
@@ -32,9 +33,11 @@ OLD_RUN_DEFAULTS = {**RUN_DEFAULTS, "particle_order": "added"}
 """What a run written before a setting existed had (its checkpoint does not name the setting): RUN_DEFAULTS, but
 the particles in the order they were built."""
 
-PARTICLE_ORDERS = ("cells", "added")
+PARTICLE_ORDERS = ("cells", "added", "sorted")
 """A run's particle order: "cells", the liquid and the wall's nodes in Morton order (ModelBuilder.sort_particles;
-6 % off the step at dx 0.6 mm, docs/performance.md), or "added", the order they were built in."""
+6 % off the step at dx 0.6 mm, docs/performance.md), "added", the order they were built in, or "sorted", "cells"
+with the liquid sorted again at every neighbour-list rebuild (SolverWCSPH.sort_liquid), so that the order stays
+as the flow mixes the liquid."""
 
 SETTINGS = {"dx": float, "end_time": float, "output_interval": float, "kernel": str, "integrator": str,
             "wall_spacing": float, "wall_layers": int, "particle_order": str,
@@ -485,7 +488,7 @@ class MealRun:
             self.model, self.info = build_meal(self.scene, dx=self.dx, device=self.device, min_gap=self.min_gap,
                                                neck_gap=self.neck_gap, kernel=self.kernel,
                                                wall_spacing=self.wall_spacing, wall_layers=self.wall_layers,
-                                               sort_particles=self.particle_order == "cells", stage=stage)
+                                               sort_particles=self.particle_order != "added", stage=stage)
         except KeyboardInterrupt:
             raise RunInterrupted("interrupted while building the model, before any output: nothing was written") \
                 from None
@@ -495,6 +498,7 @@ class MealRun:
         self.sim = wg.Simulation(self.model, density_tolerance=self.config.density_tolerance,
                                  solid_density_tolerance=self.solid_tolerance, integrator=self.integrator,
                                  graph=self.graph)
+        self.sim.solver.sort_liquid = self.particle_order == "sorted"
         self.recorder = Recorder(self.config.out, self.scene.name, model=self.model, info=self.info,
                                  scene=self.scene, fluid_stride=self.config.fluid_stride,
                                  snapshot_every=self.config.snapshot_every, state_bytes=state_bytes(self.sim.state),
@@ -581,8 +585,10 @@ class MealRun:
         from warpgut.stomach.probes import MealProbes
 
         open_to_min_gap(self.sim, self.info)  # built and settled without it
-        self.masses = self.model.particle_mass.numpy().copy()  # fixed from t = 0 (after equalize_duodenum)
-        self.probes = MealProbes(self.model, self.info, self.dx, surface=self.config.surface, prev=prev)
+        # fixed from t = 0 (after equalize_duodenum), in id order (a resume assigns them before the order's restore)
+        self.masses = by_id(self.model.particle_mass.numpy(), self.sim.state.particle_id.numpy()).copy()
+        self.probes = MealProbes(self.model, self.info, self.dx, surface=self.config.surface, prev=prev,
+                                 ids=self.sim.state.particle_id.numpy())
         m = self.model
         self.log(f"warpgut {wg.__version__}: {self.scene.name} on {self.device}: {m.fluid_count} fluid + "
                  f"{m.solid_count} solid + {m.wall_count} wall particles, dx = {self.dx * 1e3:.2f} mm, dt = "
