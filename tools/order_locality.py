@@ -1,8 +1,9 @@
 """How near in memory a run's liquid neighbours stay: for each particle snapshot of a run's HDF5 file, over the pairs
 of liquid particles within the kernel support (2.6 dx), the median gap between their indices and the shares of pairs
 fewer than 32 and 256 indices apart (a warp's and a block's reach), as JSON lines. A run built with
-``--particle-order cells`` starts in Morton order; the liquid is not sorted again as it moves (issue 29, item 3),
-and this says how fast that order decays.
+``--particle-order cells`` starts in Morton order and keeps it in memory as the liquid moves; this says how fast
+that order decays. Snapshots hold the particles in id order (the order built), so for a ``--particle-order sorted``
+run, whose memory order is sorted again at every rebuild, this measures the order built, not the run's.
 
     python tools/order_locality.py runs/liquid_only/liquid_only.h5
 """
