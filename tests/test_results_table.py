@@ -82,6 +82,13 @@ def test_scene_files_carry_the_papers_counts_at_the_papers_times(tiny_runs, tmp_
     assert [os.path.basename(p) for p in paths] == ["eb__friction=0.2.json", "eb__friction=0.3.json"]
     with pytest.raises(SystemExit, match="would write one file"):
         table.write_scene_files([twins[0], twins[0]], str(tmp_path / "study"))
+    # named as the paper's scenes they are, the run's own scene kept beside
+    paths = table.write_scene_files(twins, str(tmp_path / "named"), ["eb_ts001", "eb_ts005"])
+    assert [os.path.basename(p) for p in paths] == ["eb_ts001.json", "eb_ts005.json"]
+    assert [json.loads(open(p).read())["scene"] for p in paths] == ["eb_ts001", "eb_ts005"]
+    assert json.loads(open(paths[0]).read())["run_scene"] == "eb_ts0025"
+    with pytest.raises(SystemExit, match="1 names for 2 files"):
+        table.write_scene_files(twins, str(tmp_path / "named"), ["eb_ts001"])
 
 
 def test_the_resolution_table_puts_each_dx_in_a_column_beside_the_paper(tmp_path):
@@ -100,3 +107,47 @@ def test_the_resolution_table_puts_each_dx_in_a_column_beside_the_paper(tmp_path
     path = tmp_path / "res.png"
     table.resolution_figure(rows, str(path))
     assert path.stat().st_size > 10_000
+
+
+def test_the_issue_30_checks_read_the_result_files_and_say_met_not_met_or_no_data(tmp_path):
+    """tools/results_check.py on result files written as results_table writes them: seven scenes to 60 s whose
+    figures follow the paper's trends and lie within 1.5 times its figures meet every check; a trend broken, a
+    figure 2 times the paper's and a run that ended at 12 s turn their checks to "not met" and "no data"."""
+    check = load_tool("results_check")
+    liquid = {"retrograde_speed_p95_mm_s_max_9_12s": 60.0, "forward_speed_p95_mm_s_max_9_12s": 30.0,
+              "sphincter_speed_mm_s_2.5_3.5s": 12.0, "leaked_particles_max": 0, "fluid_mass_kg": [0.128, 0.128]}
+    ep = {"bead1_elongation_10.0": 1.4, "bead1_detached_fragments_10": 12, "bead1_peak_plastic_strain_10": 2.5,
+          "total_area_with_debris_cm2_10": 40.0, "total_area_with_debris_cm2_60": 53.0}
+    eb = {"bead1_elongation_10.0": 1.2, "bead1_detached_fragments_10": 200, "bead1_average_damage_10": 0.6,
+          "total_area_with_debris_cm2_60": 121.0}
+    measures = {"liquid_only": liquid, "ep_ys100": ep, "eb_ts0025": eb, "ep_ys250": {}, "ep_ys500": {},
+                "eb_ts001": {}, "eb_ts005": {}}
+    for k, (ys, ts) in enumerate(zip(("ep_ys100", "ep_ys250", "ep_ys500"), ("eb_ts001", "eb_ts0025", "eb_ts005"))):
+        measures[ys].update({"bead1_peak_plastic_strain_end": 3.0 - k, "bead1_detached_fragments_end": 20 - 5 * k})
+        measures[ts].update({"bead1_average_damage_10": 0.8 - 0.2 * k, "detached_fragments_60": 3000 - 1000 * k})
+
+    def write(folder, measures, ends=None):
+        folder.mkdir()
+        for scene, m in measures.items():
+            end = (ends or {}).get(scene, 60.0)
+            (folder / f"{scene}.json").write_text(json.dumps({"scene": scene, "end_time_s": end, "measures": m}))
+        return check.checks(check.load(str(folder)))
+
+    rows = write(tmp_path / "good", measures)
+    assert len(rows) == 14 and all(r["status"] == "met" for r in rows), [r for r in rows if r["status"] != "met"]
+    bad = json.loads(json.dumps(measures))
+    bad["ep_ys500"]["bead1_detached_fragments_end"] = 25  # more fragments at the highest yield stress
+    bad["ep_ys100"]["bead1_peak_plastic_strain_10"] = 4.2  # 2 times the paper's 2.1
+    del bad["eb_ts005"]["detached_fragments_60"]  # a run that ended at 12 s
+    bad.pop("liquid_only")
+    rows = {r["check"]: r for r in write(tmp_path / "bad", bad, {"eb_ts005": 12.0})}
+    assert rows["all seven scenes run to 60 s"]["status"] == "not met"
+    assert "eb_ts005 12 s" in rows["all seven scenes run to 60 s"]["detail"]
+    assert rows["the liquid's jets and transpyloric flow within 1.5 times the paper's"]["status"] == "no data"
+    frag = next(r for k, r in rows.items() if k.startswith("bead 1's fragments"))
+    assert frag["status"] == "not met" and "ep_ys500 25" in frag["detail"]
+    assert next(r for k, r in rows.items() if k.startswith("all beads' fragments"))["status"] == "no data"
+    strain = next(r for k, r in rows.items() if "peak plastic strain, 10 s" in k)
+    assert strain["status"] == "not met" and "2.000 times" in strain["detail"]
+    assert sum(r["status"] == "met" for r in rows.values()) == 14 - 5
+    assert check.markdown(list(rows.values())).count("\n") == 15  # header, rule and 14 rows

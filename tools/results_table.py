@@ -2,6 +2,7 @@
 
     python tools/results_table.py runs/liquid_only/liquid_only.h5 runs/ep_ys100/ep_ys100.h5 runs/eb_ts0025/eb_ts0025.h5
     python tools/results_table.py runs/*/*.h5 --out-dir docs/results      # one <scene>.json a run as well
+    python tools/results_table.py ys/*/ep_ys100.h5 --out-dir docs/results --names ep_ys100,ep_ys250,ep_ys500
     python tools/results_table.py runs/ep_*mm/ep_ys100.h5 --resolution res.md --resolution-figure res.png
 
 Liquid: the mean axial speed through the sphincter section around 3 s (paper 10-20 mm/s), the peak retrograde
@@ -162,7 +163,8 @@ def summarize(path: str) -> dict:
         m = f["metrics"]
         t = m["time"][()]
         out = {"file": path, "scene": f.attrs.get("scene_name", ""), "dx_mm": 1e3 * float(f.attrs["dx"]),
-               "device": f.attrs.get("device", ""), "t_end_s": float(t[-1]), "outputs": len(t),
+               "device": f.attrs.get("device", ""), "device_name": f.attrs.get("device_name", ""),
+               "t_end_s": float(t[-1]), "outputs": len(t),
                "run_wall_s": run_wall_seconds(f)}
         out.update(_flow_measures(t, m["flow"]))
         if "beads" in m:
@@ -170,26 +172,37 @@ def summarize(path: str) -> dict:
     return out
 
 
-def write_scene_files(rows: list, folder: str) -> list:
+def write_scene_files(rows: list, folder: str, names: list | None = None, device_names: list | None = None) -> list:
     """One JSON file a run, ``<folder>/<scene>.json``: its summary (summarize), the file it came from, its end time,
     dx and wall seconds (warpgut.output.run_wall_seconds), and the paper's figures of its kind (PAPER) beside them,
-    for tables and checks to read. Runs of one scene (a study's, `warpgut sweep`) are named by their folders instead,
-    ``<folder>/<run folder>.json``, so that none overwrites another. Returns the paths."""
+    for tables and checks to read (tools/results_check.py). Runs of one scene (a study's, `warpgut sweep`) are named
+    by their folders instead, ``<folder>/<run folder>.json``, so that none overwrites another; ``names``, one a
+    row, names them instead (e.g. the paper's scene that a study's run of the baseline scene with one attribute
+    changed is: ``ep_ys250``), the file's own scene kept as ``run_scene``; ``device_names``, one a row, the card each
+    ran on where its file does not name it (runs written before the ``device_name`` attribute). Returns the
+    paths."""
     import os
     from collections import Counter
 
     os.makedirs(folder, exist_ok=True)
     shared = {k for k, n in Counter(r["scene"] for r in rows).items() if n > 1}
-    names = [os.path.basename(os.path.dirname(os.path.abspath(r["file"]))) if r["scene"] in shared else r["scene"]
-             for r in rows]
+    if names is not None and len(names) != len(rows):
+        raise SystemExit(f"--names: {len(names)} names for {len(rows)} files")
+    if device_names is not None and len(device_names) != len(rows):
+        raise SystemExit(f"--device-names: {len(device_names)} names for {len(rows)} files")
+    given = names is not None
+    names = names or [os.path.basename(os.path.dirname(os.path.abspath(r["file"]))) if r["scene"] in shared
+                      else r["scene"] for r in rows]
     if len(set(names)) < len(names):
         raise SystemExit(f"--out-dir: two of the runs would write one file ({sorted(names)}): give them apart")
     paths = []
-    for r, name in zip(rows, names):
+    for k, (r, name) in enumerate(zip(rows, names)):
         kind = "liquid" if "bead1_elongation_peak" not in r else ("eb" if r["scene"].startswith("eb") else "ep")
         path = os.path.join(folder, f"{name}.json")
         with open(path, "w") as f:
-            json.dump({"scene": r["scene"], "dx_m": 1e-3 * r["dx_mm"], "device": r["device"],
+            json.dump({"scene": name if given else r["scene"], "run_scene": r["scene"], "dx_m": 1e-3 * r["dx_mm"],
+                       "device": r["device"],
+                       "device_name": r["device_name"] or (device_names[k] if device_names else ""),
                        "end_time_s": r["t_end_s"], "wall_s": r["run_wall_s"], "measures": r, "paper": PAPER[kind]},
                       f, indent=1)
         paths.append(path)
@@ -290,6 +303,10 @@ def main(argv=None):
     ap.add_argument("files", nargs="+")
     ap.add_argument("--json", default="", help="also write the summaries here")
     ap.add_argument("--out-dir", default="", help="also write one <scene>.json a run here (e.g. docs/results)")
+    ap.add_argument("--names", default="", help="with --out-dir: the files' names there, comma-separated, one a run "
+                                                "(default: each run's scene, or its folder for runs of one scene)")
+    ap.add_argument("--device-names", default="", help="with --out-dir: the card each run ran on, comma-separated, "
+                                                       "one a run, for files that do not name it")
     ap.add_argument("--resolution", default="", help="also write the first TAC's bead-1 measures of the runs, a "
                                                      "column a dx, as Markdown here (issue 30's resolution table)")
     ap.add_argument("--resolution-figure", default="", help="and as a PNG here, each measure against dx")
@@ -301,7 +318,8 @@ def main(argv=None):
     if args.resolution_figure:
         resolution_figure(rows, args.resolution_figure)
     if args.out_dir:
-        for path in write_scene_files(rows, args.out_dir):
+        for path in write_scene_files(rows, args.out_dir, args.names.split(",") if args.names else None,
+                                      args.device_names.split(",") if args.device_names else None):
             print(path)
     for r in rows:
         print(f"\n### {r['scene']} (dx {r['dx_mm']:.2f} mm, {r['device']}, to t = {r['t_end_s']:.2f} s)")

@@ -509,8 +509,11 @@ class MealRun:
         import warpgut as wg
 
         model, scene, info = self.model, self.scene, self.info
+        import warp as wp
+
         return {"scene_name": scene.name, "version": wg.__version__, "dx": self.dx, "device": str(self.device),
-                "output_interval": self.interval, "end_time": self.end_time, "particles": model.particle_count,
+                "device_name": wp.get_device(self.device).name, "output_interval": self.interval,
+                "end_time": self.end_time, "particles": model.particle_count,
                 "min_gap": info.min_gap, "neck_gap": info.neck_gap, "kernel": self.kernel,
                 "integrator": self.integrator, "wall_spacing": self.wall_spacing, "wall_layers": self.wall_layers,
                 "particle_order": self.particle_order, "wall_crowding": bool(model.wall_crowding),
