@@ -66,8 +66,8 @@ def _parser() -> argparse.ArgumentParser:
                     help="with --scene: the antral wall's layers (default 3; ModelBuilder.mesh_wall_layers)")
     ap.add_argument("--particle-order", default=RUN_DEFAULTS["particle_order"], choices=PARTICLE_ORDERS,
                     help="cells: the liquid and a mesh wall's nodes in Morton order (ModelBuilder.sort_particles; the "
-                         "run's default); added: as built; sorted: cells, and the liquid sorted again at every neighbour-list "
-                         "rebuild (SolverWCSPH.sort_liquid)")
+                         "run's default); added: as built; sorted: cells, and the liquid sorted again at every "
+                         "neighbour-list rebuild (SolverWCSPH.sort_liquid)")
     ap.add_argument("--graph", action="store_true",
                     help="time the steps as captured graphs (Simulation.graph; the kernel breakdown stays eager)")
     ap.add_argument("--grid-cell", type=float, default=1.0,

@@ -31,8 +31,8 @@ def digest(scene_path: str, dx: float, end_time: float, device=None, perturb: fl
     import warp as wp
 
     import warpgut as wg
-    from warpgut.stomach.meal import SOLID_DENSITY_TOLERANCE, build_meal, open_to_min_gap, settle_meal
     from warpgut.ordering import by_id
+    from warpgut.stomach.meal import SOLID_DENSITY_TOLERANCE, build_meal, open_to_min_gap, settle_meal
     from warpgut.stomach.scene import read_scene
 
     device = wp.get_device(device) if device else wp.get_preferred_device()

@@ -283,8 +283,8 @@ def _add_run_parser(sub):
                     help="wall particle layers behind the surface, 1 to 4 (default 3); a resume keeps the run's")
     rp.add_argument("--particle-order", default=None, choices=PARTICLE_ORDERS,
                     help="cells: the liquid and the wall's nodes in Morton order, neighbours near in memory (default; "
-                         "6 %% off the step at dx 0.6 mm); added: as built; sorted: cells, and the liquid sorted again at every "
-                         "neighbour-list rebuild; a resume keeps the run's")
+                         "6 %% off the step at dx 0.6 mm); added: as built; sorted: cells, and the liquid sorted "
+                         "again at every neighbour-list rebuild; a resume keeps the run's")
     rp.add_argument("--graph", action=argparse.BooleanOptionalAction, default=None,
                     help="each step's work after the neighbour lists as one launch of a captured graph "
                          "(docs/model.md, 'The step as a graph'; default: on a GPU, not on the CPU)")

@@ -25,9 +25,9 @@ UNITS = {
     "rest_vertices": "m", "faces": "-", "centreline": "m", "wall_rest_x": "m",
     # checkpoint (warpgut.state.State's arrays, and the particle masses)
     "particle_x": "m", "particle_v": "m/s", "particle_rho": "kg/m^3", "particle_rho_residual": "kg/m^3",
-    "particle_pressure": "Pa", "particle_id": "-", "particle_mass": "kg", "solid_stress": "Pa", "solid_plastic_strain": "1",
-    "solid_damage": "1", "solid_yield_stress": "Pa", "contact_partner": "-", "contact_xi": "m", "wall_x": "m",
-    "wall_v": "m/s", "wall_normal": "1", "wall_area": "m^2", "wall_volume": "m^3",
+    "particle_pressure": "Pa", "particle_id": "-", "particle_mass": "kg", "solid_stress": "Pa",
+    "solid_plastic_strain": "1", "solid_damage": "1", "solid_yield_stress": "Pa", "contact_partner": "-",
+    "contact_xi": "m", "wall_x": "m", "wall_v": "m/s", "wall_normal": "1", "wall_area": "m^2", "wall_volume": "m^3",
     # checkpoint of a "pec" run: the last corrector's rates (SolverWCSPH.lagged_rates)
     "rate_acc": "m/s^2", "rate_drho": "kg/(m^3 s)", "rate_dS": "Pa/s",
 }

@@ -506,11 +506,11 @@ class MealRun:
 
     def _attrs(self) -> dict:
         """The HDF5 root attributes of the run."""
+        import warp as wp
+
         import warpgut as wg
 
         model, scene, info = self.model, self.scene, self.info
-        import warp as wp
-
         return {"scene_name": scene.name, "version": wg.__version__, "dx": self.dx, "device": str(self.device),
                 "device_name": wp.get_device(self.device).name, "output_interval": self.interval,
                 "end_time": self.end_time, "particles": model.particle_count,
