@@ -156,7 +156,7 @@ def test_a_liquid_sorted_at_its_rebuilds_is_the_same_liquid_moving_the_same_way(
     a permutation of every liquid row (the state, the model's masses and materials, read by particle id, bitwise
     as before; the rows in key order), and 30 steps later the sorted tank's particles, by id, are where the unsorted
     tank's are (to 1e-4 dx: float32 sums in another order)."""
-    from warpgut.ordering import by_id, morton_keys
+    from warpgut.ordering import by_id, morton_cell_side, morton_keys
 
     bench = load_tool("bench")
     dx = 1.0e-3
@@ -181,7 +181,7 @@ def test_a_liquid_sorted_at_its_rebuilds_is_the_same_liquid_moving_the_same_way(
     assert np.array_equal(by_id(m.particle_mass.numpy(), ids), mass0)
     assert np.array_equal(by_id(m.particle_material.numpy(), ids), mat0)
     lo = np.asarray(m.bounds_lo)
-    side = max(m.h, float(np.max(np.asarray(m.bounds_hi) - lo)) / 1023.0)
+    side = morton_cell_side(m.h, float(np.max(np.asarray(m.bounds_hi) - lo)))
     assert np.all(np.diff(morton_keys(after["particle_x"][:nf].astype(np.float64), lo, side)) >= 0)
     for s in sims:
         s.run(steps=30)

@@ -54,8 +54,7 @@ def digest(scene_path: str, dx: float, end_time: float, device=None, perturb: fl
     wall = time.perf_counter() - t0
     arrays = sim.state.numpy()
     ids = arrays["particle_id"]  # the particles' rows in id order: the same digest in any memory order
-    arrays = {k: by_id(v, ids) if isinstance(v, np.ndarray) and len(v) == model.particle_count and k != "particle_id"
-              else v for k, v in arrays.items()}
+    arrays = {k: by_id(v, ids) if k.startswith("particle_") and k != "particle_id" else v for k, v in arrays.items()}
     out = {"scene": scene_path, "dx_m": dx, "perturb": perturb, "integrator": integrator,
            "wall_spacing": wall_spacing, "wall_layers": wall_layers or 3, "particle_order": particle_order,
            "wall_particles": model.wall_count, "graph": graph,

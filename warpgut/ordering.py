@@ -28,9 +28,14 @@ def morton_order(points, cell: float) -> np.ndarray:
     if len(p) == 0:
         return np.zeros(0, dtype=np.int64)
     lo = p.min(axis=0)
-    span = float(np.max(p.max(axis=0) - lo))
-    side = max(float(cell), span / float(2**MORTON_BITS - 1), np.finfo(float).tiny)
+    side = morton_cell_side(cell, float(np.max(p.max(axis=0) - lo)))
     return np.argsort(morton_keys(p, lo, side), kind="stable")
+
+
+def morton_cell_side(cell: float, span: float) -> float:
+    """The side [m] of a Morton key's cells: ``cell`` [m], coarsened where ``span`` [m] (the largest extent of the
+    points) covers more than 2^MORTON_BITS - 1 of them (never zero)."""
+    return max(float(cell), float(span) / float(2**MORTON_BITS - 1), np.finfo(float).tiny)
 
 
 def morton_keys(points, lo, side: float) -> np.ndarray:

@@ -11,6 +11,7 @@ import warp as wp
 
 from warpgut.kernels import contact, fluid, integrate, neighbors, ordering, reduce, solid, walls
 from warpgut.model import Model, kernel_id
+from warpgut.ordering import morton_cell_side
 from warpgut.state import State
 
 INTEGRATORS = ("epec", "pec")
@@ -595,16 +596,16 @@ class SolverWCSPH:
                               wp.float32: wp.zeros(nf, dtype=float, device=dev),
                               wp.int32: wp.zeros(nf, dtype=wp.int32, device=dev)}
         lo, hi = np.asarray(m.bounds_lo, np.float64), np.asarray(m.bounds_hi, np.float64)
-        side = max(float(m.h), float(np.max(hi - lo)) / 1023.0)
+        side = morton_cell_side(m.h, float(np.max(hi - lo)))
         self._sort_lo, self._sort_inv_side = wp.vec3(*lo.tolist()), 1.0 / side
 
     def _permuted_rows(self, state: State) -> list:
-        """The arrays whose liquid rows (the first fluid_count) a sort permutes: the state's particle arrays, the
-        lagged rates and the model's particle masses and materials (the liquid's bodies are all -1)."""
+        """The arrays whose liquid rows (the first fluid_count) a sort permutes: every particle_* array of the state
+        (particle_id with them), the lagged rates and the model's particle masses and materials (the liquid's
+        bodies are all -1)."""
         m = self.model
-        return [state.particle_x, state.particle_v, state.particle_rho, state.particle_rho_residual,
-                state.particle_pressure, state.particle_id, self._acc, self._drho, m.particle_mass,
-                m.particle_material]
+        rows = [a for k, a in vars(state).items() if k.startswith("particle_") and isinstance(a, wp.array)]
+        return rows + [self._acc, self._drho, m.particle_mass, m.particle_material]
 
     def _permute_liquid(self, rows: wp.array, arrays: list) -> None:
         """Row i of the liquid in each of arrays (shape [particle_count]) becomes its row rows[i], in place."""

@@ -531,16 +531,18 @@ def _quiet_dask() -> None:
         logging.getLogger(name).setLevel(logging.CRITICAL)
 
 
+RUN_COLUMNS = ("status", "end_time", "device", "wall_s", "run_wall_s", "particle_steps_per_s")
+"""The study table's columns of a run's record (between its name, scene and parameters and its final measures)."""
+
+
 def write_table(study: Study, summaries: list, out: str) -> None:
     """``<out>/study.json`` (the summaries) and ``<out>/study.csv``: a row a run, its parameters, status, end time,
     device, wall time [s] (this call's, and run_wall_s: the whole run's), particle-steps/s and every final metric
     (``beads/<bead>/<measure>``, ``flow/<measure>``; vectors left out)."""
     rows, keys = [], []
     for s in summaries:
-        row = {"name": s["name"], "scene": os.path.basename(s["scene"]), **s["params"], "status": s["status"],
-               "end_time": (s.get("metrics") or {}).get("time"), "device": s.get("device"),
-               "wall_s": s.get("wall_s"), "run_wall_s": s.get("run_wall_s"),
-               "particle_steps_per_s": s.get("particle_steps_per_s")}
+        record = {**{k: s.get(k) for k in RUN_COLUMNS}, "end_time": (s.get("metrics") or {}).get("time")}
+        row = {"name": s["name"], "scene": os.path.basename(s["scene"]), **s["params"], **record}
         row.update({k: v for k, v in (s.get("metrics") or {}).items() if not isinstance(v, list) and k != "time"})
         rows.append(row)
         keys += [k for k in row if k not in keys]
@@ -572,7 +574,7 @@ def plot_study(out: str, measure: str, against: str | None = None, dest: str | N
     if not rows or measure not in rows[0]:
         known = [k for k in (rows[0] if rows else {}) if "/" in k]
         raise InputError(f"{path}: no measure {measure!r} (known: {', '.join(known[:12])}, ...)")
-    fixed = {"name", "status", "end_time", "device", "wall_s", "run_wall_s", "particle_steps_per_s"} | {k for k in rows[0] if "/" in k}
+    fixed = {"name", *RUN_COLUMNS} | {k for k in rows[0] if "/" in k}
     params = [k for k in rows[0] if k not in fixed and len({r[k] for r in rows}) > 1]
     against = against or (params[0] if params else "scene")
     if against not in rows[0]:

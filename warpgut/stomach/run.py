@@ -588,10 +588,10 @@ class MealRun:
         from warpgut.stomach.probes import MealProbes
 
         open_to_min_gap(self.sim, self.info)  # built and settled without it
+        ids = self.sim.state.particle_id.numpy()
         # fixed from t = 0 (after equalize_duodenum), in id order (a resume assigns them before the order's restore)
-        self.masses = by_id(self.model.particle_mass.numpy(), self.sim.state.particle_id.numpy()).copy()
-        self.probes = MealProbes(self.model, self.info, self.dx, surface=self.config.surface, prev=prev,
-                                 ids=self.sim.state.particle_id.numpy())
+        self.masses = by_id(self.model.particle_mass.numpy(), ids).copy()
+        self.probes = MealProbes(self.model, self.info, self.dx, surface=self.config.surface, prev=prev, ids=ids)
         m = self.model
         self.log(f"warpgut {wg.__version__}: {self.scene.name} on {self.device}: {m.fluid_count} fluid + "
                  f"{m.solid_count} solid + {m.wall_count} wall particles, dx = {self.dx * 1e3:.2f} mm, dt = "
