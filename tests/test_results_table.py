@@ -151,3 +151,36 @@ def test_the_issue_30_checks_read_the_result_files_and_say_met_not_met_or_no_dat
     assert strain["status"] == "not met" and "2.000 times" in strain["detail"]
     assert sum(r["status"] == "met" for r in rows.values()) == 14 - 5
     assert check.markdown(list(rows.values())).count("\n") == 15  # header, rule and 14 rows
+
+
+def test_the_checks_read_the_finest_run_of_a_baseline_and_a_trend_at_the_dx_all_its_scenes_share(tmp_path):
+    """A scene's runs at two resolutions (results_table --dx-in-name beside its best run's file): the baseline's
+    check reads the finer run, the yield-stress trend the dx that all three scenes were run at, and each figure names
+    its dx; a trend whose scenes share no dx has no data."""
+    check = load_tool("results_check")
+    table = load_tool("results_table")
+    folder = tmp_path / "res"
+
+    def run(scene, dx_mm, strain, fragments):
+        return {"scene": scene, "dx_mm": dx_mm, "device": "cpu", "device_name": "", "t_end_s": 12.0,
+                "run_wall_s": None, "file": f"{scene}.h5", "bead1_elongation_peak": [1.2, 9.7],
+                "bead1_peak_plastic_strain_end": strain, "bead1_detached_fragments_end": fragments,
+                "bead1_peak_plastic_strain_10": strain, "bead1_detached_fragments_10": fragments}
+
+    coarse = [run("ep_ys100", 1.5, 4.0, 1), run("ep_ys250", 1.5, 3.0, 3), run("ep_ys500", 1.5, 1.0, 1)]
+    names = [p.rsplit("/", 1)[-1] for p in table.write_scene_files(coarse, str(folder), dx_in_name=True)]
+    assert names == ["ep_ys100_1.5mm.json", "ep_ys250_1.5mm.json", "ep_ys500_1.5mm.json"]
+    table.write_scene_files([run("ep_ys100", 0.6, 10.0, 20)], str(folder))
+    results = check.load(str(folder))
+    assert [r["dx_m"] for r in results["ep_ys100"]] == [0.0006, 0.0015]
+    rows = {r["check"]: r for r in check.checks(results)}
+    strain = next(r for k, r in rows.items() if k.startswith("bead 1's peak plastic strain falls"))
+    assert strain["status"] == "met" and strain["detail"].endswith("ep_ys500 1 (dx 1.5 mm)")
+    frag = next(r for k, r in rows.items() if k.startswith("ep_ys100: bead 1 fragments"))
+    assert frag["status"] == "met" and "20 (1.333 times; dx 0.6 mm)" == frag["detail"]
+    assert "ep_ys100 12 s (0.6 mm)" in rows["all seven scenes run to 60 s"]["detail"]
+    (folder / "ep_ys250_1.5mm.json").unlink()
+    table.write_scene_files([run("ep_ys250", 1.0, 3.0, 3)], str(folder), dx_in_name=True)
+    strain = next(r for r in check.checks(check.load(str(folder)))
+                  if r["check"].startswith("bead 1's peak plastic strain falls"))
+    assert strain["status"] == "no data" and "ep_ys250 at 1 mm" in strain["detail"]

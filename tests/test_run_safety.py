@@ -486,6 +486,7 @@ def test_a_checkpoint_every_n_outputs_and_at_the_last(eb_scene, tmp_path, monkey
     summary = run_meal(eb_scene, out=str(tmp_path / "every2"), end_time=0.006, checkpoint_every=2, **kw)
     assert times == pytest.approx([0.0, 0.004, 0.006], abs=3e-4)  # an output at the first step past its time
     assert summary["output_s"] > 0.0 and summary["output_s"] < summary["wall_s"]
+    assert summary["neighbor_builds"] >= len(times)  # each checkpoint builds the lists afresh
     ckpt = read_resume(summary["outputs"]["hdf5"])[0]
     assert ckpt[0] == pytest.approx(times[-1])
     times.clear()

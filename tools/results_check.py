@@ -17,6 +17,10 @@ The checks (the paper's figures: REFERENCE §6, tools/results_table.py PAPER):
 - the EB beads' total area (with their debris) at 60 s above the EP beads';
 - the two baselines' bead-1 elongation, fragments, damage or plastic strain and area at 10 s within a factor 1.5
   of the paper's.
+
+A scene may have runs at several resolutions (``<scene>.json`` and ``<scene>_<dx>mm.json``): the liquid's and the
+baselines' checks read the finest; a trend reads the finest dx that all its scenes were run at; the 60 s check each
+scene's longest run. Every figure names its dx.
 """
 
 from __future__ import annotations
@@ -48,13 +52,28 @@ BASELINES = {
 
 
 def load(folder: str) -> dict:
-    """The result files of ``folder`` by scene name (the file's name without .json)."""
+    """The result files of ``folder`` by scene: ``{scene: [result, ...]}``, a scene's runs at several resolutions
+    (``<scene>.json``, ``<scene>_1.5mm.json``: tools/results_table.py --dx-in-name) finest dx first, then the
+    latest end; the scene is the file's ``scene`` (its name without .json where it has none)."""
     out = {}
     for name in sorted(os.listdir(folder)):
         if name.endswith(".json"):
             with open(os.path.join(folder, name)) as f:
-                out[name[:-5]] = json.load(f)
+                r = json.load(f)
+            out.setdefault(r.get("scene", name[:-5]), []).append(r)
+    for runs in out.values():
+        runs.sort(key=lambda r: (r.get("dx_m") or 0.0, -round(r["end_time_s"], 2)))
     return out
+
+
+def _mm(r: dict) -> str:
+    return f"{1e3 * r['dx_m']:g} mm" if r.get("dx_m") else "dx not given"
+
+
+def _best(results: dict, scene: str) -> dict | None:
+    """The scene's run at the finest dx (of those, the longest), or None."""
+    runs = results.get(scene)
+    return runs[0] if runs else None
 
 
 def _check(name: str, status: str, detail: str) -> dict:
@@ -67,33 +86,44 @@ def _within(value: float, lo: float, hi: float | None = None) -> bool:
     return lo / FACTOR <= value <= hi * FACTOR
 
 
-def _measure(results: dict, scene: str, key: str):
-    r = results.get(scene)
+def _measure(r: dict | None, key: str):
     return None if r is None else r["measures"].get(key)
 
 
 def _order(results: dict, scenes: tuple, key: str, what: str, at: str) -> dict:
-    """Whether ``key`` falls strictly along ``scenes`` (each scene's result file)."""
-    vals = [_measure(results, s, key) for s in scenes]
-    missing = [s for s, v in zip(scenes, vals) if v is None]
+    """Whether ``key`` falls strictly along ``scenes``, read from their runs at the finest dx that all of them have
+    (a trend is one resolution's: the same runs' measures move with dx)."""
+    name = f"{what} falls along {', '.join(scenes)} ({at})"
+    if any(s not in results for s in scenes):
+        return _check(name, "no data", ", ".join(f"{s} no file" for s in scenes if s not in results))
+    common = set.intersection(*({r.get("dx_m") for r in results[s]} for s in scenes))
+    if not common:
+        return _check(name, "no data", "no dx common to all: " + "; ".join(
+            f"{s} at {', '.join(_mm(r) for r in results[s])}" for s in scenes))
+    dx = min(common, key=lambda d: d or 0.0)
+    runs = [next(r for r in results[s] if r.get("dx_m") == dx) for s in scenes]
+    vals = [_measure(r, key) for r in runs]
     shown = ", ".join(f"{s} {v:.4g}" if v is not None else f"{s} -" for s, v in zip(scenes, vals))
+    shown += f" (dx {_mm(runs[0])})"
+    missing = [(s, r) for s, r, v in zip(scenes, runs, vals) if v is None]
     if missing:
-        ends = ", ".join(f"{s} to {results[s]['end_time_s']:.4g} s" if s in results else f"{s} no file"
-                         for s in missing)
-        return _check(f"{what} falls along {', '.join(scenes)} ({at})", "no data", f"{shown} ({ends})")
+        return _check(name, "no data", shown[:-1] + "; " + ", ".join(f"{s} to {r['end_time_s']:.4g} s"
+                                                                    for s, r in missing) + ")")
     met = all(a > b for a, b in zip(vals, vals[1:]))
-    return _check(f"{what} falls along {', '.join(scenes)} ({at})", "met" if met else "not met", shown)
+    return _check(name, "met" if met else "not met", shown)
 
 
 def checks(results: dict) -> list:
     """Issue 30's checks (the module docstring) on ``results`` (load's dict): a list of {check, status ("met",
     "not met", "no data"), detail}."""
     out = []
-    ends = {s: results[s]["end_time_s"] for s in SCENES if s in results}
-    done = [s for s in SCENES if ends.get(s, 0.0) >= END_TIME - 0.05]
+    longest = {s: max(results[s], key=lambda r: (round(r["end_time_s"], 2), -(r.get("dx_m") or 0.0)))
+               for s in SCENES if s in results}
+    done = [s for s in SCENES if s in longest and longest[s]["end_time_s"] >= END_TIME - 0.05]
     out.append(_check(f"all seven scenes run to {END_TIME:g} s", "met" if len(done) == len(SCENES) else "not met",
-                      ", ".join(f"{s} {ends[s]:.4g} s" if s in ends else f"{s} no file" for s in SCENES)))
-    liq = results.get("liquid_only")
+                      ", ".join(f"{s} {longest[s]['end_time_s']:.4g} s ({_mm(longest[s])})" if s in longest
+                                else f"{s} no file" for s in SCENES)))
+    liq = _best(results, "liquid_only")
     if liq is None:
         out.append(_check("the liquid's jets and transpyloric flow within 1.5 times the paper's", "no data",
                           "no liquid_only result file"))
@@ -114,14 +144,14 @@ def checks(results: dict) -> list:
             out.append(_check("the liquid's jets and transpyloric flow within 1.5 times the paper's",
                               "met" if met else "not met",
                               f"{detail}; leaks {m.get('leaked_particles_max')}, "
-                              f"mass {mass[0]:.6g} -> {mass[1]:.6g} kg"))
+                              f"mass {mass[0]:.6g} -> {mass[1]:.6g} kg; dx {_mm(liq)}"))
     ys = ("ep_ys100", "ep_ys250", "ep_ys500")
     ts = ("eb_ts001", "eb_ts0025", "eb_ts005")
     out.append(_order(results, ys, "bead1_peak_plastic_strain_end", "bead 1's peak plastic strain", "run's end"))
     out.append(_order(results, ys, "bead1_detached_fragments_end", "bead 1's fragments", "run's end"))
     out.append(_order(results, ts, "bead1_average_damage_10", "bead 1's average damage", "10 s"))
     out.append(_order(results, ts, "detached_fragments_60", "all beads' fragments", "60 s"))
-    ep, eb = (_measure(results, s, "total_area_with_debris_cm2_60") for s in ("ep_ys100", "eb_ts0025"))
+    ep, eb = (_measure(_best(results, s), "total_area_with_debris_cm2_60") for s in ("ep_ys100", "eb_ts0025"))
     if ep is None or eb is None:
         out.append(_check("EB beads' total area above EP's (60 s)", "no data",
                           f"ep_ys100 {ep if ep is not None else '-'}, eb_ts0025 {eb if eb is not None else '-'}"))
@@ -130,13 +160,14 @@ def checks(results: dict) -> list:
                           f"eb_ts0025 {eb:.4g} cm^2, ep_ys100 {ep:.4g} cm^2"))
     for scene, figures in BASELINES.items():
         for key, paper, what in figures:
-            v = _measure(results, scene, key)
+            r = _best(results, scene)
+            v = _measure(r, key)
             name = f"{scene}: {what} within 1.5 times the paper's {paper:g}"
             if v is None:
-                out.append(_check(name, "no data", "no such measure" if scene in results else "no result file"))
+                out.append(_check(name, "no data", "no such measure" if r is not None else "no result file"))
             else:
                 out.append(_check(name, "met" if _within(float(v), paper) else "not met",
-                                  f"{float(v):.4g} ({float(v) / paper:.3f} times)"))
+                                  f"{float(v):.4g} ({float(v) / paper:.3f} times; dx {_mm(r)})"))
     return out
 
 

@@ -172,15 +172,18 @@ def summarize(path: str) -> dict:
     return out
 
 
-def write_scene_files(rows: list, folder: str, names: list | None = None, device_names: list | None = None) -> list:
+def write_scene_files(rows: list, folder: str, names: list | None = None, device_names: list | None = None,
+                      dx_in_name: bool = False) -> list:
     """One JSON file a run, ``<folder>/<scene>.json``: its summary (summarize), the file it came from, its end time,
     dx and wall seconds (warpgut.output.run_wall_seconds), and the paper's figures of its kind (PAPER) beside them,
     for tables and checks to read (tools/results_check.py). Runs of one scene (a study's, `warpgut sweep`) are named
     by their folders instead, ``<folder>/<run folder>.json``, so that none overwrites another; ``names``, one a
     row, names them instead (e.g. the paper's scene that a study's run of the baseline scene with one attribute
     changed is: ``ep_ys250``), the file's own scene kept as ``run_scene``; ``device_names``, one a row, the card each
-    ran on where its file does not name it (runs written before the ``device_name`` attribute). Returns the
-    paths."""
+    ran on where its file does not name it (runs written before the ``device_name`` attribute); ``dx_in_name``:
+    ``<folder>/<scene>_<dx>mm.json`` (e.g. ``ep_ys100_1.5mm.json``), a scene's run at another resolution beside its
+    best run's ``<scene>.json``, the ``scene`` inside either the same (tools/results_check.py groups by it). Returns
+    the paths."""
     import os
     from collections import Counter
 
@@ -198,7 +201,7 @@ def write_scene_files(rows: list, folder: str, names: list | None = None, device
     paths = []
     for k, (r, name) in enumerate(zip(rows, names)):
         kind = "liquid" if "bead1_elongation_peak" not in r else ("eb" if r["scene"].startswith("eb") else "ep")
-        path = os.path.join(folder, f"{name}.json")
+        path = os.path.join(folder, f"{name}_{r['dx_mm']:g}mm.json" if dx_in_name else f"{name}.json")
         with open(path, "w") as f:
             json.dump({"scene": name if given else r["scene"], "run_scene": r["scene"], "dx_m": 1e-3 * r["dx_mm"],
                        "device": r["device"],
@@ -307,6 +310,8 @@ def main(argv=None):
                                                 "(default: each run's scene, or its folder for runs of one scene)")
     ap.add_argument("--device-names", default="", help="with --out-dir: the card each run ran on, comma-separated, "
                                                        "one a run, for files that do not name it")
+    ap.add_argument("--dx-in-name", action="store_true", help="with --out-dir: name the files <scene>_<dx>mm.json, "
+                    "a run at another resolution than the scene's best (<scene>.json)")
     ap.add_argument("--resolution", default="", help="also write the first TAC's bead-1 measures of the runs, a "
                                                      "column a dx, as Markdown here (issue 30's resolution table)")
     ap.add_argument("--resolution-figure", default="", help="and as a PNG here, each measure against dx")
@@ -319,7 +324,8 @@ def main(argv=None):
         resolution_figure(rows, args.resolution_figure)
     if args.out_dir:
         for path in write_scene_files(rows, args.out_dir, args.names.split(",") if args.names else None,
-                                      args.device_names.split(",") if args.device_names else None):
+                                      args.device_names.split(",") if args.device_names else None,
+                                      args.dx_in_name):
             print(path)
     for r in rows:
         print(f"\n### {r['scene']} (dx {r['dx_mm']:.2f} mm, {r['device']}, to t = {r['t_end_s']:.2f} s)")

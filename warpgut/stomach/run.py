@@ -336,7 +336,8 @@ def _health_text(e: InstabilityError, sim) -> str:
 class MealRun:
     """One meal run of a RunConfig: ``run()`` builds (or resumes), steps to the end time, measures and records
     every output interval, and returns a summary (scene, device, dx, end time, steps, wall seconds and the part of
-    them spent in the outputs, particles, particle-steps/s, output paths, the last metrics row; all of this call's,
+    them spent in the outputs, neighbour-list builds, particles, particle-steps/s, output paths, the last metrics
+    row; all of this call's,
     a resumed run's since its checkpoint; and ``run_wall_s``, the stepping and outputs' wall seconds of the whole
     run from t = 0, over every call that ran it: each checkpoint holds the sum up to it, so the steps an interrupted
     call made after its last checkpoint, which the resume makes again, count once).
@@ -681,7 +682,7 @@ class MealRun:
                     wall, steps_s, psteps_s = self._rates()
                     self.log(f"warpgut: t = {sim.time:.4f} s, step {sim.steps}, {steps_s:.4g} steps/s "
                              f"({psteps_s:.3g} particle-steps/s), {wall:.1f} s wall ({self.output_s:.1f} s of it in "
-                             f"outputs)")
+                             f"outputs), {sim.solver.rebuilds} neighbour-list builds")
             failed = False
         except KeyboardInterrupt:
             hint = ": continue with --resume" if math.isfinite(self.recorder.t_ckpt) else ""
@@ -704,7 +705,7 @@ class MealRun:
         model, steps = self.model, self.sim.steps - self._steps0
         summary = {"scene": self.scene.name, "device": str(self.device), "dx": self.dx, "end_time": self.sim.time,
                    "steps": steps, "wall_s": wall, "run_wall_s": self._wall_prior + wall, "output_s": self.output_s,
-                   "particles": model.particle_count,
+                   "neighbor_builds": self.sim.solver.rebuilds, "particles": model.particle_count,
                    "fluid": model.fluid_count,
                    "solid": model.solid_count, "walls": model.wall_count, "particle_steps_per_s": psteps_s,
                    "outputs": self.recorder.paths,
