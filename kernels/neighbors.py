@@ -1,5 +1,5 @@
-"""Verlet neighbour lists built from Warp's HashGrid, reused over the steps while particles move less
-than half the skin, and the displacement check that decides when to rebuild."""
+"""Verlet neighbour lists built from Warp's HashGrid, reused over the steps while no two points can have come
+within the support from beyond the search radius, and the displacement check that decides when to rebuild."""
 
 import warp as wp
 
@@ -47,26 +47,32 @@ def build_neighbor_list(
 @wp.kernel
 def max_displacement(
     x: wp.array(dtype=wp.vec3),
+    v: wp.array(dtype=wp.vec3),
     x_ref: wp.array(dtype=wp.vec3),
     wall_x: wp.array(dtype=wp.vec3),
+    wall_v: wp.array(dtype=wp.vec3),
     wall_x_ref: wp.array(dtype=wp.vec3),
     period: wp.vec3,
+    clock: wp.array(dtype=wp.float64),
+    lead_steps: float,
     # outputs
     partial_out: wp.array(dtype=float),
 ):
-    """partial_out[t] = max |x_i - x_ref_i| [m] over points i = t, t + T, ... of the particles and of the wall (T =
-    partial_out.shape[0] threads, reduce.partial_threads; either set may be empty); reduce.max_reduce then takes the
-    maximum of the T."""
+    """partial_out[t] = max (|x_i - x_ref_i| + lead_steps dt |v_i|) [m] over points i = t, t + T, ... of the particles
+    and of the wall (T = partial_out.shape[0] threads, reduce.partial_threads; either set may be empty): each point's
+    displacement since the last build and the way it goes on in lead_steps steps of dt = clock[1] [s] at its
+    velocity [m/s]; reduce.max_reduce then takes the maximum of the T."""
     t = wp.tid()
     stride = partial_out.shape[0]
+    ahead = lead_steps * float(clock[1])
     m = float(0.0)
     i = t
     while i < x.shape[0]:
-        m = wp.max(m, wp.length(min_image(x[i] - x_ref[i], period)))
+        m = wp.max(m, wp.length(min_image(x[i] - x_ref[i], period)) + ahead * wp.length(v[i]))
         i += stride
     i = t
     while i < wall_x.shape[0]:
-        m = wp.max(m, wp.length(min_image(wall_x[i] - wall_x_ref[i], period)))
+        m = wp.max(m, wp.length(min_image(wall_x[i] - wall_x_ref[i], period)) + ahead * wp.length(wall_v[i]))
         i += stride
     partial_out[t] = m
 

@@ -209,6 +209,54 @@ def test_neighbor_reuse_matches_rebuilding_every_step(device):
     assert b.solver.rebuilds >= 60 > a.solver.rebuilds
 
 
+def test_reused_lists_hold_every_pair_within_the_support_and_outlast_the_displacement_rule(device, monkeypatch):
+    """A sheared liquid (v_x = U sin(2 pi y / L), U = 0.2 m/s, mu = 1e-3 Pa s, periodic in x and y) over 150 steps:
+    after every step each pair of its midpoint positions within the support 2h is in the neighbour list the step
+    used (the rebuild rule's bound, SolverWCSPH.REBUILD_FRACTION and LEAD_STEPS), where lists never rebuilt miss
+    pairs; and the lists are built fewer times than under the rule before it (a displacement of 0.4 x half the
+    skin, no velocity)."""
+    dx = 1.0e-3
+
+    def sheared():
+        b = wg.ModelBuilder(dx, gravity=(0, 0, -9.81), reference_speed=1.0)
+        mat = b.add_fluid_material(wg.FluidMaterial(1000.0, 1.0e-3))
+        b.add_fluid_block((0, 0, 0.5 * dx), (9 * dx, 9 * dx, 6.5 * dx), mat, hydrostatic=True)
+        b.add_wall(wg.sample_plane((0, 0, 0), (1, 0, 0), (0, 1, 0), 9, 9, dx, (0, 0, 1), layers=3, depth0=0.5 * dx))
+        b.set_periodic((0, 0, 0), (9 * dx, 9 * dx, 0), axes=(0, 1))
+        sim = wg.Simulation(b.finalize(device))
+        x = sim.state.particle_x.numpy()
+        v = np.zeros_like(x)
+        v[:, 0] = 0.2 * np.sin(2.0 * np.pi * x[:, 1] / (9 * dx))
+        sim.state.particle_v.assign(v)
+        return sim
+
+    def missing(sim, steps):
+        """Pairs of each step's midpoint positions within 2h that its list lacks, summed over the steps."""
+        m, solver = sim.model, sim.solver
+        n, period, out = m.fluid_count, np.asarray(m.period), 0
+        for _ in range(steps):
+            sim.step()
+            x = solver._x_half.numpy()[:n]
+            d = x[:, None] - x[None]
+            for k in (0, 1):
+                d[..., k] -= period[k] * np.round(d[..., k] / period[k])
+            near = (np.linalg.norm(d, axis=2) < 2.0 * m.h) & ~np.eye(n, dtype=bool)
+            count, lst = solver._nbr_count.numpy(), solver._nbr.numpy()
+            out += sum(len(set(np.flatnonzero(near[i])) - set(lst[: count[i], i])) for i in range(n))
+        return out
+
+    sim = sheared()
+    assert missing(sim, 150) == 0
+    builds = sim.solver.rebuilds
+    old = sheared()
+    monkeypatch.setattr(type(sim.solver), "REBUILD_FRACTION", 0.4)
+    monkeypatch.setattr(type(sim.solver), "LEAD_STEPS", 0.0)
+    old.run(steps=150)
+    assert 1 < builds < 0.75 * old.solver.rebuilds, (builds, old.solver.rebuilds)
+    monkeypatch.setattr(type(sim.solver), "REBUILD_FRACTION", 1.0e3)  # the first build only: pairs go missing
+    assert missing(sheared(), 150) > 1000
+
+
 def test_too_large_a_time_step_stops_with_a_clear_error(device):
     sim = _still_box(device, cfl=6.0)
     with pytest.raises(wg.InstabilityError, match="unstable"):

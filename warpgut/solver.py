@@ -35,8 +35,16 @@ class SolverWCSPH:
         integrator: "epec" (the paper's two rate evaluations a step) or "pec" (one; INTEGRATORS).
     """
 
-    REBUILD_FRACTION = 0.4
-    """Rebuild once the largest displacement since the last build exceeds this fraction of the skin."""
+    REBUILD_FRACTION = 0.8
+    """Rebuild once twice the largest bound on a point's displacement (LEAD_STEPS) exceeds this fraction of the skin:
+    two points approaching each other close the gap by at most the sum of their displacements, so a pair within
+    the support 2h was within the search radius at the last build while twice the largest displacement is under
+    the skin; the fifth left over is for what the velocity does not tell over the lead steps (an acceleration
+    a moves a point a (LEAD_STEPS dt)^2 / 2 further: 23 um, a tenth of the skin at dx 0.6 mm, takes 1.3e4 m/s^2)."""
+    LEAD_STEPS = 2.0
+    """The check's bound on a point's displacement is its displacement since the last build plus this many steps
+    of its motion at its velocity: the rest of the step being taken (its midpoint stage included) and, where the
+    check is lagged (lagged_check), the step that reads it."""
 
     def __init__(self, model: Model, *, cfl: float = 1.0, neighbor_reuse: bool = True, integrator: str = "epec"):
         if integrator not in INTEGRATORS:
@@ -521,26 +529,28 @@ class SolverWCSPH:
         self._wall_pairs = total
 
     def _launch_displacement(self, state: State) -> None:
-        """self._disp[0] = the largest displacement [m] of any particle or wall node since the last build, on the
-        device (neighbors.max_displacement, then reduce.max_reduce)."""
+        """self._disp[0] = the largest bound [m] on the displacement of any particle or wall node since the last
+        build, LEAD_STEPS steps of the clock's dt ahead, on the device (neighbors.max_displacement, then
+        reduce.max_reduce)."""
         m = self.model
         self._disp.zero_()
         wp.launch(neighbors.max_displacement, dim=len(self._disp_partial),
-                  inputs=[state.particle_x, self._x_built, state.wall_x, self._wall_x_built, wp.vec3(*m.period)],
+                  inputs=[state.particle_x, state.particle_v, self._x_built, state.wall_x, state.wall_v,
+                          self._wall_x_built, wp.vec3(*m.period), self._clock, self.LEAD_STEPS],
                   outputs=[self._disp_partial], device=m.device)
         reduce.launch_max(self._disp_partial, self._disp, m.device)
 
     def _displacement(self, state: State) -> float:
-        """Largest displacement [m] of any particle or wall node since the last build (one device read)."""
+        """Largest bound [m] on the displacement of any particle or wall node since the last build
+        (_launch_displacement; one device read)."""
         self._launch_displacement(state)
         return float(self._disp.numpy()[0])
 
     def _lagged_displacement(self, state: State) -> float:
-        """The largest displacement [m] since the last build as of the previous call (0 on the first call after a
-        build), and this state's queued for the next call: a pinned copy waited on through an event recorded a
-        step ago, so the host keeps launching while the device works. The rebuild then comes at most one step
-        late, which the limit (REBUILD_FRACTION of the skin, pairs approaching at twice a particle's
-        displacement) leaves room for."""
+        """The largest bound [m] on a displacement since the last build as of the previous call (0 on the first call
+        after a build), and this state's queued for the next call: a pinned copy waited on through an event
+        recorded a step ago, so the host keeps launching while the device works. The rebuild then comes at most
+        one step late, which the bound's LEAD_STEPS steps of motion ahead cover."""
         moved = 0.0
         if self._disp_pending:
             wp.synchronize_event(self._disp_event)
