@@ -141,21 +141,28 @@ def test_pair_owners_number_the_real_pairs_compactly(device):
 @pytest.mark.parametrize("n, nw, in_wall", [(5, 0, False), (5, 3, True), (reduce.PARTIAL_THREADS + 7, 11, False),
                                             (3 * reduce.PARTIAL_THREADS + 1, reduce.PARTIAL_THREADS - 2, True)])
 def test_max_displacement_matches_numpy(device, n, nw, in_wall):
-    # fewer points than threads, and more (each thread striding over several), the largest anywhere in either set
+    # fewer points than threads, and more (each thread striding over several), the largest anywhere in either set:
+    # each point's displacement since the reference plus lead_steps steps of dt (the clock's) at its velocity
     rng = np.random.default_rng(n + nw)
     ref = rng.uniform(-0.1, 0.1, size=(n + nw, 3))
     moved = ref + rng.normal(0.0, 1e-4, size=(n + nw, 3))
     moved[n + nw // 2 if in_wall else n // 2] += 3e-3
-    arrays = [wp.array(a, dtype=wp.vec3, device=device) for a in (moved[:n], ref[:n], moved[n:], ref[n:])]
+    vel = rng.normal(0.0, 0.05, size=(n + nw, 3))
+    vel[n + nw - 1 if in_wall else n - 1] = (0.0, 0.0, 12.0)  # the fastest, not the farthest moved
+    dt, lead = 2.5e-4, 2.0
+    arrays = [wp.array(a, dtype=wp.vec3, device=device)
+              for a in (moved[:n], vel[:n], ref[:n], moved[n:], vel[n:], ref[n:])]
+    clock = wp.array([0.0, dt], dtype=wp.float64, device=device)
     threads = reduce.partial_threads(n + nw)
     partial = wp.zeros(threads, dtype=float, device=device)
-    wp.launch(neighbors.max_displacement, dim=threads, inputs=[*arrays, wp.vec3(0.0)], outputs=[partial],
-              device=device)
+    wp.launch(neighbors.max_displacement, dim=threads, inputs=[*arrays, wp.vec3(0.0), clock, lead],
+              outputs=[partial], device=device)
     out = wp.zeros(1, dtype=float, device=device)
     reduce.launch_max(partial, out, device)
-    x = np.concatenate([arrays[0].numpy(), arrays[2].numpy()]).astype(np.float64)
-    expect = np.max(np.linalg.norm(x - np.concatenate([arrays[1].numpy(), arrays[3].numpy()]), axis=1))
-    assert expect > 2e-3
+    x, v, r = (np.concatenate([arrays[k].numpy(), arrays[k + 3].numpy()]).astype(np.float64) for k in range(3))
+    bound = np.linalg.norm(x - r, axis=1) + lead * dt * np.linalg.norm(v, axis=1)
+    expect = np.max(bound)
+    assert expect > 2e-3 and np.argmax(bound) != np.argmax(np.linalg.norm(x - r, axis=1))
     assert out.numpy()[0] == pytest.approx(expect, rel=1e-5)
 
 
@@ -255,6 +262,28 @@ def test_reused_lists_hold_every_pair_within_the_support_and_outlast_the_displac
     assert 1 < builds < 0.75 * old.solver.rebuilds, (builds, old.solver.rebuilds)
     monkeypatch.setattr(type(sim.solver), "REBUILD_FRACTION", 1.0e3)  # the first build only: pairs go missing
     assert missing(sheared(), 150) > 1000
+
+
+def test_walls_at_rest_step_by_copies_bit_for_bit(device):
+    """A model whose walls are all at rest (Model.walls_static) copies them from step to step instead of launching
+    their motion (SolverWCSPH.static_walls): 60 steps of the still box, with either integrator, end in the same bits
+    as the same steps with the motion launched; a moving wall is not static."""
+    for integrator in ("epec", "pec"):
+        a, b = _still_box(device), _still_box(device)
+        for sim in (a, b):
+            sim.solver.integrator = integrator
+        assert a.model.walls_static and a.solver.static_walls
+        b.solver.static_walls = False
+        a.run(steps=60)
+        b.run(steps=60)
+        for name in ("particle_x", "particle_v", "particle_rho", "wall_x", "wall_v", "wall_normal", "wall_area"):
+            assert np.array_equal(getattr(a.state, name).numpy(), getattr(b.state, name).numpy()), (integrator, name)
+    moving = wg.ModelBuilder(1.0e-3, gravity=(0, 0, 0), reference_speed=0.5)
+    liquid = moving.add_fluid_material(wg.FluidMaterial(1000.0, 0.2))
+    moving.add_fluid_block((0, 0, 0.5e-3), (4e-3, 4e-3, 3.5e-3), liquid)
+    moving.add_wall(wg.sample_plane((0, 0, 0), (1, 0, 0), (0, 1, 0), 4, 4, 1.0e-3, (0, 0, 1), layers=3),
+                    wg.LinearMotion((0.0, 0.0, 0.01)))
+    assert not moving.finalize(device).walls_static
 
 
 def test_too_large_a_time_step_stops_with_a_clear_error(device):

@@ -273,6 +273,14 @@ class Model:
         self.grid_dims = (1, 1, 1)
         """Hash grid dimensions; along periodic axes dims * cell equals the period."""
 
+    @property
+    def walls_static(self) -> bool:
+        """True where the model has wall particles and every wall group is at rest (walls.MOTION_STATIC, no ring-rigged
+        or sampled group): their positions, velocities, normals, areas and volumes are those of t = 0 at every
+        stage."""
+        return bool(self.wall_count) and all(mo.kind == 0 for mo in self.wall_motions) and \
+            self.wall_ring_motion is None and self.wall_sampled_motion is None
+
     def state(self) -> State:
         """A new State at t = 0 from the initial particle data."""
         s = State()

@@ -93,6 +93,10 @@ class SolverWCSPH:
         particles by row)."""
         self.sorts = 0
         """Number of liquid sorts so far (sort_liquid)."""
+        self.static_walls = model.walls_static
+        """True (Model.walls_static) steps the walls by copying them: the midpoint's rates read the step's own wall
+        arrays and the new state's are copies of them, with no wall-motion launch (what prescribed_wall_motion
+        would write for walls at rest, bit for bit)."""
         self._carry_ids = False  # a sort's ids still to be copied into the next step's output state (carry_order)
         self._init_stage_arrays()
         self._init_wall_motion_arrays()
@@ -955,9 +959,12 @@ class SolverWCSPH:
             wp.copy(self._yield_half, state_in.solid_yield_stress)
             wp.copy(self._eps_half, state_in.solid_plastic_strain)
             self._solid_update(S_in, self._S_half, 0.5, self._yield_half, self._eps_half)
-        walls_half = (self._wall_x_half, self._wall_v_half, self._wall_n_half, self._wall_area_half,
-                      self._wall_volume_half)
-        self._stage_walls(0.5, t + 0.5 * dt, walls_half)
+        if self.static_walls:
+            walls_half = self.wall_arrays(state_in)
+        else:
+            walls_half = (self._wall_x_half, self._wall_v_half, self._wall_n_half, self._wall_area_half,
+                          self._wall_volume_half)
+            self._stage_walls(0.5, t + 0.5 * dt, walls_half)
 
         # rates at t + dt/2, corrector to t + dt
         self._constrained_rates(self._x_half, self._v_half, self._rho_half, self._p_half, walls_half,
@@ -996,7 +1003,11 @@ class SolverWCSPH:
             self._rates_ready = True
         else:
             wp.copy(state_out.particle_pressure, state_in.particle_pressure)
-        self._stage_walls(1.0, t + dt, self.wall_arrays(state_out))
+        if self.static_walls:
+            for a_out, a_in in zip(self.wall_arrays(state_out), self.wall_arrays(state_in)):
+                wp.copy(a_out, a_in)
+        else:
+            self._stage_walls(1.0, t + dt, self.wall_arrays(state_out))
 
     LAGGED_RATES = {"rate_acc": "_acc", "rate_drho": "_drho", "rate_dS": "_dS"}
     """The rates a "pec" step takes from the last one, by checkpoint key: accelerations [m/s^2] and density rates
