@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import warp as wp
 
+from warpgut.kernels.walls import MOTION_STATIC
 from warpgut.state import State
 
 KERNELS = ("cubic", "wendland_c2", "cubic_tc")
@@ -278,7 +279,7 @@ class Model:
         """True where the model has wall particles and every wall group is at rest (walls.MOTION_STATIC, no ring-rigged
         or sampled group): their positions, velocities, normals, areas and volumes are those of t = 0 at every
         stage."""
-        return bool(self.wall_count) and all(mo.kind == 0 for mo in self.wall_motions) and \
+        return bool(self.wall_count) and all(mo.kind == MOTION_STATIC for mo in self.wall_motions) and \
             self.wall_ring_motion is None and self.wall_sampled_motion is None
 
     def state(self) -> State:
