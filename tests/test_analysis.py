@@ -435,6 +435,10 @@ def test_bead_metrics():
         assert an.equivalent_sphere_area((side * dx) ** 3) < area < 6 * (side * dx) ** 2
     assert b1["average_damage"] == pytest.approx(1.0 / b1["particles"])
     assert b1["peak_plastic_strain"] == pytest.approx(0.7)
+    assert b1["plastic_strain_p95"] == 0.0 and b0["plastic_strain_p95"] == 0.0  # one strained particle in 729
+    eps[len(bead):] = np.linspace(0.0, 1.0, len(x) - len(bead))
+    b1 = an.bead_metrics(x, body, dx, plastic_strain=eps, initial_diameter=d, surface=False)[1]
+    assert b1["plastic_strain_p95"] == pytest.approx(0.95, abs=1e-12)  # of an even spread over 0-1
 
 
 def test_bead_metrics_without_surface_or_optional_arrays():

@@ -135,6 +135,8 @@ def _bead_measures(f, t, beads) -> dict:
     if t[-1] >= 10.0 - 0.05:  # the first TAC's end (the paper's Fig. 8 and 15 times)
         out["bead1_average_damage_10"] = _at(t, b1["average_damage"][()], 10.0)[0]
         out["bead1_peak_plastic_strain_10"] = _at(t, b1["peak_plastic_strain"][()], 10.0)[0]
+        if "plastic_strain_p95" in b1:  # runs written since 2026-12-25
+            out["bead1_plastic_strain_p95_10"] = _at(t, b1["plastic_strain_p95"][()], 10.0)[0]
     c = b1["centroid"][()]
     out["bead1_path_mm"] = {"start": (1e3 * c[0]).round(2).tolist(), "end": (1e3 * c[-1]).round(2).tolist()}
     out["fragments_end"] = {b: int(beads[b]["fragments"][-1]) for b in beads}
@@ -218,6 +220,7 @@ RESOLUTION = {
     "bead1_elongation_10.0": ("bead 1 elongation, 10 s", {"ep": 1.44}),
     "bead1_elongation_peak": ("bead 1 peak elongation", {"eb": 1.16}),
     "bead1_peak_plastic_strain_10": ("bead 1 peak plastic strain, 10 s", {"ep": 2.1}),
+    "bead1_plastic_strain_p95_10": ("bead 1 plastic strain, 95th percentile, 10 s", {}),
     "bead1_average_damage_10": ("bead 1 average damage, 10 s", {"eb": 0.52}),
     "bead1_detached_fragments_10": ("bead 1 fragments (the paper's count), 10 s", {"ep": 15, "eb": 235}),
     "total_area_with_debris_cm2_10": ("all beads' area with debris, 10 s [cm^2]", {"ep": 41}),

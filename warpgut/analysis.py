@@ -744,6 +744,7 @@ def _body_entry(frags: Fragments, b: int, sel: np.ndarray, fl: list[Fragment], d
         "centroid": None,
         "average_damage": None if dmg is None or sel.size == 0 else float(dmg[sel].mean()),
         "peak_plastic_strain": None if eps is None or sel.size == 0 else float(eps[sel].max()),
+        "plastic_strain_p95": None if eps is None or sel.size == 0 else float(np.percentile(eps[sel], 95.0)),
     }
 
 
@@ -817,7 +818,9 @@ def bead_metrics(x, body, dx: float, *, damage=None, plastic_strain=None, initia
       ``initial_diameter``, or against their ``reference`` positions when given;
       ``largest_fragment_elongation``: the same for its largest fragment.
     * ``centroid`` [m] of all the body's particles (weighted by ``mass`` if given).
-    * ``average_damage``, ``peak_plastic_strain``: over all the body's particles.
+    * ``average_damage``, ``peak_plastic_strain``: over all the body's particles; ``plastic_strain_p95``: the 95th
+      percentile of their plastic strains (the peak is one particle's, which grows as the particles get smaller
+      where the strain concentrates; the percentile is a twentieth of the bead's).
 
     Values that cannot be computed (no damage array, no initial diameter, no fragment) are ``None``.
 

@@ -44,7 +44,7 @@ METRIC_UNITS = {
     "sphincter_diameter": "m", "transpyloric_flux": "m^3/s", "fluid_mass": "kg", "leaked_particles": "count",
     "max_outside_m": "m", "peak_density_ratio": "1",
     "centroid": "m", "elongation": "1", "fragments": "count", "volume": "m^3", "surface_area": "m^2",
-    "average_damage": "1", "peak_plastic_strain": "1", "debris_particles": "count",
+    "average_damage": "1", "peak_plastic_strain": "1", "plastic_strain_p95": "1", "debris_particles": "count",
     "largest_fragment_elongation": "1", "detached_fragments": "count", "detached_volume_fraction": "1",
     "surface_area_with_debris": "m^2",
 }

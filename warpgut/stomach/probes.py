@@ -178,6 +178,7 @@ def _bead_row(name: str, e: dict, surface: bool, peak_density_ratio: float) -> d
             key + "surface_area": e["surface_area"] if surface else math.nan,
             key + "average_damage": e["average_damage"],
             key + "peak_plastic_strain": e["peak_plastic_strain"],
+            key + "plastic_strain_p95": _or_nan(e["plastic_strain_p95"]),
             key + "debris_particles": e["debris_particles"],
             # the paper's counts: the pieces off the bead, a fully damaged particle one of them
             key + "detached_fragments": e["detached_fragments"],
