@@ -820,7 +820,7 @@ def bead_metrics(x, body, dx: float, *, damage=None, plastic_strain=None, initia
     * ``centroid`` [m] of all the body's particles (weighted by ``mass`` if given).
     * ``average_damage``, ``peak_plastic_strain``: over all the body's particles; ``plastic_strain_p95``: the 95th
       percentile of their plastic strains (the peak is one particle's, which grows as the particles get smaller
-      where the strain concentrates; the percentile is a twentieth of the bead's).
+      where the strain concentrates; a twentieth of the bead's particles lie above the percentile).
 
     Values that cannot be computed (no damage array, no initial diameter, no fragment) are ``None``.
 

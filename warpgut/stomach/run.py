@@ -337,10 +337,9 @@ class MealRun:
     """One meal run of a RunConfig: ``run()`` builds (or resumes), steps to the end time, measures and records
     every output interval, and returns a summary (scene, device, dx, end time, steps, wall seconds and the part of
     them spent in the outputs, neighbour-list builds, particles, particle-steps/s, output paths, the last metrics
-    row; all of this call's,
-    a resumed run's since its checkpoint; and ``run_wall_s``, the stepping and outputs' wall seconds of the whole
-    run from t = 0, over every call that ran it: each checkpoint holds the sum up to it, so the steps an interrupted
-    call made after its last checkpoint, which the resume makes again, count once).
+    row; all of this call's, a resumed run's since its checkpoint; and ``run_wall_s``, the stepping and outputs'
+    wall seconds of the whole run from t = 0, over every call that ran it: each checkpoint holds the sum up to it,
+    so the steps an interrupted call made after its last checkpoint, which the resume makes again, count once).
 
     Every output interval: the HDF5 metrics row (per bead: centroid, elongation, fragments, volume, surface area,
     average damage, peak plastic strain; flow: peak speed, sphincter and jet speeds, duodenal volume, transpyloric
