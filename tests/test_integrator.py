@@ -33,6 +33,27 @@ def test_pec_evaluates_the_rates_once_a_step(device, integrator, evaluations):
         wg.SolverWCSPH(model, integrator="rk4")
 
 
+def test_the_solver_takes_its_choices_as_one_config(device):
+    """SolverWCSPH(model, config, **choices): the config's fields with the choices replacing them, one object that
+    the solver's integrator, cfl, neighbor_reuse and sort_liquid read and, set, replace (checked again); a bad value
+    or an unknown choice is refused."""
+    model = load_tool("bench").build(200, 1.0e-3, device, 1.3, "adami")
+    solver = wg.SolverWCSPH(model, wg.SolverConfig(integrator="pec", cfl=0.5), neighbor_reuse=False)
+    assert solver.config == wg.SolverConfig(integrator="pec", cfl=0.5, neighbor_reuse=False, sort_liquid=False)
+    assert (solver.integrator, solver.cfl, solver.neighbor_reuse, solver.sort_liquid) == ("pec", 0.5, False, False)
+    solver.sort_liquid = True
+    assert solver.config.sort_liquid and solver.config.integrator == "pec"
+    sim = wg.Simulation(model, cfl=0.25, integrator="pec")
+    assert sim.solver.config == wg.SolverConfig(integrator="pec", cfl=0.25)
+    with pytest.raises(ValueError, match="integrator"):
+        solver.integrator = "rk4"
+    for bad in (0.0, -1.0, float("nan")):
+        with pytest.raises(ValueError, match="cfl"):
+            wg.SolverConfig(cfl=bad)
+    with pytest.raises(TypeError):
+        wg.SolverWCSPH(model, kernel="wendland")
+
+
 @pytest.mark.parametrize("case, key, flags", [
     ("poiseuille", "centreline", {"dx": 2.0e-4, "times": "0.045", "steady_decay_times": 0}),
     ("hydrostatic", "pressure", {"dx": 2.0e-3, "steps": 600, "settle_time": 0.05}),

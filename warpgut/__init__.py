@@ -10,7 +10,7 @@ from warpgut.errors import InputError, InstabilityError
 from warpgut.materials import ContactParams, FluidMaterial, SolidMaterial
 from warpgut.model import KERNELS, Model
 from warpgut.simulation import Simulation
-from warpgut.solver import SolverWCSPH
+from warpgut.solver import SolverConfig, SolverWCSPH
 from warpgut.state import State
 from warpgut.walls import (LinearMotion, OscillatingMotion, PeristalticMotion, RingMotion, SampledMeshMotion,
                            StaticMotion, WallSamples, sample_mesh, sample_plane)
@@ -30,6 +30,7 @@ __all__ = [
     "OscillatingMotion",
     "PeristalticMotion",
     "Simulation",
+    "SolverConfig",
     "SolverWCSPH",
     "State",
     "StaticMotion",

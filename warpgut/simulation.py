@@ -12,7 +12,7 @@ import warp as wp
 from warpgut.errors import InstabilityError
 from warpgut.kernels import diagnostics, reduce
 from warpgut.model import Model
-from warpgut.solver import SolverWCSPH
+from warpgut.solver import SolverConfig, SolverWCSPH
 from warpgut.state import State
 
 
@@ -38,7 +38,7 @@ class Simulation:
                  density_tolerance: float = 0.1, solid_density_tolerance: float | None = None, dt_interval: int = 10,
                  neighbor_reuse: bool = True, integrator: str = "epec", graph: bool = False):
         self.model = model
-        self.solver = SolverWCSPH(model, cfl=cfl, neighbor_reuse=neighbor_reuse, integrator=integrator)
+        self.solver = SolverWCSPH(model, SolverConfig(integrator=integrator, cfl=cfl, neighbor_reuse=neighbor_reuse))
         self.state = model.state()
         self._next = model.state()
         self.solver.update_walls(0.0, *self.solver.wall_arrays(self.state))

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import math
 import os
+from dataclasses import dataclass, fields, replace
 
 import numpy as np
 import warp as wp
@@ -20,6 +21,50 @@ predictor-corrector, Monaghan 1989); "pec" takes the predictor's rates from the 
 evaluation a step (PySPH's PECIntegrator; docs/model.md, "One evaluation a step")."""
 
 
+@dataclass(frozen=True)
+class SolverConfig:
+    """The step's choices that are the solver's, in one object (``SolverWCSPH(model, config)``, ``solver.config``);
+    the model's own (the kernel, the wall pressure, the density diffusion, the walls' sampling) are the builder's
+    (Model.kernel, wall_adami, density_diffusion). ValueError for a value out of range."""
+
+    integrator: str = "epec"
+    """The scheme, one of INTEGRATORS: "epec" the paper's two rate evaluations a step, "pec" one."""
+    cfl: float = 1.0
+    """Factor on the time step of eq 4 (1: the paper's step)."""
+    neighbor_reuse: bool = True
+    """False rebuilds the neighbour lists at every step (for comparison)."""
+    sort_liquid: bool = False
+    """True sorts the liquid's rows along a Morton curve of cells of side h (kernels/ordering.py) at every
+    neighbour-list build after the first, so that neighbours stay near in memory as the flow mixes them: the state's
+    per-particle arrays (particle_id with them), the lagged rates and the model's particle_mass and
+    particle_material are permuted in place, the solids' rows never move. Not with rate_hooks (they name particles
+    by row)."""
+
+    def __post_init__(self):
+        if self.integrator not in INTEGRATORS:
+            raise ValueError(f"integrator {self.integrator!r}: one of {', '.join(INTEGRATORS)}")
+        if not (math.isfinite(float(self.cfl)) and float(self.cfl) > 0.0):
+            raise ValueError(f"cfl must be a finite factor > 0, got {self.cfl!r}")
+        object.__setattr__(self, "cfl", float(self.cfl))
+        object.__setattr__(self, "neighbor_reuse", bool(self.neighbor_reuse))
+        object.__setattr__(self, "sort_liquid", bool(self.sort_liquid))
+
+
+def _config_field(name: str) -> property:
+    """A SolverWCSPH attribute that reads SolverConfig's field ``name`` and, set, replaces the config by one with the
+    new value (checked as the config checks it)."""
+    if name not in {f.name for f in fields(SolverConfig)}:
+        raise AttributeError(f"SolverConfig has no field {name!r}")
+
+    def get(self):
+        return getattr(self.config, name)
+
+    def set_(self, value):
+        self.config = replace(self.config, **{name: value})
+
+    return property(get, set_, doc=f"SolverConfig.{name} of self.config (settable).")
+
+
 class SolverWCSPH:
     """Monaghan's second-order predictor-corrector (paper §2.1.1) over continuity (eq 1), momentum with
     Cleary's viscous term (eq 2), the Tait EOS (eq 3) and the wall penalty of §2.1.6.
@@ -30,10 +75,15 @@ class SolverWCSPH:
 
     Args:
         model: the Model to simulate.
-        cfl: factor on the time step of eq 4 (1 = the paper's step).
-        neighbor_reuse: False rebuilds the lists at every step (for comparison).
-        integrator: "epec" (the paper's two rate evaluations a step) or "pec" (one; INTEGRATORS).
+        config: the step's choices (SolverConfig; the defaults if None).
+        **choices: SolverConfig fields that replace the config's (``integrator="pec"``, ``cfl=0.5``, ...);
+            TypeError for a name that is not one.
     """
+
+    integrator = _config_field("integrator")
+    cfl = _config_field("cfl")
+    neighbor_reuse = _config_field("neighbor_reuse")
+    sort_liquid = _config_field("sort_liquid")
 
     REBUILD_FRACTION = 0.8
     """Rebuild once twice the largest bound on a point's displacement (LEAD_STEPS) exceeds this fraction of the skin:
@@ -46,13 +96,10 @@ class SolverWCSPH:
     of its motion at its velocity: the rest of the step being taken (its midpoint stage included) and, where the
     check is lagged (lagged_check), the step that reads it."""
 
-    def __init__(self, model: Model, *, cfl: float = 1.0, neighbor_reuse: bool = True, integrator: str = "epec"):
-        if integrator not in INTEGRATORS:
-            raise ValueError(f"integrator {integrator!r}: one of {', '.join(INTEGRATORS)}")
+    def __init__(self, model: Model, config: SolverConfig | None = None, **choices):
+        self.config = replace(config or SolverConfig(), **choices)
+        """The step's choices (SolverConfig); integrator, cfl, neighbor_reuse and sort_liquid read and set it."""
         self.model = model
-        self.cfl = float(cfl)
-        self.neighbor_reuse = bool(neighbor_reuse)
-        self.integrator = integrator
         self._rates_ready = False  # "pec": self._acc, _drho, _dS hold the last corrector's rates
         self.generation = 0
         """Changes whenever an array that a captured advance holds is allocated anew (a list or the per-pair arrays
@@ -85,12 +132,6 @@ class SolverWCSPH:
         self._built = False
         self.rebuilds = 0
         """Number of neighbour-list builds so far."""
-        self.sort_liquid = False
-        """True sorts the liquid's rows along a Morton curve of cells of side h (kernels/ordering.py) at every
-        neighbour-list build after the first, so that neighbours stay near in memory as the flow mixes them: the
-        state's per-particle arrays (particle_id with them), the lagged rates and the model's particle_mass and
-        particle_material are permuted in place, the solids' rows never move. Not with rate_hooks (they name
-        particles by row)."""
         self.sorts = 0
         """Number of liquid sorts so far (sort_liquid)."""
         self.static_walls = model.walls_static
@@ -690,9 +731,9 @@ class SolverWCSPH:
         return (self.integrator != "pec" or self._rates_ready) and self.capture_refusal() is None
 
     def capture_key(self) -> tuple:
-        """What a captured advance depends on besides its two states: the arrays' generation and the host switches
-        (material_failure; with "pec", whether the rates are ready)."""
-        return self.generation, self.material_failure, self._rates_ready
+        """What a captured advance depends on besides its two states: the arrays' generation, the step's choices
+        (config, static_walls) and the host switches (material_failure; with "pec", whether the rates are ready)."""
+        return self.generation, self.config, self.static_walls, self.material_failure, self._rates_ready
 
     def set_clock(self, t: float, dt: float) -> None:
         """The step's clock on the device: t, dt [s] (kernels/integrate.py step_clock), as step sets it."""
