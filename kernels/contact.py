@@ -55,6 +55,24 @@ def other_body_neighbours(
     near_out[s] = near
 
 
+@wp.struct
+class ContactWalls:
+    """The wall as the contact kernels read it at one stage: each particle's wall list (count [particle_count],
+    nbr [capacity, particle_count]: node indices), its pairs' compact numbering (start [particle_count]) and their
+    like-normal surface weights (like [pairs], fluid.wall_pair_terms); the wall particles' positions x [m],
+    velocities v [m/s], normals into the fluid n [-], areas [m^2] and depths behind the wall surface [m]."""
+
+    count: wp.array(dtype=wp.int32)
+    nbr: wp.array2d(dtype=wp.int32)
+    start: wp.array(dtype=wp.int32)
+    like: wp.array(dtype=float)
+    x: wp.array(dtype=wp.vec3)
+    v: wp.array(dtype=wp.vec3)
+    n: wp.array(dtype=wp.vec3)
+    area: wp.array(dtype=float)
+    depth: wp.array(dtype=float)
+
+
 @wp.kernel
 def count_contacts(
     nbr_count: wp.array(dtype=wp.int32),
@@ -62,14 +80,7 @@ def count_contacts(
     near_other: wp.array(dtype=wp.int32),
     x: wp.array(dtype=wp.vec3),
     body: wp.array(dtype=wp.int32),
-    wall_nbr_count: wp.array(dtype=wp.int32),
-    wall_nbr: wp.array2d(dtype=wp.int32),
-    wall_x: wp.array(dtype=wp.vec3),
-    wall_n: wp.array(dtype=wp.vec3),
-    wall_area: wp.array(dtype=float),
-    wall_depth: wp.array(dtype=float),
-    wall_start: wp.array(dtype=wp.int32),
-    wall_like: wp.array(dtype=float),
+    walls: ContactWalls,
     params: SPHParams,
     sp: SolidParams,
     # outputs
@@ -79,7 +90,7 @@ def count_contacts(
 
     A contact with another body's particle counts 1; a wall contact counts its surface weight
     sum_w A_w W2D(s) (about 1 for a particle touching a flat wall; with params.wall_crowding each node's weight
-    divided by its like-normal surface weight wall_like, from fluid.wall_pair_terms)."""
+    divided by its like-normal surface weight walls.like, from fluid.wall_pair_terms)."""
     s = wp.tid()
     i = sp.n_fluid + s
     bi = body[i]
@@ -96,12 +107,12 @@ def count_contacts(
                 r_ab = min_image(xi_ - x[j], params.period)
                 if wp.dot(r_ab, r_ab) < dc * dc:
                     cnt += 1.0
-    for k in range(wall_nbr_count[i]):
-        w = wall_nbr[k, i]
-        r_aw = min_image(xi_ - wall_x[w], params.period)
-        wgt = wall_contact_overlap(r_aw, wall_n[w], wall_depth[w], wall_area[w], dc, params.h)[1]
+    for k in range(walls.count[i]):
+        w = walls.nbr[k, i]
+        r_aw = min_image(xi_ - walls.x[w], params.period)
+        wgt = wall_contact_overlap(r_aw, walls.n[w], walls.depth[w], walls.area[w], dc, params.h)[1]
         if wgt > 0.0 and params.wall_crowding != 0:
-            wgt = wgt / wall_like[wall_start[i] + k]
+            wgt = wgt / walls.like[walls.start[i] + k]
         cnt += wgt
     if cnt > 0.0:
         wp.atomic_add(body_contacts_out, bi, cnt)
@@ -172,15 +183,7 @@ def linear_spring_dashpot_contact(
     body: wp.array(dtype=wp.int32),
     body_mass: wp.array(dtype=float),
     body_contacts: wp.array(dtype=float),
-    wall_nbr_count: wp.array(dtype=wp.int32),
-    wall_nbr: wp.array2d(dtype=wp.int32),
-    wall_x: wp.array(dtype=wp.vec3),
-    wall_v: wp.array(dtype=wp.vec3),
-    wall_n: wp.array(dtype=wp.vec3),
-    wall_area: wp.array(dtype=float),
-    wall_depth: wp.array(dtype=float),
-    wall_start: wp.array(dtype=wp.int32),
-    wall_like: wp.array(dtype=float),
+    walls: ContactWalls,
     colour_grad: wp.array(dtype=wp.vec3),
     partner_in: wp.array2d(dtype=wp.int32),
     xi_in: wp.array2d(dtype=wp.vec3),
@@ -204,7 +207,7 @@ def linear_spring_dashpot_contact(
     overlap dx - r along the normal of the two bodies' surfaces (contact_normal, from colour_grad); a particle
     touches a wall when its distance to the wall surface is below dx/2, weighted over the surface by
     A_w W2D(s) like the fluid penalty (with params.wall_crowding each node's weight divided by its like-normal
-    surface weight wall_like, so crowded nodes of one wall count once). Normal: F_n = k_n delta - c_n v_n.
+    surface weight walls.like, so crowded nodes of one wall count once). Normal: F_n = k_n delta - c_n v_n.
     Tangential: the spring k_t with dashpot c_t, capped at mu max(F_n, 0) (cundall_strack1979_tangential). The dashpots
     are c = 2 zeta sqrt(k m*) with the body masses shared over their contacts, m_a* = M_a / N_a, m* = m_a* m_b* / (m_a*
     + m_b*) (m* = m_a* for a wall), so that a body touching with N particles rebounds with the set restitution and its
@@ -282,21 +285,21 @@ def linear_spring_dashpot_contact(
     n_sum = wp.vec3(0.0)
     vw_sum = wp.vec3(0.0)
     f_wall = wp.vec3(0.0)
-    for k in range(wall_nbr_count[i]):
-        w = wall_nbr[k, i]
-        n = wall_n[w]
-        ov = wall_contact_overlap(min_image(xi_ - wall_x[w], params.period), n, wall_depth[w], wall_area[w], dc,
+    for k in range(walls.count[i]):
+        w = walls.nbr[k, i]
+        n = walls.n[w]
+        ov = wall_contact_overlap(min_image(xi_ - walls.x[w], params.period), n, walls.depth[w], walls.area[w], dc,
                                   params.h)
         wgt = ov[1]
         if wgt > 0.0:
             if params.wall_crowding != 0:
-                wgt = wgt / wall_like[wall_start[i] + k]
-            fn_w = k_n * ov[0] - c_w * wp.dot(vi - wall_v[w], n)
+                wgt = wgt / walls.like[walls.start[i] + k]
+            fn_w = k_n * ov[0] - c_w * wp.dot(vi - walls.v[w], n)
             f_wall += (wgt * fn_w) * n
             fn_sum += wgt * fn_w
             wsum += wgt
             n_sum += wgt * n
-            vw_sum += wgt * wall_v[w]
+            vw_sum += wgt * walls.v[w]
     nl = wp.length(n_sum)
     if wsum > 0.0 and nl > 0.0:
         n = n_sum / nl

@@ -916,14 +916,12 @@ class SolverWCSPH:
         m = self.model
         ns = m.solid_count
         sp = self.solid_params
-        wall_x, wall_v, wall_n, wall_area, _ = walls_now
+        walls = self._contact_walls(walls_now)
         self._body_contacts.zero_()
-        walls_in = [self._wall_nbr_count, self._wall_nbr, wall_x]
         wp.launch(
             contact.count_contacts,
             dim=ns,
-            inputs=[self._nbr_count, self._nbr, self._near_other, x, m.particle_body, *walls_in, wall_n, wall_area,
-                    m.wall_depth, self._wall_start, self._wall_like, self.params, sp],
+            inputs=[self._nbr_count, self._nbr, self._near_other, x, m.particle_body, walls, self.params, sp],
             outputs=[self._body_contacts],
             device=m.device,
         )
@@ -933,13 +931,21 @@ class SolverWCSPH:
             contact.linear_spring_dashpot_contact,
             dim=ns,
             inputs=[self._nbr_count, self._nbr, self._near_other, x, v, m.particle_mass, m.particle_body, m.body_mass,
-                    self._body_contacts, *walls_in, wall_v, wall_n, wall_area, m.wall_depth, self._wall_start,
-                    self._wall_like,
-                    self._colour_grad, *contact_in, self.params, sp, self._k_t, self._zeta_t, self._clock,
-                    float(fraction)],
+                    self._body_contacts, walls, self._colour_grad, *contact_in, self.params, sp, self._k_t,
+                    self._zeta_t, self._clock, float(fraction)],
             outputs=[self._acc, *contact_out, self._contact_overflow],
             device=m.device,
         )
+
+    def _contact_walls(self, walls_now) -> contact.ContactWalls:
+        """The wall of this stage as the contact kernels read it (contact.ContactWalls): the particle-wall list, its
+        pairs' numbering and like-normal weights, and walls_now's positions, velocities, normals and areas (as in
+        _rates) with the model's depths."""
+        w = contact.ContactWalls()
+        w.count, w.nbr, w.start, w.like = self._wall_nbr_count, self._wall_nbr, self._wall_start, self._wall_like
+        w.x, w.v, w.n, w.area, _ = walls_now
+        w.depth = self.model.wall_depth
+        return w
 
     def _constrained_rates(self, x, v, *args, **kwargs) -> None:
         """_rates with the rate_hooks around it."""
